@@ -1,0 +1,133 @@
+//! goalspace-analysis: tables over run directories with polars (Parquet and CSV).
+
+use polars::prelude::*;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+/// One column of a table.
+pub enum ColumnData {
+    U64(Vec<u64>),
+    I64(Vec<i64>),
+    F64(Vec<Option<f64>>),
+    Bool(Vec<bool>),
+    Str(Vec<String>),
+}
+
+/// A named column.
+pub struct Column {
+    pub name: String,
+    pub data: ColumnData,
+}
+
+impl Column {
+    pub fn new(name: impl Into<String>, data: ColumnData) -> Self {
+        Self { name: name.into(), data }
+    }
+}
+
+fn frame(cols: Vec<Column>) -> anyhow::Result<DataFrame> {
+    let series: Vec<polars::prelude::Column> = cols
+        .into_iter()
+        .map(|c| {
+            let n = PlSmallStr::from(c.name.as_str());
+            match c.data {
+                ColumnData::U64(v) => Series::new(n, v),
+                ColumnData::I64(v) => Series::new(n, v),
+                ColumnData::F64(v) => Series::new(n, v),
+                ColumnData::Bool(v) => Series::new(n, v),
+                ColumnData::Str(v) => Series::new(n, v),
+            }
+            .into()
+        })
+        .collect();
+    Ok(DataFrame::new_infer_height(series)?)
+}
+
+fn tmp_path(p: &Path) -> PathBuf {
+    let mut s = p.as_os_str().to_owned();
+    s.push(".tmp");
+    PathBuf::from(s)
+}
+
+/// Write `stem.parquet` and `stem.csv`, each atomically (temp file, then rename), so a reader or
+/// a crash never sees half a table.
+pub fn write_table(stem: &Path, cols: Vec<Column>) -> anyhow::Result<()> {
+    let mut df = frame(cols)?;
+    let pq = stem.with_extension("parquet");
+    let csv = stem.with_extension("csv");
+    for (path, parquet) in [(pq, true), (csv, false)] {
+        let tmp = tmp_path(&path);
+        {
+            let f = File::create(&tmp)?;
+            if parquet {
+                ParquetWriter::new(f).finish(&mut df)?;
+            } else {
+                CsvWriter::new(f).include_header(true).finish(&mut df)?;
+            }
+        }
+        std::fs::rename(&tmp, &path)?;
+    }
+    Ok(())
+}
+
+/// Read a Parquet table.
+pub fn read_parquet(path: &Path) -> anyhow::Result<DataFrame> {
+    let f = File::open(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(ParquetReader::new(f).finish()?)
+}
+
+/// Success rate, median final distance and mean return per (step, eval_goal) of an eval table.
+pub fn eval_summary(eval: &DataFrame) -> anyhow::Result<DataFrame> {
+    Ok(eval
+        .clone()
+        .lazy()
+        .group_by([col("step"), col("eval_goal")])
+        .agg([
+            col("success").cast(DataType::Float64).mean().alias("success"),
+            col("final_distance").median().alias("final_distance_median"),
+            col("return").mean().alias("return_mean"),
+            len().alias("episodes"),
+        ])
+        .sort(["step", "eval_goal"], Default::default())
+        .collect()?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_round_trips_and_summarises() {
+        let dir = std::env::temp_dir().join(format!("gs-analysis-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let stem = dir.join("eval");
+        write_table(
+            &stem,
+            vec![
+                Column::new("step", ColumnData::U64(vec![10, 10, 10, 10])),
+                Column::new(
+                    "eval_goal",
+                    ColumnData::Str(vec!["a".into(), "a".into(), "b".into(), "b".into()]),
+                ),
+                Column::new("episode", ColumnData::U64(vec![0, 1, 0, 1])),
+                Column::new("success", ColumnData::Bool(vec![true, false, true, true])),
+                Column::new(
+                    "final_distance",
+                    ColumnData::F64(vec![Some(1.0), Some(7.0), Some(2.0), Some(4.0)]),
+                ),
+                Column::new("return", ColumnData::F64(vec![Some(-1.0), Some(-3.0), Some(-2.0), Some(-2.0)])),
+            ],
+        )
+        .unwrap();
+        assert!(stem.with_extension("csv").exists());
+        let df = read_parquet(&stem.with_extension("parquet")).unwrap();
+        assert_eq!(df.height(), 4);
+        let s = eval_summary(&df).unwrap();
+        let succ: Vec<f64> = s.column("success").unwrap().f64().unwrap().into_no_null_iter().collect();
+        assert_eq!(succ, vec![0.5, 1.0]);
+        let med: Vec<f64> =
+            s.column("final_distance_median").unwrap().f64().unwrap().into_no_null_iter().collect();
+        assert_eq!(med, vec![4.0, 3.0]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,62 @@
+//! The agent contract.
+
+use crate::repr::RepresentationLearner;
+use crate::{MetricSink, Result};
+use rand_chacha::ChaCha8Rng;
+
+/// Training episodes explore and fill the replay buffers; evaluation episodes are deterministic
+/// and leave no trace. The agent keeps one episode state per mode, so an evaluation in the middle
+/// of a training episode does not disturb it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Train,
+    Eval,
+}
+
+/// One env step as the agent sees it.
+pub struct StepRecord<'a> {
+    pub obs: &'a [f32],
+    pub action: &'a [f32],
+    pub next_obs: &'a [f32],
+    /// r_task(s′, G) (reference §2), before any scaling.
+    pub task_reward: f32,
+    pub task_goal: &'a [f32],
+    pub next_task_goal: &'a [f32],
+}
+
+/// A goal-conditioned agent that reaches its goal representation only through the trait.
+pub trait Agent: Send {
+    fn reset(&mut self, mode: Mode, obs: &[f32], task_goal: &[f32], repr: &mut dyn RepresentationLearner);
+    /// Write the action for `obs` (exploration noise in `Mode::Train`).
+    fn act(
+        &mut self,
+        mode: Mode,
+        obs: &[f32],
+        task_goal: &[f32],
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut ChaCha8Rng,
+        action: &mut [f32],
+    );
+    /// Record the step just taken; advance goals (and, in training, fill replay).
+    fn observe(
+        &mut self,
+        mode: Mode,
+        step: &StepRecord,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut ChaCha8Rng,
+    );
+    /// The training updates that follow env step number `env_steps` (1-based).
+    fn update(
+        &mut self,
+        env_steps: u64,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut ChaCha8Rng,
+        metrics: &mut dyn MetricSink,
+    ) -> Result<()>;
+    /// The low-level goal currently in force.
+    fn low_goal(&self, mode: Mode) -> &[f32];
+    /// Steps before updates start (warm-up with the noisy untrained policies).
+    fn warmup_steps(&self) -> u64;
+    fn save(&self) -> Vec<u8>;
+    fn load(&mut self, bytes: &[u8]) -> Result<()>;
+}

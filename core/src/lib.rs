@@ -1,0 +1,56 @@
+//! goalspace-core: the contracts every goalspace plugin implements, and the shared building
+//! blocks (specs, replay buffers, networks, the registry). It depends on no plugin.
+
+pub mod agent;
+pub mod env;
+pub mod error;
+pub mod nn;
+pub mod registry;
+pub mod replay;
+pub mod repr;
+pub mod spec;
+
+pub use agent::{Agent, Mode, StepRecord};
+pub use env::Env;
+pub use error::{Error, Result};
+pub use registry::{Kind, PluginConfig, Registry};
+pub use repr::{AgentHints, RepresentationLearner};
+pub use spec::{BoxSpace, EnvSpec, ObsSpec, SuccessRule, TaskSpec};
+
+pub use rand_chacha::ChaCha8Rng as Rng;
+
+/// Where plugins report training numbers (losses, rewards). The runner averages each name over
+/// its logging window; nothing is allocated per call.
+pub trait MetricSink {
+    fn record(&mut self, name: &'static str, value: f64);
+}
+
+/// A sink that drops everything (benchmarks, tests).
+pub struct NoMetrics;
+impl MetricSink for NoMetrics {
+    fn record(&mut self, _: &'static str, _: f64) {}
+}
+
+/// A named, independent random stream derived from a run's seed, so that adding a consumer of
+/// randomness in one place does not shift the numbers drawn anywhere else.
+pub fn rng_stream(seed: u64, stream: u64) -> Rng {
+    use rand::SeedableRng;
+    let mut r = Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+/// Serialize plugin state for checkpoints.
+pub fn to_bytes<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    bincode::serialize(v).expect("state serializes")
+}
+
+pub fn from_bytes<T: serde::de::DeserializeOwned>(b: &[u8], what: &str) -> Result<T> {
+    bincode::deserialize(b).map_err(|e| Error::Checkpoint(format!("{what}: {e}")))
+}
+
+/// Draw N(0, 1) (Box–Muller free: rand_distr's ziggurat).
+pub fn normal(rng: &mut Rng) -> f32 {
+    use rand::Rng as _;
+    rng.sample::<f32, _>(rand_distr::StandardNormal)
+}

@@ -1,0 +1,526 @@
+//! The network building blocks: row-major matrices, an MLP with hand-written backprop on a
+//! BLAS-style kernel, Adam, soft target updates and save/load.
+//!
+//! Why not dfdx tensors directly: the agent needs gradients *into inputs* (TD3's dQ/da, E2E's
+//! ∂loss/∂f(s)), runtime-sized layers (obs dims differ per env) and allocation-free updates. A
+//! flat parameter vector per network makes Adam, Polyak averaging and checkpoints one loop each.
+//! The matmul kernel is `matrixmultiply` (faster than `gemm`, dfdx's kernel, on these shapes:
+//! see BENCHMARKS.md).
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices, with optional transposes.
+/// `ta`: `a` is stored as k×m (use its transpose); `tb`: `b` is stored as n×k.
+#[allow(clippy::too_many_arguments)]
+pub fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    ta: bool,
+    b: &[f32],
+    tb: bool,
+    dst: &mut [f32],
+    accumulate: bool,
+) {
+    assert!(a.len() >= m * k && b.len() >= k * n && dst.len() >= m * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(0.0);
+        }
+        return;
+    }
+    let (a_rs, a_cs) = if ta { (1, m as isize) } else { (k as isize, 1) };
+    let (b_rs, b_cs) = if tb { (1, k as isize) } else { (n as isize, 1) };
+    let beta = if accumulate { 1.0 } else { 0.0 };
+    // SAFETY: the asserts above bound every index the strides reach.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            a_rs,
+            a_cs,
+            b.as_ptr(),
+            b_rs,
+            b_cs,
+            beta,
+            dst.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// Activation applied after a layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    Relu,
+    Identity,
+    /// `mid + half·tanh(z)` per output dim (the actors' bounded output, reference §3.2).
+    ScaledTanh,
+}
+
+/// Shape of one dense layer. Its input is `[previous output, extra input]` when `extra > 0`
+/// (the critic's re-concatenated action, reference §3.2).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct Layer {
+    input: usize,
+    extra: usize,
+    output: usize,
+    act: Activation,
+    w: usize,
+    b: usize,
+}
+
+/// Architecture of an MLP.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct MlpSpec {
+    pub input: usize,
+    pub hidden: Vec<usize>,
+    pub output: usize,
+    /// Width of an extra input concatenated to the input of hidden layer `extra_at` (0 = none).
+    pub extra: usize,
+    pub extra_at: usize,
+    pub output_act: Activation,
+    /// Per-input multiplier (0 hides a dim, e.g. x,y with images, reference §1.4).
+    pub input_mask: Option<Vec<f32>>,
+    /// For `ScaledTanh`: mid and half-range per output dim.
+    pub out_mid: Vec<f32>,
+    pub out_half: Vec<f32>,
+}
+
+impl MlpSpec {
+    pub fn new(input: usize, hidden: &[usize], output: usize) -> Self {
+        Self {
+            input,
+            hidden: hidden.to_vec(),
+            output,
+            extra: 0,
+            extra_at: 0,
+            output_act: Activation::Identity,
+            input_mask: None,
+            out_mid: vec![],
+            out_half: vec![],
+        }
+    }
+    /// Concatenate an `extra`-wide input to the input of layer `at` (1 = second layer).
+    pub fn with_extra(mut self, extra: usize, at: usize) -> Self {
+        self.extra = extra;
+        self.extra_at = at;
+        self
+    }
+    pub fn with_mask(mut self, mask: Option<Vec<f32>>) -> Self {
+        if let Some(m) = &mask {
+            assert_eq!(m.len(), self.input, "input mask width");
+        }
+        self.input_mask = mask.filter(|m| m.iter().any(|&v| v != 1.0));
+        self
+    }
+    pub fn with_tanh_bounds(mut self, low: &[f32], high: &[f32]) -> Self {
+        assert_eq!(low.len(), self.output);
+        self.output_act = Activation::ScaledTanh;
+        self.out_mid = low.iter().zip(high).map(|(l, h)| 0.5 * (l + h)).collect();
+        self.out_half = low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect();
+        self
+    }
+}
+
+/// A multilayer perceptron with a flat parameter vector and cached activations for backprop.
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Mlp {
+    pub spec: MlpSpec,
+    layers: Vec<Layer>,
+    /// All weights and biases, layer by layer (weights row-major `in × out`).
+    pub params: Vec<f32>,
+    pub grads: Vec<f32>,
+    #[serde(skip)]
+    cache: Cache,
+}
+
+#[derive(Clone, Default)]
+struct Cache {
+    rows: usize,
+    /// `acts[i]` is the (masked) input of layer i; `acts[L]` is the output.
+    acts: Vec<Vec<f32>>,
+    /// Pre-activation of the last layer is not needed: tanh' comes from the output.
+    extra: Vec<f32>,
+    delta: Vec<f32>,
+    delta_prev: Vec<f32>,
+    dx: Vec<f32>,
+    dextra: Vec<f32>,
+}
+
+impl Mlp {
+    /// Initialised per reference §3.2: hidden weights U(±1/√fan_in), output weights U(±0.003),
+    /// biases 0.
+    pub fn new(spec: MlpSpec, rng: &mut impl Rng) -> Self {
+        let mut layers = Vec::new();
+        let mut widths = vec![spec.input];
+        widths.extend(&spec.hidden);
+        widths.push(spec.output);
+        let mut n = 0;
+        let nl = widths.len() - 1;
+        for i in 0..nl {
+            let extra = if spec.extra > 0 && spec.extra_at == i { spec.extra } else { 0 };
+            let act = if i + 1 == nl { spec.output_act } else { Activation::Relu };
+            let (input, output) = (widths[i], widths[i + 1]);
+            let w = n;
+            n += (input + extra) * output;
+            let b = n;
+            n += output;
+            layers.push(Layer { input, extra, output, act, w, b });
+        }
+        let mut params = vec![0.0; n];
+        for (i, l) in layers.iter().enumerate() {
+            let bound = if i + 1 == nl { 0.003 } else { 1.0 / ((l.input + l.extra) as f32).sqrt() };
+            for p in &mut params[l.w..l.w + (l.input + l.extra) * l.output] {
+                *p = rng.gen_range(-bound..bound);
+            }
+        }
+        let grads = vec![0.0; n];
+        Self { spec, layers, params, grads, cache: Cache::default() }
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.spec.input
+    }
+    pub fn output_dim(&self) -> usize {
+        self.spec.output
+    }
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Forward pass over `rows` rows; caches what `backward` needs. Returns the output (rows × out).
+    pub fn forward(&mut self, x: &[f32], extra: Option<&[f32]>, rows: usize) -> &[f32] {
+        let nl = self.layers.len();
+        let c = &mut self.cache;
+        c.rows = rows;
+        if c.acts.len() != nl + 1 {
+            c.acts = vec![Vec::new(); nl + 1];
+        }
+        let input = self.spec.input;
+        assert!(x.len() >= rows * input, "mlp input has {} values, need {}", x.len(), rows * input);
+        let a0 = &mut c.acts[0];
+        a0.resize(rows * input, 0.0);
+        a0.copy_from_slice(&x[..rows * input]);
+        if let Some(mask) = &self.spec.input_mask {
+            for row in a0.chunks_exact_mut(input) {
+                for (v, m) in row.iter_mut().zip(mask) {
+                    *v *= m;
+                }
+            }
+        }
+        if self.spec.extra > 0 {
+            let e = extra.expect("this network takes an extra input");
+            assert!(e.len() >= rows * self.spec.extra);
+            c.extra.resize(rows * self.spec.extra, 0.0);
+            c.extra.copy_from_slice(&e[..rows * self.spec.extra]);
+        }
+        for (i, l) in self.layers.iter().enumerate() {
+            let (head, tail) = c.acts.split_at_mut(i + 1);
+            let inp = &head[i];
+            let out = &mut tail[0];
+            out.resize(rows * l.output, 0.0);
+            for row in out.chunks_exact_mut(l.output) {
+                row.copy_from_slice(&self.params[l.b..l.b + l.output]);
+            }
+            let w = &self.params[l.w..];
+            matmul(rows, l.output, l.input, inp, false, w, false, out, true);
+            if l.extra > 0 {
+                let we = &self.params[l.w + l.input * l.output..];
+                matmul(rows, l.output, l.extra, &c.extra, false, we, false, out, true);
+            }
+            match l.act {
+                Activation::Relu => out.iter_mut().for_each(|v| *v = v.max(0.0)),
+                Activation::Identity => {}
+                Activation::ScaledTanh => {
+                    for row in out.chunks_exact_mut(l.output) {
+                        for (j, v) in row.iter_mut().enumerate() {
+                            *v = self.spec.out_mid[j] + self.spec.out_half[j] * v.tanh();
+                        }
+                    }
+                }
+            }
+        }
+        &c.acts[nl][..rows * self.spec.output]
+    }
+
+    /// Output of the last forward pass.
+    pub fn output(&self) -> &[f32] {
+        &self.cache.acts[self.layers.len()][..self.cache.rows * self.spec.output]
+    }
+
+    /// Backprop `dy` (∂loss/∂output, rows × out) through the last forward pass. Adds parameter
+    /// gradients into `grads` when `param_grads`; `dx()`/`dextra()` hold input gradients after.
+    pub fn backward(&mut self, dy: &[f32], param_grads: bool, input_grads: bool) {
+        let nl = self.layers.len();
+        let rows = self.cache.rows;
+        let c = &mut self.cache;
+        let lo = &self.layers[nl - 1];
+        c.delta.resize(rows * lo.output, 0.0);
+        c.delta.copy_from_slice(&dy[..rows * lo.output]);
+        for i in (0..nl).rev() {
+            let l = &self.layers[i];
+            // Through the activation: δ ← δ ⊙ act'(z), using the stored output.
+            let out = &c.acts[i + 1];
+            match l.act {
+                Activation::Relu => {
+                    for (d, o) in c.delta.iter_mut().zip(out.iter()) {
+                        if *o <= 0.0 {
+                            *d = 0.0;
+                        }
+                    }
+                }
+                Activation::Identity => {}
+                Activation::ScaledTanh => {
+                    for (drow, orow) in c.delta.chunks_exact_mut(l.output).zip(out.chunks_exact(l.output)) {
+                        for j in 0..l.output {
+                            let h = self.spec.out_half[j];
+                            let t = if h != 0.0 { (orow[j] - self.spec.out_mid[j]) / h } else { 0.0 };
+                            drow[j] *= h * (1.0 - t * t);
+                        }
+                    }
+                }
+            }
+            let inp = &c.acts[i];
+            if param_grads {
+                // dW = xᵀ δ, db = Σ_rows δ
+                let gw = &mut self.grads[l.w..l.w + l.input * l.output];
+                matmul(l.input, l.output, rows, inp, true, &c.delta, false, gw, true);
+                if l.extra > 0 {
+                    let o = l.w + l.input * l.output;
+                    let gwe = &mut self.grads[o..o + l.extra * l.output];
+                    matmul(l.extra, l.output, rows, &c.extra, true, &c.delta, false, gwe, true);
+                }
+                let gb = &mut self.grads[l.b..l.b + l.output];
+                for drow in c.delta.chunks_exact(l.output) {
+                    for (g, d) in gb.iter_mut().zip(drow) {
+                        *g += d;
+                    }
+                }
+            }
+            if l.extra > 0 && input_grads {
+                let we = &self.params[l.w + l.input * l.output..];
+                c.dextra.resize(rows * l.extra, 0.0);
+                matmul(rows, l.extra, l.output, &c.delta, false, we, true, &mut c.dextra, false);
+            }
+            if i == 0 && !input_grads {
+                break;
+            }
+            // δ_prev = δ Wᵀ (only the main-input block of W)
+            c.delta_prev.resize(rows * l.input, 0.0);
+            let w = &self.params[l.w..];
+            matmul(rows, l.input, l.output, &c.delta, false, w, true, &mut c.delta_prev, false);
+            std::mem::swap(&mut c.delta, &mut c.delta_prev);
+        }
+        if input_grads {
+            c.dx.resize(rows * self.spec.input, 0.0);
+            c.dx.copy_from_slice(&c.delta[..rows * self.spec.input]);
+            if let Some(mask) = &self.spec.input_mask {
+                for row in c.dx.chunks_exact_mut(self.spec.input) {
+                    for (v, m) in row.iter_mut().zip(mask) {
+                        *v *= m;
+                    }
+                }
+            }
+        }
+    }
+
+    /// ∂loss/∂input of the last `backward(.., input_grads = true)`.
+    pub fn dx(&self) -> &[f32] {
+        &self.cache.dx
+    }
+    /// ∂loss/∂extra input of the last `backward(.., input_grads = true)`.
+    pub fn dextra(&self) -> &[f32] {
+        &self.cache.dextra
+    }
+    pub fn zero_grad(&mut self) {
+        self.grads.fill(0.0);
+    }
+
+    /// Polyak averaging `self ← τ·src + (1−τ)·self` (reference §3.3 soft target update).
+    pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
+        assert_eq!(self.params.len(), src.params.len());
+        for (t, s) in self.params.iter_mut().zip(&src.params) {
+            *t += tau * (s - *t);
+        }
+    }
+
+    /// A copy with the same parameters and an empty cache (a target network).
+    pub fn target_copy(&self) -> Mlp {
+        Mlp {
+            spec: self.spec.clone(),
+            layers: self.layers.clone(),
+            params: self.params.clone(),
+            grads: vec![0.0; self.params.len()],
+            cache: Cache::default(),
+        }
+    }
+
+    /// Copy parameters from a saved network of the same architecture.
+    pub fn load_params_from(&mut self, other: &Mlp) -> crate::Result<()> {
+        if other.spec != self.spec {
+            return Err(crate::Error::Checkpoint(format!(
+                "network shape mismatch: saved {:?}, expected {:?}",
+                other.spec, self.spec
+            )));
+        }
+        self.params.copy_from_slice(&other.params);
+        Ok(())
+    }
+}
+
+/// Adam (Kingma & Ba), β1 0.9, β2 0.999, ε 1e-8 as TF's defaults (reference §3.3).
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Adam {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    pub t: u64,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    pub fn new(n: usize, lr: f32) -> Self {
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, t: 0, m: vec![0.0; n], v: vec![0.0; n] }
+    }
+    /// One step on `net.grads`, then zero them.
+    pub fn step(&mut self, net: &mut Mlp) {
+        assert_eq!(self.m.len(), net.params.len());
+        self.t += 1;
+        let b1t = 1.0 - self.beta1.powi(self.t as i32);
+        let b2t = 1.0 - self.beta2.powi(self.t as i32);
+        // TF's form: lr_t = lr·√(1−β2ᵗ)/(1−β1ᵗ), ε added to √v (not bias-corrected).
+        let lr_t = self.lr * b2t.sqrt() / b1t;
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        for (((p, g), m), v) in
+            net.params.iter_mut().zip(net.grads.iter_mut()).zip(&mut self.m).zip(&mut self.v)
+        {
+            *m = b1 * *m + (1.0 - b1) * *g;
+            *v = b2 * *v + (1.0 - b2) * *g * *g;
+            *p -= lr_t * *m / (v.sqrt() + eps);
+            *g = 0.0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn loss(net: &mut Mlp, x: &[f32], e: &[f32], rows: usize) -> f64 {
+        let y = net.forward(x, Some(e), rows);
+        y.iter().enumerate().map(|(i, v)| (*v as f64) * ((i % 3) as f64 + 0.5)).sum()
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let spec = MlpSpec::new(4, &[7, 5], 3)
+            .with_extra(2, 1)
+            .with_mask(Some(vec![0.0, 1.0, 1.0, 1.0]))
+            .with_tanh_bounds(&[-1.0, -0.5, 0.0], &[1.0, 0.5, 2.0]);
+        let mut net = Mlp::new(spec, &mut rng);
+        // Larger output weights so the tanh is not trivially linear.
+        for p in net.params.iter_mut() {
+            *p = rng.gen_range(-0.8..0.8);
+        }
+        let rows = 3;
+        let x: Vec<f32> = (0..rows * 4).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let e: Vec<f32> = (0..rows * 2).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let dy: Vec<f32> = (0..rows * 3).map(|i| (i % 3) as f32 + 0.5).collect();
+        net.forward(&x, Some(&e), rows);
+        net.zero_grad();
+        net.backward(&dy, true, true);
+        let (dx, de, g) = (net.dx().to_vec(), net.dextra().to_vec(), net.grads.clone());
+        let h = 1e-3f32;
+        for i in (0..net.params.len()).step_by(3) {
+            let p0 = net.params[i];
+            net.params[i] = p0 + h;
+            let lp = loss(&mut net, &x, &e, rows);
+            net.params[i] = p0 - h;
+            let lm = loss(&mut net, &x, &e, rows);
+            net.params[i] = p0;
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!((fd - g[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "param {i}: {fd} vs {}", g[i]);
+        }
+        for i in 0..x.len() {
+            let mut xp = x.clone();
+            xp[i] += h;
+            let lp = loss(&mut net, &xp, &e, rows);
+            xp[i] -= 2.0 * h;
+            let lm = loss(&mut net, &xp, &e, rows);
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!((fd - dx[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "x {i}: {fd} vs {}", dx[i]);
+        }
+        assert!(dx.iter().step_by(4).all(|v| *v == 0.0), "masked input gets no gradient");
+        for i in 0..e.len() {
+            let mut ep = e.clone();
+            ep[i] += h;
+            let lp = loss(&mut net, &x, &ep, rows);
+            ep[i] -= 2.0 * h;
+            let lm = loss(&mut net, &x, &ep, rows);
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!((fd - de[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "extra {i}");
+        }
+    }
+
+    #[test]
+    fn init_follows_reference_bounds() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let net = Mlp::new(MlpSpec::new(9, &[300, 300], 2), &mut rng);
+        let l0 = &net.params[..9 * 300];
+        let b = 1.0 / 3.0f32;
+        assert!(l0.iter().all(|v| v.abs() <= b) && l0.iter().any(|v| v.abs() > 0.9 * b));
+        let out = &net.params[net.params.len() - 2 - 600..net.params.len() - 2];
+        assert!(out.iter().all(|v| v.abs() <= 0.003));
+        assert!(net.params[net.params.len() - 2..].iter().all(|v| *v == 0.0));
+    }
+
+    #[test]
+    fn adam_fits_a_linear_map() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut net = Mlp::new(MlpSpec::new(3, &[32], 1), &mut rng);
+        let mut opt = Adam::new(net.num_params(), 1e-2);
+        let rows = 64;
+        let x: Vec<f32> = (0..rows * 3).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let t: Vec<f32> = x.chunks(3).map(|r| 2.0 * r[0] - r[1] + 0.5 * r[2]).collect();
+        let mse = |net: &mut Mlp| {
+            let y = net.forward(&x, None, rows);
+            y.iter().zip(&t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / rows as f32
+        };
+        let first = mse(&mut net);
+        for _ in 0..500 {
+            let y = net.forward(&x, None, rows).to_vec();
+            let dy: Vec<f32> = y.iter().zip(&t).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
+            net.backward(&dy, true, false);
+            opt.step(&mut net);
+        }
+        let last = mse(&mut net);
+        assert!(last < 0.01 * first, "mse {first} -> {last}");
+    }
+
+    #[test]
+    fn soft_update_moves_by_tau() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let a = Mlp::new(MlpSpec::new(2, &[4], 1), &mut rng);
+        let mut t = a.target_copy();
+        let b = Mlp::new(MlpSpec::new(2, &[4], 1), &mut rng);
+        t.soft_update_from(&b, 0.25);
+        for i in 0..a.params.len() {
+            let want = 0.75 * a.params[i] + 0.25 * b.params[i];
+            assert!((t.params[i] - want).abs() < 1e-6);
+        }
+    }
+}

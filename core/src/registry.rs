@@ -1,0 +1,216 @@
+//! The plugin registry: named constructors, each with a serde config that has defaults.
+
+use crate::agent::Agent;
+use crate::env::Env;
+use crate::repr::RepresentationLearner;
+use crate::spec::EnvSpec;
+use crate::{Error, Result};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use serde_json::Value;
+
+/// A plugin's settings: every field has a default; `validate` names impossible values.
+pub trait PluginConfig: Serialize + DeserializeOwned + Default + 'static {
+    /// Problems as (key relative to the section, message).
+    fn validate(&self) -> Vec<(String, String)> {
+        Vec::new()
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Env,
+    Agent,
+    Representation,
+}
+
+impl Kind {
+    pub fn section(self) -> &'static str {
+        match self {
+            Kind::Env => "env",
+            Kind::Agent => "agent",
+            Kind::Representation => "representation",
+        }
+    }
+}
+
+type EnvBuild = Box<dyn Fn(Value) -> Result<Box<dyn Env>> + Send + Sync>;
+type ReprBuild =
+    Box<dyn Fn(Value, &EnvSpec, &mut ChaCha8Rng) -> Result<Box<dyn RepresentationLearner>> + Send + Sync>;
+type AgentBuild = Box<
+    dyn Fn(Value, &EnvSpec, &dyn RepresentationLearner, &mut ChaCha8Rng) -> Result<Box<dyn Agent>>
+        + Send
+        + Sync,
+>;
+type Resolve = fn(&str, Value) -> std::result::Result<Value, Vec<Error>>;
+
+/// One registered plugin.
+pub struct Plugin<B> {
+    pub name: &'static str,
+    pub summary: &'static str,
+    resolve: Resolve,
+    build: B,
+}
+
+/// Every plugin the binary knows, by kind.
+#[derive(Default)]
+pub struct Registry {
+    envs: Vec<Plugin<EnvBuild>>,
+    reprs: Vec<Plugin<ReprBuild>>,
+    agents: Vec<Plugin<AgentBuild>>,
+}
+
+/// Deserialize a section's table (without `name`) into `C`, collecting every problem with its key
+/// path (`section.key`).
+pub fn parse_config<C: PluginConfig>(section: &str, value: Value) -> std::result::Result<C, Vec<Error>> {
+    let cfg: C = serde_path_to_error::deserialize(value).map_err(|e| {
+        let p = e.path().to_string();
+        let path = if p == "." || p.is_empty() { section.to_string() } else { format!("{section}.{p}") };
+        vec![Error::config(path, e.into_inner().to_string())]
+    })?;
+    let problems = cfg.validate();
+    if problems.is_empty() {
+        Ok(cfg)
+    } else {
+        Err(problems.into_iter().map(|(k, m)| Error::config(format!("{section}.{k}"), m)).collect())
+    }
+}
+
+fn resolve<C: PluginConfig>(section: &str, v: Value) -> std::result::Result<Value, Vec<Error>> {
+    let c: C = parse_config(section, v)?;
+    Ok(serde_json::to_value(&c).expect("config serializes"))
+}
+
+fn first(errs: Vec<Error>) -> Error {
+    errs.into_iter().next().unwrap_or_else(|| Error::config("?", "invalid settings"))
+}
+
+impl Registry {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn add_env<C: PluginConfig>(
+        &mut self,
+        name: &'static str,
+        summary: &'static str,
+        build: impl Fn(C) -> Result<Box<dyn Env>> + Send + Sync + 'static,
+    ) {
+        self.envs.push(Plugin {
+            name,
+            summary,
+            resolve: resolve::<C>,
+            build: Box::new(move |v| build(parse_config::<C>("env", v).map_err(first)?)),
+        });
+    }
+
+    pub fn add_representation<C: PluginConfig>(
+        &mut self,
+        name: &'static str,
+        summary: &'static str,
+        build: impl Fn(C, &EnvSpec, &mut ChaCha8Rng) -> Result<Box<dyn RepresentationLearner>>
+        + Send
+        + Sync
+        + 'static,
+    ) {
+        self.reprs.push(Plugin {
+            name,
+            summary,
+            resolve: resolve::<C>,
+            build: Box::new(move |v, e, r| {
+                build(parse_config::<C>("representation", v).map_err(first)?, e, r)
+            }),
+        });
+    }
+
+    pub fn add_agent<C: PluginConfig>(
+        &mut self,
+        name: &'static str,
+        summary: &'static str,
+        build: impl Fn(C, &EnvSpec, &dyn RepresentationLearner, &mut ChaCha8Rng) -> Result<Box<dyn Agent>>
+        + Send
+        + Sync
+        + 'static,
+    ) {
+        self.agents.push(Plugin {
+            name,
+            summary,
+            resolve: resolve::<C>,
+            build: Box::new(move |v, e, l, r| build(parse_config::<C>("agent", v).map_err(first)?, e, l, r)),
+        });
+    }
+
+    /// (kind, name, summary) of every plugin, in registration order.
+    pub fn list(&self) -> Vec<(Kind, &'static str, &'static str)> {
+        let mut v: Vec<_> = self.envs.iter().map(|p| (Kind::Env, p.name, p.summary)).collect();
+        v.extend(self.agents.iter().map(|p| (Kind::Agent, p.name, p.summary)));
+        v.extend(self.reprs.iter().map(|p| (Kind::Representation, p.name, p.summary)));
+        v
+    }
+
+    pub fn names(&self, kind: Kind) -> Vec<&'static str> {
+        match kind {
+            Kind::Env => self.envs.iter().map(|p| p.name).collect(),
+            Kind::Agent => self.agents.iter().map(|p| p.name).collect(),
+            Kind::Representation => self.reprs.iter().map(|p| p.name).collect(),
+        }
+    }
+
+    fn unknown(&self, kind: Kind, name: &str) -> Error {
+        Error::config(
+            format!("{}.name", kind.section()),
+            format!(
+                "unknown {} plugin `{name}`; registered: {}",
+                kind.section(),
+                self.names(kind).join(", ")
+            ),
+        )
+    }
+
+    /// The plugin's settings with every default filled in, or every problem found.
+    pub fn resolve(&self, kind: Kind, name: &str, settings: Value) -> std::result::Result<Value, Vec<Error>> {
+        let s = kind.section();
+        let r = match kind {
+            Kind::Env => self.envs.iter().find(|p| p.name == name).map(|p| p.resolve),
+            Kind::Agent => self.agents.iter().find(|p| p.name == name).map(|p| p.resolve),
+            Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| p.resolve),
+        };
+        match r {
+            Some(f) => f(s, settings),
+            None => Err(vec![self.unknown(kind, name)]),
+        }
+    }
+
+    pub fn build_env(&self, name: &str, settings: Value) -> Result<Box<dyn Env>> {
+        let p = self.envs.iter().find(|p| p.name == name).ok_or_else(|| self.unknown(Kind::Env, name))?;
+        (p.build)(settings)
+    }
+
+    pub fn build_representation(
+        &self,
+        name: &str,
+        settings: Value,
+        env: &EnvSpec,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Box<dyn RepresentationLearner>> {
+        let p = self
+            .reprs
+            .iter()
+            .find(|p| p.name == name)
+            .ok_or_else(|| self.unknown(Kind::Representation, name))?;
+        (p.build)(settings, env, rng)
+    }
+
+    pub fn build_agent(
+        &self,
+        name: &str,
+        settings: Value,
+        env: &EnvSpec,
+        repr: &dyn RepresentationLearner,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Box<dyn Agent>> {
+        let p = self.agents.iter().find(|p| p.name == name).ok_or_else(|| self.unknown(Kind::Agent, name))?;
+        (p.build)(settings, env, repr, rng)
+    }
+}

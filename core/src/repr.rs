@@ -1,0 +1,64 @@
+//! The representation contract: f(s), the goal space it defines, and its training.
+
+use crate::replay::SegmentBatch;
+use crate::spec::BoxSpace;
+use crate::{MetricSink, Result};
+use rand_chacha::ChaCha8Rng;
+
+/// Defaults a representation suggests to the agent (reference §3.1: hiro_repr explores the meta
+/// level with std 5, hiro_orig hides x,y from the low level). The agent's own settings win.
+#[derive(Clone, Copy, Debug)]
+pub struct AgentHints {
+    pub meta_explore_std: f32,
+    pub low_zero_xy: bool,
+}
+
+/// f: observation → goal space. Goals g are deltas in this space (reference §2).
+pub trait RepresentationLearner: Send {
+    /// Dimension of f(s) and of the goals the high level emits.
+    fn goal_dim(&self) -> usize;
+    /// Bounds of the high level's action (the goal g).
+    fn goal_space(&self) -> &BoxSpace;
+    fn hints(&self) -> AgentHints;
+    /// f(s) for `rows` observations (rows × obs_dim, row-major) into `out` (rows × goal_dim).
+    fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]);
+    /// Whether `update` learns anything.
+    fn trainable(&self) -> bool {
+        false
+    }
+    /// One update on c-step segments (reference §4: one per low-level update).
+    fn update(
+        &mut self,
+        _segments: &SegmentBatch,
+        _rng: &mut ChaCha8Rng,
+        _metrics: &mut dyn MetricSink,
+    ) -> Result<()> {
+        Ok(())
+    }
+    /// Low-level reward from f(s), g and f(s′), `rows` at once. Reference §3.1:
+    /// r = −√(‖f(s) + g − f(s′)‖² + 1e-10).
+    fn low_reward(&self, f_s: &[f32], goal: &[f32], f_next: &[f32], rows: usize, out: &mut [f32]) {
+        negative_distance_reward(self.goal_dim(), f_s, goal, f_next, rows, out)
+    }
+    fn save(&self) -> Vec<u8>;
+    fn load(&mut self, bytes: &[u8]) -> Result<()>;
+}
+
+/// r = −√(‖f(s) + g − f(s′)‖² + 1e-10) per row (reference §3.1, `negative_distance`).
+pub fn negative_distance_reward(
+    d: usize,
+    f_s: &[f32],
+    goal: &[f32],
+    f_next: &[f32],
+    rows: usize,
+    out: &mut [f32],
+) {
+    for r in 0..rows {
+        let mut s = 1e-10f32;
+        for j in 0..d {
+            let v = f_s[r * d + j] + goal[r * d + j] - f_next[r * d + j];
+            s += v * v;
+        }
+        out[r] = -s.sqrt();
+    }
+}

@@ -1,0 +1,133 @@
+//! Spaces and specs: observation layout, action bounds, goal dims, the task.
+
+use serde::{Deserialize, Serialize};
+
+/// An axis-aligned box `[low, high]` per dimension.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BoxSpace {
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
+}
+
+impl BoxSpace {
+    pub fn new(low: Vec<f32>, high: Vec<f32>) -> Self {
+        assert_eq!(low.len(), high.len());
+        assert!(low.iter().zip(&high).all(|(l, h)| l <= h), "box low > high");
+        Self { low, high }
+    }
+    /// `[-h, h]` in every one of `dim` dims.
+    pub fn symmetric(dim: usize, h: f32) -> Self {
+        Self::new(vec![-h; dim], vec![h; dim])
+    }
+    pub fn from_half_ranges(half: &[f32]) -> Self {
+        Self::new(half.iter().map(|h| -h).collect(), half.to_vec())
+    }
+    pub fn dim(&self) -> usize {
+        self.low.len()
+    }
+    pub fn half_range(&self, i: usize) -> f32 {
+        0.5 * (self.high[i] - self.low[i])
+    }
+    pub fn mid(&self, i: usize) -> f32 {
+        0.5 * (self.high[i] + self.low[i])
+    }
+    pub fn clip(&self, x: &mut [f32]) {
+        for (i, v) in x.iter_mut().enumerate() {
+            *v = v.clamp(self.low[i], self.high[i]);
+        }
+    }
+    pub fn contains(&self, x: &[f32]) -> bool {
+        x.iter().enumerate().all(|(i, v)| *v >= self.low[i] && *v <= self.high[i])
+    }
+}
+
+/// Layout of the observation vector.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ObsSpec {
+    pub dim: usize,
+    /// One name per dim (`x`, `y`, `theta`, `vx`, …, `time`).
+    pub names: Vec<String>,
+    /// Indices of the agent's x and y.
+    pub xy: [usize; 2],
+    /// Index of the time feature t·0.001 (reference §1.3), zeroed for representation nets.
+    pub time_index: Option<usize>,
+    /// Per-dim multiplier applied inside the policy and representation nets (reference §1.4:
+    /// x,y are multiplied by 0 when images are on). 1 = visible.
+    pub mask: Vec<f32>,
+    /// A typical half-range per dim: the goal bounds of the `whole_obs` representation.
+    pub half_range: Vec<f32>,
+    /// HIRO's original goal space (reference §2, hiro_orig): observation indices and per-dim
+    /// half-ranges of the position subset.
+    pub position_dims: Vec<usize>,
+    pub position_half_range: Vec<f32>,
+}
+
+impl ObsSpec {
+    pub fn check(&self) {
+        assert_eq!(self.names.len(), self.dim);
+        assert_eq!(self.mask.len(), self.dim);
+        assert_eq!(self.half_range.len(), self.dim);
+        assert_eq!(self.position_dims.len(), self.position_half_range.len());
+    }
+}
+
+/// When an episode counts as a success (spine issue, item 4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SuccessRule {
+    /// Reference: distance < threshold at the last step (`utils/eval_utils.py`).
+    Final,
+    /// Any step of the episode (as HRAC counts it).
+    Any,
+}
+
+/// The task: which observation dims the goal names, where goals come from, and success.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TaskSpec {
+    /// Observation indices compared with the task goal G (reference §2 table).
+    pub goal_indices: Vec<usize>,
+    /// Training goals are drawn uniformly from this box.
+    pub train_goals: BoxSpace,
+    /// Evaluation goals (reference §6).
+    pub eval_goals: Vec<Vec<f32>>,
+    pub success_rule: SuccessRule,
+    pub success_threshold: f32,
+}
+
+impl TaskSpec {
+    /// ‖s[idx] − G‖ (reference §2: with 1e-10 inside the root).
+    pub fn distance(&self, obs: &[f32], goal: &[f32]) -> f32 {
+        let mut s = 1e-10f32;
+        for (k, &i) in self.goal_indices.iter().enumerate() {
+            let d = obs[i] - goal[k];
+            s += d * d;
+        }
+        s.sqrt()
+    }
+    /// r_task = −‖s'[idx] − G‖ (reference §2).
+    pub fn reward(&self, next_obs: &[f32], goal: &[f32]) -> f32 {
+        -self.distance(next_obs, goal)
+    }
+    pub fn goal_dim(&self) -> usize {
+        self.goal_indices.len()
+    }
+}
+
+/// Everything the agent and the learner may know about an environment.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EnvSpec {
+    pub name: String,
+    pub obs: ObsSpec,
+    pub action: BoxSpace,
+    pub episode_len: usize,
+    pub task: TaskSpec,
+}
+
+impl EnvSpec {
+    pub fn obs_dim(&self) -> usize {
+        self.obs.dim
+    }
+    pub fn action_dim(&self) -> usize {
+        self.action.dim()
+    }
+}

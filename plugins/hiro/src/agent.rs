@@ -1,0 +1,609 @@
+//! The HIRO agent (reference §2–§3): a meta policy picks a goal g every c steps, the low-level
+//! policy pursues it, goals move with the state as g ← g + f(s) − f(s′), and stored meta actions
+//! are relabelled off-policy.
+
+use crate::relabel::{Relabel, RelabelScratch, relabel_goals};
+use crate::td3::{DelayedActor, Prefix, Td3, Td3Settings};
+use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
+use goalspace_core::{
+    Agent, BoxSpace, EnvSpec, Error, MetricSink, Mode, PluginConfig, RepresentationLearner, Result, Rng,
+    StepRecord,
+};
+use serde::{Deserialize, Serialize};
+
+/// A setting that is either `"auto"` (taken from the representation's hints) or a value.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Auto<T> {
+    Auto(AutoTag),
+    Value(T),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoTag {
+    Auto,
+}
+
+impl<T: Copy> Auto<T> {
+    pub fn or(self, default: T) -> T {
+        match self {
+            Auto::Auto(_) => default,
+            Auto::Value(v) => v,
+        }
+    }
+}
+
+/// `relabel = "hiro" | "none"` (reference §3.5; the FuN variant is not offered).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RelabelMode {
+    Hiro,
+    None,
+}
+
+/// Settings of the `hiro` agent. Defaults are the reference's (§3, §6).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HiroConfig {
+    /// c: steps each goal is held (reference: 10).
+    pub meta_period: usize,
+    pub gamma: f32,
+    pub meta_gamma: f32,
+    pub tau: f32,
+    pub target_update_period: u64,
+    pub actor_update_period: u64,
+    pub delayed_actor: DelayedActor,
+    pub target_noise: f32,
+    pub target_noise_clip: f32,
+    pub huber_delta: f32,
+    pub actor_lr: f32,
+    pub critic_lr: f32,
+    pub meta_actor_lr: f32,
+    pub meta_critic_lr: f32,
+    pub hidden: Vec<usize>,
+    pub batch_size: usize,
+    pub buffer_size: usize,
+    /// Env steps collected with the noisy untrained policies before any update (reference: 2 500).
+    pub warmup_steps: u64,
+    /// Gaussian std of low-level exploration, in action units (reference: 1.0).
+    pub low_explore_std: f32,
+    /// Std of meta exploration in goal units; `"auto"` takes the representation's (1 or 5).
+    pub meta_explore_std: Auto<f32>,
+    /// Hide x, y from the low level (ZERO_OBS); `"auto"` takes the representation's.
+    pub low_zero_xy: Auto<bool>,
+    /// The meta reward is this times the sum of task rewards over the c steps (reference: 0.1).
+    pub meta_reward_scale: f32,
+    /// One meta update every this many env steps (reference: 10).
+    pub meta_update_every: u64,
+    pub relabel: RelabelMode,
+    pub relabel_candidates: usize,
+    pub relabel_sigma_scale: f32,
+    /// Segments per representation update (reference: 100).
+    pub repr_batch_size: usize,
+}
+
+impl Default for HiroConfig {
+    fn default() -> Self {
+        Self {
+            meta_period: 10,
+            gamma: 0.99,
+            meta_gamma: 0.99,
+            tau: 0.005,
+            target_update_period: 2,
+            actor_update_period: 2,
+            delayed_actor: DelayedActor::ZeroGrad,
+            target_noise: 0.2,
+            target_noise_clip: 0.5,
+            huber_delta: 1.0,
+            actor_lr: 1e-4,
+            critic_lr: 1e-3,
+            meta_actor_lr: 1e-4,
+            meta_critic_lr: 1e-3,
+            hidden: vec![300, 300],
+            batch_size: 100,
+            buffer_size: 200_000,
+            warmup_steps: 2_500,
+            low_explore_std: 1.0,
+            meta_explore_std: Auto::Auto(AutoTag::Auto),
+            low_zero_xy: Auto::Auto(AutoTag::Auto),
+            meta_reward_scale: 0.1,
+            meta_update_every: 10,
+            relabel: RelabelMode::Hiro,
+            relabel_candidates: 10,
+            relabel_sigma_scale: 0.5,
+            repr_batch_size: 100,
+        }
+    }
+}
+
+impl PluginConfig for HiroConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        let mut p = Vec::new();
+        let mut need = |ok: bool, k: &str, m: String| {
+            if !ok {
+                p.push((k.to_string(), m));
+            }
+        };
+        need(self.meta_period >= 1, "meta_period", "must be ≥ 1".into());
+        for (k, v) in [("gamma", self.gamma), ("meta_gamma", self.meta_gamma)] {
+            need((0.0..=1.0).contains(&v), k, format!("must lie in [0, 1], got {v}"));
+        }
+        need(self.tau > 0.0 && self.tau <= 1.0, "tau", format!("must lie in (0, 1], got {}", self.tau));
+        need(self.target_update_period >= 1, "target_update_period", "must be ≥ 1".into());
+        need(self.actor_update_period >= 1, "actor_update_period", "must be ≥ 1".into());
+        for (k, v) in [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("meta_actor_lr", self.meta_actor_lr),
+            ("meta_critic_lr", self.meta_critic_lr),
+            ("huber_delta", self.huber_delta),
+        ] {
+            need(v > 0.0 && v.is_finite(), k, format!("must be > 0, got {v}"));
+        }
+        for (k, v) in [
+            ("target_noise", self.target_noise),
+            ("target_noise_clip", self.target_noise_clip),
+            ("low_explore_std", self.low_explore_std),
+            ("meta_reward_scale", self.meta_reward_scale.abs()),
+            ("relabel_sigma_scale", self.relabel_sigma_scale),
+        ] {
+            need(v >= 0.0 && v.is_finite(), k, format!("must be ≥ 0, got {v}"));
+        }
+        if let Auto::Value(v) = self.meta_explore_std {
+            need(v >= 0.0, "meta_explore_std", format!("must be ≥ 0 or \"auto\", got {v}"));
+        }
+        need(
+            !self.hidden.is_empty() && self.hidden.iter().all(|&h| h > 0),
+            "hidden",
+            "needs ≥ 1 layer, each ≥ 1 wide".into(),
+        );
+        need(self.batch_size >= 1, "batch_size", "must be ≥ 1".into());
+        need(self.repr_batch_size >= 1, "repr_batch_size", "must be ≥ 1".into());
+        need(self.buffer_size >= self.batch_size, "buffer_size", "must be ≥ batch_size".into());
+        need(self.meta_update_every >= 1, "meta_update_every", "must be ≥ 1".into());
+        need(
+            self.relabel_candidates >= 2,
+            "relabel_candidates",
+            "must be ≥ 2 (the original goal and Δ)".into(),
+        );
+        p
+    }
+}
+
+/// Per-episode state of one mode: the goal in force and the segment being collected.
+#[derive(Clone, Default, Serialize, Deserialize)]
+struct Episode {
+    t: u64,
+    goal: Vec<f32>,
+    seg_active: bool,
+    seg_len: usize,
+    seg_reward: f32,
+    seg_start: Vec<f32>,
+    seg_goal: Vec<f32>,
+    seg_task_goal: Vec<f32>,
+    seg_states: Vec<f32>,
+    seg_actions: Vec<f32>,
+}
+
+/// Everything a checkpoint must hold.
+#[derive(Clone, Serialize, Deserialize)]
+struct Persist {
+    low: Td3,
+    meta: Td3,
+    low_replay: TransitionReplay,
+    meta_replay: SegmentReplay,
+    train: Episode,
+}
+
+#[derive(Default)]
+struct Scratch {
+    tb: TransitionBatch,
+    sb: SegmentBatch,
+    rb: SegmentBatch,
+    f_s: Vec<f32>,
+    f_s2: Vec<f32>,
+    reward: Vec<f32>,
+    goals: Vec<f32>,
+    relabel: RelabelScratch,
+    pair: Vec<f32>,
+    f_pair: Vec<f32>,
+}
+
+pub struct Hiro {
+    cfg: HiroConfig,
+    obs_dim: usize,
+    goal_dim: usize,
+    goal_space: BoxSpace,
+    action_space: BoxSpace,
+    meta_explore_std: f32,
+    p: Persist,
+    eval: Episode,
+    sc: Scratch,
+}
+
+impl Hiro {
+    pub fn new(
+        cfg: HiroConfig,
+        env: &EnvSpec,
+        repr: &dyn RepresentationLearner,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        let (od, ad, gd, td) = (env.obs_dim(), env.action_dim(), repr.goal_dim(), env.task.goal_dim());
+        let goal_space = repr.goal_space().clone();
+        if goal_space.dim() != gd {
+            return Err(Error::Dimension {
+                what: "goal space of the representation".into(),
+                got: goal_space.dim(),
+                expected: gd,
+            });
+        }
+        let hints = repr.hints();
+        let mut low_mask = env.obs.mask.clone();
+        if cfg.low_zero_xy.or(hints.low_zero_xy) {
+            for &i in &env.obs.xy {
+                low_mask[i] = 0.0;
+            }
+        }
+        let settings = |actor_lr, critic_lr, gamma| Td3Settings {
+            gamma,
+            tau: cfg.tau,
+            target_period: cfg.target_update_period,
+            actor_period: cfg.actor_update_period,
+            target_noise: cfg.target_noise,
+            target_noise_clip: cfg.target_noise_clip,
+            huber_delta: cfg.huber_delta,
+            actor_lr,
+            critic_lr,
+            hidden: cfg.hidden.clone(),
+            delayed_actor: cfg.delayed_actor,
+        };
+        let low = Td3::new(
+            od,
+            gd,
+            env.action.clone(),
+            &low_mask,
+            settings(cfg.actor_lr, cfg.critic_lr, cfg.gamma),
+            rng,
+        );
+        let meta = Td3::new(
+            od,
+            td,
+            goal_space.clone(),
+            &env.obs.mask,
+            settings(cfg.meta_actor_lr, cfg.meta_critic_lr, cfg.meta_gamma),
+            rng,
+        );
+        let p = Persist {
+            low,
+            meta,
+            low_replay: TransitionReplay::new(od, ad, gd, cfg.buffer_size),
+            meta_replay: SegmentReplay::new(od, ad, gd, td, cfg.meta_period, cfg.buffer_size),
+            train: Episode::default(),
+        };
+        Ok(Self {
+            meta_explore_std: cfg.meta_explore_std.or(hints.meta_explore_std),
+            cfg,
+            obs_dim: od,
+            goal_dim: gd,
+            goal_space,
+            action_space: env.action.clone(),
+            p,
+            eval: Episode::default(),
+            sc: Scratch::default(),
+        })
+    }
+
+    pub fn config(&self) -> &HiroConfig {
+        &self.cfg
+    }
+    pub fn meta_explore_std(&self) -> f32 {
+        self.meta_explore_std
+    }
+    pub fn low_replay_len(&self) -> usize {
+        self.p.low_replay.len()
+    }
+    pub fn meta_replay_len(&self) -> usize {
+        self.p.meta_replay.len()
+    }
+
+    fn episode(&mut self, mode: Mode) -> &mut Episode {
+        match mode {
+            Mode::Train => &mut self.p.train,
+            Mode::Eval => &mut self.eval,
+        }
+    }
+
+    /// g′ = g + f(s) − f(s′) on the goal dims (reference §2, relative_context_transition_fn).
+    pub fn goal_transition(goal: &[f32], f_s: &[f32], f_next: &[f32], out: &mut [f32]) {
+        for d in 0..goal.len() {
+            out[d] = goal[d] + f_s[d] - f_next[d];
+        }
+    }
+
+    /// One low-level TD3 update; returns the critic loss.
+    pub fn update_low(
+        &mut self,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        m: &mut dyn MetricSink,
+    ) -> f64 {
+        let n = self.cfg.batch_size;
+        let gd = self.goal_dim;
+        let sc = &mut self.sc;
+        self.p.low_replay.sample(n, rng, &mut sc.tb);
+        sc.f_s.resize(n * gd, 0.0);
+        sc.f_s2.resize(n * gd, 0.0);
+        repr.encode(&sc.tb.obs, n, &mut sc.f_s);
+        repr.encode(&sc.tb.next_obs, n, &mut sc.f_s2);
+        sc.reward.resize(n, 0.0);
+        // The low-level reward is recomputed at training time with the current f (reference §3.4).
+        repr.low_reward(&sc.f_s, &sc.tb.goal, &sc.f_s2, n, &mut sc.reward);
+        m.record("low/reward", sc.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
+        let tb = &sc.tb;
+        let mut sink = Tap { inner: m, last: 0.0, key: "low/critic_loss" };
+        self.p.low.update(
+            &tb.obs,
+            &tb.goal,
+            &tb.action,
+            &sc.reward,
+            &tb.next_obs,
+            &tb.next_goal,
+            n,
+            rng,
+            &mut sink,
+            Prefix { critic_loss: "low/critic_loss", actor_loss: "low/actor_loss", q: "low/q" },
+        );
+        sink.last
+    }
+
+    /// One meta update (with relabelling when on); returns the critic loss.
+    pub fn update_meta(
+        &mut self,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        m: &mut dyn MetricSink,
+    ) -> f64 {
+        let n = self.cfg.batch_size;
+        let gd = self.goal_dim;
+        let Self { p, sc, cfg, goal_space, action_space, .. } = self;
+        p.meta_replay.sample(n, rng, &mut sc.sb);
+        sc.goals.resize(n * gd, 0.0);
+        match cfg.relabel {
+            RelabelMode::None => sc.goals.copy_from_slice(&sc.sb.goal),
+            RelabelMode::Hiro => {
+                let r = Relabel {
+                    candidates: cfg.relabel_candidates,
+                    sigma_scale: cfg.relabel_sigma_scale,
+                    goal_space,
+                    action_space,
+                };
+                let actor = &mut p.low.actor;
+                let kept = relabel_goals(
+                    &r,
+                    &sc.sb,
+                    &mut |o, rows, out| repr.encode(o, rows, out),
+                    &mut |x, rows, out| {
+                        let a = actor.forward(x, None, rows);
+                        out[..a.len()].copy_from_slice(a);
+                    },
+                    rng,
+                    &mut sc.relabel,
+                    &mut sc.goals,
+                );
+                m.record("meta/relabel_kept_original", kept as f64 / n as f64);
+            }
+        }
+        let sb = &sc.sb;
+        m.record("meta/reward", sb.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
+        let mut sink = Tap { inner: m, last: 0.0, key: "meta/critic_loss" };
+        p.meta.update(
+            &sb.start,
+            &sb.task_goal,
+            &sc.goals,
+            &sb.reward,
+            &sb.end,
+            &sb.next_task_goal,
+            n,
+            rng,
+            &mut sink,
+            Prefix { critic_loss: "meta/critic_loss", actor_loss: "meta/actor_loss", q: "meta/q" },
+        );
+        sink.last
+    }
+}
+
+/// Passes metrics through and remembers one of them (to check for NaN).
+struct Tap<'a> {
+    inner: &'a mut dyn MetricSink,
+    key: &'static str,
+    last: f64,
+}
+impl MetricSink for Tap<'_> {
+    fn record(&mut self, name: &'static str, value: f64) {
+        if name == self.key {
+            self.last = value;
+        }
+        self.inner.record(name, value);
+    }
+}
+
+impl Agent for Hiro {
+    fn reset(&mut self, mode: Mode, _obs: &[f32], _task_goal: &[f32], _repr: &mut dyn RepresentationLearner) {
+        let gd = self.goal_dim;
+        let ep = self.episode(mode);
+        // The first action of an episode uses g = 0 (reference §5); a partial segment is dropped.
+        ep.t = 0;
+        ep.goal.clear();
+        ep.goal.resize(gd, 0.0);
+        ep.seg_active = false;
+        ep.seg_len = 0;
+    }
+
+    fn act(
+        &mut self,
+        mode: Mode,
+        obs: &[f32],
+        _task_goal: &[f32],
+        _repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        action: &mut [f32],
+    ) {
+        let goal = match mode {
+            Mode::Train => &self.p.train.goal,
+            Mode::Eval => &self.eval.goal,
+        };
+        self.p.low.act_into(obs, goal, 1, action);
+        if mode == Mode::Train {
+            for a in action.iter_mut() {
+                *a += self.cfg.low_explore_std * goalspace_core::normal(rng);
+            }
+            self.action_space.clip(action);
+        }
+    }
+
+    fn observe(&mut self, mode: Mode, st: &StepRecord, repr: &mut dyn RepresentationLearner, rng: &mut Rng) {
+        let (c, gd, od) = (self.cfg.meta_period as u64, self.goal_dim, self.obs_dim);
+        let scale = self.cfg.meta_reward_scale;
+        let train = mode == Mode::Train;
+        let mut new_goal = std::mem::take(&mut self.sc.goals);
+        new_goal.resize(gd, 0.0);
+        let t = self.episode(mode).t;
+        if train {
+            let ep = &mut self.p.train;
+            if ep.seg_active {
+                ep.seg_states.extend_from_slice(st.obs);
+                ep.seg_actions.extend_from_slice(st.action);
+                ep.seg_reward += scale * st.task_reward;
+                ep.seg_len += 1;
+            }
+        }
+        if t % c == 0 {
+            // A new subgoal from the state reached after this step (reference §2 timeline).
+            self.p.meta.act_into(st.next_obs, st.next_task_goal, 1, &mut new_goal);
+            if train {
+                for g in new_goal.iter_mut() {
+                    *g += self.meta_explore_std * goalspace_core::normal(rng);
+                }
+            }
+            self.goal_space.clip(&mut new_goal);
+            if train {
+                let ep = &mut self.p.train;
+                if ep.seg_active && ep.seg_len == c as usize {
+                    self.p.meta_replay.push(&Segment {
+                        start: &ep.seg_start,
+                        goal: &ep.seg_goal,
+                        reward: ep.seg_reward,
+                        end: st.next_obs,
+                        states: &ep.seg_states,
+                        actions: &ep.seg_actions,
+                        task_goal: &ep.seg_task_goal,
+                        next_task_goal: st.next_task_goal,
+                    });
+                }
+                ep.seg_active = true;
+                ep.seg_len = 0;
+                ep.seg_reward = 0.0;
+                ep.seg_start.clear();
+                ep.seg_start.extend_from_slice(st.next_obs);
+                ep.seg_goal.clear();
+                ep.seg_goal.extend_from_slice(&new_goal);
+                ep.seg_task_goal.clear();
+                ep.seg_task_goal.extend_from_slice(st.next_task_goal);
+                ep.seg_states.clear();
+                ep.seg_actions.clear();
+            }
+        } else {
+            let sc = &mut self.sc;
+            sc.pair.clear();
+            sc.pair.extend_from_slice(&st.obs[..od]);
+            sc.pair.extend_from_slice(&st.next_obs[..od]);
+            sc.f_pair.resize(2 * gd, 0.0);
+            repr.encode(&sc.pair, 2, &mut sc.f_pair);
+            let goal = match mode {
+                Mode::Train => &self.p.train.goal,
+                Mode::Eval => &self.eval.goal,
+            };
+            Self::goal_transition(goal, &sc.f_pair[..gd], &sc.f_pair[gd..], &mut new_goal);
+        }
+        if train {
+            let ep = &self.p.train;
+            self.p.low_replay.push(st.obs, st.action, st.next_obs, &ep.goal, &new_goal);
+        }
+        let ep = self.episode(mode);
+        std::mem::swap(&mut ep.goal, &mut new_goal);
+        ep.t += 1;
+        self.sc.goals = new_goal;
+    }
+
+    fn update(
+        &mut self,
+        env_steps: u64,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        m: &mut dyn MetricSink,
+    ) -> Result<()> {
+        if env_steps <= self.cfg.warmup_steps || self.p.low_replay.is_empty() {
+            return Ok(());
+        }
+        let loss = self.update_low(repr, rng, m);
+        if !loss.is_finite() {
+            return Err(Error::NonFinite { what: "low-level critic loss".into(), step: env_steps });
+        }
+        if repr.trainable() && !self.p.meta_replay.is_empty() {
+            let n = self.cfg.repr_batch_size;
+            self.p.meta_replay.sample(n, rng, &mut self.sc.rb);
+            repr.update(&self.sc.rb, rng, m)?;
+        }
+        if env_steps % self.cfg.meta_update_every == 0 && !self.p.meta_replay.is_empty() {
+            let loss = self.update_meta(repr, rng, m);
+            if !loss.is_finite() {
+                return Err(Error::NonFinite { what: "meta critic loss".into(), step: env_steps });
+            }
+        }
+        Ok(())
+    }
+
+    fn low_goal(&self, mode: Mode) -> &[f32] {
+        match mode {
+            Mode::Train => &self.p.train.goal,
+            Mode::Eval => &self.eval.goal,
+        }
+    }
+
+    fn warmup_steps(&self) -> u64 {
+        self.cfg.warmup_steps
+    }
+
+    fn save(&self) -> Vec<u8> {
+        goalspace_core::to_bytes(&self.p)
+    }
+
+    fn load(&mut self, bytes: &[u8]) -> Result<()> {
+        let p: Persist = goalspace_core::from_bytes(bytes, "hiro agent")?;
+        let same = |a: &Td3, b: &Td3| a.actor.spec == b.actor.spec && a.critic1.spec == b.critic1.spec;
+        if !same(&p.low, &self.p.low) || !same(&p.meta, &self.p.meta) {
+            return Err(Error::Checkpoint(
+                "the saved hiro networks have other shapes than this manifest builds (changed env, representation or hidden sizes?)".into(),
+            ));
+        }
+        self.p = p;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn goal_transition_keeps_the_absolute_target() {
+        // g is an offset from f(s): the absolute target f(s) + g must not move as s moves.
+        let g = [3.0, -1.0];
+        let (fs, fn_) = ([1.0, 2.0], [1.5, 1.0]);
+        let mut out = [0.0; 2];
+        Hiro::goal_transition(&g, &fs, &fn_, &mut out);
+        assert_eq!(out, [2.5, 0.0]);
+        assert_eq!([fs[0] + g[0], fs[1] + g[1]], [fn_[0] + out[0], fn_[1] + out[1]]);
+    }
+}

@@ -1,0 +1,355 @@
+//! TD3 at one level (reference §3.2–3.3): twin critics with targets, target policy smoothing,
+//! a delayed actor, Huber critic loss, Polyak targets every `target_period` calls.
+
+use goalspace_core::nn::{Adam, Mlp, MlpSpec};
+use goalspace_core::{BoxSpace, MetricSink, Rng};
+use serde::{Deserialize, Serialize};
+
+/// What the delayed actor does on the updates it skips (reference §3.3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DelayedActor {
+    /// The reference multiplies the actor loss by 0 but still runs Adam, so momentum moves the
+    /// weights on skipped updates.
+    ZeroGrad,
+    /// Fujimoto et al.'s TD3: no actor step at all on skipped updates.
+    Skip,
+}
+
+/// Hyper-parameters of one TD3 level.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Td3Settings {
+    pub gamma: f32,
+    pub tau: f32,
+    pub target_period: u64,
+    pub actor_period: u64,
+    pub target_noise: f32,
+    pub target_noise_clip: f32,
+    pub huber_delta: f32,
+    pub actor_lr: f32,
+    pub critic_lr: f32,
+    pub hidden: Vec<usize>,
+    pub delayed_actor: DelayedActor,
+}
+
+/// Huber loss h(x) (δ = `d`) and its derivative.
+pub fn huber(x: f32, d: f32) -> (f32, f32) {
+    if x.abs() <= d { (0.5 * x * x, x) } else { (d * (x.abs() - 0.5 * d), d * x.signum()) }
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Td3 {
+    pub obs_dim: usize,
+    pub cond_dim: usize,
+    pub action: BoxSpace,
+    pub s: Td3Settings,
+    pub actor: Mlp,
+    pub actor_target: Mlp,
+    pub critic1: Mlp,
+    pub critic2: Mlp,
+    pub critic1_target: Mlp,
+    pub critic2_target: Mlp,
+    actor_opt: Adam,
+    critic1_opt: Adam,
+    critic2_opt: Adam,
+    pub critic_updates: u64,
+    pub train_calls: u64,
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+#[derive(Clone, Default)]
+struct Scratch {
+    x: Vec<f32>,
+    x2: Vec<f32>,
+    a2: Vec<f32>,
+    y: Vec<f32>,
+    dq: Vec<f32>,
+    ones: Vec<f32>,
+    da: Vec<f32>,
+}
+
+/// Row-wise `[a, b]` into `out`.
+pub fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, rows: usize, out: &mut Vec<f32>) {
+    out.clear();
+    for r in 0..rows {
+        out.extend_from_slice(&a[r * da..(r + 1) * da]);
+        out.extend_from_slice(&b[r * db..(r + 1) * db]);
+    }
+}
+
+impl Td3 {
+    /// `obs_mask` hides observation dims from both actor and critics (x,y under images or
+    /// ZERO_OBS, reference §3.2); the conditioning input is always visible.
+    pub fn new(
+        obs_dim: usize,
+        cond_dim: usize,
+        action: BoxSpace,
+        obs_mask: &[f32],
+        s: Td3Settings,
+        rng: &mut Rng,
+    ) -> Self {
+        let a = action.dim();
+        let inp = obs_dim + cond_dim;
+        let mut mask = obs_mask.to_vec();
+        mask.resize(inp, 1.0);
+        let actor = Mlp::new(
+            MlpSpec::new(inp, &s.hidden, a)
+                .with_mask(Some(mask.clone()))
+                .with_tanh_bounds(&action.low, &action.high),
+            rng,
+        );
+        // Critic: FC → concat the raw action → FC → linear Q (reference §3.2).
+        let cspec = MlpSpec::new(inp, &s.hidden, 1).with_extra(a, 1).with_mask(Some(mask));
+        let critic1 = Mlp::new(cspec.clone(), rng);
+        let critic2 = Mlp::new(cspec, rng);
+        let n_a = actor.num_params();
+        let n_c = critic1.num_params();
+        Self {
+            obs_dim,
+            cond_dim,
+            action,
+            actor_target: actor.target_copy(),
+            critic1_target: critic1.target_copy(),
+            critic2_target: critic2.target_copy(),
+            actor,
+            critic1,
+            critic2,
+            actor_opt: Adam::new(n_a, s.actor_lr),
+            critic1_opt: Adam::new(n_c, s.critic_lr),
+            critic2_opt: Adam::new(n_c, s.critic_lr),
+            s,
+            critic_updates: 0,
+            train_calls: 0,
+            scratch: Scratch::default(),
+        }
+    }
+
+    pub fn action_dim(&self) -> usize {
+        self.action.dim()
+    }
+
+    /// π(s, cond) for `rows` rows, deterministic.
+    pub fn act_into(&mut self, obs: &[f32], cond: &[f32], rows: usize, out: &mut [f32]) {
+        let sc = &mut self.scratch;
+        concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
+        let a = self.actor.forward(&sc.x, None, rows);
+        out[..a.len()].copy_from_slice(a);
+    }
+
+    /// The TD3 target y = r + γ·min(Q1′, Q2′)(s′, π′(s′) + clip(N(0, σ²), ±c)); a′ is not clipped
+    /// to the action bounds (reference §3.3). Written to the scratch `y`, also returned.
+    pub fn target(
+        &mut self,
+        reward: &[f32],
+        s2: &[f32],
+        cond2: &[f32],
+        rows: usize,
+        rng: &mut Rng,
+    ) -> &[f32] {
+        let ad = self.action_dim();
+        let sc = &mut self.scratch;
+        concat_rows(s2, self.obs_dim, cond2, self.cond_dim, rows, &mut sc.x2);
+        sc.a2.clear();
+        sc.a2.extend_from_slice(self.actor_target.forward(&sc.x2, None, rows));
+        let (sd, clip) = (self.s.target_noise, self.s.target_noise_clip);
+        for v in sc.a2.iter_mut().take(rows * ad) {
+            *v += (sd * goalspace_core::normal(rng)).clamp(-clip, clip);
+        }
+        let q1 = self.critic1_target.forward(&sc.x2, Some(&sc.a2), rows);
+        sc.y.clear();
+        sc.y.extend_from_slice(q1);
+        let q2 = self.critic2_target.forward(&sc.x2, Some(&sc.a2), rows);
+        for ((y, q2), r) in sc.y.iter_mut().zip(q2).zip(reward) {
+            *y = r + self.s.gamma * y.min(*q2);
+        }
+        &sc.y
+    }
+
+    /// One TD3 training call on a batch.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &mut self,
+        obs: &[f32],
+        cond: &[f32],
+        action: &[f32],
+        reward: &[f32],
+        next_obs: &[f32],
+        next_cond: &[f32],
+        rows: usize,
+        rng: &mut Rng,
+        metrics: &mut dyn MetricSink,
+        prefix: Prefix,
+    ) {
+        self.target(reward, next_obs, next_cond, rows, rng);
+        let sc = &mut self.scratch;
+        concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
+        // Critic loss: Huber on both critics, averaged over 2·rows elements (reference §3.3).
+        let norm = 1.0 / (2.0 * rows as f32);
+        let mut loss = 0.0f64;
+        let mut qmean = 0.0f64;
+        for (critic, opt) in
+            [(&mut self.critic1, &mut self.critic1_opt), (&mut self.critic2, &mut self.critic2_opt)]
+        {
+            let q = critic.forward(&sc.x, Some(action), rows);
+            sc.dq.clear();
+            for (q, y) in q.iter().zip(&sc.y) {
+                let (h, dh) = huber(q - y, self.s.huber_delta);
+                loss += h as f64;
+                qmean += *q as f64;
+                sc.dq.push(dh * norm);
+            }
+            critic.backward(&sc.dq, true, false);
+            opt.step(critic);
+        }
+        metrics.record(prefix.critic_loss, loss * norm as f64);
+        metrics.record(prefix.q, qmean * norm as f64);
+        // Delayed actor: gradient −dQ1/da scaled as MSE(stopgrad(a + dQ/da), a) (reference §3.3).
+        if self.critic_updates % self.s.actor_period == 0 {
+            let ad = self.action.dim();
+            let a = self.actor.forward(&sc.x, None, rows).to_vec_into(&mut sc.da);
+            let q = self.critic1.forward(&sc.x, Some(a), rows);
+            let qm = q.iter().map(|v| *v as f64).sum::<f64>() / rows as f64;
+            metrics.record(prefix.actor_loss, -qm);
+            sc.ones.clear();
+            sc.ones.resize(rows, 1.0);
+            self.critic1.backward(&sc.ones, false, true);
+            let scale = -2.0 / (rows * ad) as f32;
+            sc.da.clear();
+            sc.da.extend(self.critic1.dextra().iter().map(|g| g * scale));
+            self.actor.backward(&sc.da, true, false);
+            self.actor_opt.step(&mut self.actor);
+        } else if self.s.delayed_actor == DelayedActor::ZeroGrad {
+            self.actor.zero_grad();
+            self.actor_opt.step(&mut self.actor);
+        }
+        self.critic_updates += 1;
+        // Soft targets on the first call and every `target_period` calls after.
+        if self.train_calls % self.s.target_period == 0 {
+            let tau = self.s.tau;
+            self.actor_target.soft_update_from(&self.actor, tau);
+            self.critic1_target.soft_update_from(&self.critic1, tau);
+            self.critic2_target.soft_update_from(&self.critic2, tau);
+        }
+        self.train_calls += 1;
+    }
+}
+
+/// Metric names of one level.
+#[derive(Clone, Copy)]
+pub struct Prefix {
+    pub critic_loss: &'static str,
+    pub actor_loss: &'static str,
+    pub q: &'static str,
+}
+
+trait ToVecInto {
+    fn to_vec_into<'a>(&self, buf: &'a mut Vec<f32>) -> &'a [f32];
+}
+impl ToVecInto for [f32] {
+    fn to_vec_into<'a>(&self, buf: &'a mut Vec<f32>) -> &'a [f32] {
+        buf.clear();
+        buf.extend_from_slice(self);
+        buf
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn settings() -> Td3Settings {
+        Td3Settings {
+            gamma: 0.99,
+            tau: 0.005,
+            target_period: 2,
+            actor_period: 2,
+            target_noise: 0.2,
+            target_noise_clip: 0.5,
+            huber_delta: 1.0,
+            actor_lr: 1e-4,
+            critic_lr: 1e-3,
+            hidden: vec![8, 8],
+            delayed_actor: DelayedActor::ZeroGrad,
+        }
+    }
+
+    #[test]
+    fn target_matches_hand_computation() {
+        let mut rng = Rng::seed_from_u64(0);
+        let mut t = Td3::new(2, 1, BoxSpace::symmetric(1, 1.0), &[1.0, 1.0], settings(), &mut rng);
+        // Make the target nets simple: actor′ ≡ 0.5 (tanh of a bias), Q1′ ≡ 3 + 2a, Q2′ ≡ 1 + 4a.
+        fn set_linear(net: &mut Mlp, bias: f32, w_extra: f32) {
+            net.params.fill(0.0);
+            // Layout: layer0 w (3×8), b(8); layer1 w ((8+1)×8), b(8); layer2 w(8×1), b(1).
+            // Route the action through hidden unit 0 of layer 1 (ReLU passes a + 10 > 0).
+            let l1w = 3 * 8 + 8;
+            net.params[l1w + 8 * 8] = w_extra; // extra row 0 → unit 0
+            let l1b = l1w + 9 * 8;
+            net.params[l1b] = 10.0 * w_extra;
+            let l2w = l1b + 8;
+            net.params[l2w] = 1.0;
+            net.params[l2w + 8] = bias - 10.0 * w_extra;
+        }
+        set_linear(&mut t.critic1_target, 3.0, 2.0);
+        set_linear(&mut t.critic2_target, 1.0, 4.0);
+        t.actor_target.params.fill(0.0);
+        let n = t.actor_target.params.len();
+        t.actor_target.params[n - 1] = 0.5f32.atanh();
+        t.s.target_noise = 0.0;
+        let y = t.target(&[1.0, -2.0], &[0.3, 0.4, 7.0, 8.0], &[0.0, 1.0], 2, &mut rng).to_vec();
+        // a′ = 0.5: Q1′ = 4, Q2′ = 3, min = 3 ⇒ y = r + 0.99·3.
+        assert!((y[0] - (1.0 + 0.99 * 3.0)).abs() < 1e-5, "{y:?}");
+        assert!((y[1] - (-2.0 + 0.99 * 3.0)).abs() < 1e-5);
+        // With noise clipped at ±0.5 the target stays within the clip's reach.
+        t.s.target_noise = 100.0;
+        for _ in 0..20 {
+            let y = t.target(&[0.0], &[0.0, 0.0], &[0.0], 1, &mut rng)[0];
+            // a′ ∈ [0, 1] ⇒ Q1′ ∈ [3, 5], Q2′ ∈ [1, 5]; min(Q1′, Q2′) ∈ [1, 5].
+            assert!((0.99..=0.99 * 5.0 + 1e-4).contains(&y), "y = {y}");
+        }
+    }
+
+    #[test]
+    fn huber_matches_definition() {
+        assert_eq!(huber(0.5, 1.0), (0.125, 0.5));
+        assert_eq!(huber(-3.0, 1.0), (2.5, -1.0));
+    }
+
+    #[test]
+    fn learns_a_one_step_bandit() {
+        // r = −(a − 0.3)², γ = 0: the actor should move to 0.3.
+        let mut rng = Rng::seed_from_u64(4);
+        let mut s = settings();
+        s.gamma = 0.0;
+        s.hidden = vec![32, 32];
+        s.actor_lr = 1e-3;
+        let mut t = Td3::new(1, 1, BoxSpace::symmetric(1, 1.0), &[1.0], s, &mut rng);
+        let rows = 64;
+        let obs = vec![0.0; rows];
+        let mut a = vec![0.0; rows];
+        let mut r = vec![0.0; rows];
+        for _ in 0..3000 {
+            for i in 0..rows {
+                a[i] = rand::Rng::gen_range(&mut rng, -1.0..1.0);
+                r[i] = -(a[i] - 0.3) * (a[i] - 0.3);
+            }
+            t.update(
+                &obs,
+                &obs,
+                &a,
+                &r,
+                &obs,
+                &obs,
+                rows,
+                &mut rng,
+                &mut goalspace_core::NoMetrics,
+                Prefix { critic_loss: "c", actor_loss: "a", q: "q" },
+            );
+        }
+        let mut out = [0.0];
+        t.act_into(&[0.0], &[0.0], 1, &mut out);
+        assert!((out[0] - 0.3).abs() < 0.1, "actor at {}", out[0]);
+    }
+}

@@ -1,0 +1,145 @@
+//! Fixed representations: f picks observation dims (reference §3.1 hiro_xy / hiro_orig) or takes
+//! the whole observation (the paper's "Whole obs" baseline).
+
+use goalspace_core::{AgentHints, BoxSpace, EnvSpec, Error, PluginConfig, RepresentationLearner, Result};
+use serde::{Deserialize, Serialize};
+
+/// f(s) = s[dims].
+pub struct Subset {
+    dims: Vec<usize>,
+    obs_dim: usize,
+    space: BoxSpace,
+    hints: AgentHints,
+}
+
+impl Subset {
+    pub fn new(dims: Vec<usize>, obs_dim: usize, space: BoxSpace, hints: AgentHints) -> Result<Self> {
+        if let Some(&d) = dims.iter().find(|&&d| d >= obs_dim) {
+            return Err(Error::Dimension { what: "representation dims".into(), got: d, expected: obs_dim });
+        }
+        assert_eq!(dims.len(), space.dim());
+        Ok(Self { dims, obs_dim, space, hints })
+    }
+    pub fn dims(&self) -> &[usize] {
+        &self.dims
+    }
+}
+
+impl RepresentationLearner for Subset {
+    fn goal_dim(&self) -> usize {
+        self.dims.len()
+    }
+    fn goal_space(&self) -> &BoxSpace {
+        &self.space
+    }
+    fn hints(&self) -> AgentHints {
+        self.hints
+    }
+    fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+        let (d, k) = (self.obs_dim, self.dims.len());
+        for r in 0..rows {
+            let s = &obs[r * d..(r + 1) * d];
+            for (j, &i) in self.dims.iter().enumerate() {
+                out[r * k + j] = s[i];
+            }
+        }
+    }
+    fn save(&self) -> Vec<u8> {
+        Vec::new()
+    }
+    fn load(&mut self, _: &[u8]) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Settings of `xy`: the oracle goal space, the agent's x, y.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct XyConfig {
+    /// Goals g ∈ [−goal_range, goal_range]² (reference: CONTEXT_RANGE ±10).
+    pub goal_range: f32,
+    /// Suggested meta exploration std (reference §3.1: 1.0 for hiro_xy).
+    pub meta_explore_std: f32,
+}
+impl Default for XyConfig {
+    fn default() -> Self {
+        Self { goal_range: 10.0, meta_explore_std: 1.0 }
+    }
+}
+impl PluginConfig for XyConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        positive(&[("goal_range", self.goal_range), ("meta_explore_std", self.meta_explore_std)])
+    }
+}
+
+pub fn xy(cfg: XyConfig, env: &EnvSpec) -> Result<Subset> {
+    Subset::new(
+        env.obs.xy.to_vec(),
+        env.obs_dim(),
+        BoxSpace::symmetric(2, cfg.goal_range),
+        AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: false },
+    )
+}
+
+/// Settings of `hiro_orig`: HIRO's position subset with per-dim bounds (reference §2).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HiroOrigConfig {
+    pub meta_explore_std: f32,
+    /// Reference §3.1: ZERO_OBS = True, the low level does not see x, y.
+    pub low_zero_xy: bool,
+}
+impl Default for HiroOrigConfig {
+    fn default() -> Self {
+        Self { meta_explore_std: 1.0, low_zero_xy: true }
+    }
+}
+impl PluginConfig for HiroOrigConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        positive(&[("meta_explore_std", self.meta_explore_std)])
+    }
+}
+
+pub fn hiro_orig(cfg: HiroOrigConfig, env: &EnvSpec) -> Result<Subset> {
+    Subset::new(
+        env.obs.position_dims.clone(),
+        env.obs_dim(),
+        BoxSpace::from_half_ranges(&env.obs.position_half_range),
+        AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: cfg.low_zero_xy },
+    )
+}
+
+/// Settings of `whole_obs`: the raw observation (less the time feature) as the goal space.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WholeObsConfig {
+    pub meta_explore_std: f32,
+}
+impl Default for WholeObsConfig {
+    fn default() -> Self {
+        Self { meta_explore_std: 1.0 }
+    }
+}
+impl PluginConfig for WholeObsConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        positive(&[("meta_explore_std", self.meta_explore_std)])
+    }
+}
+
+pub fn whole_obs(cfg: WholeObsConfig, env: &EnvSpec) -> Result<Subset> {
+    let dims: Vec<usize> = (0..env.obs_dim()).filter(|&i| Some(i) != env.obs.time_index).collect();
+    let half: Vec<f32> = dims.iter().map(|&i| env.obs.half_range[i]).collect();
+    Subset::new(
+        dims,
+        env.obs_dim(),
+        BoxSpace::from_half_ranges(&half),
+        AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: false },
+    )
+}
+
+fn positive(vals: &[(&str, f32)]) -> Vec<(String, String)> {
+    vals.iter()
+        .filter(|(_, v)| !(*v > 0.0))
+        .map(|(k, v)| (k.to_string(), format!("must be > 0, got {v}")))
+        .collect()
+}

@@ -1,0 +1,24 @@
+//! goalspace-representations: one module per representation learner.
+
+pub mod fixed;
+
+use goalspace_core::Registry;
+
+/// Register every learner of this crate.
+pub fn register(r: &mut Registry) {
+    r.add_representation::<fixed::XyConfig>(
+        "xy",
+        "Oracle goal space: the agent's x, y (reference hiro_xy)",
+        |c, env, _| Ok(Box::new(fixed::xy(c, env)?)),
+    );
+    r.add_representation::<fixed::HiroOrigConfig>(
+        "hiro_orig",
+        "HIRO's original goal space: the position subset of the observation, per-dim bounds",
+        |c, env, _| Ok(Box::new(fixed::hiro_orig(c, env)?)),
+    );
+    r.add_representation::<fixed::WholeObsConfig>(
+        "whole_obs",
+        "The whole observation (less time) as the goal space",
+        |c, env, _| Ok(Box::new(fixed::whole_obs(c, env)?)),
+    );
+}

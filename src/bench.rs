@@ -1,0 +1,163 @@
+//! `goalspace bench`: agent steps/s of the full training step on Point Maze (env step + low-level
+//! update + 1/10 meta update with relabelling) and µs for each part, single-threaded.
+
+use crate::manifest::{OutputConfig, RunConfig, Section, TrainConfig};
+use crate::runner::{Plugins, build};
+use goalspace_core::{Mode, NoMetrics, Registry, StepRecord, rng_stream};
+use goalspace_hiro::{Hiro, HiroConfig};
+use rand::Rng as _;
+use std::time::Instant;
+
+fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Collect `n` env steps into the agent's replay (no updates), as in training.
+fn collect(
+    p: &mut Plugins,
+    hiro: &mut Hiro,
+    n: u64,
+    rng: &mut goalspace_core::Rng,
+    obs: &mut Vec<f32>,
+    goal: &mut Vec<f32>,
+    t: &mut usize,
+) {
+    use goalspace_core::Agent;
+    let spec = p.env.spec().clone();
+    let mut next = vec![0.0; spec.obs_dim()];
+    let mut a = vec![0.0; spec.action_dim()];
+    for _ in 0..n {
+        if *t == 0 {
+            p.env.reset(rng, obs);
+            let b = &spec.task.train_goals;
+            for (i, g) in goal.iter_mut().enumerate() {
+                *g = rng.gen_range(b.low[i]..b.high[i]);
+            }
+            hiro.reset(Mode::Train, obs, goal, p.repr.as_mut());
+        }
+        hiro.act(Mode::Train, obs, goal, p.repr.as_mut(), rng, &mut a);
+        p.env.step(&a, &mut next);
+        let r = spec.task.reward(&next, goal);
+        let rec = StepRecord {
+            obs,
+            action: &a,
+            next_obs: &next,
+            task_reward: r,
+            task_goal: goal,
+            next_task_goal: goal,
+        };
+        hiro.observe(Mode::Train, &rec, p.repr.as_mut(), rng);
+        std::mem::swap(obs, &mut next);
+        *t = (*t + 1) % spec.episode_len;
+    }
+}
+
+pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool) -> anyhow::Result<()> {
+    let cfg = RunConfig {
+        env: Section {
+            name: "point_maze".into(),
+            settings: reg
+                .resolve(goalspace_core::Kind::Env, "point_maze", serde_json::json!({}))
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+        },
+        agent: Section { name: "hiro".into(), settings: serde_json::to_value(HiroConfig::default())? },
+        representation: Section { name: "xy".into(), settings: serde_json::json!({}) },
+        train: TrainConfig::default(),
+        output: OutputConfig::default(),
+        overrides: vec![],
+    };
+    let mut p = build(reg, &cfg)?;
+    let spec = p.env.spec().clone();
+    let mut init = rng_stream(0, 99);
+    let mut hiro = Hiro::new(HiroConfig::default(), &spec, p.repr.as_ref(), &mut init)?;
+    let mut rng = rng_stream(0, 7);
+    let (mut obs, mut goal, mut t) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.task.goal_dim()], 0usize);
+    // Warm-up as in training (2 500 steps), then a few hundred updates to settle caches.
+    collect(&mut p, &mut hiro, 2_500, &mut rng, &mut obs, &mut goal, &mut t);
+    let mut m = NoMetrics;
+    use goalspace_core::Agent;
+    for s in 0..300u64 {
+        collect(&mut p, &mut hiro, 1, &mut rng, &mut obs, &mut goal, &mut t);
+        hiro.update(2_501 + s, p.repr.as_mut(), &mut rng, &mut m)?;
+    }
+    // Full training step: act + env step + observe + update (low every step, meta every 10th).
+    let t0 = Instant::now();
+    for s in 0..steps {
+        collect(&mut p, &mut hiro, 1, &mut rng, &mut obs, &mut goal, &mut t);
+        hiro.update(2_801 + s, p.repr.as_mut(), &mut rng, &mut m)?;
+    }
+    let full = t0.elapsed().as_secs_f64();
+    let steps_per_s = steps as f64 / full;
+    // Parts.
+    let n_env = 20_000;
+    let mut next = vec![0.0; spec.obs_dim()];
+    let t0 = Instant::now();
+    for i in 0..n_env {
+        let a = [((i as f32) * 0.37).sin(), ((i as f32) * 0.11).cos() * 0.25];
+        p.env.step(&a, &mut next);
+    }
+    let env_us = t0.elapsed().as_secs_f64() / n_env as f64 * 1e6;
+    let n_act = 5_000;
+    let mut a = vec![0.0; spec.action_dim()];
+    let t0 = Instant::now();
+    for _ in 0..n_act {
+        hiro.act(Mode::Train, &obs, &goal, p.repr.as_mut(), &mut rng, &mut a);
+    }
+    let act_us = t0.elapsed().as_secs_f64() / n_act as f64 * 1e6;
+    let n_low = 500;
+    let t0 = Instant::now();
+    for _ in 0..n_low {
+        hiro.update_low(p.repr.as_mut(), &mut rng, &mut m);
+    }
+    let low_us = t0.elapsed().as_secs_f64() / n_low as f64 * 1e6;
+    let n_meta = 100;
+    let t0 = Instant::now();
+    for _ in 0..n_meta {
+        hiro.update_meta(p.repr.as_mut(), &mut rng, &mut m);
+    }
+    let meta_us = t0.elapsed().as_secs_f64() / n_meta as f64 * 1e6;
+    let mut peak = peak_rss_mib();
+    let mut filled = None;
+    if fill_replay {
+        let cap = HiroConfig::default().buffer_size as u64;
+        // 10 env steps per meta row: filling the meta buffer fills the low one many times over.
+        let need = cap.saturating_sub(hiro.low_replay_len() as u64);
+        collect(&mut p, &mut hiro, need, &mut rng, &mut obs, &mut goal, &mut t);
+        for s in 0..200u64 {
+            hiro.update(10 + s, p.repr.as_mut(), &mut rng, &mut m)?;
+        }
+        filled = Some((hiro.low_replay_len(), hiro.meta_replay_len()));
+        peak = peak_rss_mib();
+    }
+    let update_step_us = env_us + act_us + low_us + meta_us / 10.0;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "env": "point_maze", "representation": "xy", "agent": "hiro",
+                "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
+                "low_update_us": low_us, "meta_update_us": meta_us,
+                "sum_of_parts_steps_per_s": 1e6 / update_step_us,
+                "peak_rss_mib": peak, "replay_rows": filled,
+            })
+        );
+    } else {
+        println!("goalspace bench: point_maze + hiro + xy, batch 100, hidden 300-300, 1 thread");
+        println!("full training step           {steps_per_s:>10.1} agent steps/s  ({steps} steps)");
+        println!("  env step                   {env_us:>10.2} µs");
+        println!("  act (low-level actor)      {act_us:>10.2} µs");
+        println!("  low-level TD3 update       {low_us:>10.1} µs");
+        println!("  meta update + relabelling  {meta_us:>10.1} µs  (1 per 10 steps)");
+        println!("  sum of parts               {:>10.1} agent steps/s", 1e6 / update_step_us);
+        if let Some((l, mrows)) = filled {
+            println!("replay filled: {l} low rows, {mrows} meta rows");
+        }
+        if let Some(pk) = peak {
+            println!("peak resident memory         {pk:>10.1} MiB");
+        }
+    }
+    Ok(())
+}

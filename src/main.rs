@@ -1,0 +1,154 @@
+//! `goalspace`: the command line.
+
+mod bench;
+mod manifest;
+mod runner;
+
+use clap::{Parser, Subcommand};
+use goalspace_core::Registry;
+use manifest::{Manifest, describe_overrides};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// The one place where every plugin is registered.
+pub fn registry() -> Registry {
+    let mut r = Registry::new();
+    goalspace_envs::register(&mut r);
+    goalspace_hiro::register(&mut r);
+    goalspace_representations::register(&mut r);
+    r
+}
+
+#[derive(Parser)]
+#[command(
+    name = "goalspace",
+    version,
+    about = "Goal-conditioned hierarchical RL with learned goal representations"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// One line per registered plugin: kind, name, summary.
+    List,
+    /// Print the fully resolved manifest (and a sweep's runs), or every problem (exit 2).
+    Check {
+        manifest: PathBuf,
+        /// Override a setting: key.path=value (repeatable; wins over the file and GOALSPACE_*).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Train and evaluate every run of a manifest.
+    Run {
+        manifest: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Continue from the run directory's last checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Delete an existing run directory and start over.
+        #[arg(long)]
+        overwrite: bool,
+        /// No progress bar (for scripts).
+        #[arg(long)]
+        quiet: bool,
+        #[arg(long, hide = true)]
+        crash_after_checkpoint: bool,
+    },
+    /// Time the full training step and its parts on Point Maze (agent steps/s, µs per part).
+    Bench {
+        /// Timed training steps.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Also fill both replay buffers to capacity and report peak memory.
+        #[arg(long)]
+        fill_replay: bool,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let reg = registry();
+    match cli.cmd {
+        Cmd::List => {
+            for (k, n, s) in reg.list() {
+                println!("{}\t{n}\t{s}", k.section());
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Check { manifest, set } => {
+            let runs = Manifest::load(&manifest, &set).and_then(|m| m.runs(&reg).map(|r| (m.is_sweep(), r)));
+            match runs {
+                Ok((sweep, runs)) => {
+                    if !sweep {
+                        print!("{}", runs[0].to_toml_string());
+                    } else {
+                        println!("# sweep: {} runs", runs.len());
+                        for (i, r) in runs.iter().enumerate() {
+                            println!(
+                                "# run {i}: {} -> {}",
+                                describe_overrides(&r.overrides),
+                                r.run_dir().display()
+                            );
+                        }
+                        for (i, r) in runs.iter().enumerate() {
+                            println!(
+                                "\n# ---- run {i}: {}\n{}",
+                                describe_overrides(&r.overrides),
+                                r.to_toml_string()
+                            );
+                        }
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(p) => {
+                    eprint!("{}: {p}", manifest.display());
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Cmd::Run { manifest, set, resume, overwrite, quiet, crash_after_checkpoint } => {
+            let runs = match Manifest::load(&manifest, &set).and_then(|m| m.runs(&reg)) {
+                Ok(r) => r,
+                Err(p) => {
+                    eprint!("{}: {p}", manifest.display());
+                    return ExitCode::from(2);
+                }
+            };
+            let opts = runner::RunOptions { resume, overwrite, quiet, crash_after_checkpoint };
+            let n = runs.len();
+            for (i, cfg) in runs.iter().enumerate() {
+                if n > 1 {
+                    println!("run {}/{n}: {}", i + 1, describe_overrides(&cfg.overrides));
+                }
+                match runner::run(&reg, cfg, opts) {
+                    Ok(out) => {
+                        if out.skipped {
+                            println!("{} is done already (use --overwrite to redo it)", out.dir.display());
+                        }
+                        println!("{}", out.dir.display());
+                        print!("{}", runner::success_table(&out.eval_rows));
+                    }
+                    Err(e) => {
+                        eprintln!("error: {e:#}");
+                        return ExitCode::FAILURE;
+                    }
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Bench { steps, fill_replay, json } => match bench::run(&reg, steps, fill_replay, json) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
+    }
+}

@@ -1,0 +1,514 @@
+//! Experiment manifests: figment layering (built-in defaults < manifest file < `GOALSPACE_*`
+//! environment < `--set key.path=value`), validation with errors that name the key path and its
+//! source, and `[sweep]` expansion.
+
+use figment::providers::{Env, Format, Toml};
+use figment::value::{Dict, Map, Value as FValue};
+use figment::{Figment, Metadata, Profile, Provider};
+use goalspace_core::{Kind, Registry};
+use serde::{Deserialize, Serialize};
+use serde_json::Value as Json;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// `[train]`: the schedule of a run.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Env steps to train for.
+    pub steps: u64,
+    pub seed: u64,
+    /// Evaluate every this many env steps (and at the end).
+    pub eval_every: u64,
+    /// Episodes per evaluation goal (reference: 50).
+    pub eval_episodes: usize,
+    /// Checkpoint every this many env steps; 0 = only at the end.
+    pub checkpoint_every: u64,
+    /// One metrics row every this many env steps.
+    pub log_every: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            steps: 1_000_000,
+            seed: 0,
+            eval_every: 50_000,
+            eval_episodes: 50,
+            checkpoint_every: 50_000,
+            log_every: 1_000,
+        }
+    }
+}
+
+/// `[output]`: where results go: `dir/experiment/variant/seed-<seed>/`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    pub dir: String,
+    /// Empty = the manifest's file stem.
+    pub experiment: String,
+    /// Empty = `default`, or the sweep's settings for a sweep run.
+    pub variant: String,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self { dir: "runs".into(), experiment: String::new(), variant: String::new() }
+    }
+}
+
+/// A plugin section: its registered name and its settings with every default filled in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Section {
+    pub name: String,
+    pub settings: Json,
+}
+
+/// A fully resolved run.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    pub env: Section,
+    pub agent: Section,
+    pub representation: Section,
+    pub train: TrainConfig,
+    pub output: OutputConfig,
+    /// The sweep settings that made this run (key path → value), empty outside sweeps.
+    pub overrides: Vec<(String, toml::Value)>,
+}
+
+/// One problem: the key path, where its value came from, and what is wrong.
+#[derive(Clone, Debug)]
+pub struct Problem {
+    pub path: String,
+    pub source: String,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {} (from {})", self.path, self.message, self.source)
+    }
+}
+
+/// Every problem found in a manifest.
+#[derive(Debug)]
+pub struct Problems(pub Vec<Problem>);
+
+impl fmt::Display for Problems {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "the manifest has {} problem(s):", self.0.len())?;
+        for p in &self.0 {
+            writeln!(f, "  - {p}")?;
+        }
+        Ok(())
+    }
+}
+impl std::error::Error for Problems {}
+
+/// A `--set key.path=value` argument as a figment provider, so errors can name it.
+struct SetArg {
+    raw: String,
+    key: String,
+    value: FValue,
+}
+
+impl Provider for SetArg {
+    fn metadata(&self) -> Metadata {
+        Metadata::named(format!("--set {}", self.raw))
+    }
+    fn data(&self) -> Result<Map<Profile, Dict>, figment::Error> {
+        let nested = figment::util::nest(&self.key, self.value.clone());
+        let dict = nested.into_dict().ok_or_else(|| figment::Error::from("--set needs key.path=value"))?;
+        Ok(Profile::Default.collect(dict))
+    }
+}
+
+/// Parse `key.path=value`; the value is read as TOML (so `3`, `0.5`, `true`, `[1, 2]`, `"s"`), and
+/// anything that is not TOML is taken as a string.
+pub fn parse_set(raw: &str) -> Result<(String, toml::Value), String> {
+    let (k, v) = raw
+        .split_once('=')
+        .ok_or_else(|| format!("--set {raw}: expected key.path=value, e.g. train.steps=1000"))?;
+    let k = k.trim();
+    if k.is_empty() || k.split('.').any(|p| p.is_empty()) {
+        return Err(format!("--set {raw}: `{k}` is not a key path like train.steps"));
+    }
+    let v = v.trim();
+    let value = toml::from_str::<toml::Table>(&format!("v = {v}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(v.to_string()));
+    Ok((k.to_string(), value))
+}
+
+fn to_fvalue(v: &toml::Value) -> FValue {
+    FValue::serialize(v).expect("toml values serialize")
+}
+
+const SECTIONS: [&str; 6] = ["env", "agent", "representation", "train", "output", "sweep"];
+
+/// A manifest as read, before sweep expansion.
+pub struct Manifest {
+    pub path: PathBuf,
+    figment: Figment,
+    sweep: Vec<(String, Vec<toml::Value>)>,
+}
+
+impl Manifest {
+    /// Layer the manifest file, the `GOALSPACE_*` environment and `--set` arguments.
+    pub fn load(path: &Path, sets: &[String]) -> Result<Manifest, Problems> {
+        let file = path.display().to_string();
+        let one = |path: &str, message: String| {
+            Problems(vec![Problem { path: path.into(), source: file.clone(), message }])
+        };
+        if !path.is_file() {
+            return Err(one("-", format!("manifest file `{file}` does not exist or is not a file")));
+        }
+        let mut figment =
+            Figment::new().merge(Toml::file_exact(path)).merge(Env::prefixed("GOALSPACE_").split("__"));
+        for raw in sets {
+            let (key, value) = parse_set(raw).map_err(|m| {
+                Problems(vec![Problem { path: raw.clone(), source: "command line".into(), message: m }])
+            })?;
+            figment = figment.merge(SetArg { raw: raw.clone(), key, value: to_fvalue(&value) });
+        }
+        let top: Dict = figment.extract().map_err(|e| figment_problems(e, &file))?;
+        let mut problems = Vec::new();
+        for k in top.keys() {
+            if !SECTIONS.contains(&k.as_str()) {
+                problems.push(Problem {
+                    path: k.clone(),
+                    source: source_of(&figment, k, &file),
+                    message: format!("unknown section; allowed: {}", SECTIONS.join(", ")),
+                });
+            }
+        }
+        let mut sweep = Vec::new();
+        if let Some(s) = top.get("sweep") {
+            match s.as_dict() {
+                Some(d) => {
+                    for (k, v) in d {
+                        let key = format!("sweep.{k}");
+                        let src = source_of(&figment, &key, &file);
+                        let vals: Option<Vec<toml::Value>> = v
+                            .as_array()
+                            .map(|a| a.iter().filter_map(|x| x.deserialize::<toml::Value>().ok()).collect());
+                        match vals {
+                            Some(vs) if !vs.is_empty() => {
+                                if k == "sweep" || !SECTIONS[..5].contains(&k.split('.').next().unwrap_or(""))
+                                {
+                                    problems.push(Problem {
+                                        path: key,
+                                        source: src,
+                                        message: "a sweep key must be a quoted key path into env, agent, representation, train or output, e.g. \"train.seed\" = [0, 1, 2]".into(),
+                                    });
+                                } else {
+                                    sweep.push((k.clone(), vs));
+                                }
+                            }
+                            _ => problems.push(Problem {
+                                path: key,
+                                source: src,
+                                message: "must be a non-empty list of values".into(),
+                            }),
+                        }
+                    }
+                }
+                None => problems.push(Problem {
+                    path: "sweep".into(),
+                    source: source_of(&figment, "sweep", &file),
+                    message: "must be a table of key path = [values]".into(),
+                }),
+            }
+        }
+        if !problems.is_empty() {
+            return Err(Problems(problems));
+        }
+        Ok(Manifest { path: path.to_path_buf(), figment, sweep })
+    }
+
+    /// Every run of the manifest: one without a sweep, the cartesian product of the sweep's lists
+    /// with one.
+    pub fn runs(&self, registry: &Registry) -> Result<Vec<RunConfig>, Problems> {
+        let mut combos: Vec<Vec<(String, toml::Value)>> = vec![vec![]];
+        for (k, vals) in &self.sweep {
+            combos = combos
+                .into_iter()
+                .flat_map(|c| {
+                    vals.iter().map(move |v| {
+                        let mut c = c.clone();
+                        c.push((k.clone(), v.clone()));
+                        c
+                    })
+                })
+                .collect();
+        }
+        let mut out = Vec::new();
+        let mut problems = Vec::new();
+        for combo in combos {
+            let mut fig = self.figment.clone();
+            for (k, v) in &combo {
+                fig = fig.merge(SetArg {
+                    raw: format!("{k}={v} ([sweep])"),
+                    key: k.clone(),
+                    value: to_fvalue(v),
+                });
+            }
+            match resolve(&fig, &self.path, registry, combo) {
+                Ok(r) => out.push(r),
+                Err(p) => {
+                    for x in p.0 {
+                        if !problems.iter().any(|q: &Problem| q.path == x.path && q.message == x.message) {
+                            problems.push(x);
+                        }
+                    }
+                }
+            }
+        }
+        if problems.is_empty() { Ok(out) } else { Err(Problems(problems)) }
+    }
+
+    pub fn is_sweep(&self) -> bool {
+        !self.sweep.is_empty()
+    }
+}
+
+fn source_of(fig: &Figment, key: &str, file: &str) -> String {
+    // The value's own provider if it has one, else the nearest parent's, else the file.
+    let mut k = key.to_string();
+    loop {
+        if let Some(md) = fig.find_metadata(&k) {
+            return md.name.to_string();
+        }
+        match k.rfind('.') {
+            Some(i) => k.truncate(i),
+            None => return format!("TOML file `{file}`"),
+        }
+    }
+}
+
+fn figment_problems(e: figment::Error, file: &str) -> Problems {
+    Problems(
+        e.into_iter()
+            .map(|e| Problem {
+                path: if e.path.is_empty() { "-".into() } else { e.path.join(".") },
+                source: e.metadata.as_ref().map(|m| m.name.to_string()).unwrap_or_else(|| file.into()),
+                message: e.kind.to_string(),
+            })
+            .collect(),
+    )
+}
+
+/// `unknown field `x`` errors carry the parent's path: add the field so the path names the key.
+fn refine_path(path: String, message: &str) -> String {
+    if let Some(rest) = message.strip_prefix("unknown field `") {
+        if let Some(end) = rest.find('`') {
+            return format!("{path}.{}", &rest[..end]);
+        }
+    }
+    path
+}
+
+fn default_plugin(kind: Kind) -> Option<&'static str> {
+    match kind {
+        Kind::Env => None,
+        Kind::Agent => Some("hiro"),
+        Kind::Representation => Some("xy"),
+    }
+}
+
+fn resolve(
+    fig: &Figment,
+    path: &Path,
+    registry: &Registry,
+    overrides: Vec<(String, toml::Value)>,
+) -> Result<RunConfig, Problems> {
+    let file = path.display().to_string();
+    let top: Dict = fig.extract().map_err(|e| figment_problems(e, &file))?;
+    let mut problems = Vec::new();
+    let mut push = |path: String, message: String| {
+        let path = refine_path(path, &message);
+        let source = source_of(fig, &path, &file);
+        problems.push(Problem { path, source, message });
+    };
+    let mut sections = Vec::new();
+    for kind in [Kind::Env, Kind::Agent, Kind::Representation] {
+        let s = kind.section();
+        let mut table: serde_json::Map<String, Json> = match top.get(s) {
+            None => serde_json::Map::new(),
+            Some(v) => match serde_json::to_value(v) {
+                Ok(Json::Object(m)) => m,
+                _ => {
+                    push(s.into(), "must be a table".into());
+                    continue;
+                }
+            },
+        };
+        let name = match table.remove("name") {
+            Some(Json::String(n)) => n,
+            Some(other) => {
+                push(format!("{s}.name"), format!("must be a string, got {other}"));
+                continue;
+            }
+            None => match default_plugin(kind) {
+                Some(n) => n.to_string(),
+                None => {
+                    push(
+                        format!("{s}.name"),
+                        format!("missing; registered: {}", registry.names(kind).join(", ")),
+                    );
+                    continue;
+                }
+            },
+        };
+        match registry.resolve(kind, &name, Json::Object(table)) {
+            Ok(settings) => sections.push(Section { name, settings }),
+            Err(errs) => {
+                for e in errs {
+                    match e {
+                        goalspace_core::Error::Config { path, message } => push(path, message),
+                        other => push(s.into(), other.to_string()),
+                    }
+                }
+            }
+        }
+    }
+    let typed = |key: &str| -> Option<Json> {
+        let v = top.get(key).map(|v| serde_json::to_value(v).expect("figment values are JSON"));
+        Some(v.unwrap_or(Json::Object(Default::default())))
+    };
+    let train: Option<TrainConfig> = typed("train").and_then(|v| match serde_path_to_error::deserialize(v) {
+        Ok(t) => Some(t),
+        Err(e) => {
+            let p = e.path().to_string();
+            let msg = e.into_inner().to_string();
+            push(if p == "." { "train".into() } else { format!("train.{p}") }, msg);
+            None
+        }
+    });
+    let output: Option<OutputConfig> =
+        typed("output").and_then(|v| match serde_path_to_error::deserialize(v) {
+            Ok(t) => Some(t),
+            Err(e) => {
+                let p = e.path().to_string();
+                let msg = e.into_inner().to_string();
+                push(if p == "." { "output".into() } else { format!("output.{p}") }, msg);
+                None
+            }
+        });
+    if let Some(t) = &train {
+        for (k, ok, m) in [
+            ("steps", t.steps >= 1, "must be ≥ 1"),
+            ("eval_every", t.eval_every >= 1, "must be ≥ 1"),
+            ("eval_episodes", t.eval_episodes >= 1, "must be ≥ 1"),
+            ("log_every", t.log_every >= 1, "must be ≥ 1"),
+        ] {
+            if !ok {
+                push(format!("train.{k}"), m.into());
+            }
+        }
+    }
+    if let Some(o) = &output {
+        if o.dir.is_empty() {
+            push("output.dir".into(), "must not be empty".into());
+        }
+        for (k, v) in [("experiment", &o.experiment), ("variant", &o.variant)] {
+            if v.contains(['/', '\\']) || v == ".." {
+                push(format!("output.{k}"), format!("`{v}` must be a plain name, not a path"));
+            }
+        }
+    }
+    if !problems.is_empty() {
+        return Err(Problems(problems));
+    }
+    let (env, agent, representation) = {
+        let mut it = sections.into_iter();
+        (it.next().unwrap(), it.next().unwrap(), it.next().unwrap())
+    };
+    let mut output = output.unwrap();
+    if output.experiment.is_empty() {
+        output.experiment =
+            path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or("experiment".into());
+    }
+    if output.variant.is_empty() {
+        let parts: Vec<String> = overrides
+            .iter()
+            .filter(|(k, _)| k != "train.seed")
+            .map(|(k, v)| format!("{}={}", k.rsplit('.').next().unwrap_or(k), plain(v)))
+            .collect();
+        output.variant = if parts.is_empty() { "default".into() } else { sanitize(&parts.join(",")) };
+    }
+    Ok(RunConfig { env, agent, representation, train: train.unwrap(), output, overrides })
+}
+
+fn plain(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars().map(|c| if c.is_ascii_alphanumeric() || "=,._-".contains(c) { c } else { '_' }).collect()
+}
+
+/// JSON → TOML, printing f32 settings at their shortest (0.1, not 0.10000000149011612).
+fn json_to_toml(v: &Json) -> toml::Value {
+    match v {
+        Json::Null => toml::Value::String(String::new()),
+        Json::Bool(b) => toml::Value::Boolean(*b),
+        Json::Number(n) => {
+            if let Some(i) = n.as_i64() {
+                toml::Value::Integer(i)
+            } else if let Some(u) = n.as_u64() {
+                toml::Value::Integer(u as i64)
+            } else {
+                let f = n.as_f64().unwrap_or(f64::NAN);
+                let short = (f as f32) as f64 == f;
+                toml::Value::Float(if short { format!("{}", f as f32).parse().unwrap_or(f) } else { f })
+            }
+        }
+        Json::String(s) => toml::Value::String(s.clone()),
+        Json::Array(a) => toml::Value::Array(a.iter().map(json_to_toml).collect()),
+        Json::Object(o) => toml::Value::Table(o.iter().map(|(k, v)| (k.clone(), json_to_toml(v))).collect()),
+    }
+}
+
+impl RunConfig {
+    /// The resolved manifest as a TOML table (what `check` prints and `config.toml` holds).
+    pub fn to_toml(&self) -> toml::Table {
+        let mut t = toml::Table::new();
+        for (k, s) in [("env", &self.env), ("agent", &self.agent), ("representation", &self.representation)] {
+            let mut tab = toml::Table::new();
+            tab.insert("name".into(), toml::Value::String(s.name.clone()));
+            if let toml::Value::Table(rest) = json_to_toml(&s.settings) {
+                tab.extend(rest);
+            }
+            t.insert(k.into(), toml::Value::Table(tab));
+        }
+        t.insert("train".into(), json_to_toml(&serde_json::to_value(&self.train).unwrap()));
+        t.insert("output".into(), json_to_toml(&serde_json::to_value(&self.output).unwrap()));
+        t
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(&self.to_toml()).expect("resolved manifest prints")
+    }
+
+    /// `dir/experiment/variant/seed-<seed>`.
+    pub fn run_dir(&self) -> PathBuf {
+        Path::new(&self.output.dir)
+            .join(&self.output.experiment)
+            .join(&self.output.variant)
+            .join(format!("seed-{}", self.train.seed))
+    }
+}
+
+/// Sweep keys and their values, for printing.
+pub fn describe_overrides(o: &[(String, toml::Value)]) -> String {
+    if o.is_empty() {
+        return "(no sweep)".into();
+    }
+    o.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(" ")
+}

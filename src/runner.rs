@@ -1,0 +1,512 @@
+//! The training/evaluation loop that drives the traits, with checkpoints and result tables.
+//!
+//! Run directory (DESIGN.md): `config.toml` (resolved), `metrics.parquet|csv`,
+//! `eval.parquet|csv`, `checkpoint/`, and `done`, written last.
+
+use crate::manifest::RunConfig;
+use anyhow::{Context, bail};
+use goalspace_analysis::{Column, ColumnData, write_table};
+use goalspace_core::{
+    Agent, Env, MetricSink, Mode, Registry, RepresentationLearner, Rng, StepRecord, SuccessRule, rng_stream,
+};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The plugins of one run, built from the registry.
+pub struct Plugins {
+    pub env: Box<dyn Env>,
+    pub eval_env: Box<dyn Env>,
+    pub repr: Box<dyn RepresentationLearner>,
+    pub agent: Box<dyn Agent>,
+}
+
+/// Build env, representation and agent. Network initialisation draws from its own stream.
+pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
+    let env = reg.build_env(&cfg.env.name, cfg.env.settings.clone())?;
+    let eval_env = reg.build_env(&cfg.env.name, cfg.env.settings.clone())?;
+    let mut init = rng_stream(cfg.train.seed, streams::INIT);
+    let repr = reg.build_representation(
+        &cfg.representation.name,
+        cfg.representation.settings.clone(),
+        env.spec(),
+        &mut init,
+    )?;
+    let agent =
+        reg.build_agent(&cfg.agent.name, cfg.agent.settings.clone(), env.spec(), repr.as_ref(), &mut init)?;
+    Ok(Plugins { env, eval_env, repr, agent })
+}
+
+/// Random streams of a run (see `rng_stream`).
+pub mod streams {
+    pub const INIT: u64 = 1;
+    pub const ENV: u64 = 2;
+    pub const AGENT: u64 = 3;
+    pub const GOALS: u64 = 4;
+    /// Evaluation at step s uses stream EVAL + s, so it needs no checkpointed state.
+    pub const EVAL: u64 = 1 << 40;
+}
+
+/// Running means of named metrics over one logging window.
+#[derive(Default, Clone, Serialize, Deserialize)]
+pub struct Window {
+    entries: Vec<(String, f64, u64)>,
+}
+
+impl MetricSink for Window {
+    fn record(&mut self, name: &'static str, value: f64) {
+        match self.entries.iter_mut().find(|e| e.0 == name) {
+            Some(e) => {
+                e.1 += value;
+                e.2 += 1;
+            }
+            None => self.entries.push((name.to_string(), value, 1)),
+        }
+    }
+}
+
+impl Window {
+    fn drain_means(&mut self) -> Vec<(String, f64)> {
+        let out = self.entries.iter().filter(|e| e.2 > 0).map(|e| (e.0.clone(), e.1 / e.2 as f64)).collect();
+        for e in &mut self.entries {
+            e.1 = 0.0;
+            e.2 = 0;
+        }
+        out
+    }
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+pub struct MetricRow {
+    pub step: u64,
+    pub episode: u64,
+    pub values: Vec<(String, f64)>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct EvalRow {
+    pub step: u64,
+    pub eval_goal: String,
+    pub episode: u64,
+    pub success: bool,
+    pub final_distance: f64,
+    pub ret: f64,
+}
+
+/// Counters, random streams, the current episode and the result rows: the runner's part of a
+/// checkpoint.
+#[derive(Clone, Serialize, Deserialize)]
+struct Progress {
+    step: u64,
+    episode: u64,
+    ep_step: usize,
+    obs: Vec<f32>,
+    task_goal: Vec<f32>,
+    env_rng: Rng,
+    agent_rng: Rng,
+    goal_rng: Rng,
+    ep_return: f64,
+    window: Window,
+    metric_rows: Vec<MetricRow>,
+    eval_rows: Vec<EvalRow>,
+}
+
+#[derive(Clone, Copy, Default)]
+pub struct RunOptions {
+    pub resume: bool,
+    pub overwrite: bool,
+    pub quiet: bool,
+    /// Test hook: abort the process right after the first checkpoint (a crash).
+    pub crash_after_checkpoint: bool,
+}
+
+/// What a finished run reports.
+pub struct Outcome {
+    pub dir: PathBuf,
+    pub eval_rows: Vec<EvalRow>,
+    pub skipped: bool,
+}
+
+fn goal_label(g: &[f32]) -> String {
+    let parts: Vec<String> = g.iter().map(|v| format!("{v}")).collect();
+    format!("({})", parts.join(","))
+}
+
+/// Evaluate deterministic policies: `episodes` per evaluation goal, starting from fresh resets.
+pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<EvalRow> {
+    let spec = p.eval_env.spec().clone();
+    let mut rng = rng_stream(seed, streams::EVAL + step);
+    let (od, ad) = (spec.obs_dim(), spec.action_dim());
+    let (mut obs, mut next, mut action) = (vec![0.0; od], vec![0.0; od], vec![0.0; ad]);
+    let mut rows = Vec::new();
+    for goal in &spec.task.eval_goals {
+        for e in 0..episodes {
+            p.eval_env.reset(&mut rng, &mut obs);
+            p.agent.reset(Mode::Eval, &obs, goal, p.repr.as_mut());
+            let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, spec.task.distance(&obs, goal));
+            for _ in 0..spec.episode_len {
+                p.agent.act(Mode::Eval, &obs, goal, p.repr.as_mut(), &mut rng, &mut action);
+                p.eval_env.step(&action, &mut next);
+                let r = spec.task.reward(&next, goal);
+                ret += r as f64;
+                d = -r;
+                min_d = min_d.min(d);
+                let rec = StepRecord {
+                    obs: &obs,
+                    action: &action,
+                    next_obs: &next,
+                    task_reward: r,
+                    task_goal: goal,
+                    next_task_goal: goal,
+                };
+                p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), &mut rng);
+                std::mem::swap(&mut obs, &mut next);
+            }
+            let success = match spec.task.success_rule {
+                SuccessRule::Final => d < spec.task.success_threshold,
+                SuccessRule::Any => min_d < spec.task.success_threshold,
+            };
+            rows.push(EvalRow {
+                step,
+                eval_goal: goal_label(goal),
+                episode: e as u64,
+                success,
+                final_distance: d as f64,
+                ret,
+            });
+        }
+    }
+    rows
+}
+
+fn write_eval(dir: &Path, rows: &[EvalRow]) -> anyhow::Result<()> {
+    write_table(
+        &dir.join("eval"),
+        vec![
+            Column::new("step", ColumnData::U64(rows.iter().map(|r| r.step).collect())),
+            Column::new("eval_goal", ColumnData::Str(rows.iter().map(|r| r.eval_goal.clone()).collect())),
+            Column::new("episode", ColumnData::U64(rows.iter().map(|r| r.episode).collect())),
+            Column::new("success", ColumnData::Bool(rows.iter().map(|r| r.success).collect())),
+            Column::new(
+                "final_distance",
+                ColumnData::F64(rows.iter().map(|r| Some(r.final_distance)).collect()),
+            ),
+            Column::new("return", ColumnData::F64(rows.iter().map(|r| Some(r.ret)).collect())),
+        ],
+    )
+}
+
+fn write_metrics(dir: &Path, rows: &[MetricRow]) -> anyhow::Result<()> {
+    let mut names: Vec<String> = Vec::new();
+    for r in rows {
+        for (k, _) in &r.values {
+            if !names.contains(k) {
+                names.push(k.clone());
+            }
+        }
+    }
+    names.sort();
+    let mut cols = vec![
+        Column::new("step", ColumnData::U64(rows.iter().map(|r| r.step).collect())),
+        Column::new("episode", ColumnData::U64(rows.iter().map(|r| r.episode).collect())),
+    ];
+    for n in names {
+        let v = rows.iter().map(|r| r.values.iter().find(|(k, _)| *k == n).map(|(_, v)| *v)).collect();
+        cols.push(Column::new(n, ColumnData::F64(v)));
+    }
+    write_table(&dir.join("metrics"), cols)
+}
+
+fn write_checkpoint(dir: &Path, p: &Plugins, prog: &Progress) -> anyhow::Result<()> {
+    let tmp = dir.join("checkpoint.tmp");
+    let fin = dir.join("checkpoint");
+    let old = dir.join("checkpoint.old");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    std::fs::create_dir_all(&tmp)?;
+    let files: [(&str, Vec<u8>); 4] = [
+        ("agent.bin", p.agent.save()),
+        ("representation.bin", p.repr.save()),
+        ("env.bin", p.env.save_state()),
+        ("run.bin", goalspace_core::to_bytes(prog)),
+    ];
+    for (name, bytes) in files {
+        std::fs::write(tmp.join(name), bytes)?;
+    }
+    let meta = serde_json::json!({ "step": prog.step, "episode": prog.episode, "format": 1 });
+    std::fs::write(tmp.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
+    // Swap in: the old checkpoint stays until the new one is complete.
+    if fin.exists() {
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        std::fs::rename(&fin, &old)?;
+    }
+    std::fs::rename(&tmp, &fin)?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old)?;
+    }
+    Ok(())
+}
+
+fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
+    let mut ck = dir.join("checkpoint");
+    if !ck.join("run.bin").exists() && dir.join("checkpoint.old").join("run.bin").exists() {
+        ck = dir.join("checkpoint.old");
+    }
+    if !ck.join("run.bin").exists() {
+        bail!(
+            "no checkpoint in {} (expected {}); run without --resume to start fresh",
+            dir.display(),
+            ck.join("run.bin").display()
+        );
+    }
+    let read = |n: &str| {
+        std::fs::read(ck.join(n)).with_context(|| format!("reading checkpoint file {}", ck.join(n).display()))
+    };
+    p.agent.load(&read("agent.bin")?)?;
+    p.repr.load(&read("representation.bin")?)?;
+    p.env.load_state(&read("env.bin")?)?;
+    Ok(goalspace_core::from_bytes(&read("run.bin")?, "run progress")?)
+}
+
+/// The resolved config without `train.steps`, which a resume may raise to train longer.
+fn comparable(t: &toml::Table) -> toml::Table {
+    let mut t = t.clone();
+    if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
+        tr.remove("steps");
+    }
+    t
+}
+
+/// Run (or resume) one configuration to completion.
+pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<Outcome> {
+    let dir = cfg.run_dir();
+    let config_path = dir.join("config.toml");
+    let resolved = cfg.to_toml_string();
+    let mut p = build(reg, cfg)?;
+    if dir.join("done").exists() && !opts.overwrite {
+        let prev: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
+        let same_steps = prev.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer())
+            == Some(cfg.train.steps as i64);
+        if same_steps || !opts.resume {
+            let rows = read_eval_rows(&dir).unwrap_or_default();
+            return Ok(Outcome { dir, eval_rows: rows, skipped: true });
+        }
+    }
+    let prog = if opts.resume && config_path.exists() {
+        let prev: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)
+            .with_context(|| format!("reading {}", config_path.display()))?;
+        if comparable(&prev) != comparable(&cfg.to_toml()) {
+            bail!(
+                "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume); \
+                 compare it with `goalspace check`, or use --overwrite to start over",
+                config_path.display()
+            );
+        }
+        let prog = load_checkpoint(&dir, &mut p)?;
+        std::fs::remove_file(dir.join("done")).ok();
+        std::fs::write(&config_path, &resolved)?;
+        prog
+    } else {
+        if dir.exists() {
+            if !opts.overwrite && std::fs::read_dir(&dir)?.next().is_some() {
+                bail!(
+                    "run directory {} already holds a run; use --resume to continue it or --overwrite to start over",
+                    dir.display()
+                );
+            }
+            std::fs::remove_dir_all(&dir)?;
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::write(&config_path, &resolved)?;
+        let seed = cfg.train.seed;
+        Progress {
+            step: 0,
+            episode: 0,
+            ep_step: 0,
+            obs: vec![0.0; p.env.spec().obs_dim()],
+            task_goal: vec![0.0; p.env.spec().task.goal_dim()],
+            env_rng: rng_stream(seed, streams::ENV),
+            agent_rng: rng_stream(seed, streams::AGENT),
+            goal_rng: rng_stream(seed, streams::GOALS),
+            ep_return: 0.0,
+            window: Window::default(),
+            metric_rows: Vec::new(),
+            eval_rows: Vec::new(),
+        }
+    };
+    train_loop(&mut p, cfg, &dir, prog, opts)
+}
+
+fn train_loop(
+    p: &mut Plugins,
+    cfg: &RunConfig,
+    dir: &Path,
+    mut prog: Progress,
+    opts: RunOptions,
+) -> anyhow::Result<Outcome> {
+    let t = &cfg.train;
+    let spec = p.env.spec().clone();
+    let (od, ad) = (spec.obs_dim(), spec.action_dim());
+    let mut next = vec![0.0; od];
+    let mut action = vec![0.0; ad];
+    let bar = if opts.quiet { ProgressBar::hidden() } else { ProgressBar::new(t.steps) };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} {per_sec} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(prog.step);
+    let mut last_log = Instant::now();
+    let mut last_log_step = prog.step;
+    let mut last_success = last_success_rate(&prog.eval_rows);
+    bar.set_message(format!("success {}", last_success.map(|s| format!("{s:.2}")).unwrap_or("-".into())));
+    while prog.step < t.steps {
+        if prog.ep_step == 0 {
+            p.env.reset(&mut prog.env_rng, &mut prog.obs);
+            let b = &spec.task.train_goals;
+            for (i, g) in prog.task_goal.iter_mut().enumerate() {
+                *g = if b.low[i] < b.high[i] {
+                    prog.goal_rng.gen_range(b.low[i]..b.high[i])
+                } else {
+                    b.low[i]
+                };
+            }
+            p.agent.reset(Mode::Train, &prog.obs, &prog.task_goal, p.repr.as_mut());
+            prog.ep_return = 0.0;
+        }
+        p.agent.act(
+            Mode::Train,
+            &prog.obs,
+            &prog.task_goal,
+            p.repr.as_mut(),
+            &mut prog.agent_rng,
+            &mut action,
+        );
+        p.env.step(&action, &mut next);
+        if next.iter().any(|v| !v.is_finite()) {
+            bail!(
+                "the environment returned a non-finite observation at step {}; action was {action:?}",
+                prog.step + 1
+            );
+        }
+        let r = spec.task.reward(&next, &prog.task_goal);
+        prog.ep_return += r as f64;
+        let rec = StepRecord {
+            obs: &prog.obs,
+            action: &action,
+            next_obs: &next,
+            task_reward: r,
+            task_goal: &prog.task_goal,
+            next_task_goal: &prog.task_goal,
+        };
+        p.agent.observe(Mode::Train, &rec, p.repr.as_mut(), &mut prog.agent_rng);
+        prog.step += 1;
+        prog.ep_step += 1;
+        std::mem::swap(&mut prog.obs, &mut next);
+        p.agent
+            .update(prog.step, p.repr.as_mut(), &mut prog.agent_rng, &mut prog.window)
+            .with_context(|| format!("training step {} of {}", prog.step, dir.display()))?;
+        if prog.ep_step == spec.episode_len {
+            prog.window.record("train/episode_return", prog.ep_return);
+            prog.window.record("train/final_distance", spec.task.distance(&prog.obs, &prog.task_goal) as f64);
+            prog.ep_step = 0;
+            prog.episode += 1;
+        }
+        if prog.step % t.log_every == 0 {
+            let dt = last_log.elapsed().as_secs_f64();
+            let sps = (prog.step - last_log_step) as f64 / dt.max(1e-9);
+            let mut values = prog.window.drain_means();
+            values.push(("steps_per_s".into(), sps));
+            prog.metric_rows.push(MetricRow { step: prog.step, episode: prog.episode, values });
+            last_log = Instant::now();
+            last_log_step = prog.step;
+        }
+        if prog.step % 100 == 0 {
+            bar.set_position(prog.step);
+        }
+        let eval_now = prog.step % t.eval_every == 0 || prog.step == t.steps;
+        if eval_now {
+            let rows = evaluate(p, t.eval_episodes, prog.step, t.seed);
+            prog.eval_rows.extend(rows);
+            last_success = last_success_rate(&prog.eval_rows);
+            bar.set_message(format!("success {:.2}", last_success.unwrap_or(0.0)));
+            write_eval(dir, &prog.eval_rows)?;
+            write_metrics(dir, &prog.metric_rows)?;
+        }
+        let ck_now = (t.checkpoint_every > 0 && prog.step % t.checkpoint_every == 0) || prog.step == t.steps;
+        if ck_now {
+            write_eval(dir, &prog.eval_rows)?;
+            write_metrics(dir, &prog.metric_rows)?;
+            write_checkpoint(dir, p, &prog)?;
+            if opts.crash_after_checkpoint && prog.step < t.steps {
+                std::process::abort();
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let summary = serde_json::json!({
+        "steps": prog.step,
+        "episodes": prog.episode,
+        "last_success": last_success,
+    });
+    std::fs::write(dir.join("done"), serde_json::to_string_pretty(&summary)?)?;
+    Ok(Outcome { dir: dir.to_path_buf(), eval_rows: prog.eval_rows, skipped: false })
+}
+
+fn last_success_rate(rows: &[EvalRow]) -> Option<f64> {
+    let last = rows.last()?.step;
+    let r: Vec<_> = rows.iter().filter(|r| r.step == last).collect();
+    Some(r.iter().filter(|r| r.success).count() as f64 / r.len() as f64)
+}
+
+fn read_eval_rows(dir: &Path) -> anyhow::Result<Vec<EvalRow>> {
+    let df = goalspace_analysis::read_parquet(&dir.join("eval.parquet"))?;
+    let step = df.column("step")?.u64()?.clone();
+    let goal = df.column("eval_goal")?.str()?.clone();
+    let ep = df.column("episode")?.u64()?.clone();
+    let succ = df.column("success")?.bool()?.clone();
+    let fd = df.column("final_distance")?.f64()?.clone();
+    let ret = df.column("return")?.f64()?.clone();
+    Ok((0..df.height())
+        .map(|i| EvalRow {
+            step: step.get(i).unwrap_or(0),
+            eval_goal: goal.get(i).unwrap_or("").to_string(),
+            episode: ep.get(i).unwrap_or(0),
+            success: succ.get(i).unwrap_or(false),
+            final_distance: fd.get(i).unwrap_or(f64::NAN),
+            ret: ret.get(i).unwrap_or(f64::NAN),
+        })
+        .collect())
+}
+
+/// The table printed at the end of a run: success per evaluation goal at the last evaluation.
+pub fn success_table(rows: &[EvalRow]) -> String {
+    let Some(last) = rows.last().map(|r| r.step) else {
+        return "no evaluation yet\n".into();
+    };
+    let mut goals: Vec<&str> = Vec::new();
+    for r in rows.iter().filter(|r| r.step == last) {
+        if !goals.contains(&r.eval_goal.as_str()) {
+            goals.push(&r.eval_goal);
+        }
+    }
+    let mut s = format!(
+        "evaluation at step {last}\n{:<16} {:>9} {:>9} {:>16} {:>12}\n",
+        "eval_goal", "episodes", "success", "final_dist_med", "return_mean"
+    );
+    for g in goals {
+        let r: Vec<&EvalRow> = rows.iter().filter(|r| r.step == last && r.eval_goal == g).collect();
+        let n = r.len();
+        let succ = r.iter().filter(|r| r.success).count() as f64 / n as f64;
+        let mut d: Vec<f64> = r.iter().map(|r| r.final_distance).collect();
+        d.sort_by(|a, b| a.total_cmp(b));
+        let med = if n % 2 == 1 { d[n / 2] } else { 0.5 * (d[n / 2 - 1] + d[n / 2]) };
+        let ret = r.iter().map(|r| r.ret).sum::<f64>() / n as f64;
+        s += &format!("{g:<16} {n:>9} {succ:>9.2} {med:>16.2} {ret:>12.1}\n");
+    }
+    s
+}

@@ -1,0 +1,353 @@
+//! Integration tests that drive the real binary on real manifests.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_goalspace"));
+    // A developer's own GOALSPACE_* variables must not leak into the tests.
+    for (k, _) in std::env::vars() {
+        if k.starts_with("GOALSPACE_") {
+            c.env_remove(k);
+        }
+    }
+    c
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("goalspace-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn text(o: &Output) -> (String, String) {
+    (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, body).unwrap();
+    p
+}
+
+/// A small but complete training run: short episodes, small nets, a short warm-up.
+const SMALL: &str = r#"
+[env]
+name = "point_maze"
+episode_len = 100
+
+[agent]
+name = "hiro"
+hidden = [32, 32]
+batch_size = 32
+buffer_size = 5000
+warmup_steps = 200
+low_explore_std = 0.3
+
+[representation]
+name = "xy"
+
+[train]
+steps = 1200
+seed = 3
+eval_every = 400
+eval_episodes = 2
+checkpoint_every = 600
+log_every = 100
+"#;
+
+#[test]
+fn list_prints_kind_name_summary() {
+    let o = bin().arg("list").output().unwrap();
+    assert!(o.status.success());
+    let (out, _) = text(&o);
+    let lines: Vec<&str> = out.lines().collect();
+    for want in [
+        "env\tpoint_maze\t",
+        "agent\thiro\t",
+        "representation\txy\t",
+        "representation\thiro_orig\t",
+        "representation\twhole_obs\t",
+    ] {
+        assert!(lines.iter().any(|l| l.starts_with(want)), "missing {want:?} in\n{out}");
+    }
+    assert!(lines.iter().all(|l| l.split('\t').count() == 3 && !l.split('\t').nth(2).unwrap().is_empty()));
+}
+
+#[test]
+fn check_prints_the_resolved_manifest_with_defaults() {
+    let o = bin().args(["check", "experiments/point_maze.toml"]).current_dir(root()).output().unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let t: toml::Table = toml::from_str(&out).expect("check prints TOML");
+    assert_eq!(t["agent"]["batch_size"].as_integer(), Some(100));
+    assert_eq!(t["agent"]["relabel_candidates"].as_integer(), Some(10));
+    assert_eq!(t["agent"]["tau"].as_float(), Some(0.005));
+    assert_eq!(t["env"]["success_threshold"].as_float(), Some(5.0));
+    assert_eq!(t["output"]["experiment"].as_str(), Some("point_maze"));
+    assert_eq!(t["train"]["eval_episodes"].as_integer(), Some(50));
+}
+
+fn check_err(body: &str, sets: &[&str]) -> (i32, String) {
+    let d = tmp("err");
+    let p = write(&d, "bad.toml", body);
+    let mut c = bin();
+    c.arg("check").arg(&p);
+    for s in sets {
+        c.args(["--set", s]);
+    }
+    let o = c.output().unwrap();
+    (o.status.code().unwrap_or(-1), text(&o).1)
+}
+
+#[test]
+fn unknown_key_is_named_with_its_file() {
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\nsucess_rule = \"any\"\n", &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("env.sucess_rule"), "{err}");
+    assert!(err.contains("bad.toml"), "{err}");
+    assert!(err.contains("success_rule"), "lists the allowed keys: {err}");
+}
+
+#[test]
+fn unknown_plugin_lists_the_registered_ones() {
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\n[representation]\nname = \"nope\"\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("representation.name"), "{err}");
+    assert!(err.contains("xy") && err.contains("hiro_orig") && err.contains("whole_obs"), "{err}");
+}
+
+#[test]
+fn wrong_type_and_impossible_values_name_the_key() {
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\n[train]\nsteps = \"many\"\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("train.steps"), "{err}");
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\n[train]\nsteps = -5\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("train.steps"), "{err}");
+    // Every problem is reported, not just the first.
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\nscale = -1.0\n[agent]\ngamma = 2.0\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("env.scale") && err.contains("agent.gamma"), "{err}");
+    // A --set value names its source.
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\n", &["agent.batch_size=lots"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("agent.batch_size") && err.contains("--set"), "{err}");
+    let (code, err) = check_err("[env]\nname = \"point_maze\"\n[trian]\nsteps = 3\n", &[]);
+    assert_eq!(code, 2);
+    assert!(err.contains("trian"), "{err}");
+}
+
+#[test]
+fn layering_file_then_environment_then_set() {
+    let d = tmp("layers");
+    let p = write(&d, "m.toml", "[env]\nname = \"point_maze\"\n[train]\nsteps = 10\nseed = 1\n");
+    let get = |c: &mut Command| -> toml::Table {
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", text(&o).1);
+        toml::from_str(&text(&o).0).unwrap()
+    };
+    let t = get(bin().arg("check").arg(&p));
+    assert_eq!(t["train"]["steps"].as_integer(), Some(10));
+    let t = get(bin().arg("check").arg(&p).env("GOALSPACE_TRAIN__STEPS", "20"));
+    assert_eq!(t["train"]["steps"].as_integer(), Some(20));
+    assert_eq!(t["train"]["seed"].as_integer(), Some(1));
+    let t =
+        get(bin().arg("check").arg(&p).env("GOALSPACE_TRAIN__STEPS", "20").args(["--set", "train.steps=30"]));
+    assert_eq!(t["train"]["steps"].as_integer(), Some(30));
+    let t = get(bin().arg("check").arg(&p).args([
+        "--set",
+        "agent.hidden=[64, 64]",
+        "--set",
+        "env.success_rule=any",
+    ]));
+    assert_eq!(t["agent"]["hidden"].as_array().unwrap().len(), 2);
+    assert_eq!(t["env"]["success_rule"].as_str(), Some("any"));
+}
+
+#[test]
+fn sweep_expands_to_the_cartesian_product() {
+    let d = tmp("sweep");
+    let p = write(
+        &d,
+        "s.toml",
+        "[env]\nname = \"point_maze\"\n[sweep]\n\"train.seed\" = [0, 1, 2]\n\"agent.relabel\" = [\"hiro\", \"none\"]\n",
+    );
+    let o = bin().arg("check").arg(&p).output().unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("# sweep: 6 runs"), "{out}");
+    assert!(out.contains("relabel=none/seed-2"), "{out}");
+    // A bad value inside a sweep is caught by check.
+    let p = write(
+        &d,
+        "s2.toml",
+        "[env]\nname = \"point_maze\"\n[sweep]\n\"agent.relabel\" = [\"hiro\", \"fun\"]\n",
+    );
+    let o = bin().arg("check").arg(&p).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("agent.relabel"));
+}
+
+fn run_small(dir: &Path, extra: &[&str]) -> Output {
+    let p = write(dir, "small.toml", SMALL);
+    let mut c = bin();
+    c.arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", dir.join("runs").display())]);
+    c.args(extra);
+    c.output().unwrap()
+}
+
+fn run_dir(dir: &Path) -> PathBuf {
+    dir.join("runs/small/default/seed-3")
+}
+
+#[test]
+fn a_run_writes_every_promised_file_and_prints_the_table() {
+    let d = tmp("files");
+    let o = run_small(&d, &[]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let rd = run_dir(&d);
+    for f in [
+        "config.toml",
+        "metrics.parquet",
+        "metrics.csv",
+        "eval.parquet",
+        "eval.csv",
+        "checkpoint/agent.bin",
+        "checkpoint/representation.bin",
+        "checkpoint/env.bin",
+        "checkpoint/run.bin",
+        "checkpoint/meta.json",
+        "done",
+    ] {
+        assert!(rd.join(f).exists(), "missing {f}");
+    }
+    assert!(out.contains("evaluation at step 1200"), "{out}");
+    for g in ["(8,0)", "(8,8)", "(0,8)"] {
+        assert!(out.contains(g), "{out}");
+    }
+    // eval: 3 evaluations × 3 goals × 2 episodes.
+    let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next().unwrap(), "step,eval_goal,episode,success,final_distance,return");
+    assert_eq!(lines.count(), 18);
+    let m = std::fs::read_to_string(rd.join("metrics.csv")).unwrap();
+    let header = m.lines().next().unwrap();
+    for col in ["step", "low/critic_loss", "low/actor_loss", "meta/critic_loss", "low/reward", "steps_per_s"]
+    {
+        assert!(header.split(',').any(|c| c == col), "metrics lacks {col}: {header}");
+    }
+    assert_eq!(m.lines().count(), 1 + 12);
+    // The resolved config round-trips through check.
+    let cfg: toml::Table = toml::from_str(&std::fs::read_to_string(rd.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(cfg["agent"]["batch_size"].as_integer(), Some(32));
+    // A second run of a finished manifest is skipped, not redone.
+    let o = run_small(&d, &[]);
+    assert!(o.status.success());
+    assert!(text(&o).0.contains("done already"));
+    // Starting over on an unfinished directory needs --resume or --overwrite.
+    std::fs::remove_file(rd.join("done")).unwrap();
+    let o = run_small(&d, &[]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("--resume"));
+}
+
+#[test]
+fn same_seed_gives_a_bitwise_identical_eval_table() {
+    let (a, b) = (tmp("det-a"), tmp("det-b"));
+    assert!(run_small(&a, &[]).status.success());
+    assert!(run_small(&b, &[]).status.success());
+    let ea = std::fs::read(run_dir(&a).join("eval.parquet")).unwrap();
+    let eb = std::fs::read(run_dir(&b).join("eval.parquet")).unwrap();
+    assert_eq!(ea, eb);
+    // And a different seed gives a different one.
+    let c = tmp("det-c");
+    assert!(run_small(&c, &["--set", "train.seed=4"]).status.success());
+    let ec = std::fs::read(c.join("runs/small/default/seed-4/eval.csv")).unwrap();
+    assert_ne!(std::fs::read(run_dir(&a).join("eval.csv")).unwrap(), ec);
+}
+
+#[test]
+fn crash_after_checkpoint_then_resume_matches_an_uninterrupted_run() {
+    let (full, cut) = (tmp("full"), tmp("cut"));
+    assert!(run_small(&full, &[]).status.success());
+    let o = run_small(&cut, &["--crash-after-checkpoint"]);
+    assert!(!o.status.success(), "the hook aborts the process");
+    let rd = run_dir(&cut);
+    assert!(rd.join("checkpoint/run.bin").exists());
+    assert!(!rd.join("done").exists());
+    let o = run_small(&cut, &["--resume"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert_eq!(
+        std::fs::read(run_dir(&full).join("eval.parquet")).unwrap(),
+        std::fs::read(rd.join("eval.parquet")).unwrap()
+    );
+    // Resuming under other settings is refused.
+    std::fs::remove_file(rd.join("done")).unwrap();
+    let o = run_small(&cut, &["--resume", "--set", "agent.batch_size=16"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("config.toml"), "{}", text(&o).1);
+}
+
+#[test]
+fn resume_without_a_checkpoint_says_so() {
+    let d = tmp("nock");
+    let rd = run_dir(&d);
+    std::fs::create_dir_all(&rd).unwrap();
+    // A config.toml equal to what the manifest resolves to, but no checkpoint.
+    let p = write(&d, "small.toml", SMALL);
+    let o = bin()
+        .arg("check")
+        .arg(&p)
+        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
+        .output()
+        .unwrap();
+    std::fs::write(rd.join("config.toml"), &o.stdout).unwrap();
+    let o = run_small(&d, &["--resume"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("no checkpoint"), "{}", text(&o).1);
+}
+
+#[test]
+fn quickstart_with_few_steps_writes_every_file() {
+    let d = tmp("quick");
+    let o = bin()
+        .current_dir(root())
+        .args(["run", "experiments/quickstart.toml", "--quiet"])
+        .args(["--set", &format!("output.dir={}", d.display())])
+        .args([
+            "--set",
+            "train.steps=3000",
+            "--set",
+            "train.eval_every=3000",
+            "--set",
+            "train.eval_episodes=1",
+        ])
+        .args(["--set", "agent.warmup_steps=2500"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(out.contains("evaluation at step 3000"), "{out}");
+    let rd = d.join("quickstart/default/seed-0");
+    for f in [
+        "config.toml",
+        "metrics.parquet",
+        "eval.parquet",
+        "eval.csv",
+        "metrics.csv",
+        "checkpoint/agent.bin",
+        "done",
+    ] {
+        assert!(rd.join(f).exists(), "missing {f}");
+    }
+}
