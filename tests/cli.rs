@@ -269,6 +269,10 @@ fn same_seed_gives_a_bitwise_identical_eval_table() {
     let ea = std::fs::read(run_dir(&a).join("eval.parquet")).unwrap();
     let eb = std::fs::read(run_dir(&b).join("eval.parquet")).unwrap();
     assert_eq!(ea, eb);
+    // The second thread (twin critics, relabelling) changes no number.
+    let s = tmp("det-serial");
+    assert!(run_small(&s, &["--set", "agent.parallel=false"]).status.success());
+    assert_eq!(ea, std::fs::read(run_dir(&s).join("eval.parquet")).unwrap());
     // And a different seed gives a different one.
     let c = tmp("det-c");
     assert!(run_small(&c, &["--set", "train.seed=4"]).status.success());

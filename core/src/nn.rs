@@ -34,6 +34,23 @@ pub fn matmul(
         }
         return;
     }
+    if m <= 4 && !ta && !tb {
+        // A few rows (acting, one state at a time): row-times-matrix as axpys beats packing.
+        for r in 0..m {
+            let out = &mut dst[r * n..(r + 1) * n];
+            if !accumulate {
+                out.fill(0.0);
+            }
+            for (kk, &av) in a[r * k..(r + 1) * k].iter().enumerate() {
+                if av != 0.0 {
+                    for (o, bv) in out.iter_mut().zip(&b[kk * n..(kk + 1) * n]) {
+                        *o += av * bv;
+                    }
+                }
+            }
+        }
+        return;
+    }
     let (a_rs, a_cs) = if ta { (1, m as isize) } else { (k as isize, 1) };
     let (b_rs, b_cs) = if tb { (1, k as isize) } else { (n as isize, 1) };
     let beta = if accumulate { 1.0 } else { 0.0 };
@@ -141,11 +158,12 @@ pub struct Mlp {
     pub params: Vec<f32>,
     pub grads: Vec<f32>,
     #[serde(skip)]
-    cache: Cache,
+    cache: Workspace,
 }
 
+/// Activations of one forward pass (reusable across calls, so steady state allocates nothing).
 #[derive(Clone, Default)]
-struct Cache {
+pub struct Workspace {
     rows: usize,
     /// `acts[i]` is the (masked) input of layer i; `acts[L]` is the output.
     acts: Vec<Vec<f32>>,
@@ -185,7 +203,7 @@ impl Mlp {
             }
         }
         let grads = vec![0.0; n];
-        Self { spec, layers, params, grads, cache: Cache::default() }
+        Self { spec, layers, params, grads, cache: Workspace::default() }
     }
 
     pub fn input_dim(&self) -> usize {
@@ -200,8 +218,21 @@ impl Mlp {
 
     /// Forward pass over `rows` rows; caches what `backward` needs. Returns the output (rows × out).
     pub fn forward(&mut self, x: &[f32], extra: Option<&[f32]>, rows: usize) -> &[f32] {
+        let mut c = std::mem::take(&mut self.cache);
+        self.forward_with(&mut c, x, extra, rows);
+        self.cache = c;
+        self.output()
+    }
+
+    /// Forward pass into a caller's workspace (inference from several threads at once).
+    pub fn forward_with<'w>(
+        &self,
+        c: &'w mut Workspace,
+        x: &[f32],
+        extra: Option<&[f32]>,
+        rows: usize,
+    ) -> &'w [f32] {
         let nl = self.layers.len();
-        let c = &mut self.cache;
         c.rows = rows;
         if c.acts.len() != nl + 1 {
             c.acts = vec![Vec::new(); nl + 1];
@@ -361,7 +392,7 @@ impl Mlp {
             layers: self.layers.clone(),
             params: self.params.clone(),
             grads: vec![0.0; self.params.len()],
-            cache: Cache::default(),
+            cache: Workspace::default(),
         }
     }
 

@@ -81,6 +81,9 @@ pub struct HiroConfig {
     pub relabel_sigma_scale: f32,
     /// Segments per representation update (reference: 100).
     pub repr_batch_size: usize,
+    /// Use a second thread for the twin critics and the relabelling forward pass. The results
+    /// are identical with and without; turn it off when runs share the cores.
+    pub parallel: bool,
 }
 
 impl Default for HiroConfig {
@@ -113,6 +116,7 @@ impl Default for HiroConfig {
             relabel_candidates: 10,
             relabel_sigma_scale: 0.5,
             repr_batch_size: 100,
+            parallel: true,
         }
     }
 }
@@ -208,6 +212,7 @@ struct Scratch {
     relabel: RelabelScratch,
     pair: Vec<f32>,
     f_pair: Vec<f32>,
+    workspaces: [goalspace_core::nn::Workspace; 2],
 }
 
 pub struct Hiro {
@@ -257,6 +262,7 @@ impl Hiro {
             critic_lr,
             hidden: cfg.hidden.clone(),
             delayed_actor: cfg.delayed_actor,
+            parallel: cfg.parallel,
         };
         let low = Td3::new(
             od,
@@ -378,14 +384,29 @@ impl Hiro {
                     goal_space,
                     action_space,
                 };
-                let actor = &mut p.low.actor;
+                let actor = &p.low.actor;
+                let (ws, parallel) = (&mut sc.workspaces, cfg.parallel);
                 let kept = relabel_goals(
                     &r,
                     &sc.sb,
                     &mut |o, rows, out| repr.encode(o, rows, out),
                     &mut |x, rows, out| {
-                        let a = actor.forward(x, None, rows);
-                        out[..a.len()].copy_from_slice(a);
+                        // The candidates' forward pass dominates a meta update: split its rows.
+                        let (w1, w2) = ws.split_at_mut(1);
+                        let h = if parallel { rows / 2 } else { rows };
+                        let (ad, id) = (actor.output_dim(), actor.input_dim());
+                        let (o1, o2) = out.split_at_mut(h * ad);
+                        let (x1, x2) = x.split_at(h * id);
+                        crate::td3::both(
+                            parallel,
+                            || o1[..h * ad].copy_from_slice(actor.forward_with(&mut w1[0], x1, None, h)),
+                            || {
+                                if rows > h {
+                                    let y = actor.forward_with(&mut w2[0], x2, None, rows - h);
+                                    o2[..(rows - h) * ad].copy_from_slice(y);
+                                }
+                            },
+                        );
                     },
                     rng,
                     &mut sc.relabel,

@@ -30,6 +30,9 @@ pub struct Td3Settings {
     pub critic_lr: f32,
     pub hidden: Vec<usize>,
     pub delayed_actor: DelayedActor,
+    /// Run the twin critics on two threads (each network stays on one thread; the numbers are
+    /// the same either way).
+    pub parallel: bool,
 }
 
 /// Huber loss h(x) (δ = `d`) and its derivative.
@@ -65,6 +68,7 @@ struct Scratch {
     a2: Vec<f32>,
     y: Vec<f32>,
     dq: Vec<f32>,
+    dq2: Vec<f32>,
     ones: Vec<f32>,
     da: Vec<f32>,
 }
@@ -156,11 +160,21 @@ impl Td3 {
         for v in sc.a2.iter_mut().take(rows * ad) {
             *v += (sd * goalspace_core::normal(rng)).clamp(-clip, clip);
         }
-        let q1 = self.critic1_target.forward(&sc.x2, Some(&sc.a2), rows);
-        sc.y.clear();
-        sc.y.extend_from_slice(q1);
-        let q2 = self.critic2_target.forward(&sc.x2, Some(&sc.a2), rows);
-        for ((y, q2), r) in sc.y.iter_mut().zip(q2).zip(reward) {
+        let (c1, c2) = (&mut self.critic1_target, &mut self.critic2_target);
+        let (x2, a2) = (&sc.x2, &sc.a2);
+        let y = &mut sc.y;
+        both(
+            self.s.parallel,
+            || {
+                c1.forward(x2, Some(a2), rows);
+            },
+            || {
+                c2.forward(x2, Some(a2), rows);
+            },
+        );
+        y.clear();
+        y.extend_from_slice(c1.output());
+        for ((y, q2), r) in y.iter_mut().zip(c2.output()).zip(reward) {
             *y = r + self.s.gamma * y.min(*q2);
         }
         &sc.y
@@ -186,22 +200,28 @@ impl Td3 {
         concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
         // Critic loss: Huber on both critics, averaged over 2·rows elements (reference §3.3).
         let norm = 1.0 / (2.0 * rows as f32);
-        let mut loss = 0.0f64;
-        let mut qmean = 0.0f64;
-        for (critic, opt) in
-            [(&mut self.critic1, &mut self.critic1_opt), (&mut self.critic2, &mut self.critic2_opt)]
-        {
-            let q = critic.forward(&sc.x, Some(action), rows);
-            sc.dq.clear();
-            for (q, y) in q.iter().zip(&sc.y) {
-                let (h, dh) = huber(q - y, self.s.huber_delta);
+        let delta = self.s.huber_delta;
+        let (x, y) = (&sc.x, &sc.y);
+        let step = |critic: &mut Mlp, opt: &mut Adam, dq: &mut Vec<f32>| -> (f64, f64) {
+            let q = critic.forward(x, Some(action), rows);
+            let (mut loss, mut qsum) = (0.0f64, 0.0f64);
+            dq.clear();
+            for (q, y) in q.iter().zip(y) {
+                let (h, dh) = huber(q - y, delta);
                 loss += h as f64;
-                qmean += *q as f64;
-                sc.dq.push(dh * norm);
+                qsum += *q as f64;
+                dq.push(dh * norm);
             }
-            critic.backward(&sc.dq, true, false);
+            critic.backward(dq, true, false);
             opt.step(critic);
-        }
+            (loss, qsum)
+        };
+        let (mut r1, mut r2) = ((0.0, 0.0), (0.0, 0.0));
+        let (c1, o1, d1) = (&mut self.critic1, &mut self.critic1_opt, &mut sc.dq);
+        let (c2, o2, d2) = (&mut self.critic2, &mut self.critic2_opt, &mut sc.dq2);
+        both(self.s.parallel, || r1 = step(c1, o1, d1), || r2 = step(c2, o2, d2));
+        let loss = r1.0 + r2.0;
+        let qmean = r1.1 + r2.1;
         metrics.record(prefix.critic_loss, loss * norm as f64);
         metrics.record(prefix.q, qmean * norm as f64);
         // Delayed actor: gradient −dQ1/da scaled as MSE(stopgrad(a + dQ/da), a) (reference §3.3).
@@ -232,6 +252,20 @@ impl Td3 {
             self.critic2_target.soft_update_from(&self.critic2, tau);
         }
         self.train_calls += 1;
+    }
+}
+
+/// Run `a` and `b`, on two threads when `parallel`.
+pub fn both(parallel: bool, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
+    if parallel {
+        std::thread::scope(|s| {
+            let h = s.spawn(b);
+            a();
+            h.join().expect("worker thread panicked");
+        });
+    } else {
+        a();
+        b();
     }
 }
 
@@ -272,6 +306,7 @@ mod tests {
             critic_lr: 1e-3,
             hidden: vec![8, 8],
             delayed_actor: DelayedActor::ZeroGrad,
+            parallel: true,
         }
     }
 
