@@ -55,7 +55,8 @@ fn collect(
     }
 }
 
-pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool) -> anyhow::Result<()> {
+pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bool) -> anyhow::Result<()> {
+    let hcfg = HiroConfig { parallel: !serial, ..HiroConfig::default() };
     let cfg = RunConfig {
         env: Section {
             name: "point_maze".into(),
@@ -63,7 +64,7 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool) -> anyhow:
                 .resolve(goalspace_core::Kind::Env, "point_maze", serde_json::json!({}))
                 .map_err(|e| anyhow::anyhow!("{e:?}"))?,
         },
-        agent: Section { name: "hiro".into(), settings: serde_json::to_value(HiroConfig::default())? },
+        agent: Section { name: "hiro".into(), settings: serde_json::to_value(&hcfg)? },
         representation: Section { name: "xy".into(), settings: serde_json::json!({}) },
         train: TrainConfig::default(),
         output: OutputConfig::default(),
@@ -72,7 +73,7 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool) -> anyhow:
     let mut p = build(reg, &cfg)?;
     let spec = p.env.spec().clone();
     let mut init = rng_stream(0, 99);
-    let mut hiro = Hiro::new(HiroConfig::default(), &spec, p.repr.as_ref(), &mut init)?;
+    let mut hiro = Hiro::new(hcfg.clone(), &spec, p.repr.as_ref(), &mut init)?;
     let mut rng = rng_stream(0, 7);
     let (mut obs, mut goal, mut t) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.task.goal_dim()], 0usize);
     // Warm-up as in training (2 500 steps), then a few hundred updates to settle caches.
@@ -137,7 +138,7 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool) -> anyhow:
         println!(
             "{}",
             serde_json::json!({
-                "env": "point_maze", "representation": "xy", "agent": "hiro",
+                "env": "point_maze", "representation": "xy", "agent": "hiro", "threads": if serial { 1 } else { 2 },
                 "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
                 "low_update_us": low_us, "meta_update_us": meta_us,
                 "sum_of_parts_steps_per_s": 1e6 / update_step_us,
@@ -145,7 +146,10 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool) -> anyhow:
             })
         );
     } else {
-        println!("goalspace bench: point_maze + hiro + xy, batch 100, hidden 300-300, 1 thread");
+        println!(
+            "goalspace bench: point_maze + hiro + xy, batch 100, hidden 300-300, {} thread(s)",
+            if serial { 1 } else { 2 }
+        );
         println!("full training step           {steps_per_s:>10.1} agent steps/s  ({steps} steps)");
         println!("  env step                   {env_us:>10.2} µs");
         println!("  act (low-level actor)      {act_us:>10.2} µs");

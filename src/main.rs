@@ -69,6 +69,9 @@ enum Cmd {
         /// Print one JSON object instead of the table.
         #[arg(long)]
         json: bool,
+        /// One thread (agent.parallel = false).
+        #[arg(long)]
+        serial: bool,
     },
 }
 
@@ -143,12 +146,14 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Bench { steps, fill_replay, json } => match bench::run(&reg, steps, fill_replay, json) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
+        Cmd::Bench { steps, fill_replay, json, serial } => {
+            match bench::run(&reg, steps, fill_replay, json, serial) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
             }
-        },
+        }
     }
 }

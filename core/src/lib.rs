@@ -8,6 +8,7 @@ pub mod nn;
 pub mod registry;
 pub mod replay;
 pub mod repr;
+pub mod simd;
 pub mod spec;
 
 pub use agent::{Agent, Mode, StepRecord};

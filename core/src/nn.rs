@@ -4,8 +4,8 @@
 //! Why not dfdx tensors directly: the agent needs gradients *into inputs* (TD3's dQ/da, E2E's
 //! ∂loss/∂f(s)), runtime-sized layers (obs dims differ per env) and allocation-free updates. A
 //! flat parameter vector per network makes Adam, Polyak averaging and checkpoints one loop each.
-//! The matmul kernel is `matrixmultiply` (faster than `gemm`, dfdx's kernel, on these shapes:
-//! see BENCHMARKS.md).
+//! The matmul kernel is `gemm` 0.19 with its AVX-512 path (`x86-v4`); dfdx pins gemm 0.15 without
+//! it, which ran these shapes 20–40 % slower here (BENCHMARKS.md).
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -43,9 +43,7 @@ pub fn matmul(
             }
             for (kk, &av) in a[r * k..(r + 1) * k].iter().enumerate() {
                 if av != 0.0 {
-                    for (o, bv) in out.iter_mut().zip(&b[kk * n..(kk + 1) * n]) {
-                        *o += av * bv;
-                    }
+                    crate::simd::axpy(out, av, &b[kk * n..(kk + 1) * n]);
                 }
             }
         }
@@ -53,24 +51,28 @@ pub fn matmul(
     }
     let (a_rs, a_cs) = if ta { (1, m as isize) } else { (k as isize, 1) };
     let (b_rs, b_cs) = if tb { (1, k as isize) } else { (n as isize, 1) };
-    let beta = if accumulate { 1.0 } else { 0.0 };
     // SAFETY: the asserts above bound every index the strides reach.
     unsafe {
-        matrixmultiply::sgemm(
+        gemm::gemm(
             m,
-            k,
             n,
-            1.0,
-            a.as_ptr(),
-            a_rs,
-            a_cs,
-            b.as_ptr(),
-            b_rs,
-            b_cs,
-            beta,
+            k,
             dst.as_mut_ptr(),
-            n as isize,
             1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs,
+            a_rs,
+            b.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
         );
     }
 }
@@ -260,18 +262,16 @@ impl Mlp {
             let inp = &head[i];
             let out = &mut tail[0];
             out.resize(rows * l.output, 0.0);
-            for row in out.chunks_exact_mut(l.output) {
-                row.copy_from_slice(&self.params[l.b..l.b + l.output]);
-            }
             let w = &self.params[l.w..];
-            matmul(rows, l.output, l.input, inp, false, w, false, out, true);
+            matmul(rows, l.output, l.input, inp, false, w, false, out, false);
             if l.extra > 0 {
                 let we = &self.params[l.w + l.input * l.output..];
                 matmul(rows, l.output, l.extra, &c.extra, false, we, false, out, true);
             }
+            let bias = &self.params[l.b..l.b + l.output];
+            crate::simd::bias_act(out, bias, l.output, l.act == Activation::Relu);
             match l.act {
-                Activation::Relu => out.iter_mut().for_each(|v| *v = v.max(0.0)),
-                Activation::Identity => {}
+                Activation::Relu | Activation::Identity => {}
                 Activation::ScaledTanh => {
                     for row in out.chunks_exact_mut(l.output) {
                         for (j, v) in row.iter_mut().enumerate() {
@@ -292,6 +292,16 @@ impl Mlp {
     /// Backprop `dy` (∂loss/∂output, rows × out) through the last forward pass. Adds parameter
     /// gradients into `grads` when `param_grads`; `dx()`/`dextra()` hold input gradients after.
     pub fn backward(&mut self, dy: &[f32], param_grads: bool, input_grads: bool) {
+        self.backward_impl(dy, param_grads, input_grads, false)
+    }
+
+    /// ∂loss/∂extra input only (TD3's dQ/da): stops at the layer the extra input enters.
+    pub fn backward_extra_only(&mut self, dy: &[f32]) {
+        assert!(self.spec.extra > 0, "this network has no extra input");
+        self.backward_impl(dy, false, true, true)
+    }
+
+    fn backward_impl(&mut self, dy: &[f32], param_grads: bool, input_grads: bool, extra_only: bool) {
         let nl = self.layers.len();
         let rows = self.cache.rows;
         let c = &mut self.cache;
@@ -303,13 +313,7 @@ impl Mlp {
             // Through the activation: δ ← δ ⊙ act'(z), using the stored output.
             let out = &c.acts[i + 1];
             match l.act {
-                Activation::Relu => {
-                    for (d, o) in c.delta.iter_mut().zip(out.iter()) {
-                        if *o <= 0.0 {
-                            *d = 0.0;
-                        }
-                    }
-                }
+                Activation::Relu => crate::simd::relu_mask(&mut c.delta, out),
                 Activation::Identity => {}
                 Activation::ScaledTanh => {
                     for (drow, orow) in c.delta.chunks_exact_mut(l.output).zip(out.chunks_exact(l.output)) {
@@ -331,19 +335,14 @@ impl Mlp {
                     let gwe = &mut self.grads[o..o + l.extra * l.output];
                     matmul(l.extra, l.output, rows, &c.extra, true, &c.delta, false, gwe, true);
                 }
-                let gb = &mut self.grads[l.b..l.b + l.output];
-                for drow in c.delta.chunks_exact(l.output) {
-                    for (g, d) in gb.iter_mut().zip(drow) {
-                        *g += d;
-                    }
-                }
+                crate::simd::col_sum_add(&mut self.grads[l.b..l.b + l.output], &c.delta, l.output);
             }
             if l.extra > 0 && input_grads {
                 let we = &self.params[l.w + l.input * l.output..];
                 c.dextra.resize(rows * l.extra, 0.0);
                 matmul(rows, l.extra, l.output, &c.delta, false, we, true, &mut c.dextra, false);
             }
-            if i == 0 && !input_grads {
+            if i == 0 && !input_grads || (extra_only && i == self.spec.extra_at) {
                 break;
             }
             // δ_prev = δ Wᵀ (only the main-input block of W)
@@ -352,7 +351,7 @@ impl Mlp {
             matmul(rows, l.input, l.output, &c.delta, false, w, true, &mut c.delta_prev, false);
             std::mem::swap(&mut c.delta, &mut c.delta_prev);
         }
-        if input_grads {
+        if input_grads && !extra_only {
             c.dx.resize(rows * self.spec.input, 0.0);
             c.dx.copy_from_slice(&c.delta[..rows * self.spec.input]);
             if let Some(mask) = &self.spec.input_mask {
@@ -380,9 +379,7 @@ impl Mlp {
     /// Polyak averaging `self ← τ·src + (1−τ)·self` (reference §3.3 soft target update).
     pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
         assert_eq!(self.params.len(), src.params.len());
-        for (t, s) in self.params.iter_mut().zip(&src.params) {
-            *t += tau * (s - *t);
-        }
+        crate::simd::polyak(&mut self.params, &src.params, tau);
     }
 
     /// A copy with the same parameters and an empty cache (a target network).
@@ -433,15 +430,8 @@ impl Adam {
         let b2t = 1.0 - self.beta2.powi(self.t as i32);
         // TF's form: lr_t = lr·√(1−β2ᵗ)/(1−β1ᵗ), ε added to √v (not bias-corrected).
         let lr_t = self.lr * b2t.sqrt() / b1t;
-        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        for (((p, g), m), v) in
-            net.params.iter_mut().zip(net.grads.iter_mut()).zip(&mut self.m).zip(&mut self.v)
-        {
-            *m = b1 * *m + (1.0 - b1) * *g;
-            *v = b2 * *v + (1.0 - b2) * *g * *g;
-            *p -= lr_t * *m / (v.sqrt() + eps);
-            *g = 0.0;
-        }
+        let h = [self.beta1, self.beta2, lr_t, self.eps];
+        crate::simd::adam(&mut net.params, &mut net.grads, &mut self.m, &mut self.v, h);
     }
 }
 

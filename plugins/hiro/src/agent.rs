@@ -81,8 +81,9 @@ pub struct HiroConfig {
     pub relabel_sigma_scale: f32,
     /// Segments per representation update (reference: 100).
     pub repr_batch_size: usize,
-    /// Use a second thread for the twin critics and the relabelling forward pass. The results
-    /// are identical with and without; turn it off when runs share the cores.
+    /// Split the relabelling forward pass (10 candidates × c states × batch rows through the
+    /// low-level actor) over two threads. The results are identical either way; turn it off when
+    /// runs share the cores.
     pub parallel: bool,
 }
 
@@ -262,7 +263,6 @@ impl Hiro {
             critic_lr,
             hidden: cfg.hidden.clone(),
             delayed_actor: cfg.delayed_actor,
-            parallel: cfg.parallel,
         };
         let low = Td3::new(
             od,

@@ -30,9 +30,6 @@ pub struct Td3Settings {
     pub critic_lr: f32,
     pub hidden: Vec<usize>,
     pub delayed_actor: DelayedActor,
-    /// Run the twin critics on two threads (each network stays on one thread; the numbers are
-    /// the same either way).
-    pub parallel: bool,
 }
 
 /// Huber loss h(x) (δ = `d`) and its derivative.
@@ -163,15 +160,10 @@ impl Td3 {
         let (c1, c2) = (&mut self.critic1_target, &mut self.critic2_target);
         let (x2, a2) = (&sc.x2, &sc.a2);
         let y = &mut sc.y;
-        both(
-            self.s.parallel,
-            || {
-                c1.forward(x2, Some(a2), rows);
-            },
-            || {
-                c2.forward(x2, Some(a2), rows);
-            },
-        );
+        // Twin critics run one after the other: on two threads they measured slower (the
+        // six networks and their Adam states already overflow one core's L2).
+        c1.forward(x2, Some(a2), rows);
+        c2.forward(x2, Some(a2), rows);
         y.clear();
         y.extend_from_slice(c1.output());
         for ((y, q2), r) in y.iter_mut().zip(c2.output()).zip(reward) {
@@ -216,10 +208,8 @@ impl Td3 {
             opt.step(critic);
             (loss, qsum)
         };
-        let (mut r1, mut r2) = ((0.0, 0.0), (0.0, 0.0));
-        let (c1, o1, d1) = (&mut self.critic1, &mut self.critic1_opt, &mut sc.dq);
-        let (c2, o2, d2) = (&mut self.critic2, &mut self.critic2_opt, &mut sc.dq2);
-        both(self.s.parallel, || r1 = step(c1, o1, d1), || r2 = step(c2, o2, d2));
+        let r1 = step(&mut self.critic1, &mut self.critic1_opt, &mut sc.dq);
+        let r2 = step(&mut self.critic2, &mut self.critic2_opt, &mut sc.dq2);
         let loss = r1.0 + r2.0;
         let qmean = r1.1 + r2.1;
         metrics.record(prefix.critic_loss, loss * norm as f64);
@@ -233,7 +223,7 @@ impl Td3 {
             metrics.record(prefix.actor_loss, -qm);
             sc.ones.clear();
             sc.ones.resize(rows, 1.0);
-            self.critic1.backward(&sc.ones, false, true);
+            self.critic1.backward_extra_only(&sc.ones);
             let scale = -2.0 / (rows * ad) as f32;
             sc.da.clear();
             sc.da.extend(self.critic1.dextra().iter().map(|g| g * scale));
@@ -306,7 +296,6 @@ mod tests {
             critic_lr: 1e-3,
             hidden: vec![8, 8],
             delayed_actor: DelayedActor::ZeroGrad,
-            parallel: true,
         }
     }
 
