@@ -124,13 +124,15 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bo
     let mut filled = None;
     if fill_replay {
         let cap = HiroConfig::default().buffer_size as u64;
-        // 10 env steps per meta row: filling the meta buffer fills the low one many times over.
-        let need = cap.saturating_sub(hiro.low_replay_len() as u64);
+        // One meta row per 10 env steps: filling the meta buffer fills the low one ten times over.
+        let need = (cap * 10).saturating_sub(hiro.meta_replay_len() as u64 * 10);
         collect(&mut p, &mut hiro, need, &mut rng, &mut obs, &mut goal, &mut t);
         for s in 0..200u64 {
             hiro.update(10 + s, p.repr.as_mut(), &mut rng, &mut m)?;
         }
-        filled = Some((hiro.low_replay_len(), hiro.meta_replay_len()));
+        // A checkpoint serializes everything at once: include it in the peak.
+        let bytes = hiro.save().len();
+        filled = Some((hiro.low_replay_len(), hiro.meta_replay_len(), bytes));
         peak = peak_rss_mib();
     }
     let update_step_us = env_us + act_us + low_us + meta_us / 10.0;
@@ -156,8 +158,11 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bo
         println!("  low-level TD3 update       {low_us:>10.1} µs");
         println!("  meta update + relabelling  {meta_us:>10.1} µs  (1 per 10 steps)");
         println!("  sum of parts               {:>10.1} agent steps/s", 1e6 / update_step_us);
-        if let Some((l, mrows)) = filled {
-            println!("replay filled: {l} low rows, {mrows} meta rows");
+        if let Some((l, mrows, bytes)) = filled {
+            println!(
+                "replay filled: {l} low rows, {mrows} meta rows; checkpoint of the agent {:.1} MiB",
+                bytes as f64 / 1048576.0
+            );
         }
         if let Some(pk) = peak {
             println!("peak resident memory         {pk:>10.1} MiB");

@@ -302,10 +302,10 @@ fn figment_problems(e: figment::Error, file: &str) -> Problems {
 
 /// `unknown field `x`` errors carry the parent's path: add the field so the path names the key.
 fn refine_path(path: String, message: &str) -> String {
-    if let Some(rest) = message.strip_prefix("unknown field `") {
-        if let Some(end) = rest.find('`') {
-            return format!("{path}.{}", &rest[..end]);
-        }
+    if let Some(rest) = message.strip_prefix("unknown field `")
+        && let Some(end) = rest.find('`')
+    {
+        return format!("{path}.{}", &rest[..end]);
     }
     path
 }

@@ -416,7 +416,7 @@ fn train_loop(
             prog.ep_step = 0;
             prog.episode += 1;
         }
-        if prog.step % t.log_every == 0 {
+        if prog.step.is_multiple_of(t.log_every) {
             let dt = last_log.elapsed().as_secs_f64();
             let sps = (prog.step - last_log_step) as f64 / dt.max(1e-9);
             let mut values = prog.window.drain_means();
@@ -425,10 +425,10 @@ fn train_loop(
             last_log = Instant::now();
             last_log_step = prog.step;
         }
-        if prog.step % 100 == 0 {
+        if prog.step.is_multiple_of(100) {
             bar.set_position(prog.step);
         }
-        let eval_now = prog.step % t.eval_every == 0 || prog.step == t.steps;
+        let eval_now = prog.step.is_multiple_of(t.eval_every) || prog.step == t.steps;
         if eval_now {
             let rows = evaluate(p, t.eval_episodes, prog.step, t.seed);
             prog.eval_rows.extend(rows);
@@ -437,7 +437,8 @@ fn train_loop(
             write_eval(dir, &prog.eval_rows)?;
             write_metrics(dir, &prog.metric_rows)?;
         }
-        let ck_now = (t.checkpoint_every > 0 && prog.step % t.checkpoint_every == 0) || prog.step == t.steps;
+        let ck_now =
+            (t.checkpoint_every > 0 && prog.step.is_multiple_of(t.checkpoint_every)) || prog.step == t.steps;
         if ck_now {
             write_eval(dir, &prog.eval_rows)?;
             write_metrics(dir, &prog.metric_rows)?;

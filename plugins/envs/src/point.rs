@@ -48,13 +48,13 @@ impl PluginConfig for PointMazeConfig {
         if !matches!(self.maze, MazeLayout::Maze | MazeLayout::MazeReflected) {
             p.push(("maze".into(), "the point env supports `maze` and `maze_reflected`".into()));
         }
-        if !(self.scale > 0.0) {
+        if self.scale.is_nan() || self.scale <= 0.0 {
             p.push(("scale".into(), format!("must be > 0, got {}", self.scale)));
         }
         if self.episode_len == 0 {
             p.push(("episode_len".into(), "must be ≥ 1".into()));
         }
-        if !(self.success_threshold > 0.0) {
+        if self.success_threshold.is_nan() || self.success_threshold <= 0.0 {
             p.push(("success_threshold".into(), "must be > 0".into()));
         }
         if self.reset_pos_noise < 0.0 || self.reset_vel_noise < 0.0 {

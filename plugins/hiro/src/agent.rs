@@ -499,7 +499,7 @@ impl Agent for Hiro {
                 ep.seg_len += 1;
             }
         }
-        if t % c == 0 {
+        if t.is_multiple_of(c) {
             // A new subgoal from the state reached after this step (reference §2 timeline).
             self.p.meta.act_into(st.next_obs, st.next_task_goal, 1, &mut new_goal);
             if train {
@@ -576,7 +576,7 @@ impl Agent for Hiro {
             self.p.meta_replay.sample(n, rng, &mut self.sc.rb);
             repr.update(&self.sc.rb, rng, m)?;
         }
-        if env_steps % self.cfg.meta_update_every == 0 && !self.p.meta_replay.is_empty() {
+        if env_steps.is_multiple_of(self.cfg.meta_update_every) && !self.p.meta_replay.is_empty() {
             let loss = self.update_meta(repr, rng, m);
             if !loss.is_finite() {
                 return Err(Error::NonFinite { what: "meta critic loss".into(), step: env_steps });

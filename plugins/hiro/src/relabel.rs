@@ -4,6 +4,9 @@
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{BoxSpace, Rng};
 
+/// A batched function of `rows` rows: input (rows × in) → output (rows × out).
+pub type BatchFn<'a> = dyn FnMut(&[f32], usize, &mut [f32]) + 'a;
+
 /// Reusable buffers for relabelling.
 #[derive(Default, Clone)]
 pub struct RelabelScratch {
@@ -33,8 +36,8 @@ pub struct Relabel<'a> {
 pub fn relabel_goals(
     r: &Relabel,
     batch: &SegmentBatch,
-    encode: &mut dyn FnMut(&[f32], usize, &mut [f32]),
-    low_policy: &mut dyn FnMut(&[f32], usize, &mut [f32]),
+    encode: &mut BatchFn,
+    low_policy: &mut BatchFn,
     rng: &mut Rng,
     sc: &mut RelabelScratch,
     out: &mut [f32],
@@ -74,8 +77,8 @@ pub fn relabel_goals(
             for i in 0..c {
                 sc.inputs.extend_from_slice(&batch.states[(b * c + i) * od..(b * c + i + 1) * od]);
                 let fi = f0 + i * gd;
-                for d in 0..gd {
-                    sc.inputs.push(g[d] + sc.f_states[f0 + d] - sc.f_states[fi + d]);
+                for (d, gv) in g.iter().enumerate() {
+                    sc.inputs.push(gv + sc.f_states[f0 + d] - sc.f_states[fi + d]);
                 }
             }
         }

@@ -215,7 +215,7 @@ impl Td3 {
         metrics.record(prefix.critic_loss, loss * norm as f64);
         metrics.record(prefix.q, qmean * norm as f64);
         // Delayed actor: gradient −dQ1/da scaled as MSE(stopgrad(a + dQ/da), a) (reference §3.3).
-        if self.critic_updates % self.s.actor_period == 0 {
+        if self.critic_updates.is_multiple_of(self.s.actor_period) {
             let ad = self.action.dim();
             let a = self.actor.forward(&sc.x, None, rows).to_vec_into(&mut sc.da);
             let q = self.critic1.forward(&sc.x, Some(a), rows);
@@ -235,7 +235,7 @@ impl Td3 {
         }
         self.critic_updates += 1;
         // Soft targets on the first call and every `target_period` calls after.
-        if self.train_calls % self.s.target_period == 0 {
+        if self.train_calls.is_multiple_of(self.s.target_period) {
             let tau = self.s.tau;
             self.actor_target.soft_update_from(&self.actor, tau);
             self.critic1_target.soft_update_from(&self.critic1, tau);

@@ -139,7 +139,7 @@ pub fn whole_obs(cfg: WholeObsConfig, env: &EnvSpec) -> Result<Subset> {
 
 fn positive(vals: &[(&str, f32)]) -> Vec<(String, String)> {
     vals.iter()
-        .filter(|(_, v)| !(*v > 0.0))
+        .filter(|(_, v)| v.is_nan() || *v <= 0.0)
         .map(|(k, v)| (k.to_string(), format!("must be > 0, got {v}")))
         .collect()
 }
