@@ -386,6 +386,14 @@ fn train_loop(
             &mut prog.agent_rng,
             &mut action,
         );
+        if action.iter().any(|v| !v.is_finite()) {
+            bail!(
+                "the agent produced a non-finite action {action:?} at training step {} of {}: its networks \
+                 diverged (check the learning rates); the last checkpoint and tables are kept",
+                prog.step + 1,
+                dir.display()
+            );
+        }
         p.env.step(&action, &mut next);
         if next.iter().any(|v| !v.is_finite()) {
             bail!(

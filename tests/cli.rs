@@ -355,3 +355,31 @@ fn quickstart_with_few_steps_writes_every_file() {
         assert!(rd.join(f).exists(), "missing {f}");
     }
 }
+
+#[test]
+fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
+    for repr in ["xy", "hiro_orig", "whole_obs"] {
+        let d = tmp(&format!("repr-{repr}"));
+        let o = run_small(
+            &d,
+            &[
+                "--set",
+                &format!("representation.name={repr}"),
+                "--set",
+                "train.steps=400",
+                "--set",
+                "train.eval_every=400",
+            ],
+        );
+        assert!(o.status.success(), "{repr}: {}", text(&o).1);
+        let cfg = std::fs::read_to_string(run_dir(&d).join("config.toml")).unwrap();
+        assert!(cfg.contains(&format!("name = \"{repr}\"")));
+    }
+    // An absurd learning rate blows the critic up; the run stops and says where.
+    let d = tmp("nan");
+    let o = run_small(&d, &["--set", "agent.critic_lr=1e30", "--set", "agent.actor_lr=1e30"]);
+    assert!(!o.status.success());
+    let err = text(&o).1;
+    assert!(err.contains("non-finite") && err.contains("training step"), "{err}");
+    assert!(!run_dir(&d).join("done").exists());
+}
