@@ -5,7 +5,8 @@
 use figment::providers::{Env, Format, Toml};
 use figment::value::{Dict, Map, Value as FValue};
 use figment::{Figment, Metadata, Profile, Provider};
-use goalspace_core::{Kind, Registry};
+use goalspace_core::registry::parse_config;
+use goalspace_core::{Kind, PluginConfig, Registry};
 use serde::{Deserialize, Serialize};
 use serde_json::Value as Json;
 use std::fmt;
@@ -26,6 +27,36 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// One metrics row every this many env steps.
     pub log_every: u64,
+}
+
+impl PluginConfig for TrainConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        [
+            ("steps", self.steps >= 1),
+            ("eval_every", self.eval_every >= 1),
+            ("eval_episodes", self.eval_episodes >= 1),
+            ("log_every", self.log_every >= 1),
+        ]
+        .into_iter()
+        .filter(|(_, ok)| !ok)
+        .map(|(k, _)| (k.to_string(), "must be ≥ 1".to_string()))
+        .collect()
+    }
+}
+
+impl PluginConfig for OutputConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        let mut p = Vec::new();
+        if self.dir.is_empty() {
+            p.push(("dir".into(), "must not be empty".into()));
+        }
+        for (k, v) in [("experiment", &self.experiment), ("variant", &self.variant)] {
+            if v.contains(['/', '\\']) || v == ".." {
+                p.push((k.to_string(), format!("`{v}` must be a plain name, not a path")));
+            }
+        }
+        p
+    }
 }
 
 impl Default for TrainConfig {
@@ -374,51 +405,23 @@ fn resolve(
             }
         }
     }
-    let typed = |key: &str| -> Option<Json> {
-        let v = top.get(key).map(|v| serde_json::to_value(v).expect("figment values are JSON"));
-        Some(v.unwrap_or(Json::Object(Default::default())))
+    // [train] and [output] go through the same typed parsing as the plugin sections.
+    let section = |key: &str| -> Json {
+        top.get(key)
+            .map(|v| serde_json::to_value(v).expect("figment values are JSON"))
+            .unwrap_or(Json::Object(Default::default()))
     };
-    let train: Option<TrainConfig> = typed("train").and_then(|v| match serde_path_to_error::deserialize(v) {
-        Ok(t) => Some(t),
-        Err(e) => {
-            let p = e.path().to_string();
-            let msg = e.into_inner().to_string();
-            push(if p == "." { "train".into() } else { format!("train.{p}") }, msg);
-            None
-        }
-    });
-    let output: Option<OutputConfig> =
-        typed("output").and_then(|v| match serde_path_to_error::deserialize(v) {
-            Ok(t) => Some(t),
-            Err(e) => {
-                let p = e.path().to_string();
-                let msg = e.into_inner().to_string();
-                push(if p == "." { "output".into() } else { format!("output.{p}") }, msg);
-                None
-            }
-        });
-    if let Some(t) = &train {
-        for (k, ok, m) in [
-            ("steps", t.steps >= 1, "must be ≥ 1"),
-            ("eval_every", t.eval_every >= 1, "must be ≥ 1"),
-            ("eval_episodes", t.eval_episodes >= 1, "must be ≥ 1"),
-            ("log_every", t.log_every >= 1, "must be ≥ 1"),
-        ] {
-            if !ok {
-                push(format!("train.{k}"), m.into());
+    let (train_v, output_v) = (section("train"), section("output"));
+    let mut typed = |errs: Vec<goalspace_core::Error>| {
+        for e in errs {
+            match e {
+                goalspace_core::Error::Config { path, message } => push(path, message),
+                other => push("-".into(), other.to_string()),
             }
         }
-    }
-    if let Some(o) = &output {
-        if o.dir.is_empty() {
-            push("output.dir".into(), "must not be empty".into());
-        }
-        for (k, v) in [("experiment", &o.experiment), ("variant", &o.variant)] {
-            if v.contains(['/', '\\']) || v == ".." {
-                push(format!("output.{k}"), format!("`{v}` must be a plain name, not a path"));
-            }
-        }
-    }
+    };
+    let train = parse_config::<TrainConfig>("train", train_v).map_err(&mut typed).ok();
+    let output = parse_config::<OutputConfig>("output", output_v).map_err(&mut typed).ok();
     if !problems.is_empty() {
         return Err(Problems(problems));
     }
