@@ -176,6 +176,9 @@ impl PluginConfig for HiroConfig {
     }
 }
 
+/// Rows per forward pass in relabelling (≈ 0.6 MB of activations per layer).
+const RELABEL_CHUNK: usize = 500;
+
 /// Per-episode state of one mode: the goal in force and the segment being collected.
 #[derive(Clone, Default, Serialize, Deserialize)]
 struct Episode {
@@ -391,21 +394,25 @@ impl Hiro {
                     &sc.sb,
                     &mut |o, rows, out| repr.encode(o, rows, out),
                     &mut |x, rows, out| {
-                        // The candidates' forward pass dominates a meta update: split its rows.
+                        // The candidates' forward pass dominates a meta update: split its rows
+                        // over two threads, in chunks whose activations stay in L2.
                         let (w1, w2) = ws.split_at_mut(1);
                         let h = if parallel { rows / 2 } else { rows };
                         let (ad, id) = (actor.output_dim(), actor.input_dim());
                         let (o1, o2) = out.split_at_mut(h * ad);
                         let (x1, x2) = x.split_at(h * id);
+                        let chunked =
+                            |w: &mut goalspace_core::nn::Workspace, x: &[f32], o: &mut [f32], n: usize| {
+                                for start in (0..n).step_by(RELABEL_CHUNK) {
+                                    let m = RELABEL_CHUNK.min(n - start);
+                                    let y = actor.forward_with(w, &x[start * id..(start + m) * id], None, m);
+                                    o[start * ad..(start + m) * ad].copy_from_slice(y);
+                                }
+                            };
                         crate::td3::both(
                             parallel,
-                            || o1[..h * ad].copy_from_slice(actor.forward_with(&mut w1[0], x1, None, h)),
-                            || {
-                                if rows > h {
-                                    let y = actor.forward_with(&mut w2[0], x2, None, rows - h);
-                                    o2[..(rows - h) * ad].copy_from_slice(y);
-                                }
-                            },
+                            || chunked(&mut w1[0], x1, o1, h),
+                            || chunked(&mut w2[0], x2, o2, rows - h),
                         );
                     },
                     rng,
