@@ -356,14 +356,18 @@ fn train_loop(
     let mut action = vec![0.0; ad];
     let bar = if opts.quiet { ProgressBar::hidden() } else { ProgressBar::new(t.steps) };
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} {per_sec} {msg}")
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.set_position(prog.step);
     let mut last_log = Instant::now();
     let mut last_log_step = prog.step;
     let mut last_success = last_success_rate(&prog.eval_rows);
-    bar.set_message(format!("success {}", last_success.map(|s| format!("{s:.2}")).unwrap_or("-".into())));
+    let mut sps_shown = 0.0;
+    let msg = |sps: f64, succ: Option<f64>| {
+        format!("{sps:.0} steps/s · success {}", succ.map(|s| format!("{s:.2}")).unwrap_or("-".into()))
+    };
+    bar.set_message(msg(sps_shown, last_success));
     while prog.step < t.steps {
         if prog.ep_step == 0 {
             p.env.reset(&mut prog.env_rng, &mut prog.obs);
@@ -429,6 +433,8 @@ fn train_loop(
             let sps = (prog.step - last_log_step) as f64 / dt.max(1e-9);
             let mut values = prog.window.drain_means();
             values.push(("steps_per_s".into(), sps));
+            sps_shown = sps;
+            bar.set_message(msg(sps_shown, last_success));
             prog.metric_rows.push(MetricRow { step: prog.step, episode: prog.episode, values });
             last_log = Instant::now();
             last_log_step = prog.step;
@@ -441,7 +447,7 @@ fn train_loop(
             let rows = evaluate(p, t.eval_episodes, prog.step, t.seed);
             prog.eval_rows.extend(rows);
             last_success = last_success_rate(&prog.eval_rows);
-            bar.set_message(format!("success {:.2}", last_success.unwrap_or(0.0)));
+            bar.set_message(msg(sps_shown, last_success));
             write_eval(dir, &prog.eval_rows)?;
             write_metrics(dir, &prog.metric_rows)?;
         }
