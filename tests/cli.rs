@@ -73,6 +73,7 @@ fn list_prints_kind_name_summary() {
         "representation\txy\t",
         "representation\thiro_orig\t",
         "representation\twhole_obs\t",
+        "representation\tnorl\t",
     ] {
         assert!(lines.iter().any(|l| l.starts_with(want)), "missing {want:?} in\n{out}");
     }
@@ -358,7 +359,7 @@ fn quickstart_with_few_steps_writes_every_file() {
 
 #[test]
 fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
-    for repr in ["xy", "hiro_orig", "whole_obs"] {
+    for repr in ["xy", "hiro_orig", "whole_obs", "norl"] {
         let d = tmp(&format!("repr-{repr}"));
         let o = run_small(
             &d,
@@ -375,6 +376,11 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
         let cfg = std::fs::read_to_string(run_dir(&d).join("config.toml")).unwrap();
         assert!(cfg.contains(&format!("name = \"{repr}\"")));
     }
+    // norl's segments must have the agent's length.
+    let d = tmp("c-mismatch");
+    let o = run_small(&d, &["--set", "representation.name=norl", "--set", "agent.meta_period=5"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("representation.meta_period"), "{}", text(&o).1);
     // An absurd learning rate blows the critic up; the run stops and says where.
     let d = tmp("nan");
     let o = run_small(&d, &["--set", "agent.critic_lr=1e30", "--set", "agent.actor_lr=1e30"]);

@@ -22,6 +22,11 @@ pub trait RepresentationLearner: Send {
     fn hints(&self) -> AgentHints;
     /// f(s) for `rows` observations (rows × obs_dim, row-major) into `out` (rows × goal_dim).
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]);
+    /// The segment length c this learner was built for, if it uses segments' actions; the agent
+    /// checks it against its own meta period.
+    fn meta_period(&self) -> Option<usize> {
+        None
+    }
     /// Whether `update` learns anything.
     fn trainable(&self) -> bool {
         false

@@ -247,6 +247,14 @@ impl Hiro {
                 expected: gd,
             });
         }
+        if let Some(c) = repr.meta_period()
+            && c != cfg.meta_period
+        {
+            return Err(Error::config(
+                "agent.meta_period",
+                format!("is {} but representation.meta_period is {c}; they must agree", cfg.meta_period),
+            ));
+        }
         let hints = repr.hints();
         let mut low_mask = env.obs.mask.clone();
         if cfg.low_zero_xy.or(hints.low_zero_xy) {

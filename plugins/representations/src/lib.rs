@@ -1,6 +1,7 @@
 //! goalspace-representations: one module per representation learner.
 
 pub mod fixed;
+pub mod norl;
 
 use goalspace_core::Registry;
 
@@ -10,6 +11,11 @@ pub fn register(r: &mut Registry) {
         "xy",
         "Oracle goal space: the agent's x, y (reference hiro_xy)",
         |c, env, _| Ok(Box::new(fixed::xy(c, env)?)),
+    );
+    r.add_representation::<norl::NorlConfig>(
+        "norl",
+        "The paper's learned representation (reference variant): f and φ trained with the near-optimal loss",
+        |c, env, rng| Ok(Box::new(norl::Norl::new(c, env, rng)?)),
     );
     r.add_representation::<fixed::HiroOrigConfig>(
         "hiro_orig",

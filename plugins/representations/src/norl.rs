@@ -1,0 +1,680 @@
+//! The paper's representation learner ("Near-Optimal Representation Learning for HRL"), the
+//! reference code's variant (spec/reference.md §4):
+//!
+//! f = obs → 100 → 100 → 2 (time zeroed; x,y zeroed with images), φ = [c actions, s_start] →
+//! 400 → 300 → 2, ψ = f(s_start) + φ, D(z) = τ·Σ_j h_κ(z_j) (Huber scaled by 1/κ), horizon k drawn
+//! with P(k) ∝ 0.99^(k−1) and a ×100 tail at k = c, a 1024-entry FIFO memory of f(s_{t+k}) for the
+//! log-partition, loss = attractive + repulsive with the previous element's target as negative.
+
+use goalspace_core::nn::{Adam, Mlp, MlpSpec};
+use goalspace_core::replay::SegmentBatch;
+use goalspace_core::{
+    AgentHints, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
+};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+/// Which formulation. Only the reference code's is implemented so far.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NorlVariant {
+    Reference,
+}
+
+/// Settings of `norl` (defaults: reference §4, §6).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NorlConfig {
+    pub variant: NorlVariant,
+    /// c: must equal the agent's meta period (the segments hold c actions).
+    pub meta_period: usize,
+    pub goal_dim: usize,
+    /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
+    pub goal_range: f32,
+    /// Suggested meta exploration std (reference hiro_repr: 5).
+    pub meta_explore_std: f32,
+    /// D's scale τ and the Huber κ (reference: 2 and 0.1).
+    pub tau: f32,
+    pub kappa: f32,
+    /// P(k) ∝ horizon_discount^(k−1), times tail_weight at k = c (reference: 0.99, 100).
+    pub horizon_discount: f32,
+    pub tail_weight: f32,
+    /// Rows of the FIFO memory of past f(s_{t+k}) (reference: 1024).
+    pub memory_size: usize,
+    pub lr: f32,
+    pub f_hidden: Vec<usize>,
+    pub phi_hidden: Vec<usize>,
+}
+
+impl Default for NorlConfig {
+    fn default() -> Self {
+        Self {
+            variant: NorlVariant::Reference,
+            meta_period: 10,
+            goal_dim: 2,
+            goal_range: 10.0,
+            meta_explore_std: 5.0,
+            tau: 2.0,
+            kappa: 0.1,
+            horizon_discount: 0.99,
+            tail_weight: 100.0,
+            memory_size: 1024,
+            lr: 1e-4,
+            f_hidden: vec![100, 100],
+            phi_hidden: vec![400, 300],
+        }
+    }
+}
+
+impl PluginConfig for NorlConfig {
+    fn validate(&self) -> Vec<(String, String)> {
+        let mut p = Vec::new();
+        let mut need = |ok: bool, k: &str, m: &str| {
+            if !ok {
+                p.push((k.to_string(), m.to_string()));
+            }
+        };
+        need(self.meta_period >= 1, "meta_period", "must be ≥ 1");
+        need(self.goal_dim >= 1, "goal_dim", "must be ≥ 1");
+        need(self.memory_size >= 1, "memory_size", "must be ≥ 1");
+        for (k, v) in [
+            ("goal_range", self.goal_range),
+            ("tau", self.tau),
+            ("kappa", self.kappa),
+            ("lr", self.lr),
+            ("tail_weight", self.tail_weight),
+            ("meta_explore_std", self.meta_explore_std),
+        ] {
+            need(v > 0.0 && v.is_finite(), k, "must be > 0");
+        }
+        need(
+            self.horizon_discount > 0.0 && self.horizon_discount <= 1.0,
+            "horizon_discount",
+            "must lie in (0, 1]",
+        );
+        need(self.f_hidden.iter().all(|&h| h > 0), "f_hidden", "layer widths must be ≥ 1");
+        need(self.phi_hidden.iter().all(|&h| h > 0), "phi_hidden", "layer widths must be ≥ 1");
+        p
+    }
+}
+
+/// The Huber-based distance of reference §4: D(z) = τ·Σ_j h(z_j), h(x) = x²/(2κ) for |x| ≤ κ,
+/// |x| − κ/2 beyond. Returns D and writes ∂D/∂z.
+pub fn distance(z: &[f32], tau: f32, kappa: f32, grad: &mut [f32]) -> f32 {
+    let mut d = 0.0;
+    for (j, &x) in z.iter().enumerate() {
+        if x.abs() <= kappa {
+            d += 0.5 * x * x / kappa;
+            grad[j] = tau * x / kappa;
+        } else {
+            d += x.abs() - 0.5 * kappa;
+            grad[j] = tau * x.signum();
+        }
+    }
+    tau * d
+}
+
+/// P(k) for k = 1..=c (reference §4 step 1).
+pub fn horizon_probs(c: usize, discount: f32, tail: f32) -> Vec<f64> {
+    let mut w: Vec<f64> = (1..=c).map(|k| (discount as f64).powi(k as i32 - 1)).collect();
+    w[c - 1] *= tail as f64;
+    let s: f64 = w.iter().sum();
+    w.iter().map(|v| v / s).collect()
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+struct State {
+    f: Mlp,
+    phi: Mlp,
+    f_opt: Adam,
+    phi_opt: Adam,
+    /// Oldest first; `memory_size × goal_dim`.
+    memory: Vec<f32>,
+    updates: u64,
+}
+
+pub struct Norl {
+    cfg: NorlConfig,
+    obs_dim: usize,
+    action_dim: usize,
+    space: BoxSpace,
+    cdf: Vec<f64>,
+    st: State,
+    // Scratch (reused every update).
+    f_in: Vec<f32>,
+    phi_in: Vec<f32>,
+    e2: Vec<f32>,
+    psi: Vec<f32>,
+    d_f: Vec<f32>,
+    d_phi: Vec<f32>,
+    log_z: Vec<f32>,
+    horizon: Vec<usize>,
+    gbuf: Vec<f32>,
+    zbuf: Vec<f32>,
+    dbuf: Vec<f32>,
+    /// Tests: hold log Z fixed (it is a stop-gradient), so finite differences see the same loss
+    /// the gradient is of.
+    frozen_log_z: Option<Vec<f32>>,
+}
+
+impl Norl {
+    pub fn new(cfg: NorlConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
+        let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.goal_dim, cfg.meta_period);
+        // f sees the observation with time zeroed and the env's mask (x,y hidden with images).
+        let mut f_mask = env.obs.mask.clone();
+        // φ keeps x,y even with images (reference §4) but not time.
+        let mut phi_mask = vec![1.0; c * ad + od];
+        if let Some(t) = env.obs.time_index {
+            f_mask[t] = 0.0;
+            phi_mask[c * ad + t] = 0.0;
+        }
+        let f = Mlp::new(MlpSpec::new(od, &cfg.f_hidden, gd).with_mask(Some(f_mask)), rng);
+        let phi = Mlp::new(MlpSpec::new(c * ad + od, &cfg.phi_hidden, gd).with_mask(Some(phi_mask)), rng);
+        let p = horizon_probs(c, cfg.horizon_discount, cfg.tail_weight);
+        let cdf = p
+            .iter()
+            .scan(0.0, |s, v| {
+                *s += v;
+                Some(*s)
+            })
+            .collect();
+        let st = State {
+            f_opt: Adam::new(f.num_params(), cfg.lr),
+            phi_opt: Adam::new(phi.num_params(), cfg.lr),
+            f,
+            phi,
+            memory: vec![0.0; cfg.memory_size * gd],
+            updates: 0,
+        };
+        Ok(Self {
+            space: BoxSpace::symmetric(gd, cfg.goal_range),
+            obs_dim: od,
+            action_dim: ad,
+            cdf,
+            cfg,
+            st,
+            f_in: Vec::new(),
+            phi_in: Vec::new(),
+            e2: Vec::new(),
+            psi: Vec::new(),
+            d_f: Vec::new(),
+            d_phi: Vec::new(),
+            log_z: Vec::new(),
+            horizon: Vec::new(),
+            gbuf: Vec::new(),
+            zbuf: Vec::new(),
+            dbuf: Vec::new(),
+            frozen_log_z: None,
+        })
+    }
+
+    /// Draw k ∈ 1..=c from P(k).
+    pub fn sample_horizon(&self, rng: &mut Rng) -> usize {
+        let u: f64 = rng.r#gen();
+        self.cdf.iter().position(|&c| u < c).unwrap_or(self.cdf.len() - 1) + 1
+    }
+
+    /// The FIFO memory, oldest row first.
+    pub fn memory(&self) -> &[f32] {
+        &self.st.memory
+    }
+
+    /// Drop the oldest rows and append `rows` (reference §4 step 4).
+    fn push_memory(&mut self, rows: &[f32]) {
+        let m = &mut self.st.memory;
+        let n = rows.len().min(m.len());
+        m.rotate_left(n);
+        let len = m.len();
+        m[len - n..].copy_from_slice(&rows[rows.len() - n..]);
+    }
+
+    /// The loss of reference §4 on `batch` with the horizons in `self.horizon`, and its gradients into `d_f` (rows: B starts then B targets) and `d_phi`. Forward passes are left
+    /// in the networks' caches. Returns (loss, close, far).
+    #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, e2 and the memory
+    fn loss(&mut self, batch: &SegmentBatch) -> (f32, f32, f32) {
+        let (b, od, ad, gd, c) =
+            (batch.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
+        let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
+        // f on [s_start; s_{start+k}] in one pass.
+        self.f_in.clear();
+        self.f_in.extend_from_slice(&batch.start[..b * od]);
+        for i in 0..b {
+            self.f_in.extend_from_slice(batch.state_at(i, self.horizon[i]));
+        }
+        self.st.f.forward(&self.f_in, None, 2 * b);
+        let fo = self.st.f.output();
+        // φ on [actions, s_start].
+        self.phi_in.clear();
+        for i in 0..b {
+            self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
+            self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
+        }
+        let po = self.st.phi.forward(&self.phi_in, None, b);
+        self.psi.clear();
+        for i in 0..b * gd {
+            self.psi.push(fo[i] + po[i]);
+        }
+        self.e2.clear();
+        self.e2.extend_from_slice(&fo[b * gd..2 * b * gd]);
+        // Memory first takes this batch's targets, then is read (reference §4 step 4).
+        let e2 = std::mem::take(&mut self.e2);
+        self.push_memory(&e2);
+        self.e2 = e2;
+        let mrows = self.cfg.memory_size;
+        let log_m = (mrows as f32).ln();
+        self.gbuf.resize(gd, 0.0);
+        self.zbuf.resize(gd, 0.0);
+        self.dbuf.resize(mrows, 0.0);
+        let (z, gbuf) = (&mut self.zbuf, &mut self.gbuf);
+        self.log_z.clear();
+        for i in 0..b {
+            let psi = &self.psi[i * gd..(i + 1) * gd];
+            // log Z_b = logsumexp_m(−D(ψ_b − M_m)) − log |M| (step 5).
+            let mut mx = f32::NEG_INFINITY;
+            for (m, nd) in self.dbuf.iter_mut().enumerate() {
+                for j in 0..gd {
+                    z[j] = psi[j] - self.st.memory[m * gd + j];
+                }
+                *nd = -distance(z, tau, kappa, gbuf);
+                mx = mx.max(*nd);
+            }
+            let s: f32 = self.dbuf.iter().map(|v| (v - mx).exp()).sum();
+            self.log_z.push(mx + s.ln() - log_m);
+        }
+        if let Some(fz) = &self.frozen_log_z {
+            self.log_z.copy_from_slice(fz);
+        }
+        let z = &mut self.zbuf;
+        self.d_f.clear();
+        self.d_f.resize(2 * b * gd, 0.0);
+        self.d_phi.clear();
+        self.d_phi.resize(b * gd, 0.0);
+        // Attractive term: mean_b D(ψ_b − e2_b) (step 6).
+        let mut close = 0.0;
+        for i in 0..b {
+            for j in 0..gd {
+                z[j] = self.psi[i * gd + j] - self.e2[i * gd + j];
+            }
+            close += distance(z, tau, kappa, &mut self.gbuf);
+            for j in 0..gd {
+                let g = self.gbuf[j] / b as f32;
+                self.d_f[i * gd + j] += g;
+                self.d_phi[i * gd + j] += g;
+                self.d_f[(b + i) * gd + j] -= g;
+            }
+        }
+        close /= b as f32;
+        // Repulsive term: mean over b ≥ 1 of exp(−D(ψ_b − e2_{b−1}) − sg(log Z_b)) (step 7).
+        let mut far = 0.0;
+        let nf = (b.max(2) - 1) as f32;
+        for i in 1..b {
+            for j in 0..gd {
+                z[j] = self.psi[i * gd + j] - self.e2[(i - 1) * gd + j];
+            }
+            let d = distance(z, tau, kappa, &mut self.gbuf);
+            let t = (-d - self.log_z[i]).exp() / nf;
+            far += t;
+            for j in 0..gd {
+                let g = -t * self.gbuf[j];
+                self.d_f[i * gd + j] += g;
+                self.d_phi[i * gd + j] += g;
+                self.d_f[(b + i - 1) * gd + j] -= g;
+            }
+        }
+        (close + far, close, far)
+    }
+
+    /// f and φ parameters (for gradient checks).
+    pub fn nets_mut(&mut self) -> (&mut Mlp, &mut Mlp) {
+        (&mut self.st.f, &mut self.st.phi)
+    }
+
+    /// The loss on `batch` with fixed horizons, without updating anything (memory included).
+    pub fn loss_at(&mut self, batch: &SegmentBatch, horizons: &[usize]) -> f32 {
+        let mem = self.st.memory.clone();
+        self.horizon = horizons.to_vec();
+        let l = self.loss(batch).0;
+        self.st.memory = mem;
+        l
+    }
+
+    /// Gradients of `loss_at` into the networks' `grads` (zeroed first), memory unchanged.
+    pub fn grads_at(&mut self, batch: &SegmentBatch, horizons: &[usize]) -> f32 {
+        let mem = self.st.memory.clone();
+        self.horizon = horizons.to_vec();
+        let l = self.backprop(batch);
+        self.st.memory = mem;
+        l
+    }
+
+    fn backprop(&mut self, batch: &SegmentBatch) -> f32 {
+        let (loss, _, _) = self.loss(batch);
+        // φ's cache holds this batch; f's cache holds [starts; targets].
+        self.st.phi.zero_grad();
+        self.st.phi.backward(&self.d_phi, true, false);
+        self.st.f.zero_grad();
+        let d_f = std::mem::take(&mut self.d_f);
+        self.st.f.backward(&d_f, true, false);
+        self.d_f = d_f;
+        loss
+    }
+
+    pub fn set_memory(&mut self, m: &[f32]) {
+        self.st.memory.copy_from_slice(m);
+    }
+
+    /// Hold log Z at the values of the last loss evaluation (or release it with `false`).
+    pub fn freeze_log_partition(&mut self, on: bool) {
+        self.frozen_log_z = if on { Some(self.log_z.clone()) } else { None };
+    }
+}
+
+impl RepresentationLearner for Norl {
+    fn goal_dim(&self) -> usize {
+        self.cfg.goal_dim
+    }
+    fn goal_space(&self) -> &BoxSpace {
+        &self.space
+    }
+    fn hints(&self) -> AgentHints {
+        AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false }
+    }
+    fn meta_period(&self) -> Option<usize> {
+        Some(self.cfg.meta_period)
+    }
+    fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+        let y = self.st.f.forward(obs, None, rows);
+        out[..y.len()].copy_from_slice(y);
+    }
+    fn trainable(&self) -> bool {
+        true
+    }
+    fn update(&mut self, segments: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
+        if segments.meta_period != self.cfg.meta_period || segments.action_dim != self.action_dim {
+            return Err(Error::Dimension {
+                what: "segments given to norl (meta period × action dim)".into(),
+                got: segments.meta_period * segments.action_dim,
+                expected: self.cfg.meta_period * self.action_dim,
+            });
+        }
+        self.horizon.clear();
+        for _ in 0..segments.len {
+            let k = self.sample_horizon(rng);
+            self.horizon.push(k);
+        }
+        let loss = self.backprop(segments);
+        if !loss.is_finite() {
+            return Err(Error::NonFinite { what: "norl representation loss".into(), step: self.st.updates });
+        }
+        self.st.f_opt.step(&mut self.st.f);
+        self.st.phi_opt.step(&mut self.st.phi);
+        self.st.updates += 1;
+        metrics.record("repr/loss", loss as f64);
+        Ok(())
+    }
+    fn save(&self) -> Vec<u8> {
+        goalspace_core::to_bytes(&self.st)
+    }
+    fn load(&mut self, bytes: &[u8]) -> Result<()> {
+        let st: State = goalspace_core::from_bytes(bytes, "norl representation")?;
+        if st.f.spec != self.st.f.spec
+            || st.phi.spec != self.st.phi.spec
+            || st.memory.len() != self.st.memory.len()
+        {
+            return Err(Error::Checkpoint(
+                "the saved norl networks have other shapes than this manifest builds".into(),
+            ));
+        }
+        self.st = st;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use goalspace_core::{ObsSpec, SuccessRule, TaskSpec};
+    use rand::SeedableRng;
+
+    /// A point walking in a box; obs = an invertible non-linear mix of x,y, then distractors.
+    fn env_spec(obs_dim: usize) -> EnvSpec {
+        EnvSpec {
+            name: "synthetic".into(),
+            obs: ObsSpec {
+                dim: obs_dim,
+                names: (0..obs_dim).map(|i| format!("o{i}")).collect(),
+                xy: [0, 1],
+                time_index: None,
+                mask: vec![1.0; obs_dim],
+                half_range: vec![1.0; obs_dim],
+                position_dims: vec![0, 1],
+                position_half_range: vec![1.0, 1.0],
+            },
+            action: BoxSpace::symmetric(2, 1.0),
+            episode_len: 100,
+            task: TaskSpec {
+                goal_indices: vec![0, 1],
+                train_goals: BoxSpace::symmetric(2, 1.0),
+                eval_goals: vec![],
+                success_rule: SuccessRule::Final,
+                success_threshold: 1.0,
+            },
+        }
+    }
+
+    const DISTRACT: usize = 4;
+    fn observe(x: f32, y: f32, rng: &mut Rng, out: &mut Vec<f32>) {
+        // (u, v) = (x + 0.3·tanh(y/4)·4, y + 0.05·x²/8) is invertible on the box.
+        out.push(0.25 * (x + 1.2 * (y / 4.0).tanh()));
+        out.push(0.25 * (y + 0.05 * x * x / 8.0));
+        for _ in 0..DISTRACT {
+            out.push(3.0 * goalspace_core::normal(rng));
+        }
+    }
+
+    fn segments(n: usize, c: usize, rng: &mut Rng) -> (SegmentBatch, Vec<[f32; 2]>) {
+        let od = 2 + DISTRACT;
+        let mut b = SegmentBatch { len: n, meta_period: c, obs_dim: od, action_dim: 2, ..Default::default() };
+        let mut xy = Vec::new();
+        for _ in 0..n {
+            let (mut x, mut y) = (rng.gen_range(-8.0..8.0f32), rng.gen_range(-8.0..8.0f32));
+            let mut s = Vec::new();
+            observe(x, y, rng, &mut s);
+            b.start.extend_from_slice(&s);
+            xy.push([x, y]);
+            for i in 0..c {
+                if i > 0 {
+                    s.clear();
+                    observe(x, y, rng, &mut s);
+                }
+                b.states.extend_from_slice(&s);
+                let a = [rng.gen_range(-1.0..1.0f32), rng.gen_range(-1.0..1.0f32)];
+                b.actions.extend_from_slice(&a);
+                x = (x + a[0]).clamp(-10.0, 10.0);
+                y = (y + a[1]).clamp(-10.0, 10.0);
+            }
+            s.clear();
+            observe(x, y, rng, &mut s);
+            b.end.extend_from_slice(&s);
+        }
+        (b, xy)
+    }
+
+    /// Affine R² of predicting x and y from f (least squares on [f, 1]), averaged.
+    fn affine_r2(f: &[f32], xy: &[[f32; 2]]) -> f64 {
+        let n = xy.len();
+        let mut total = 0.0;
+        for t in 0..2 {
+            // Normal equations for [f1, f2, 1].
+            let mut a = [[0.0f64; 3]; 3];
+            let mut r = [0.0f64; 3];
+            for i in 0..n {
+                let v = [f[2 * i] as f64, f[2 * i + 1] as f64, 1.0];
+                for p in 0..3 {
+                    for q in 0..3 {
+                        a[p][q] += v[p] * v[q];
+                    }
+                    r[p] += v[p] * xy[i][t] as f64;
+                }
+            }
+            // Solve by Cramer's rule.
+            let det = |m: &[[f64; 3]; 3]| {
+                m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+            };
+            let d = det(&a);
+            let mut w = [0.0; 3];
+            for k in 0..3 {
+                let mut m = a;
+                for p in 0..3 {
+                    m[p][k] = r[p];
+                }
+                w[k] = det(&m) / d;
+            }
+            let mean = xy.iter().map(|p| p[t] as f64).sum::<f64>() / n as f64;
+            let (mut ss_res, mut ss_tot) = (0.0, 0.0);
+            for i in 0..n {
+                let pred = w[0] * f[2 * i] as f64 + w[1] * f[2 * i + 1] as f64 + w[2];
+                ss_res += (xy[i][t] as f64 - pred).powi(2);
+                ss_tot += (xy[i][t] as f64 - mean).powi(2);
+            }
+            total += 1.0 - ss_res / ss_tot;
+        }
+        total / 2.0
+    }
+
+    #[test]
+    fn horizon_sampler_matches_its_distribution() {
+        let p = horizon_probs(10, 0.99, 100.0);
+        let w9 = 0.99f64.powi(9) * 100.0;
+        let z: f64 = (0..9).map(|k| 0.99f64.powi(k)).sum::<f64>() + w9;
+        assert!((p[9] - w9 / z).abs() < 1e-6 && (p[0] - 1.0 / z).abs() < 1e-6);
+        let mut rng = Rng::seed_from_u64(1);
+        let n = norl(&mut rng, 10, NorlConfig::default());
+        let mut counts = [0usize; 10];
+        let draws = 400_000;
+        for _ in 0..draws {
+            counts[n.sample_horizon(&mut rng) - 1] += 1;
+        }
+        for k in 0..10 {
+            let f = counts[k] as f64 / draws as f64;
+            let sd = (p[k] * (1.0 - p[k]) / draws as f64).sqrt();
+            assert!((f - p[k]).abs() < 5.0 * sd, "k = {}: {f} vs {}", k + 1, p[k]);
+        }
+    }
+
+    fn norl(rng: &mut Rng, c: usize, cfg: NorlConfig) -> Norl {
+        Norl::new(NorlConfig { meta_period: c, ..cfg }, &env_spec(2 + DISTRACT), rng).unwrap()
+    }
+
+    #[test]
+    fn memory_is_a_fifo_of_the_targets() {
+        let mut rng = Rng::seed_from_u64(2);
+        let mut n = norl(&mut rng, 3, NorlConfig { memory_size: 8, ..Default::default() });
+        let start: Vec<f32> = (0..16).map(|i| i as f32).collect();
+        n.set_memory(&start);
+        let (b, _) = segments(3, 3, &mut rng);
+        n.horizon = vec![3, 3, 3];
+        n.loss(&b);
+        let mem = n.memory().to_vec();
+        // The three oldest rows are gone, the rest moved up, this batch's f(s_end) appended.
+        assert_eq!(&mem[..10], &start[6..]);
+        let mut e2 = vec![0.0; 6];
+        n.encode(&b.end, 3, &mut e2);
+        for (a, b) in mem[10..].iter().zip(&e2) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn loss_gradients_match_finite_differences() {
+        let mut rng = Rng::seed_from_u64(3);
+        let mut n = norl(
+            &mut rng,
+            4,
+            NorlConfig { memory_size: 16, f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() },
+        );
+        // Larger weights than the init so the Huber's quadratic and linear parts both show up.
+        for net in [&mut n.st.f, &mut n.st.phi] {
+            for p in net.params.iter_mut() {
+                *p = rng.gen_range(-0.5..0.5);
+            }
+        }
+        let (b, _) = segments(6, 4, &mut rng);
+        let mem: Vec<f32> = (0..32).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        n.set_memory(&mem);
+        let hz = vec![1, 4, 2, 3, 4, 1];
+        n.loss_at(&b, &hz);
+        n.freeze_log_partition(true);
+        n.grads_at(&b, &hz);
+        let (gf, gp) = (n.st.f.grads.clone(), n.st.phi.grads.clone());
+        let h = 1e-3f32;
+        let mut checked = 0;
+        for which in 0..2 {
+            let len = if which == 0 { gf.len() } else { gp.len() };
+            for i in (0..len).step_by(7) {
+                let p0 = if which == 0 { n.st.f.params[i] } else { n.st.phi.params[i] };
+                let at = |v: f32, n: &mut Norl| {
+                    if which == 0 {
+                        n.st.f.params[i] = v
+                    } else {
+                        n.st.phi.params[i] = v
+                    }
+                    n.loss_at(&b, &hz) as f64
+                };
+                let fd = (at(p0 + h, &mut n) - at(p0 - h, &mut n)) / (2.0 * h as f64);
+                at(p0, &mut n);
+                let g = if which == 0 { gf[i] } else { gp[i] } as f64;
+                assert!((fd - g).abs() < 3e-3 + 0.02 * g.abs(), "net {which} param {i}: fd {fd} vs {g}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 20);
+    }
+
+    /// The attractive distance D(ψ_b, f(s_b+k)) over the negatives' D(ψ_b, f(s_(b−1)+k)) on held-out
+    /// segments at k = c: a scale-free measure of how well ψ predicts where the segment ends.
+    fn predictive_ratio(n: &mut Norl, held: &SegmentBatch) -> f32 {
+        n.horizon = vec![n.cfg.meta_period; held.len];
+        let mem = n.st.memory.clone();
+        let (_, close, _) = n.loss(held);
+        n.st.memory = mem;
+        let (mut g, mut z) = (vec![0.0; 2], vec![0.0; 2]);
+        let mut neg = 0.0;
+        for i in 1..held.len {
+            for j in 0..2 {
+                z[j] = n.psi[i * 2 + j] - n.e2[(i - 1) * 2 + j];
+            }
+            neg += distance(&z, n.cfg.tau, n.cfg.kappa, &mut g);
+        }
+        close / (neg / (held.len - 1) as f32)
+    }
+
+    #[test]
+    fn learns_the_hidden_xy_and_its_loss_falls() {
+        let mut rng = Rng::seed_from_u64(4);
+        let mut n = norl(&mut rng, 10, NorlConfig { lr: 1e-3, ..Default::default() });
+        let (held, held_xy) = segments(500, 10, &mut rng);
+        let mut f = vec![0.0; 1000];
+        let mut m = goalspace_core::NoMetrics;
+        let r0 = predictive_ratio(&mut n, &held);
+        let mut ratios = Vec::new();
+        for it in 0..1000 {
+            let (b, _) = segments(100, 10, &mut rng);
+            n.update(&b, &mut rng, &mut m).unwrap();
+            if it % 250 == 249 {
+                ratios.push(predictive_ratio(&mut n, &held));
+            }
+        }
+        n.encode(&held.start, 500, &mut f);
+        let r2 = affine_r2(&f, &held_xy);
+        assert!(r2 >= 0.9, "affine R² {r2}");
+        // The raw loss is not scale-free (the memory's log-partition follows f as it spreads out
+        // of its collapsed start, where the loss is ≈ 1), so the test reads its attractive term
+        // relative to the negatives: it must fall from ≈ 1 to well below.
+        assert!(r0 > 0.7, "at init ψ predicts nothing: {r0}");
+        let last = *ratios.last().unwrap();
+        assert!(last < 0.3 && last < r0, "attractive/negative distance {r0} -> {ratios:?}");
+    }
+}
