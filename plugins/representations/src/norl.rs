@@ -635,6 +635,7 @@ mod tests {
 
     /// The attractive distance D(ψ_b, f(s_b+k)) over the negatives' D(ψ_b, f(s_(b−1)+k)) on held-out
     /// segments at k = c: a scale-free measure of how well ψ predicts where the segment ends.
+    #[allow(clippy::needless_range_loop)]
     fn predictive_ratio(n: &mut Norl, held: &SegmentBatch) -> f32 {
         n.horizon = vec![n.cfg.meta_period; held.len];
         let mem = n.st.memory.clone();
