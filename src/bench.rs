@@ -55,7 +55,14 @@ fn collect(
     }
 }
 
-pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bool) -> anyhow::Result<()> {
+pub fn run(
+    reg: &Registry,
+    steps: u64,
+    fill_replay: bool,
+    json: bool,
+    serial: bool,
+    repr: &str,
+) -> anyhow::Result<()> {
     let hcfg = HiroConfig { parallel: !serial, ..HiroConfig::default() };
     let cfg = RunConfig {
         env: Section {
@@ -65,7 +72,7 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bo
                 .map_err(|e| anyhow::anyhow!("{e:?}"))?,
         },
         agent: Section { name: "hiro".into(), settings: serde_json::to_value(&hcfg)? },
-        representation: Section { name: "xy".into(), settings: serde_json::json!({}) },
+        representation: Section { name: repr.into(), settings: serde_json::json!({}) },
         train: TrainConfig::default(),
         output: OutputConfig::default(),
         overrides: vec![],
@@ -120,6 +127,19 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bo
         hiro.update_meta(p.repr.as_mut(), &mut rng, &mut m);
     }
     let meta_us = t0.elapsed().as_secs_f64() / n_meta as f64 * 1e6;
+    let mut repr_us = 0.0;
+    if p.repr.trainable() {
+        let mut sb = goalspace_core::replay::SegmentBatch::default();
+        let n_repr = 300;
+        let mut total = 0.0;
+        for _ in 0..n_repr {
+            hiro.sample_segments(hcfg.repr_batch_size, &mut rng, &mut sb);
+            let t0 = Instant::now();
+            p.repr.update(&sb, &mut rng, &mut m)?;
+            total += t0.elapsed().as_secs_f64();
+        }
+        repr_us = total / n_repr as f64 * 1e6;
+    }
     let mut peak = peak_rss_mib();
     let mut filled = None;
     if fill_replay {
@@ -135,12 +155,12 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bo
         filled = Some((hiro.low_replay_len(), hiro.meta_replay_len(), bytes));
         peak = peak_rss_mib();
     }
-    let update_step_us = env_us + act_us + low_us + meta_us / 10.0;
+    let update_step_us = env_us + act_us + low_us + repr_us + meta_us / 10.0;
     if json {
         println!(
             "{}",
             serde_json::json!({
-                "env": "point_maze", "representation": "xy", "agent": "hiro", "threads": if serial { 1 } else { 2 },
+                "env": "point_maze", "representation": repr, "agent": "hiro", "repr_update_us": repr_us, "threads": if serial { 1 } else { 2 },
                 "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
                 "low_update_us": low_us, "meta_update_us": meta_us,
                 "sum_of_parts_steps_per_s": 1e6 / update_step_us,
@@ -149,13 +169,16 @@ pub fn run(reg: &Registry, steps: u64, fill_replay: bool, json: bool, serial: bo
         );
     } else {
         println!(
-            "goalspace bench: point_maze + hiro + xy, batch 100, hidden 300-300, {} thread(s)",
+            "goalspace bench: point_maze + hiro + {repr}, batch 100, hidden 300-300, {} thread(s)",
             if serial { 1 } else { 2 }
         );
         println!("full training step           {steps_per_s:>10.1} agent steps/s  ({steps} steps)");
         println!("  env step                   {env_us:>10.2} µs");
         println!("  act (low-level actor)      {act_us:>10.2} µs");
         println!("  low-level TD3 update       {low_us:>10.1} µs");
+        if repr_us > 0.0 {
+            println!("  representation update      {repr_us:>10.1} µs");
+        }
         println!("  meta update + relabelling  {meta_us:>10.1} µs  (1 per 10 steps)");
         println!("  sum of parts               {:>10.1} agent steps/s", 1e6 / update_step_us);
         if let Some((l, mrows, bytes)) = filled {

@@ -72,6 +72,9 @@ enum Cmd {
         /// One thread (agent.parallel = false).
         #[arg(long)]
         serial: bool,
+        /// The representation (`xy`, or `norl` to include its update in every step).
+        #[arg(long, default_value = "xy")]
+        representation: String,
     },
 }
 
@@ -146,8 +149,8 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Bench { steps, fill_replay, json, serial } => {
-            match bench::run(&reg, steps, fill_replay, json, serial) {
+        Cmd::Bench { steps, fill_replay, json, serial, representation } => {
+            match bench::run(&reg, steps, fill_replay, json, serial, &representation) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("error: {e:#}");

@@ -323,6 +323,10 @@ impl Hiro {
     pub fn meta_replay_len(&self) -> usize {
         self.p.meta_replay.len()
     }
+    /// Draw `n` segments from the meta replay (benchmarks, offline fitting).
+    pub fn sample_segments(&self, n: usize, rng: &mut Rng, out: &mut SegmentBatch) {
+        self.p.meta_replay.sample(n, rng, out);
+    }
 
     fn episode(&mut self, mode: Mode) -> &mut Episode {
         match mode {
