@@ -2,6 +2,7 @@
 
 mod bench;
 mod manifest;
+mod repr_cmd;
 mod runner;
 
 use clap::{Parser, Subcommand};
@@ -58,6 +59,9 @@ enum Cmd {
         #[arg(long, hide = true)]
         crash_after_checkpoint: bool,
     },
+    /// Representation tools.
+    #[command(subcommand)]
+    Repr(ReprCmd),
     /// Time the full training step and its parts on Point Maze (agent steps/s, µs per part).
     Bench {
         /// Timed training steps.
@@ -75,6 +79,23 @@ enum Cmd {
         /// The representation (`xy`, or `norl` to include its update in every step).
         #[arg(long, default_value = "xy")]
         representation: String,
+    },
+}
+
+#[derive(Subcommand)]
+enum ReprCmd {
+    /// Fidelity of a run's representation: affine R² from f(s) to the true x,y on held-out states
+    /// of the trained policy, and Spearman's ρ between embedding and in-maze shortest-path distances.
+    Score {
+        run: PathBuf,
+        /// Deterministic episodes per evaluation goal.
+        #[arg(long, default_value_t = 4)]
+        episodes: usize,
+        /// Random state pairs for the geodesic correlation.
+        #[arg(long, default_value_t = 2000)]
+        pairs: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
 }
 
@@ -148,6 +169,23 @@ fn main() -> ExitCode {
                 }
             }
             ExitCode::SUCCESS
+        }
+        Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed }) => {
+            match repr_cmd::score(&reg, &run, episodes, pairs, seed) {
+                Ok(s) => {
+                    println!("states {}", s.states);
+                    println!("affine_r2 {:.4}", s.affine_r2);
+                    match s.geodesic_spearman {
+                        Some(r) => println!("geodesic_spearman {r:.4} ({} pairs)", s.pairs),
+                        None => println!("geodesic_spearman - (the env has no maze map)"),
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
         }
         Cmd::Bench { steps, fill_replay, json, serial, representation } => {
             match bench::run(&reg, steps, fill_replay, json, serial, &representation) {

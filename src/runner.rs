@@ -98,7 +98,7 @@ pub struct EvalRow {
 /// Counters, random streams, the current episode and the result rows: the runner's part of a
 /// checkpoint.
 #[derive(Clone, Serialize, Deserialize)]
-struct Progress {
+pub struct Progress {
     step: u64,
     episode: u64,
     ep_step: usize,
@@ -252,7 +252,7 @@ fn write_checkpoint(dir: &Path, p: &Plugins, prog: &Progress) -> anyhow::Result<
     Ok(())
 }
 
-fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
+pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
     let mut ck = dir.join("checkpoint");
     if !ck.join("run.bin").exists() && dir.join("checkpoint.old").join("run.bin").exists() {
         ck = dir.join("checkpoint.old");
@@ -307,7 +307,8 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
                 config_path.display()
             );
         }
-        let prog = load_checkpoint(&dir, &mut p)?;
+        let prog = load_checkpoint(&dir, &mut p)
+            .context("--resume needs a checkpoint; run without --resume to start fresh")?;
         std::fs::remove_file(dir.join("done")).ok();
         std::fs::write(&config_path, &resolved)?;
         prog

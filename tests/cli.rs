@@ -389,3 +389,30 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
     assert!(err.contains("non-finite") && err.contains("training step"), "{err}");
     assert!(!run_dir(&d).join("done").exists());
 }
+
+#[test]
+fn repr_score_reads_a_finished_run() {
+    let d = tmp("score");
+    assert!(run_small(&d, &[]).status.success());
+    let o = bin()
+        .args(["repr", "score"])
+        .arg(run_dir(&d))
+        .args(["--episodes", "2", "--pairs", "300"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let get = |k: &str| -> f64 {
+        out.lines()
+            .find_map(|l| l.strip_prefix(k))
+            .and_then(|v| v.split_whitespace().next()?.parse().ok())
+            .unwrap()
+    };
+    // xy is the position itself: the affine fit is exact.
+    assert!(get("affine_r2 ") > 0.999, "{out}");
+    let rho = get("geodesic_spearman ");
+    assert!(rho > 0.3 && rho <= 1.0, "{out}");
+    let o = bin().args(["repr", "score"]).arg(d.join("nowhere")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("not a run directory"));
+}

@@ -4,6 +4,7 @@
 pub mod agent;
 pub mod env;
 pub mod error;
+pub mod fidelity;
 pub mod nn;
 pub mod registry;
 pub mod replay;
@@ -16,7 +17,7 @@ pub use env::Env;
 pub use error::{Error, Result};
 pub use registry::{Kind, PluginConfig, Registry};
 pub use repr::{AgentHints, RepresentationLearner};
-pub use spec::{BoxSpace, EnvSpec, ObsSpec, SuccessRule, TaskSpec};
+pub use spec::{BoxSpace, EnvSpec, GridMap, ObsSpec, SuccessRule, TaskSpec};
 
 pub use rand_chacha::ChaCha8Rng as Rng;
 

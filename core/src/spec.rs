@@ -113,6 +113,33 @@ impl TaskSpec {
     }
 }
 
+/// A maze as a grid of square cells (for geodesic distances and for drawing the walls).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct GridMap {
+    /// Cell size in world units.
+    pub cell: f32,
+    /// World x, y of the centre of cell (row 0, column 0); rows follow +y, columns +x.
+    pub x0: f32,
+    pub y0: f32,
+    pub rows: usize,
+    pub cols: usize,
+    /// Row-major: whether the cell is a wall (or otherwise impassable).
+    pub blocked: Vec<bool>,
+}
+
+impl GridMap {
+    /// The cell (row, col) holding world (x, y), if inside the grid.
+    pub fn cell_of(&self, x: f32, y: f32) -> Option<(usize, usize)> {
+        let c = ((x - self.x0) / self.cell + 0.5).floor();
+        let r = ((y - self.y0) / self.cell + 0.5).floor();
+        (r >= 0.0 && c >= 0.0 && (r as usize) < self.rows && (c as usize) < self.cols)
+            .then_some((r as usize, c as usize))
+    }
+    pub fn is_blocked(&self, r: usize, c: usize) -> bool {
+        self.blocked[r * self.cols + c]
+    }
+}
+
 /// Everything the agent and the learner may know about an environment.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EnvSpec {
@@ -121,6 +148,8 @@ pub struct EnvSpec {
     pub action: BoxSpace,
     pub episode_len: usize,
     pub task: TaskSpec,
+    /// The maze's grid, for envs that are grid mazes.
+    pub map: Option<GridMap>,
 }
 
 impl EnvSpec {

@@ -143,6 +143,18 @@ impl Maze {
             (x - cx).abs() <= hs && (y - cy).abs() <= hs
         })
     }
+    /// The grid as the core contract describes it (walls block; chasms block the point too).
+    pub fn grid_map(&self) -> goalspace_core::GridMap {
+        let (x0, y0) = self.cell_center(0, 0);
+        goalspace_core::GridMap {
+            cell: self.scale,
+            x0,
+            y0,
+            rows: self.rows(),
+            cols: self.cols(),
+            blocked: self.grid.iter().flatten().map(|c| matches!(c, Cell::Wall | Cell::Chasm)).collect(),
+        }
+    }
     /// World x,y extent of the whole grid (min_x, min_y, max_x, max_y).
     pub fn extent(&self) -> [f32; 4] {
         let (x0, y0) = self.cell_center(0, 0);

@@ -115,6 +115,7 @@ impl PointMaze {
                 success_rule: cfg.success_rule,
                 success_threshold: cfg.success_threshold,
             },
+            map: Some(maze.grid_map()),
         };
         Ok(Self { spec, maze, cfg, state: State::default() })
     }

@@ -459,6 +459,7 @@ mod tests {
                 success_rule: SuccessRule::Final,
                 success_threshold: 1.0,
             },
+            map: None,
         }
     }
 
@@ -500,48 +501,11 @@ mod tests {
         (b, xy)
     }
 
-    /// Affine R² of predicting x and y from f (least squares on [f, 1]), averaged.
+    /// Affine R² of predicting x and y from f, fitted and scored on the same states.
     fn affine_r2(f: &[f32], xy: &[[f32; 2]]) -> f64 {
-        let n = xy.len();
-        let mut total = 0.0;
-        for t in 0..2 {
-            // Normal equations for [f1, f2, 1].
-            let mut a = [[0.0f64; 3]; 3];
-            let mut r = [0.0f64; 3];
-            for i in 0..n {
-                let v = [f[2 * i] as f64, f[2 * i + 1] as f64, 1.0];
-                for p in 0..3 {
-                    for q in 0..3 {
-                        a[p][q] += v[p] * v[q];
-                    }
-                    r[p] += v[p] * xy[i][t] as f64;
-                }
-            }
-            // Solve by Cramer's rule.
-            let det = |m: &[[f64; 3]; 3]| {
-                m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-                    - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-                    + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-            };
-            let d = det(&a);
-            let mut w = [0.0; 3];
-            for k in 0..3 {
-                let mut m = a;
-                for p in 0..3 {
-                    m[p][k] = r[p];
-                }
-                w[k] = det(&m) / d;
-            }
-            let mean = xy.iter().map(|p| p[t] as f64).sum::<f64>() / n as f64;
-            let (mut ss_res, mut ss_tot) = (0.0, 0.0);
-            for i in 0..n {
-                let pred = w[0] * f[2 * i] as f64 + w[1] * f[2 * i + 1] as f64 + w[2];
-                ss_res += (xy[i][t] as f64 - pred).powi(2);
-                ss_tot += (xy[i][t] as f64 - mean).powi(2);
-            }
-            total += 1.0 - ss_res / ss_tot;
-        }
-        total / 2.0
+        let t: Vec<f32> = xy.iter().flatten().copied().collect();
+        let all: Vec<usize> = (0..xy.len()).collect();
+        goalspace_core::fidelity::affine_r2(f, 2, &t, 2, &all, &all)
     }
 
     #[test]

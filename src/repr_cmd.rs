@@ -1,0 +1,92 @@
+//! `goalspace repr score RUN`: how faithful a run's learned representation is to the agent's
+//! position, on states from the trained policy (NORL issue, fidelity score).
+
+use crate::manifest::Manifest;
+use crate::runner::{build, load_checkpoint};
+use anyhow::{Context, bail};
+use goalspace_core::fidelity::{Geodesic, affine_r2, spearman};
+use goalspace_core::{Mode, Registry, StepRecord, rng_stream};
+use rand::Rng as _;
+use std::path::Path;
+
+pub struct Score {
+    pub states: usize,
+    pub affine_r2: f64,
+    pub geodesic_spearman: Option<f64>,
+    pub pairs: usize,
+}
+
+/// Roll out the run's deterministic policies from its checkpoint (`episodes` per evaluation
+/// goal), embed every state, and score the embedding.
+pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u64) -> anyhow::Result<Score> {
+    let cfg_path = run.join("config.toml");
+    if !cfg_path.exists() {
+        bail!("{} is not a run directory (no config.toml)", run.display());
+    }
+    let m = Manifest::load(&cfg_path, &[]).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
+    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
+    let mut p = build(reg, &cfg)?;
+    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    let spec = p.eval_env.spec().clone();
+    let (od, ad, gd) = (spec.obs_dim(), spec.action_dim(), p.repr.goal_dim());
+    let mut rng = rng_stream(seed, 77);
+    let (mut obs, mut next, mut act) = (vec![0.0; od], vec![0.0; od], vec![0.0; ad]);
+    let (mut states, mut episode_of) = (Vec::new(), Vec::new());
+    let mut e = 0usize;
+    for goal in &spec.task.eval_goals {
+        for _ in 0..episodes {
+            p.eval_env.reset(&mut rng, &mut obs);
+            p.agent.reset(Mode::Eval, &obs, goal, p.repr.as_mut());
+            for _ in 0..spec.episode_len {
+                states.extend_from_slice(&obs);
+                episode_of.push(e);
+                p.agent.act(Mode::Eval, &obs, goal, p.repr.as_mut(), &mut rng, &mut act);
+                p.eval_env.step(&act, &mut next);
+                let r = spec.task.reward(&next, goal);
+                let rec = StepRecord {
+                    obs: &obs,
+                    action: &act,
+                    next_obs: &next,
+                    task_reward: r,
+                    task_goal: goal,
+                    next_task_goal: goal,
+                };
+                p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), &mut rng);
+                std::mem::swap(&mut obs, &mut next);
+            }
+            e += 1;
+        }
+    }
+    let n = episode_of.len();
+    let mut emb = vec![0.0; n * gd];
+    p.repr.encode(&states, n, &mut emb);
+    let [ix, iy] = spec.obs.xy;
+    let xy: Vec<f32> = (0..n).flat_map(|i| [states[i * od + ix], states[i * od + iy]]).collect();
+    // Fit on even episodes, score on odd ones (held-out states).
+    let (fit, eval): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| episode_of[i] % 2 == 0);
+    if fit.is_empty() || eval.is_empty() {
+        bail!("need at least 2 episodes to hold states out (got {e})");
+    }
+    let r2 = affine_r2(&emb, gd, &xy, 2, &fit, &eval);
+    let geodesic_spearman = spec.map.as_ref().map(|map| {
+        let g = Geodesic::new(map, 4);
+        let (mut de, mut dg) = (Vec::new(), Vec::new());
+        let mut tries = 0;
+        while de.len() < pairs && tries < pairs * 20 {
+            tries += 1;
+            let (a, b) = (rng.gen_range(0..n), rng.gen_range(0..n));
+            let Some(field) = g.field(xy[2 * a], xy[2 * a + 1]) else { continue };
+            let Some(d) = g.lookup(&field, xy[2 * b], xy[2 * b + 1]) else { continue };
+            let e: f32 = (0..gd).map(|j| (emb[a * gd + j] - emb[b * gd + j]).powi(2)).sum::<f32>().sqrt();
+            de.push(e as f64);
+            dg.push(d as f64);
+        }
+        (spearman(&de, &dg), de.len())
+    });
+    Ok(Score {
+        states: n,
+        affine_r2: r2,
+        geodesic_spearman: geodesic_spearman.map(|x| x.0),
+        pairs: geodesic_spearman.map(|x| x.1).unwrap_or(0),
+    })
+}
