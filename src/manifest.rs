@@ -310,7 +310,7 @@ fn source_of(fig: &Figment, key: &str, file: &str) -> String {
     let mut k = key.to_string();
     loop {
         if let Some(md) = fig.find_metadata(&k) {
-            return md.name.to_string();
+            return describe_source(md);
         }
         match k.rfind('.') {
             Some(i) => k.truncate(i),
@@ -319,12 +319,20 @@ fn source_of(fig: &Figment, key: &str, file: &str) -> String {
     }
 }
 
+/// "TOML file `path`", "`GOALSPACE_` environment variable(s)", "--set k=v".
+fn describe_source(md: &Metadata) -> String {
+    match &md.source {
+        Some(figment::Source::File(p)) => format!("{} `{}`", md.name, p.display()),
+        _ => md.name.to_string(),
+    }
+}
+
 fn figment_problems(e: figment::Error, file: &str) -> Problems {
     Problems(
         e.into_iter()
             .map(|e| Problem {
                 path: if e.path.is_empty() { "-".into() } else { e.path.join(".") },
-                source: e.metadata.as_ref().map(|m| m.name.to_string()).unwrap_or_else(|| file.into()),
+                source: e.metadata.as_ref().map(describe_source).unwrap_or_else(|| file.into()),
                 message: e.kind.to_string(),
             })
             .collect(),
