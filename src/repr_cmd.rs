@@ -2,10 +2,10 @@
 //! position, on states from the trained policy (NORL issue, fidelity score).
 
 use crate::manifest::Manifest;
-use crate::runner::{build, load_checkpoint};
+use crate::runner::{build, eval_episode, load_checkpoint};
 use anyhow::{Context, bail};
 use goalspace_core::fidelity::{Geodesic, affine_r2, spearman};
-use goalspace_core::{Mode, Registry, StepRecord, rng_stream};
+use goalspace_core::{Registry, rng_stream};
 use rand::Rng as _;
 use std::path::Path;
 
@@ -28,32 +28,16 @@ pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u6
     let mut p = build(reg, &cfg)?;
     load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
     let spec = p.eval_env.spec().clone();
-    let (od, ad, gd) = (spec.obs_dim(), spec.action_dim(), p.repr.goal_dim());
+    let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(seed, 77);
-    let (mut obs, mut next, mut act) = (vec![0.0; od], vec![0.0; od], vec![0.0; ad]);
     let (mut states, mut episode_of) = (Vec::new(), Vec::new());
     let mut e = 0usize;
     for goal in &spec.task.eval_goals {
         for _ in 0..episodes {
-            p.eval_env.reset(&mut rng, &mut obs);
-            p.agent.reset(Mode::Eval, &obs, goal, p.repr.as_mut());
-            for _ in 0..spec.episode_len {
-                states.extend_from_slice(&obs);
+            eval_episode(&mut p, goal, &mut rng, &mut |obs| {
+                states.extend_from_slice(obs);
                 episode_of.push(e);
-                p.agent.act(Mode::Eval, &obs, goal, p.repr.as_mut(), &mut rng, &mut act);
-                p.eval_env.step(&act, &mut next);
-                let r = spec.task.reward(&next, goal);
-                let rec = StepRecord {
-                    obs: &obs,
-                    action: &act,
-                    next_obs: &next,
-                    task_reward: r,
-                    task_goal: goal,
-                    next_task_goal: goal,
-                };
-                p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), &mut rng);
-                std::mem::swap(&mut obs, &mut next);
-            }
+            });
             e += 1;
         }
     }

@@ -134,39 +134,54 @@ fn goal_label(g: &[f32]) -> String {
     format!("({})", parts.join(","))
 }
 
-/// Evaluate deterministic policies: `episodes` per evaluation goal, starting from fresh resets.
-pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<EvalRow> {
+/// One deterministic episode toward `goal` from a fresh reset of the evaluation env. `visit`
+/// sees each observation before the step taken from it. Returns (Σ r_task, final distance,
+/// smallest distance).
+pub fn eval_episode(
+    p: &mut Plugins,
+    goal: &[f32],
+    rng: &mut Rng,
+    visit: &mut dyn FnMut(&[f32]),
+) -> (f64, f32, f32) {
     let spec = p.eval_env.spec().clone();
-    let mut rng = rng_stream(seed, streams::EVAL + step);
     let (od, ad) = (spec.obs_dim(), spec.action_dim());
     let (mut obs, mut next, mut action) = (vec![0.0; od], vec![0.0; od], vec![0.0; ad]);
+    p.eval_env.reset(rng, &mut obs);
+    p.agent.reset(Mode::Eval, &obs, goal, p.repr.as_mut());
+    let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, spec.task.distance(&obs, goal));
+    for _ in 0..spec.episode_len {
+        visit(&obs);
+        p.agent.act(Mode::Eval, &obs, goal, p.repr.as_mut(), rng, &mut action);
+        p.eval_env.step(&action, &mut next);
+        let r = spec.task.reward(&next, goal);
+        ret += r as f64;
+        d = -r;
+        min_d = min_d.min(d);
+        let rec = StepRecord {
+            obs: &obs,
+            action: &action,
+            next_obs: &next,
+            task_reward: r,
+            task_goal: goal,
+            next_task_goal: goal,
+        };
+        p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), rng);
+        std::mem::swap(&mut obs, &mut next);
+    }
+    (ret, d, min_d)
+}
+
+/// Evaluate deterministic policies: `episodes` per evaluation goal, starting from fresh resets.
+pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<EvalRow> {
+    let task = p.eval_env.spec().task.clone();
+    let mut rng = rng_stream(seed, streams::EVAL + step);
     let mut rows = Vec::new();
-    for goal in &spec.task.eval_goals {
+    for goal in &task.eval_goals {
         for e in 0..episodes {
-            p.eval_env.reset(&mut rng, &mut obs);
-            p.agent.reset(Mode::Eval, &obs, goal, p.repr.as_mut());
-            let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, spec.task.distance(&obs, goal));
-            for _ in 0..spec.episode_len {
-                p.agent.act(Mode::Eval, &obs, goal, p.repr.as_mut(), &mut rng, &mut action);
-                p.eval_env.step(&action, &mut next);
-                let r = spec.task.reward(&next, goal);
-                ret += r as f64;
-                d = -r;
-                min_d = min_d.min(d);
-                let rec = StepRecord {
-                    obs: &obs,
-                    action: &action,
-                    next_obs: &next,
-                    task_reward: r,
-                    task_goal: goal,
-                    next_task_goal: goal,
-                };
-                p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), &mut rng);
-                std::mem::swap(&mut obs, &mut next);
-            }
-            let success = match spec.task.success_rule {
-                SuccessRule::Final => d < spec.task.success_threshold,
-                SuccessRule::Any => min_d < spec.task.success_threshold,
+            let (ret, d, min_d) = eval_episode(p, goal, &mut rng, &mut |_| {});
+            let success = match task.success_rule {
+                SuccessRule::Final => d < task.success_threshold,
+                SuccessRule::Any => min_d < task.success_threshold,
             };
             rows.push(EvalRow {
                 step,
