@@ -1,6 +1,7 @@
 //! `goalspace`: the command line.
 
 mod bench;
+mod figure;
 mod manifest;
 mod repr_cmd;
 mod runner;
@@ -161,6 +162,13 @@ fn main() -> ExitCode {
                         }
                         println!("{}", out.dir.display());
                         print!("{}", runner::success_table(&out.eval_rows));
+                        let png = out.dir.join("embedding.png");
+                        if png.exists() {
+                            println!(
+                                "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",
+                                png.display()
+                            );
+                        }
                     }
                     Err(e) => {
                         eprintln!("error: {e:#}");

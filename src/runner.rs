@@ -45,6 +45,7 @@ pub mod streams {
     pub const ENV: u64 = 2;
     pub const AGENT: u64 = 3;
     pub const GOALS: u64 = 4;
+    pub const FIGURE: u64 = 5;
     /// Evaluation at step s uses stream EVAL + s, so it needs no checkpointed state.
     pub const EVAL: u64 = 1 << 40;
 }
@@ -194,6 +195,30 @@ pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<E
         }
     }
     rows
+}
+
+/// `embedding.png`: one deterministic trajectory per evaluation goal, its x,y over the maze
+/// beside its f(s) (the first two dims of f), coloured by time (the paper's Figure 2).
+pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<PathBuf> {
+    let spec = p.eval_env.spec().clone();
+    let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
+    let mut rng = rng_stream(seed, streams::FIGURE);
+    let mut trajs = Vec::new();
+    for goal in &spec.task.eval_goals {
+        let mut states = Vec::new();
+        eval_episode(p, goal, &mut rng, &mut |o| states.extend_from_slice(o));
+        let n = states.len() / od;
+        let mut emb = vec![0.0; n * gd];
+        p.repr.encode(&states, n, &mut emb);
+        let [ix, iy] = spec.obs.xy;
+        trajs.push(crate::figure::Trajectory {
+            xy: (0..n).map(|i| (states[i * od + ix], states[i * od + iy])).collect(),
+            emb: (0..n).map(|i| (emb[i * gd], if gd > 1 { emb[i * gd + 1] } else { 0.0 })).collect(),
+        });
+    }
+    let path = dir.join("embedding.png");
+    crate::figure::embedding_png(&path, spec.map.as_ref(), &trajs)?;
+    Ok(path)
 }
 
 fn write_eval(dir: &Path, rows: &[EvalRow]) -> anyhow::Result<()> {
@@ -479,6 +504,7 @@ fn train_loop(
         }
     }
     bar.finish_and_clear();
+    write_figure(p, dir, t.seed).context("drawing embedding.png")?;
     let summary = serde_json::json!({
         "steps": prog.step,
         "episodes": prog.episode,

@@ -228,11 +228,16 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
         "checkpoint/env.bin",
         "checkpoint/run.bin",
         "checkpoint/meta.json",
+        "embedding.png",
         "done",
     ] {
         assert!(rd.join(f).exists(), "missing {f}");
     }
     assert!(out.contains("evaluation at step 1200"), "{out}");
+    assert!(out.contains("embedding.png"), "{out}");
+    let png = std::fs::read(rd.join("embedding.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert!(png.len() > 2000, "a real picture, {} bytes", png.len());
     for g in ["(8,0)", "(8,8)", "(0,8)"] {
         assert!(out.contains(g), "{out}");
     }
