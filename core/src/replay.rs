@@ -132,10 +132,9 @@ impl TransitionReplay {
         self.buf.is_empty()
     }
     pub fn push(&mut self, s: &[f32], a: &[f32], s2: &[f32], g: &[f32], g2: &[f32]) {
-        let l = self.layout.clone();
         let row = self.buf.push_slot();
         for (i, v) in [s, a, s2, g, g2].into_iter().enumerate() {
-            l.field_mut(row, i).copy_from_slice(v);
+            self.layout.field_mut(row, i).copy_from_slice(v);
         }
         self.buf.commit();
     }
@@ -242,7 +241,6 @@ impl SegmentReplay {
         self.buf.is_empty()
     }
     pub fn push(&mut self, s: &Segment) {
-        let l = self.layout.clone();
         let row = self.buf.push_slot();
         let fields: [&[f32]; 8] = [
             s.start,
@@ -255,7 +253,7 @@ impl SegmentReplay {
             s.next_task_goal,
         ];
         for (i, v) in fields.into_iter().enumerate() {
-            l.field_mut(row, i).copy_from_slice(v);
+            self.layout.field_mut(row, i).copy_from_slice(v);
         }
         self.buf.commit();
     }
