@@ -16,19 +16,33 @@ fn peak_rss_mib() -> Option<f64> {
 }
 
 /// Collect `n` env steps into the agent's replay (no updates), as in training.
-fn collect(
-    p: &mut Plugins,
-    hiro: &mut Hiro,
-    n: u64,
-    rng: &mut goalspace_core::Rng,
-    obs: &mut Vec<f32>,
-    goal: &mut Vec<f32>,
-    t: &mut usize,
-) {
+/// The training episode being collected, with its buffers (reused: the timed loop collects one
+/// step per call and must not allocate).
+struct Rollout {
+    spec: goalspace_core::EnvSpec,
+    obs: Vec<f32>,
+    next: Vec<f32>,
+    a: Vec<f32>,
+    goal: Vec<f32>,
+    t: usize,
+}
+
+impl Rollout {
+    fn new(spec: &goalspace_core::EnvSpec) -> Self {
+        Self {
+            spec: spec.clone(),
+            obs: vec![0.0; spec.obs_dim()],
+            next: vec![0.0; spec.obs_dim()],
+            a: vec![0.0; spec.action_dim()],
+            goal: vec![0.0; spec.task.goal_dim()],
+            t: 0,
+        }
+    }
+}
+
+fn collect(p: &mut Plugins, hiro: &mut Hiro, n: u64, rng: &mut goalspace_core::Rng, ro: &mut Rollout) {
     use goalspace_core::Agent;
-    let spec = p.env.spec().clone();
-    let mut next = vec![0.0; spec.obs_dim()];
-    let mut a = vec![0.0; spec.action_dim()];
+    let Rollout { spec, obs, next, a, goal, t } = ro;
     for _ in 0..n {
         if *t == 0 {
             p.env.reset(rng, obs);
@@ -38,19 +52,19 @@ fn collect(
             }
             hiro.reset(Mode::Train, obs, goal, p.repr.as_mut());
         }
-        hiro.act(Mode::Train, obs, goal, p.repr.as_mut(), rng, &mut a);
-        p.env.step(&a, &mut next);
-        let r = spec.task.reward(&next, goal);
+        hiro.act(Mode::Train, obs, goal, p.repr.as_mut(), rng, a);
+        p.env.step(a, next);
+        let r = spec.task.reward(next, goal);
         let rec = StepRecord {
             obs,
-            action: &a,
-            next_obs: &next,
+            action: a,
+            next_obs: next,
             task_reward: r,
             task_goal: goal,
             next_task_goal: goal,
         };
         hiro.observe(Mode::Train, &rec, p.repr.as_mut(), rng);
-        std::mem::swap(obs, &mut next);
+        std::mem::swap(obs, next);
         *t = (*t + 1) % spec.episode_len;
     }
 }
@@ -82,19 +96,19 @@ pub fn run(
     let mut init = rng_stream(0, 99);
     let mut hiro = Hiro::new(hcfg.clone(), &spec, p.repr.as_ref(), &mut init)?;
     let mut rng = rng_stream(0, 7);
-    let (mut obs, mut goal, mut t) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.task.goal_dim()], 0usize);
+    let mut ro = Rollout::new(&spec);
     // Warm-up as in training (2 500 steps), then a few hundred updates to settle caches.
-    collect(&mut p, &mut hiro, 2_500, &mut rng, &mut obs, &mut goal, &mut t);
+    collect(&mut p, &mut hiro, 2_500, &mut rng, &mut ro);
     let mut m = NoMetrics;
     use goalspace_core::Agent;
     for s in 0..300u64 {
-        collect(&mut p, &mut hiro, 1, &mut rng, &mut obs, &mut goal, &mut t);
+        collect(&mut p, &mut hiro, 1, &mut rng, &mut ro);
         hiro.update(2_501 + s, p.repr.as_mut(), &mut rng, &mut m)?;
     }
     // Full training step: act + env step + observe + update (low every step, meta every 10th).
     let t0 = Instant::now();
     for s in 0..steps {
-        collect(&mut p, &mut hiro, 1, &mut rng, &mut obs, &mut goal, &mut t);
+        collect(&mut p, &mut hiro, 1, &mut rng, &mut ro);
         hiro.update(2_801 + s, p.repr.as_mut(), &mut rng, &mut m)?;
     }
     let full = t0.elapsed().as_secs_f64();
@@ -112,7 +126,7 @@ pub fn run(
     let mut a = vec![0.0; spec.action_dim()];
     let t0 = Instant::now();
     for _ in 0..n_act {
-        hiro.act(Mode::Train, &obs, &goal, p.repr.as_mut(), &mut rng, &mut a);
+        hiro.act(Mode::Train, &ro.obs, &ro.goal, p.repr.as_mut(), &mut rng, &mut a);
     }
     let act_us = t0.elapsed().as_secs_f64() / n_act as f64 * 1e6;
     let n_low = 500;
@@ -146,7 +160,7 @@ pub fn run(
         let cap = HiroConfig::default().buffer_size as u64;
         // One meta row per 10 env steps: filling the meta buffer fills the low one ten times over.
         let need = (cap * 10).saturating_sub(hiro.meta_replay_len() as u64 * 10);
-        collect(&mut p, &mut hiro, need, &mut rng, &mut obs, &mut goal, &mut t);
+        collect(&mut p, &mut hiro, need, &mut rng, &mut ro);
         for s in 0..200u64 {
             hiro.update(10 + s, p.repr.as_mut(), &mut rng, &mut m)?;
         }

@@ -10,6 +10,7 @@ pub type BatchFn<'a> = dyn FnMut(&[f32], usize, &mut [f32]) + 'a;
 /// Reusable buffers for relabelling.
 #[derive(Default, Clone)]
 pub struct RelabelScratch {
+    pub inv_h2: Vec<f32>,
     pub f_states: Vec<f32>,
     pub f_end: Vec<f32>,
     pub candidates: Vec<f32>,
@@ -85,7 +86,9 @@ pub fn relabel_goals(
     }
     sc.predicted.resize(n * k * c * ad, 0.0);
     low_policy(&sc.inputs, n * k * c, &mut sc.predicted);
-    let inv_h2: Vec<f32> = (0..ad).map(|d| 1.0 / (r.action_space.half_range(d).powi(2))).collect();
+    sc.inv_h2.clear();
+    sc.inv_h2.extend((0..ad).map(|d| 1.0 / (r.action_space.half_range(d).powi(2))));
+    let inv_h2 = &sc.inv_h2;
     let mut kept = 0;
     sc.scores.resize(k, 0.0);
     for b in 0..n {
