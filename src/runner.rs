@@ -148,26 +148,34 @@ pub fn eval_episode(
     let (od, ad) = (spec.obs_dim(), spec.action_dim());
     let (mut obs, mut next, mut action) = (vec![0.0; od], vec![0.0; od], vec![0.0; ad]);
     p.eval_env.reset(rng, &mut obs);
-    p.agent.reset(Mode::Eval, &obs, goal, p.repr.as_mut());
-    let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, spec.task.distance(&obs, goal));
+    // Images tasks hand the agent goals relative to its position (reference §2).
+    let task = &spec.task;
+    let mut abs = Vec::new();
+    task.absolute_goal(goal, &obs, &mut abs);
+    let (mut g, mut g_next) = (abs.clone(), abs.clone());
+    task.agent_goal(&abs, &obs, &mut g);
+    p.agent.reset(Mode::Eval, &obs, &g, p.repr.as_mut());
+    let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, task.distance(&obs, &abs));
     for _ in 0..spec.episode_len {
         visit(&obs);
-        p.agent.act(Mode::Eval, &obs, goal, p.repr.as_mut(), rng, &mut action);
+        p.agent.act(Mode::Eval, &obs, &g, p.repr.as_mut(), rng, &mut action);
         p.eval_env.step(&action, &mut next);
-        let r = spec.task.reward(&next, goal);
+        let r = task.reward(&next, &abs);
         ret += r as f64;
         d = -r;
         min_d = min_d.min(d);
+        task.agent_goal(&abs, &next, &mut g_next);
         let rec = StepRecord {
             obs: &obs,
             action: &action,
             next_obs: &next,
             task_reward: r,
-            task_goal: goal,
-            next_task_goal: goal,
+            task_goal: &g,
+            next_task_goal: &g_next,
         };
         p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), rng);
         std::mem::swap(&mut obs, &mut next);
+        std::mem::swap(&mut g, &mut g_next);
     }
     (ret, d, min_d)
 }
@@ -395,6 +403,10 @@ fn train_loop(
     let (od, ad) = (spec.obs_dim(), spec.action_dim());
     let mut next = vec![0.0; od];
     let mut action = vec![0.0; ad];
+    // The goal as the agent sees it before and after the step (relative for Images tasks);
+    // `prog.task_goal` is the episode's absolute goal.
+    let gd = spec.task.goal_dim();
+    let (mut g, mut g_next, mut sampled) = (vec![0.0; gd], vec![0.0; gd], vec![0.0; gd]);
     let bar = if opts.quiet { ProgressBar::hidden() } else { ProgressBar::new(t.steps) };
     bar.set_style(
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} {msg}")
@@ -413,24 +425,20 @@ fn train_loop(
         if prog.ep_step == 0 {
             p.env.reset(&mut prog.env_rng, &mut prog.obs);
             let b = &spec.task.train_goals;
-            for (i, g) in prog.task_goal.iter_mut().enumerate() {
+            for (i, g) in sampled.iter_mut().enumerate() {
                 *g = if b.low[i] < b.high[i] {
                     prog.goal_rng.gen_range(b.low[i]..b.high[i])
                 } else {
                     b.low[i]
                 };
             }
-            p.agent.reset(Mode::Train, &prog.obs, &prog.task_goal, p.repr.as_mut());
+            spec.task.absolute_goal(&sampled, &prog.obs, &mut prog.task_goal);
+            spec.task.agent_goal(&prog.task_goal, &prog.obs, &mut g);
+            p.agent.reset(Mode::Train, &prog.obs, &g, p.repr.as_mut());
             prog.ep_return = 0.0;
         }
-        p.agent.act(
-            Mode::Train,
-            &prog.obs,
-            &prog.task_goal,
-            p.repr.as_mut(),
-            &mut prog.agent_rng,
-            &mut action,
-        );
+        spec.task.agent_goal(&prog.task_goal, &prog.obs, &mut g);
+        p.agent.act(Mode::Train, &prog.obs, &g, p.repr.as_mut(), &mut prog.agent_rng, &mut action);
         if action.iter().any(|v| !v.is_finite()) {
             bail!(
                 "the agent produced a non-finite action {action:?} at training step {} of {}: its networks \
@@ -448,13 +456,14 @@ fn train_loop(
         }
         let r = spec.task.reward(&next, &prog.task_goal);
         prog.ep_return += r as f64;
+        spec.task.agent_goal(&prog.task_goal, &next, &mut g_next);
         let rec = StepRecord {
             obs: &prog.obs,
             action: &action,
             next_obs: &next,
             task_reward: r,
-            task_goal: &prog.task_goal,
-            next_task_goal: &prog.task_goal,
+            task_goal: &g,
+            next_task_goal: &g_next,
         };
         p.agent.observe(Mode::Train, &rec, p.repr.as_mut(), &mut prog.agent_rng);
         prog.step += 1;

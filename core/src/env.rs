@@ -1,7 +1,7 @@
 //! The environment contract.
 
 use crate::Result;
-use crate::spec::EnvSpec;
+use crate::spec::{EnvSpec, Scene};
 use rand_chacha::ChaCha8Rng;
 
 /// A simulated world with a task. Observations are written into caller-owned buffers so the
@@ -15,4 +15,8 @@ pub trait Env: Send {
     /// The simulator state, for checkpoints taken in the middle of an episode.
     fn save_state(&self) -> Vec<u8>;
     fn load_state(&mut self, bytes: &[u8]) -> Result<()>;
+    /// Walls, chasms, blocks and the agent, for drawing; `None` for worlds that are not mazes.
+    fn scene(&self) -> Option<Scene> {
+        None
+    }
 }

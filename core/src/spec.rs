@@ -92,9 +92,33 @@ pub struct TaskSpec {
     pub eval_goals: Vec<Vec<f32>>,
     pub success_rule: SuccessRule,
     pub success_threshold: f32,
+    /// The Images tasks (reference §2, `_img` gins): the goal is handed to the agent relative to
+    /// the current position, G_t = G_abs − s_t[idx], with G_abs = G_0 + s_0[idx] (the sampled or
+    /// evaluation goal is relative to the start state). The reward is unchanged.
+    #[serde(default)]
+    pub relative_goal: bool,
 }
 
 impl TaskSpec {
+    /// The absolute goal of an episode from its sampled/evaluation goal and first observation.
+    pub fn absolute_goal(&self, goal: &[f32], first_obs: &[f32], out: &mut Vec<f32>) {
+        out.clear();
+        out.extend_from_slice(goal);
+        if self.relative_goal {
+            for (g, &i) in out.iter_mut().zip(&self.goal_indices) {
+                *g += first_obs[i];
+            }
+        }
+    }
+    /// The goal as the agent sees it in state `obs` (relative for Images tasks).
+    pub fn agent_goal(&self, absolute: &[f32], obs: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(absolute);
+        if self.relative_goal {
+            for (g, &i) in out.iter_mut().zip(&self.goal_indices) {
+                *g -= obs[i];
+            }
+        }
+    }
     /// ‖s[idx] − G‖ (reference §2: with 1e-10 inside the root).
     pub fn distance(&self, obs: &[f32], goal: &[f32]) -> f32 {
         let mut s = 1e-10f32;
@@ -138,6 +162,32 @@ impl GridMap {
     pub fn is_blocked(&self, r: usize, c: usize) -> bool {
         self.blocked[r * self.cols + c]
     }
+}
+
+/// An axis-aligned rectangle in world x, y.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rect {
+    pub x0: f32,
+    pub y0: f32,
+    pub x1: f32,
+    pub y1: f32,
+}
+
+impl Rect {
+    pub fn centred(x: f32, y: f32, hx: f32, hy: f32) -> Self {
+        Self { x0: x - hx, y0: y - hy, x1: x + hx, y1: y + hy }
+    }
+}
+
+/// What a top-down drawing of the world needs right now (`goalspace render`, figures).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    pub walls: Vec<Rect>,
+    pub chasms: Vec<Rect>,
+    /// Movable blocks at their current positions.
+    pub blocks: Vec<Rect>,
+    /// The agent's x, y.
+    pub agent: [f32; 2],
 }
 
 /// Everything the agent and the learner may know about an environment.

@@ -5,7 +5,8 @@
 //! no z dof so no normal load, hence no friction), so they stay at their reset values and move
 //! the point by qvel·dt. We integrate that exactly (constant velocity over dt = 0.02).
 
-use crate::maze::{Maze, MazeLayout};
+use crate::maze::{Cell, Maze, MazeLayout};
+use crate::view::{self, ChannelOrder, Class, ViewMode};
 use goalspace_core::{BoxSpace, Env, EnvSpec, ObsSpec, PluginConfig, Result, SuccessRule, TaskSpec};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -26,6 +27,11 @@ pub struct PointMazeConfig {
     /// Reset noise: qpos U(±reset_pos_noise), qvel reset_vel_noise·N(0,1) (reference §1.1).
     pub reset_pos_noise: f32,
     pub reset_vel_noise: f32,
+    /// The Images variant: the 5×5×3 top-down view appended (82-D), x,y masked out of the
+    /// networks, goals relative to the point (reference §1.4).
+    pub images: bool,
+    pub view: ViewMode,
+    pub channels: ChannelOrder,
 }
 
 impl Default for PointMazeConfig {
@@ -38,6 +44,9 @@ impl Default for PointMazeConfig {
             success_threshold: 5.0,
             reset_pos_noise: 0.1,
             reset_vel_noise: 0.1,
+            images: false,
+            view: ViewMode::Reference,
+            channels: ChannelOrder::Reference,
         }
     }
 }
@@ -93,16 +102,31 @@ impl PointMaze {
         if cfg.maze == MazeLayout::MazeReflected {
             eval.iter_mut().for_each(|g| g.swap(0, 1));
         }
-        let names = ["x", "y", "theta", "vx", "vy", "vtheta", "time"].map(String::from).to_vec();
+        let mut names = ["x", "y", "theta", "vx", "vy", "vtheta"].map(String::from).to_vec();
+        let mut half_range = vec![10.0 * k, 10.0 * k, 0.5, 1.0, 1.0, 1.0];
+        if cfg.images {
+            for i in 0..view::LEN {
+                names.push(format!("view_{}_{}_{}", i / 15, (i / 3) % 5, i % 3));
+                half_range.push(1.0);
+            }
+        }
+        names.push("time".into());
+        half_range.push(1.0);
+        let dim = names.len();
+        let mut mask = vec![1.0; dim];
+        if cfg.images {
+            mask[0] = 0.0;
+            mask[1] = 0.0;
+        }
         let spec = EnvSpec {
             name: "point_maze".into(),
             obs: ObsSpec {
-                dim: 7,
+                dim,
                 names,
                 xy: [0, 1],
-                time_index: Some(6),
-                mask: vec![1.0; 7],
-                half_range: vec![10.0 * k, 10.0 * k, 0.5, 1.0, 1.0, 1.0, 1.0],
+                time_index: Some(dim - 1),
+                mask,
+                half_range,
                 position_dims: vec![0, 1, 2],
                 position_half_range: vec![10.0 * k, 10.0 * k, 0.5],
             },
@@ -114,6 +138,7 @@ impl PointMaze {
                 eval_goals: eval,
                 success_rule: cfg.success_rule,
                 success_threshold: cfg.success_threshold,
+                relative_goal: cfg.images,
             },
             map: Some(maze.grid_map()),
         };
@@ -123,7 +148,19 @@ impl PointMaze {
     fn write_obs(&self, obs: &mut [f32]) {
         obs[..3].copy_from_slice(&self.state.qpos);
         obs[3..6].copy_from_slice(&self.state.qvel);
-        obs[6] = self.state.t as f32 * 0.001;
+        let mut i = 6;
+        if self.cfg.images {
+            let v = &mut obs[6..6 + view::LEN];
+            v.fill(0.0);
+            let a = [self.state.qpos[0], self.state.qpos[1]];
+            let ch = self.cfg.channels.channel(Class::Wall);
+            for (r, c) in self.maze.cells(|c| c == Cell::Wall) {
+                let (x, y) = self.maze.cell_center(r, c);
+                view::add_object(v, self.cfg.view, self.cfg.scale, a, [x, y], ch);
+            }
+            i += view::LEN;
+        }
+        obs[i] = self.state.t as f32 * 0.001;
     }
 
     /// Place the point (tests and rendering).
@@ -181,6 +218,24 @@ impl Env for PointMaze {
         self.state = goalspace_core::from_bytes(bytes, "point_maze state")?;
         Ok(())
     }
+
+    fn scene(&self) -> Option<goalspace_core::Scene> {
+        let hs = self.cfg.scale / 2.0;
+        let walls = self
+            .maze
+            .cells(|c| c == Cell::Wall)
+            .into_iter()
+            .map(|(i, j)| {
+                let (x, y) = self.maze.cell_center(i, j);
+                goalspace_core::Rect::centred(x, y, hs, hs)
+            })
+            .collect();
+        Some(goalspace_core::Scene {
+            walls,
+            agent: [self.state.qpos[0], self.state.qpos[1]],
+            ..Default::default()
+        })
+    }
 }
 
 impl PointMaze {
@@ -208,6 +263,23 @@ mod tests {
         assert_eq!(o[6], 0.0);
         e.step(&[0.0, 0.0], &mut o);
         assert!((o[6] - 0.001).abs() < 1e-7);
+    }
+
+    #[test]
+    fn images_variant_appends_the_view_and_masks_xy() {
+        let mut e = PointMaze::new(PointMazeConfig { images: true, ..Default::default() }).unwrap();
+        assert_eq!(e.spec().obs_dim(), 82);
+        assert_eq!(e.spec().obs.mask[..3], [0.0, 0.0, 1.0]);
+        assert!(e.spec().task.relative_goal);
+        e.set_pose(0.0, 0.0, 0.0);
+        let mut o = [0.0; 82];
+        e.step(&[0.0, 0.0], &mut o);
+        // From the start cell (grid (1,1)) the wall below (grid (0,1)) is pixel (1, 2), the one to
+        // the left (grid (1,0)) pixel (2, 1); the cell to the right (grid (1,2)) is free.
+        let px = |r: usize, c: usize| o[6 + (r * 5 + c) * 3];
+        assert!((px(1, 2) - 1.0).abs() < 0.05 && (px(2, 1) - 1.0).abs() < 0.05);
+        assert!(px(2, 3) < 0.05 && px(2, 2) < 0.05);
+        assert!((o[81] - 0.001).abs() < 1e-7);
     }
 
     #[test]

@@ -229,6 +229,9 @@ pub struct Hiro {
     p: Persist,
     eval: Episode,
     sc: Scratch,
+    /// Training segments finished since the last update: Σ‖g₀‖, Σ‖f(s₀) + g₀ − f(s_c)‖, count
+    /// (how close the low level gets to its subgoals; reported as `low/subgoal_*`).
+    subgoal_acc: (f64, f64, u32),
 }
 
 impl Hiro {
@@ -308,6 +311,7 @@ impl Hiro {
             p,
             eval: Episode::default(),
             sc: Scratch::default(),
+            subgoal_acc: (0.0, 0.0, 0),
         })
     }
 
@@ -530,6 +534,22 @@ impl Agent for Hiro {
             if train {
                 let ep = &mut self.p.train;
                 if ep.seg_active && ep.seg_len == c as usize {
+                    let sc = &mut self.sc;
+                    sc.pair.clear();
+                    sc.pair.extend_from_slice(&ep.seg_start[..od]);
+                    sc.pair.extend_from_slice(&st.next_obs[..od]);
+                    sc.f_pair.resize(2 * gd, 0.0);
+                    repr.encode(&sc.pair, 2, &mut sc.f_pair);
+                    let (mut d0, mut d1) = (0.0f64, 0.0f64);
+                    for k in 0..gd {
+                        let g = ep.seg_goal[k] as f64;
+                        d0 += g * g;
+                        let r = g + (sc.f_pair[k] - sc.f_pair[gd + k]) as f64;
+                        d1 += r * r;
+                    }
+                    self.subgoal_acc.0 += d0.sqrt();
+                    self.subgoal_acc.1 += d1.sqrt();
+                    self.subgoal_acc.2 += 1;
                     self.p.meta_replay.push(&Segment {
                         start: &ep.seg_start,
                         goal: &ep.seg_goal,
@@ -583,6 +603,11 @@ impl Agent for Hiro {
         rng: &mut Rng,
         m: &mut dyn MetricSink,
     ) -> Result<()> {
+        if self.subgoal_acc.2 > 0 {
+            let (d0, d1, n) = std::mem::take(&mut self.subgoal_acc);
+            m.record("low/subgoal_initial_distance", d0 / n as f64);
+            m.record("low/subgoal_final_distance", d1 / n as f64);
+        }
         if env_steps <= self.cfg.warmup_steps || self.p.low_replay.is_empty() {
             return Ok(());
         }

@@ -458,6 +458,7 @@ mod tests {
                 eval_goals: vec![],
                 success_rule: SuccessRule::Final,
                 success_threshold: 1.0,
+                relative_goal: false,
             },
             map: None,
         }
