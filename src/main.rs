@@ -5,6 +5,7 @@ mod figure;
 mod manifest;
 mod repr_cmd;
 mod runner;
+mod world_cmd;
 
 use clap::{Parser, Subcommand};
 use goalspace_core::Registry;
@@ -63,6 +64,22 @@ enum Cmd {
     /// Representation tools.
     #[command(subcommand)]
     Repr(ReprCmd),
+    /// Print a plugin's description as JSON.
+    #[command(subcommand)]
+    Describe(DescribeCmd),
+    /// Draw a world top-down.
+    #[command(subcommand)]
+    Render(RenderCmd),
+    /// Env steps/s with random actions on one thread, per env (e.g. `ant_maze ant_push`).
+    BenchEnv {
+        /// Env names; `name:key=value,key=value` sets env settings (e.g. `ant_maze:images=true`).
+        #[arg(required = true)]
+        envs: Vec<String>,
+        #[arg(long, default_value_t = 20000)]
+        steps: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the full training step and its parts on Point Maze (agent steps/s, µs per part).
     Bench {
         /// Timed training steps.
@@ -80,6 +97,37 @@ enum Cmd {
         /// The representation (`xy`, or `norl` to include its update in every step).
         #[arg(long, default_value = "xy")]
         representation: String,
+    },
+}
+
+#[derive(Subcommand)]
+enum DescribeCmd {
+    /// obs/action dims and bounds, observation names, episode length, goals, success rule.
+    Env {
+        name: String,
+        /// An env setting, key=value (repeatable), e.g. `--set images=true`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum RenderCmd {
+    /// A top-down PNG of walls, chasms, blocks (start outline, end filled), a rolled-out
+    /// trajectory (blue → red in time) and the evaluation goals (green crosses).
+    Env {
+        name: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 500)]
+        steps: usize,
+        /// `random` (uniform actions) or `zero`.
+        #[arg(long, default_value = "random")]
+        policy: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
 }
 
@@ -194,6 +242,61 @@ fn main() -> ExitCode {
                     ExitCode::FAILURE
                 }
             }
+        }
+        Cmd::Describe(DescribeCmd::Env { name, set }) => match world_cmd::build(&reg, &name, &set) {
+            Ok(env) => {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&world_cmd::describe(env.as_ref())).unwrap_or_default()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::from(2)
+            }
+        },
+        Cmd::Render(RenderCmd::Env { name, out, steps, policy, seed, set }) => {
+            let r = world_cmd::build(&reg, &name, &set)
+                .and_then(|mut env| world_cmd::render(env.as_mut(), &out, steps, &policy, seed));
+            match r {
+                Ok(()) => {
+                    println!("wrote {}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::BenchEnv { envs, steps, json } => {
+            let mut rows = Vec::new();
+            for spec in &envs {
+                let (name, sets) = match spec.split_once(':') {
+                    Some((n, s)) => (n, s.split(',').map(String::from).collect::<Vec<_>>()),
+                    None => (spec.as_str(), vec![]),
+                };
+                let mut env = match world_cmd::build(&reg, name, &sets) {
+                    Ok(e) => e,
+                    Err(e) => {
+                        eprintln!("error: {spec}: {e:#}");
+                        return ExitCode::from(2);
+                    }
+                };
+                let sps = world_cmd::bench_env(env.as_mut(), steps, 0);
+                if !json {
+                    println!(
+                        "{spec:<40} {sps:>9.0} env steps/s  (obs {}-D, {steps} steps)",
+                        env.spec().obs_dim()
+                    );
+                }
+                rows.push(serde_json::json!({"env": spec, "env_steps_per_s": sps, "steps": steps}));
+            }
+            if json {
+                println!("{}", serde_json::Value::Array(rows));
+            }
+            ExitCode::SUCCESS
         }
         Cmd::Bench { steps, fill_replay, json, serial, representation } => {
             match bench::run(&reg, steps, fill_replay, json, serial, &representation) {

@@ -421,3 +421,64 @@ fn repr_score_reads_a_finished_run() {
     assert!(!o.status.success());
     assert!(text(&o).1.contains("not a run directory"));
 }
+
+#[test]
+fn describe_env_prints_the_spec_as_json() {
+    let o = bin().args(["describe", "env", "ant_maze"]).output().unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["obs_dim"], 30);
+    assert_eq!(v["action_dim"], 8);
+    assert_eq!(v["action_high"][0], 30.0);
+    assert_eq!(v["episode_len"], 500);
+    assert_eq!(v["obs_names"][7], "hip_1");
+    assert_eq!(v["eval_goals"], serde_json::json!([[16.0, 0.0], [16.0, 16.0], [0.0, 16.0]]));
+    assert_eq!(v["success_rule"], "final");
+    let o = bin().args(["describe", "env", "ant_push", "--set", "images=true"]).output().unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text(&o).0).unwrap();
+    assert_eq!(v["obs_dim"], 105);
+    assert_eq!(v["relative_goal"], true);
+    assert_eq!(v["train_goal_low"], serde_json::json!([-16.0, -4.0]));
+    // A wrong setting names the key and what is allowed.
+    let o = bin().args(["describe", "env", "ant_fall", "--set", "imagez=true"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o).1;
+    assert!(err.contains("env.imagez") && err.contains("images"), "{err}");
+}
+
+#[test]
+fn render_env_writes_a_png() {
+    let d = tmp("render");
+    let out = d.join("push.png");
+    let o = bin().args(["render", "env", "ant_push", "--steps", "30", "--out"]).arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let bytes = std::fs::read(&out).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    assert!(bytes.len() > 2000);
+}
+
+/// The ant trains through the whole pipeline, Images variant included (relative goals, 105-D
+/// observations with x,y masked).
+#[test]
+fn hiro_trains_on_the_ant_maze_images_variant() {
+    let d = tmp("ant");
+    let body = SMALL.replace("name = \"point_maze\"", "name = \"ant_maze\"\nimages = true");
+    let p = write(&d, "ant.toml", &body);
+    let o = bin()
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=500"])
+        .args(["--set", "train.eval_every=500", "--set", "train.checkpoint_every=500"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    let dir = d.join("runs/ant/default/seed-3");
+    for f in ["eval.parquet", "metrics.csv", "embedding.png", "done"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert!(csv.contains("low/subgoal_final_distance"), "{csv}");
+}
