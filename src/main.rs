@@ -5,6 +5,7 @@ mod figure;
 mod manifest;
 mod repr_cmd;
 mod runner;
+mod sweep;
 mod world_cmd;
 
 use clap::{Parser, Subcommand};
@@ -60,6 +61,19 @@ enum Cmd {
         quiet: bool,
         #[arg(long, hide = true)]
         crash_after_checkpoint: bool,
+    },
+    /// Run a manifest's [sweep] grid, N runs at a time as separate processes; done runs are
+    /// skipped, interrupted ones resumed from their checkpoints, failures do not stop the rest.
+    Sweep {
+        manifest: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Runs at a time.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Print what each run would do and stop.
+        #[arg(long)]
+        dry_run: bool,
     },
     /// Representation tools.
     #[command(subcommand)]
@@ -236,6 +250,42 @@ fn main() -> ExitCode {
                         None => println!("geodesic_spearman - (the env has no maze map)"),
                     }
                     ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Sweep { manifest, set, jobs, dry_run } => {
+            let runs = match Manifest::load(&manifest, &set).and_then(|m| m.runs(&reg)) {
+                Ok(r) => r,
+                Err(p) => {
+                    eprint!("{p}");
+                    return ExitCode::from(2);
+                }
+            };
+            if dry_run {
+                sweep::dry_run(&runs);
+                return ExitCode::SUCCESS;
+            }
+            match sweep::run(&runs, jobs) {
+                Ok(st) => {
+                    let failed = st
+                        .iter()
+                        .filter(|s| s.state.starts_with("FAILED") || s.state.starts_with("failed"))
+                        .count();
+                    for (i, s) in st.iter().enumerate() {
+                        println!(
+                            "run {i}: {} [{}] {} ({:.0} s)",
+                            s.dir.display(),
+                            s.overrides,
+                            s.state,
+                            s.seconds
+                        );
+                    }
+                    println!("{} runs, {} failed", st.len(), failed);
+                    if failed > 0 { ExitCode::FAILURE } else { ExitCode::SUCCESS }
                 }
                 Err(e) => {
                     eprintln!("error: {e:#}");

@@ -336,6 +336,17 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
     let config_path = dir.join("config.toml");
     let resolved = cfg.to_toml_string();
     let mut p = build(reg, cfg)?;
+    // One writer per run directory: a second process (another sweep, a second terminal) is
+    // refused instead of interleaving checkpoints. The lock sits beside the directory, which
+    // --overwrite may delete; the OS drops it when this process ends, however it ends.
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    let lock_path = dir.with_extension("lock");
+    let lock =
+        std::fs::File::create(&lock_path).with_context(|| format!("creating {}", lock_path.display()))?;
+    if lock.try_lock().is_err() {
+        bail!("{} is in use by another goalspace process (lock {})", dir.display(), lock_path.display());
+    }
     if dir.join("done").exists() && !opts.overwrite {
         let prev: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
         let same_steps = prev.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer())

@@ -482,3 +482,74 @@ fn hiro_trains_on_the_ant_maze_images_variant() {
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert!(csv.contains("low/subgoal_final_distance"), "{csv}");
 }
+
+/// Three small runs, one at a time; the sweep is killed while the second runs (after its first
+/// checkpoint). The restarted sweep skips the first, resumes the second and runs the third; no
+/// evaluation is recorded twice and every run ends done.
+#[test]
+fn killed_sweep_resumes_and_finishes_with_no_run_done_twice() {
+    let d = tmp("sweepkill");
+    let body = SMALL
+        .replace("steps = 1200", "steps = 2400")
+        .replace("checkpoint_every = 600", "checkpoint_every = 400")
+        + "\n[sweep]\n\"train.seed\" = [1, 2, 3]\n";
+    let p = write(&d, "sk.toml", &body);
+    let out_dir = format!("output.dir={}", d.join("runs").display());
+    let mut child = bin()
+        .arg("sweep")
+        .arg(&p)
+        .args(["--set", &out_dir, "--jobs", "1"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let run = |s: u64| d.join(format!("runs/sk/default/seed-{s}"));
+    let t0 = std::time::Instant::now();
+    while !(run(1).join("done").exists() && run(2).join("checkpoint").join("run.bin").exists()) {
+        assert!(t0.elapsed().as_secs() < 300, "the sweep made no progress");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(!run(2).join("done").exists(), "the killed sweep's child must die with it");
+    let o = bin().arg("sweep").arg(&p).args(["--set", &out_dir, "--jobs", "2"]).output().unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    assert!(out.contains("seed-1 [train.seed=1] skipped (already done)"), "{out}");
+    assert!(out.contains("seed-2 [train.seed=2] done (resumed from its checkpoint)"), "{out}");
+    assert!(out.contains("seed-3 [train.seed=3] done"), "{out}");
+    for s in 1..=3 {
+        assert!(run(s).join("done").exists());
+        let csv = std::fs::read_to_string(run(s).join("eval.csv")).unwrap();
+        let mut keys: Vec<&str> = csv.lines().skip(1).map(|l| l.rsplitn(4, ',').last().unwrap()).collect();
+        let n = keys.len();
+        keys.sort();
+        keys.dedup();
+        assert_eq!(keys.len(), n, "seed {s}: an evaluation row appears twice");
+        // 6 evaluations (every 400 of 2400 steps) × 3 goals × 2 episodes.
+        assert_eq!(n, 6 * 3 * 2, "seed {s}");
+    }
+}
+
+#[test]
+fn a_failed_sweep_run_does_not_stop_the_others() {
+    let d = tmp("sweepfail");
+    // Seed 5's run dir is made unusable (a file where its directory should be).
+    let body = SMALL.replace("steps = 1200", "steps = 400") + "\n[sweep]\n\"train.seed\" = [4, 5]\n";
+    let p = write(&d, "sf.toml", &body);
+    std::fs::create_dir_all(d.join("runs/sf/default")).unwrap();
+    std::fs::write(d.join("runs/sf/default/seed-5"), "not a directory").unwrap();
+    let o = bin()
+        .arg("sweep")
+        .arg(&p)
+        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--jobs", "2"])
+        .output()
+        .unwrap();
+    let (out, _) = text(&o);
+    assert!(!o.status.success());
+    assert!(out.contains("seed-4 [train.seed=4] done"), "{out}");
+    assert!(out.contains("seed-5 [train.seed=5] FAILED"), "{out}");
+    assert!(out.contains("log:"), "{out}");
+    assert!(out.contains("2 runs, 1 failed"), "{out}");
+    assert!(d.join("runs/sf/default/seed-4/done").exists());
+}

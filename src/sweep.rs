@@ -1,0 +1,206 @@
+//! `goalspace sweep`: a manifest's grid run N at a time, each run a separate `goalspace run`
+//! process (issue 6). A run that is done is skipped, one with a checkpoint is resumed, a failed
+//! run keeps its log and does not stop the others. If the sweep itself is killed its children die
+//! with it (Linux: parent-death signal), so a restarted sweep never races an orphan.
+
+use crate::manifest::{RunConfig, describe_overrides};
+use anyhow::Context;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What happened to one run.
+pub struct Status {
+    pub dir: PathBuf,
+    pub overrides: String,
+    pub state: String,
+    pub seconds: f64,
+}
+
+/// Where a sweep keeps each run's resolved manifest and log: `dir/experiment/.sweep/`.
+fn queue_dir(r: &RunConfig) -> PathBuf {
+    Path::new(&r.output.dir).join(&r.output.experiment).join(".sweep")
+}
+
+fn stem(r: &RunConfig) -> String {
+    format!("{}-seed-{}", r.output.variant, r.train.seed)
+}
+
+/// How a run starts: skip, resume, or fresh (a directory without a checkpoint holds nothing to
+/// keep, so it is started over).
+enum Start {
+    Done,
+    Resume,
+    Fresh,
+    Overwrite,
+}
+
+fn plan(r: &RunConfig) -> Start {
+    let d = r.run_dir();
+    if d.join("done").exists() {
+        // Same steps: finished. A raised train.steps continues from the checkpoint.
+        let same = std::fs::read_to_string(d.join("config.toml"))
+            .ok()
+            .and_then(|s| s.parse::<toml::Table>().ok())
+            .and_then(|t| t.get("train")?.get("steps")?.as_integer())
+            == Some(r.train.steps as i64);
+        return if same { Start::Done } else { Start::Resume };
+    }
+    let has_ckpt =
+        d.join("checkpoint").join("run.bin").exists() || d.join("checkpoint.old").join("run.bin").exists();
+    if has_ckpt {
+        Start::Resume
+    } else if d.exists() {
+        Start::Overwrite
+    } else {
+        Start::Fresh
+    }
+}
+
+/// Print the plan without running anything.
+pub fn dry_run(runs: &[RunConfig]) {
+    for (i, r) in runs.iter().enumerate() {
+        let what = match plan(r) {
+            Start::Done => "skip (done)",
+            Start::Resume => "resume from its checkpoint",
+            Start::Fresh => "start",
+            Start::Overwrite => "start over (no checkpoint)",
+        };
+        println!("run {i}: {} -> {}: {what}", describe_overrides(&r.overrides), r.run_dir().display());
+    }
+}
+
+struct Running {
+    idx: usize,
+    child: Child,
+    started: Instant,
+    log: PathBuf,
+    resumed: bool,
+}
+
+fn spawn(r: &RunConfig, resume: bool, overwrite: bool) -> anyhow::Result<(Child, PathBuf)> {
+    let q = queue_dir(r);
+    std::fs::create_dir_all(&q).with_context(|| format!("creating {}", q.display()))?;
+    let manifest = q.join(format!("{}.toml", stem(r)));
+    std::fs::write(&manifest, r.to_toml_string())?;
+    let log = q.join(format!("{}.log", stem(r)));
+    let out = std::fs::File::create(&log)?;
+    let mut c = Command::new(std::env::current_exe()?);
+    c.arg("run").arg(&manifest).arg("--quiet");
+    if resume {
+        c.arg("--resume");
+    }
+    if overwrite {
+        c.arg("--overwrite");
+    }
+    // The child must not read the sweep's own GOALSPACE_* overrides a second time: its manifest
+    // is already resolved.
+    for (k, _) in std::env::vars() {
+        if k.starts_with("GOALSPACE_") {
+            c.env_remove(k);
+        }
+    }
+    c.stdout(out.try_clone()?).stderr(out).stdin(Stdio::null());
+    die_with_parent(&mut c);
+    Ok((c.spawn().with_context(|| format!("starting the run of {}", r.run_dir().display()))?, log))
+}
+
+#[cfg(target_os = "linux")]
+fn die_with_parent(c: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: prctl is async-signal-safe; it only sets this child's parent-death signal.
+    unsafe {
+        c.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent(_c: &mut Command) {}
+
+/// The last non-empty line of a failed run's log that says what went wrong.
+fn error_line(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    text.lines()
+        .rev()
+        .find(|l| l.starts_with("error"))
+        .or_else(|| text.lines().rev().find(|l| !l.trim().is_empty()))
+        .unwrap_or("no output")
+        .trim()
+        .to_string()
+}
+
+/// Run every run, `jobs` at a time; one status per run, in manifest order.
+pub fn run(runs: &[RunConfig], jobs: usize) -> anyhow::Result<Vec<Status>> {
+    let jobs = jobs.max(1);
+    let mut status: Vec<Option<Status>> = (0..runs.len()).map(|_| None).collect();
+    let mut pending: std::collections::VecDeque<usize> = (0..runs.len()).collect();
+    let mut running: Vec<Running> = Vec::new();
+    // Two runs of one sweep must not share a directory.
+    let mut dirs: Vec<PathBuf> = runs.iter().map(|r| r.run_dir()).collect();
+    dirs.sort();
+    if let Some(w) = dirs.windows(2).find(|w| w[0] == w[1]) {
+        anyhow::bail!("two runs of the sweep share {}; give them distinct seeds or variants", w[0].display());
+    }
+    while !pending.is_empty() || !running.is_empty() {
+        while running.len() < jobs {
+            let Some(i) = pending.pop_front() else { break };
+            let r = &runs[i];
+            let (resume, overwrite) = match plan(r) {
+                Start::Done => {
+                    status[i] = Some(Status {
+                        dir: r.run_dir(),
+                        overrides: describe_overrides(&r.overrides),
+                        state: "skipped (already done)".into(),
+                        seconds: 0.0,
+                    });
+                    continue;
+                }
+                Start::Resume => (true, false),
+                Start::Fresh => (false, false),
+                Start::Overwrite => (false, true),
+            };
+            match spawn(r, resume, overwrite) {
+                Ok((child, log)) => {
+                    running.push(Running { idx: i, child, started: Instant::now(), log, resumed: resume })
+                }
+                Err(e) => {
+                    status[i] = Some(Status {
+                        dir: r.run_dir(),
+                        overrides: describe_overrides(&r.overrides),
+                        state: format!("failed to start: {e:#}"),
+                        seconds: 0.0,
+                    })
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        let mut k = 0;
+        while k < running.len() {
+            let done = running[k].child.try_wait()?;
+            match done {
+                None => k += 1,
+                Some(code) => {
+                    let job = running.swap_remove(k);
+                    let r = &runs[job.idx];
+                    let state = if code.success() {
+                        if job.resumed { "done (resumed from its checkpoint)".into() } else { "done".into() }
+                    } else {
+                        format!("FAILED ({}): {} — log: {}", code, error_line(&job.log), job.log.display())
+                    };
+                    status[job.idx] = Some(Status {
+                        dir: r.run_dir(),
+                        overrides: describe_overrides(&r.overrides),
+                        state,
+                        seconds: job.started.elapsed().as_secs_f64(),
+                    });
+                }
+            }
+        }
+    }
+    Ok(status.into_iter().map(|s| s.expect("every run has a status")).collect())
+}
