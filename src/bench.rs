@@ -8,7 +8,7 @@ use goalspace_hiro::{Hiro, HiroConfig};
 use rand::Rng as _;
 use std::time::Instant;
 
-fn peak_rss_mib() -> Option<f64> {
+pub fn peak_rss_mib() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;

@@ -1,5 +1,6 @@
 //! `goalspace`: the command line.
 
+mod analyze;
 mod bench;
 mod figure;
 mod manifest;
@@ -74,6 +75,35 @@ enum Cmd {
         /// Print what each run would do and stop.
         #[arg(long)]
         dry_run: bool,
+    },
+    /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
+    /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
+    Analyze {
+        dir: PathBuf,
+        /// Where the summary and figure go (default: DIR).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Bootstrap resamples for the IQM interval.
+        #[arg(long, default_value_t = 2000)]
+        bootstrap: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Skip the figure.
+        #[arg(long)]
+        no_figure: bool,
+    },
+    /// Write synthetic finished runs for benchmarking `analyze` (hidden).
+    #[command(hide = true)]
+    SynthRuns {
+        dir: PathBuf,
+        #[arg(long, default_value_t = 700)]
+        runs: usize,
+        #[arg(long, default_value_t = 200)]
+        evals: usize,
+        #[arg(long, default_value_t = 3)]
+        goals: usize,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
     },
     /// Representation tools.
     #[command(subcommand)]
@@ -287,6 +317,39 @@ fn main() -> ExitCode {
                     println!("{} runs, {} failed", st.len(), failed);
                     if failed > 0 { ExitCode::FAILURE } else { ExitCode::SUCCESS }
                 }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure } => {
+            let out = out.unwrap_or_else(|| dir.clone());
+            match analyze::analyze(&dir, &out, bootstrap, seed, !no_figure) {
+                Ok(rep) => {
+                    println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
+                    for s in &rep.skipped {
+                        println!("left out: {}: {}", s.dir.display(), s.why);
+                    }
+                    analyze::print_table(&rep.rows);
+                    println!("wrote {} (and .csv)", rep.summary.display());
+                    if let Some(m) = bench::peak_rss_mib() {
+                        println!("peak resident memory {m:.0} MiB");
+                    }
+                    if let Some(f) = rep.figure {
+                        println!("wrote {}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
+            match analyze::synth_runs(&dir, runs, evals, goals, episodes) {
+                Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("error: {e:#}");
                     ExitCode::FAILURE

@@ -553,3 +553,110 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     assert!(out.contains("2 runs, 1 failed"), "{out}");
     assert!(d.join("runs/sf/default/seed-4/done").exists());
 }
+
+/// A synthetic run directory: config.toml, an eval table and (if `done`) the done marker.
+fn synth_run(dir: &Path, seed: i64, evals: &[(u64, &str, usize, usize)], done: bool) {
+    use goalspace_analysis::{Column, ColumnData, write_table};
+    std::fs::create_dir_all(dir).unwrap();
+    let cfg = format!(
+        "[env]\nname = \"point_maze\"\nsuccess_rule = \"final\"\nsuccess_threshold = 5.0\nscale = 4.0\n\
+         [representation]\nname = \"xy\"\n[train]\nseed = {seed}\n[output]\nvariant = \"default\"\n"
+    );
+    std::fs::write(dir.join("config.toml"), cfg).unwrap();
+    let (mut step, mut goal, mut ep, mut succ, mut dist, mut ret) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for &(s, g, episodes, successes) in evals {
+        for e in 0..episodes {
+            step.push(s);
+            goal.push(g.to_string());
+            ep.push(e as u64);
+            succ.push(e < successes);
+            dist.push(Some(1.0));
+            ret.push(Some(-1.0));
+        }
+    }
+    write_table(
+        &dir.join("eval"),
+        vec![
+            Column::new("step", ColumnData::U64(step)),
+            Column::new("eval_goal", ColumnData::Str(goal)),
+            Column::new("episode", ColumnData::U64(ep)),
+            Column::new("success", ColumnData::Bool(succ)),
+            Column::new("final_distance", ColumnData::F64(dist)),
+            Column::new("return", ColumnData::F64(ret)),
+        ],
+    )
+    .unwrap();
+    if done {
+        std::fs::write(dir.join("done"), "").unwrap();
+    }
+}
+
+#[test]
+fn analyze_aggregates_known_values_and_lists_bad_runs() {
+    let d = tmp("analyze");
+    let runs = d.join("runs/exp/default");
+    // Success at step 200 over two goals of 5 episodes each: 1, 3, 5, 6 and 10 of 10.
+    for (seed, k) in [(0i64, 1usize), (1, 3), (2, 5), (3, 6), (4, 10)] {
+        let (a, b) = (k.min(5), k.saturating_sub(5));
+        synth_run(
+            &runs.join(format!("seed-{seed}")),
+            seed,
+            &[(100, "(8,0)", 5, 0), (100, "(0,8)", 5, 0), (200, "(8,0)", 5, a), (200, "(0,8)", 5, b)],
+            true,
+        );
+    }
+    // An incomplete run, a corrupt table and one of another schema: listed, never averaged.
+    synth_run(&runs.join("seed-5"), 5, &[(200, "(8,0)", 10, 10)], false);
+    synth_run(&runs.join("seed-6"), 6, &[(200, "(8,0)", 10, 10)], true);
+    std::fs::write(runs.join("seed-6/eval.parquet"), b"PAR1 this is not parquet").unwrap();
+    synth_run(&runs.join("seed-7"), 7, &[(200, "(8,0)", 10, 10)], true);
+    {
+        use goalspace_analysis::{Column, ColumnData, write_table};
+        write_table(&runs.join("seed-7/eval"), vec![Column::new("reward", ColumnData::F64(vec![Some(1.0)]))])
+            .unwrap();
+    }
+    let analyze = |seed: &str, out: &str| {
+        let o =
+            bin().arg("analyze").arg(d.join("runs")).args(["--out", out, "--seed", seed]).output().unwrap();
+        let (so, se) = text(&o);
+        assert!(o.status.success(), "{so}\n{se}");
+        so
+    };
+    let out_a = d.join("a");
+    let so = analyze("3", out_a.to_str().unwrap());
+    assert!(so.contains("5 runs aggregated, 3 left out"), "{so}");
+    assert!(so.contains("seed-5: incomplete"), "{so}");
+    assert!(so.contains("seed-6: eval.parquet: corrupt"), "{so}");
+    assert!(so.contains("seed-7: eval.parquet: another schema"), "{so}");
+    let csv = std::fs::read_to_string(out_a.join("summary.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let row = csv.lines().find(|l| l.contains(",all,200,")).unwrap_or_else(|| panic!("{csv}"));
+    let v: Vec<&str> = row.split(',').collect();
+    let get = |name: &str| v[header.iter().position(|h| *h == name).unwrap()].parse::<f64>().unwrap();
+    // Rates 0.1, 0.3, 0.5, 0.6, 1.0. Linear quantiles: p30 at 1.2 → 0.34, p70 at 2.8 → 0.58;
+    // IQM drops one at each end → (0.3 + 0.5 + 0.6)/3.
+    assert_eq!(get("n"), 5.0);
+    assert!((get("median") - 0.5).abs() < 1e-9);
+    assert!((get("p30") - 0.34).abs() < 1e-9);
+    assert!((get("p70") - 0.58).abs() < 1e-9);
+    assert!((get("mean") - 0.5).abs() < 1e-9);
+    assert!((get("iqm") - 1.4 / 3.0).abs() < 1e-9);
+    assert!(get("iqm_low") <= get("iqm") && get("iqm") <= get("iqm_high"));
+    // Per goal: (8,0) at step 200 succeeded 1, 3, 5, 5, 5 of 5 → median 1, mean 0.76.
+    let row = csv.lines().find(|l| l.contains("\"(8,0)\",200,")).unwrap_or_else(|| panic!("{csv}"));
+    let tail: Vec<&str> = row.split("\"(8,0)\",200,").nth(1).unwrap().split(',').collect();
+    // After the key columns: n, median, p30, p70, mean, …
+    assert_eq!(tail[0], "5");
+    assert!((tail[1].parse::<f64>().unwrap() - 1.0).abs() < 1e-9, "{row}");
+    assert!((tail[4].parse::<f64>().unwrap() - 0.76).abs() < 1e-9, "{row}");
+    // The bootstrap is reproducible with its seed and changes with another.
+    let out_b = d.join("b");
+    analyze("3", out_b.to_str().unwrap());
+    assert_eq!(csv, std::fs::read_to_string(out_b.join("summary.csv")).unwrap());
+    let out_c = d.join("c");
+    analyze("4", out_c.to_str().unwrap());
+    assert_ne!(csv, std::fs::read_to_string(out_c.join("summary.csv")).unwrap());
+    assert!(out_a.join("summary.parquet").exists() && out_a.join("figure3.png").exists());
+    assert!(so.contains("final") && so.contains("best"), "{so}");
+}

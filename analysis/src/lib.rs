@@ -1,5 +1,7 @@
 //! goalspace-analysis: tables over run directories with polars (Parquet and CSV).
 
+pub mod aggregate;
+
 use polars::prelude::*;
 use std::fs::File;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,344 @@
+//! `goalspace analyze DIR`: success across seeds for every run under DIR (issue 6), the summary
+//! table, a printed table at the final and best step, and Figure-3-style panels.
+
+use anyhow::Context;
+use goalspace_analysis::aggregate::{self, Row, RunMeta};
+use plotters::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What a run's config says about how it was scored (written on the figure).
+#[derive(Clone, Debug, Default)]
+struct Scoring {
+    rule: String,
+    threshold: f64,
+    scale: Option<f64>,
+}
+
+/// A run directory left out of the aggregates, and why.
+pub struct Skipped {
+    pub dir: PathBuf,
+    pub why: String,
+}
+
+pub struct Report {
+    pub runs: usize,
+    pub skipped: Vec<Skipped>,
+    pub rows: Vec<Row>,
+    pub summary: PathBuf,
+    pub figure: Option<PathBuf>,
+}
+
+fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    if dir.join("config.toml").is_file() {
+        out.push(dir.to_path_buf());
+        return Ok(());
+    }
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+    entries.sort();
+    for p in entries {
+        let hidden = p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'));
+        if p.is_dir() && !hidden {
+            find_runs(&p, out)?;
+        }
+    }
+    Ok(())
+}
+
+fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
+    let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("config.toml: {e}"))?;
+    let t: toml::Table = text.parse().map_err(|e| format!("config.toml does not parse: {e}"))?;
+    let get = |sec: &str, key: &str| t.get(sec).and_then(|s| s.get(key)).cloned();
+    let s = |sec: &str, key: &str| {
+        get(sec, key)
+            .and_then(|v| v.as_str().map(String::from))
+            .ok_or(format!("config.toml lacks {sec}.{key}"))
+    };
+    let num = |v: Option<toml::Value>| v.and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
+    let meta = RunMeta {
+        dir: dir.to_path_buf(),
+        env: s("env", "name")?,
+        representation: s("representation", "name")?,
+        variant: s("output", "variant").unwrap_or_else(|_| "default".into()),
+        seed: get("train", "seed").and_then(|v| v.as_integer()).ok_or("config.toml lacks train.seed")?,
+    };
+    let scoring = Scoring {
+        rule: s("env", "success_rule").unwrap_or_else(|_| "final".into()),
+        threshold: num(get("env", "success_threshold")).unwrap_or(f64::NAN),
+        scale: num(get("env", "scale")),
+    };
+    Ok((meta, scoring))
+}
+
+/// Analyse every run under `dir`; write `out/summary.{parquet,csv}` and `out/figure3.png`.
+pub fn analyze(dir: &Path, out: &Path, reps: usize, seed: u64, figure: bool) -> anyhow::Result<Report> {
+    let mut dirs = Vec::new();
+    find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
+    let mut skipped = Vec::new();
+    let mut frames = Vec::new();
+    let mut scoring: BTreeMap<String, (Scoring, std::collections::BTreeSet<i64>)> = BTreeMap::new();
+    for d in dirs {
+        let (meta, sc) = match meta_of(&d) {
+            Ok(m) => m,
+            Err(why) => {
+                skipped.push(Skipped { dir: d, why });
+                continue;
+            }
+        };
+        if !d.join("done").exists() {
+            skipped.push(Skipped { dir: d, why: "incomplete (no `done` marker)".into() });
+            continue;
+        }
+        match aggregate::run_success(&meta) {
+            Ok(f) => {
+                let e = scoring.entry(meta.env.clone()).or_insert((sc, Default::default()));
+                e.1.insert(meta.seed);
+                frames.push(f);
+            }
+            Err(why) => skipped.push(Skipped { dir: d, why: format!("eval.parquet: {why}") }),
+        }
+    }
+    let runs = frames.len();
+    if runs == 0 {
+        anyhow::bail!(
+            "no complete run under {} to aggregate ({} left out{})",
+            dir.display(),
+            skipped.len(),
+            skipped.first().map(|s| format!(", e.g. {}: {}", s.dir.display(), s.why)).unwrap_or_default()
+        );
+    }
+    let per_run = aggregate::concat_runs(frames)?;
+    let summary = aggregate::summarize(per_run, reps, seed)?;
+    std::fs::create_dir_all(out)?;
+    let stem = out.join("summary");
+    aggregate::write_frame(&stem, &summary)?;
+    let rows = aggregate::rows(&summary)?;
+    let fig = if figure {
+        let p = out.join("figure3.png");
+        let labels: BTreeMap<String, String> = scoring
+            .iter()
+            .map(|(env, (s, seeds))| {
+                let scale = s.scale.map(|v| format!(", maze scale {v}")).unwrap_or_default();
+                (
+                    env.clone(),
+                    format!("success: {} distance < {}{scale}, {} seeds", s.rule, s.threshold, seeds.len()),
+                )
+            })
+            .collect();
+        draw(&p, &rows, &labels)?;
+        Some(p)
+    } else {
+        None
+    };
+    Ok(Report { runs, skipped, rows, summary: stem.with_extension("parquet"), figure: fig })
+}
+
+/// The rows of the printed table: per method, the final step and the step with the best median.
+pub fn print_table(rows: &[Row]) {
+    let mut by: BTreeMap<(String, String, String), Vec<&Row>> = BTreeMap::new();
+    for r in rows.iter().filter(|r| r.eval_goal == "all") {
+        by.entry((r.env.clone(), r.representation.clone(), r.variant.clone())).or_default().push(r);
+    }
+    println!(
+        "{:<22} {:<14} {:<22} {:>5} {:>9} {:>3} {:>7} {:>15} {:>6} {:>21}",
+        "env", "representation", "variant", "at", "step", "n", "median", "[p30, p70]", "mean", "IQM [95% CI]"
+    );
+    for ((env, rep, var), rs) in by {
+        let last = rs.iter().max_by_key(|r| r.step).unwrap();
+        let best = rs.iter().max_by(|a, b| a.median.total_cmp(&b.median).then(b.step.cmp(&a.step))).unwrap();
+        for (at, r) in [("final", last), ("best", best)] {
+            println!(
+                "{env:<22} {rep:<14} {var:<22} {at:>5} {:>9} {:>3} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]",
+                r.step, r.n, r.median, r.p30, r.p70, r.mean, r.iqm, r.iqm_low, r.iqm_high
+            );
+        }
+    }
+}
+
+/// A font for the figure's text: `GOALSPACE_FONT`, else DejaVu Sans where distributions put it.
+fn load_font() -> bool {
+    let mut paths: Vec<PathBuf> = std::env::var_os("GOALSPACE_FONT").map(PathBuf::from).into_iter().collect();
+    paths.extend(
+        [
+            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/TTF/DejaVuSans.ttf",
+            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+            "/Library/Fonts/Arial.ttf",
+            "/System/Library/Fonts/Supplemental/Arial.ttf",
+        ]
+        .map(PathBuf::from),
+    );
+    static LOADED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *LOADED.get_or_init(|| {
+        for p in paths {
+            if let Ok(bytes) = std::fs::read(&p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// Figure 3: one panel per env, one colour per method (representation and variant), the median
+/// over seeds as a line with its p30–p70 band, steps on the x axis. Text (titles, the success
+/// rule, threshold, maze scale, seed count, legend) needs a font; without one the panels are
+/// drawn bare and the captions are written to `figure3.txt` beside the PNG.
+fn draw(path: &Path, rows: &[Row], labels: &BTreeMap<String, String>) -> anyhow::Result<()> {
+    let err = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
+    let text = load_font();
+    let envs: Vec<String> = labels.keys().cloned().collect();
+    let methods: Vec<(String, String)> = {
+        let mut m: Vec<_> = rows.iter().map(|r| (r.representation.clone(), r.variant.clone())).collect();
+        m.sort();
+        m.dedup();
+        m
+    };
+    let cols = envs.len().clamp(1, 3);
+    let nrows = envs.len().div_ceil(cols);
+    let root = BitMapBackend::new(path, (420 * cols as u32, 340 * nrows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let panels = root.split_evenly((nrows, cols));
+    let mut captions = Vec::new();
+    for (env, panel) in envs.iter().zip(panels.iter()) {
+        let rs: Vec<&Row> = rows.iter().filter(|r| &r.env == env && r.eval_goal == "all").collect();
+        let xmax = rs.iter().map(|r| r.step).max().unwrap_or(1).max(1) as f64;
+        let mut b = ChartBuilder::on(panel);
+        b.margin(8);
+        if text {
+            b.caption(format!("{env}  ({})", labels[env]), ("sans-serif", 13))
+                .x_label_area_size(28)
+                .y_label_area_size(34);
+        }
+        let mut c = b.build_cartesian_2d(0.0..xmax, 0.0..1.0).map_err(|e| err(e.to_string()))?;
+        if text {
+            c.configure_mesh()
+                .x_desc("environment steps")
+                .y_desc("success")
+                .label_style(("sans-serif", 11))
+                .x_labels(5)
+                .y_labels(6)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+        captions.push(format!("{env}: {}", labels[env]));
+        for (k, m) in methods.iter().enumerate() {
+            let mut pts: Vec<&&Row> =
+                rs.iter().filter(|r| (&r.representation, &r.variant) == (&m.0, &m.1)).collect();
+            if pts.is_empty() {
+                continue;
+            }
+            pts.sort_by_key(|r| r.step);
+            let colour = PALETTE[k % PALETTE.len()];
+            let band: Vec<(f64, f64)> = pts
+                .iter()
+                .map(|r| (r.step as f64, r.p70))
+                .chain(pts.iter().rev().map(|r| (r.step as f64, r.p30)))
+                .collect();
+            c.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))
+                .map_err(|e| err(e.to_string()))?;
+            let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
+            let s = c
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|r| (r.step as f64, r.median)),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| err(e.to_string()))?;
+            if text {
+                s.label(name.clone()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                });
+            }
+            captions.push(format!("  colour {k}: {name}"));
+        }
+        if text {
+            c.configure_series_labels()
+                .label_font(("sans-serif", 11))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+    }
+    root.present().map_err(|e| err(e.to_string()))?;
+    if !text {
+        std::fs::write(path.with_extension("txt"), captions.join("\n") + "\n")?;
+    }
+    Ok(())
+}
+
+/// Synthetic finished runs (for the `analyze` benchmark): `runs` runs spread over 7 envs × 5
+/// methods × seeds, each with `evals` evaluations of `goals` × `episodes` episodes whose success
+/// probability rises with the step.
+pub fn synth_runs(
+    dir: &Path,
+    runs: usize,
+    evals: usize,
+    goals: usize,
+    episodes: usize,
+) -> anyhow::Result<()> {
+    use goalspace_analysis::{Column, ColumnData, write_table};
+    use rand::{Rng, SeedableRng};
+    let mut rng = goalspace_core::Rng::seed_from_u64(0);
+    for i in 0..runs {
+        let (env, method, seed) = (i % 7, (i / 7) % 5, i / 35);
+        let d = dir.join(format!("synth/env{env}-m{method}/seed-{seed}"));
+        std::fs::create_dir_all(&d)?;
+        std::fs::write(
+            d.join("config.toml"),
+            format!(
+                "[env]\nname = \"env{env}\"\nsuccess_rule = \"final\"\nsuccess_threshold = 5.0\n\
+                 [representation]\nname = \"m{method}\"\n[train]\nseed = {seed}\n[output]\nvariant = \"default\"\n"
+            ),
+        )?;
+        let n = evals * goals * episodes;
+        let (mut step, mut goal, mut ep, mut succ, mut dist, mut ret) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        for e in 0..evals {
+            let p = (e as f64 / evals as f64) * (method as f64 + 1.0) / 5.0;
+            for g in 0..goals {
+                for k in 0..episodes {
+                    step.push((e as u64 + 1) * 50_000);
+                    goal.push(format!("goal{g}"));
+                    ep.push(k as u64);
+                    succ.push(rng.gen_bool(p.clamp(0.0, 1.0)));
+                    dist.push(Some(rng.gen_range(0.0..20.0)));
+                    ret.push(Some(-rng.gen_range(0.0..5000.0)));
+                }
+            }
+        }
+        write_table(
+            &d.join("eval"),
+            vec![
+                Column::new("step", ColumnData::U64(step)),
+                Column::new("eval_goal", ColumnData::Str(goal)),
+                Column::new("episode", ColumnData::U64(ep)),
+                Column::new("success", ColumnData::Bool(succ)),
+                Column::new("final_distance", ColumnData::F64(dist)),
+                Column::new("return", ColumnData::F64(ret)),
+            ],
+        )?;
+        std::fs::write(d.join("done"), "")?;
+    }
+    Ok(())
+}
