@@ -55,11 +55,21 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
             .ok_or(format!("config.toml lacks {sec}.{key}"))
     };
     let num = |v: Option<toml::Value>| v.and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
+    // Images variants are their own envs (their own Figure 3 panels); the sweep keys that name
+    // the env and the method are already in those columns, so the variant keeps the rest.
+    let images = get("env", "images").and_then(|v| v.as_bool()).unwrap_or(false);
+    let env = s("env", "name")? + if images { " (images)" } else { "" };
+    let variant = s("output", "variant").unwrap_or_else(|_| "default".into());
+    let rest: Vec<&str> = variant
+        .split(',')
+        .filter(|p| !["env.name=", "env.images=", "representation.name="].iter().any(|k| p.starts_with(k)))
+        .collect();
+    let variant = if rest.is_empty() { "default".to_string() } else { rest.join(",") };
     let meta = RunMeta {
         dir: dir.to_path_buf(),
-        env: s("env", "name")?,
+        env,
         representation: s("representation", "name")?,
-        variant: s("output", "variant").unwrap_or_else(|_| "default".into()),
+        variant,
         seed: get("train", "seed").and_then(|v| v.as_integer()).ok_or("config.toml lacks train.seed")?,
     };
     let scoring = Scoring {

@@ -219,7 +219,33 @@ impl Manifest {
         if let Some(s) = top.get("sweep") {
             match s.as_dict() {
                 Some(d) => {
+                    // `"train.seed" = [..]` in a file is one quoted key; `--set sweep.train.seed=[..]`
+                    // and GOALSPACE_SWEEP__… arrive as nested tables. Flatten those to key paths;
+                    // they win over the file's entry for the same path.
+                    let mut flat: Vec<(String, figment::value::Value)> = Vec::new();
+                    fn nested(prefix: &str, v: &figment::value::Value, out: &mut Vec<(String, figment::value::Value)>) {
+                        match v.as_dict() {
+                            Some(d) => {
+                                for (k, v) in d {
+                                    nested(&format!("{prefix}.{k}"), v, out);
+                                }
+                            }
+                            None => out.push((prefix.to_string(), v.clone())),
+                        }
+                    }
+                    let mut from_nested = Vec::new();
                     for (k, v) in d {
+                        if v.as_dict().is_some() {
+                            nested(k, v, &mut from_nested);
+                        } else {
+                            flat.push((k.clone(), v.clone()));
+                        }
+                    }
+                    for (k, v) in from_nested {
+                        flat.retain(|(f, _)| f != &k);
+                        flat.push((k, v));
+                    }
+                    for (k, v) in &flat {
                         let key = format!("sweep.{k}");
                         let src = source_of(&figment, &key, &file);
                         let vals: Option<Vec<toml::Value>> = v
@@ -446,7 +472,7 @@ fn resolve(
         let parts: Vec<String> = overrides
             .iter()
             .filter(|(k, _)| k != "train.seed")
-            .map(|(k, v)| format!("{}={}", k.rsplit('.').next().unwrap_or(k), plain(v)))
+            .map(|(k, v)| format!("{k}={}", plain(v)))
             .collect();
         output.variant = if parts.is_empty() { "default".into() } else { sanitize(&parts.join(",")) };
     }
