@@ -193,6 +193,12 @@ enum ReprCmd {
 }
 
 fn main() -> ExitCode {
+    // `goalspace check big.toml | head` should stop quietly, not panic on a closed pipe.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let reg = registry();
     match cli.cmd {
