@@ -223,7 +223,11 @@ impl Manifest {
                     // and GOALSPACE_SWEEP__… arrive as nested tables. Flatten those to key paths;
                     // they win over the file's entry for the same path.
                     let mut flat: Vec<(String, figment::value::Value)> = Vec::new();
-                    fn nested(prefix: &str, v: &figment::value::Value, out: &mut Vec<(String, figment::value::Value)>) {
+                    fn nested(
+                        prefix: &str,
+                        v: &figment::value::Value,
+                        out: &mut Vec<(String, figment::value::Value)>,
+                    ) {
                         match v.as_dict() {
                             Some(d) => {
                                 for (k, v) in d {

@@ -14,11 +14,40 @@ use goalspace_core::{
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-/// Which formulation. Only the reference code's is implemented so far.
+/// Which formulation: `reference` (the public code, spec §4) or `paper` (Algorithm 1: the
+/// log-partition from an independent batch of replay states and every horizon weighted by
+/// w_k γ^(k−1) instead of one sampled). `partition` and `horizon`, when set, override the
+/// variant's choice one at a time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NorlVariant {
     Reference,
+    Paper,
+}
+
+/// Where the log-partition's states come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Partition {
+    /// The reference's FIFO memory of past targets (no gradient); the negative of element b is
+    /// the previous element's target.
+    Memory,
+    /// The paper's eq. 11: an independent batch of replay states S̃, here one state of every
+    /// other segment of the same uniformly drawn batch (so independent of element b); L_b =
+    /// log mean_{s̃ ∈ S̃} exp(−D(f(s̃), ψ_b)), and b's negative is the next segment's state.
+    /// Gradients flow through f(s̃).
+    Batch,
+}
+
+/// How the horizons k = 1..c enter the loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Horizon {
+    /// One k per element drawn with P(k) ∝ w_k γ^(k−1) (the reference).
+    Sampled,
+    /// Every k, weighted by w_k γ^(k−1)/W̄ (the paper; the same expectation, lower variance,
+    /// c times the f evaluations).
+    Weighted,
 }
 
 /// Settings of `norl` (defaults: reference §4, §6).
@@ -26,6 +55,10 @@ pub enum NorlVariant {
 #[serde(deny_unknown_fields, default)]
 pub struct NorlConfig {
     pub variant: NorlVariant,
+    /// `memory` | `batch`; unset: the variant's (reference: memory, paper: batch).
+    pub partition: Option<Partition>,
+    /// `sampled` | `weighted`; unset: the variant's (reference: sampled, paper: weighted).
+    pub horizon: Option<Horizon>,
     /// c: must equal the agent's meta period (the segments hold c actions).
     pub meta_period: usize,
     pub goal_dim: usize,
@@ -50,6 +83,8 @@ impl Default for NorlConfig {
     fn default() -> Self {
         Self {
             variant: NorlVariant::Reference,
+            partition: None,
+            horizon: None,
             meta_period: 10,
             goal_dim: 2,
             goal_range: 10.0,
@@ -114,6 +149,15 @@ pub fn distance(z: &[f32], tau: f32, kappa: f32, grad: &mut [f32]) -> f32 {
     tau * d
 }
 
+/// The paper's weights (§3): w_k = 1 for k < c, w_c = 1/(1−γ); returns (w_k γ^(k−1) for
+/// k = 1..=c, W̄ = Σ_k γ^(k−1) w_k).
+pub fn paper_weights(c: usize, gamma: f64) -> (Vec<f64>, f64) {
+    let w: Vec<f64> =
+        (1..=c).map(|k| gamma.powi(k as i32 - 1) * if k == c { 1.0 / (1.0 - gamma) } else { 1.0 }).collect();
+    let total = w.iter().sum();
+    (w, total)
+}
+
 /// P(k) for k = 1..=c (reference §4 step 1).
 pub fn horizon_probs(c: usize, discount: f32, tail: f32) -> Vec<f64> {
     let mut w: Vec<f64> = (1..=c).map(|k| (discount as f64).powi(k as i32 - 1)).collect();
@@ -135,6 +179,10 @@ struct State {
 
 pub struct Norl {
     cfg: NorlConfig,
+    partition: Partition,
+    weighted: bool,
+    /// P(k), k = 1..=c: the sampling distribution, and the weights of `Horizon::Weighted`.
+    probs: Vec<f32>,
     obs_dim: usize,
     action_dim: usize,
     space: BoxSpace,
@@ -186,7 +234,18 @@ impl Norl {
             memory: vec![0.0; cfg.memory_size * gd],
             updates: 0,
         };
+        let partition = cfg.partition.unwrap_or(match cfg.variant {
+            NorlVariant::Reference => Partition::Memory,
+            NorlVariant::Paper => Partition::Batch,
+        });
+        let weighted = cfg.horizon.unwrap_or(match cfg.variant {
+            NorlVariant::Reference => Horizon::Sampled,
+            NorlVariant::Paper => Horizon::Weighted,
+        }) == Horizon::Weighted;
         Ok(Self {
+            partition,
+            weighted,
+            probs: p.iter().map(|v| *v as f32).collect(),
             space: BoxSpace::symmetric(gd, cfg.goal_range),
             obs_dim: od,
             action_dim: ad,
@@ -228,22 +287,39 @@ impl Norl {
         m[len - n..].copy_from_slice(&rows[rows.len() - n..]);
     }
 
-    /// The loss of reference §4 on `batch` with the horizons in `self.horizon`, and its gradients into `d_f` (rows: B starts then B targets) and `d_phi`. Forward passes are left
-    /// in the networks' caches. Returns (loss, close, far).
-    #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, e2 and the memory
+    /// The loss on `batch` and its gradients into `d_f` and `d_phi`; forward passes are left in
+    /// the networks' caches. f runs once on [starts (B); targets (B·T); negatives (B, `batch`
+    /// partition only)], T = 1 with sampled horizons (k from `self.horizon`) and T = c with
+    /// weighted ones. `self.horizon` also holds, for the `batch` partition, the position of each
+    /// segment's negative state (entries B..2B). Returns (loss, close, far).
+    #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, targets and negatives
     fn loss(&mut self, batch: &SegmentBatch) -> (f32, f32, f32) {
         let (b, od, ad, gd, c) =
             (batch.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
         let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
-        // f on [s_start; s_{start+k}] in one pass.
+        let t = if self.weighted { c } else { 1 };
+        let neg0 = b + b * t;
         self.f_in.clear();
         self.f_in.extend_from_slice(&batch.start[..b * od]);
         for i in 0..b {
-            self.f_in.extend_from_slice(batch.state_at(i, self.horizon[i]));
+            if self.weighted {
+                for k in 1..=c {
+                    self.f_in.extend_from_slice(batch.state_at(i, k));
+                }
+            } else {
+                self.f_in.extend_from_slice(batch.state_at(i, self.horizon[i]));
+            }
         }
-        self.st.f.forward(&self.f_in, None, 2 * b);
+        let batch_partition = self.partition == Partition::Batch;
+        if batch_partition {
+            for i in 0..b {
+                self.f_in.extend_from_slice(batch.state_at(i, self.horizon[b + i]));
+            }
+        }
+        let rows = neg0 + if batch_partition { b } else { 0 };
+        self.st.f.forward(&self.f_in, None, rows);
         let fo = self.st.f.output();
-        // φ on [actions, s_start].
+        // φ on [actions, s_start]; ψ = f(s_start) + φ.
         self.phi_in.clear();
         for i in 0..b {
             self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
@@ -254,74 +330,129 @@ impl Norl {
         for i in 0..b * gd {
             self.psi.push(fo[i] + po[i]);
         }
+        // e2: every f row after the starts (targets, then negatives).
         self.e2.clear();
-        self.e2.extend_from_slice(&fo[b * gd..2 * b * gd]);
-        // Memory first takes this batch's targets, then is read (reference §4 step 4).
-        let e2 = std::mem::take(&mut self.e2);
-        self.push_memory(&e2);
-        self.e2 = e2;
-        let mrows = self.cfg.memory_size;
-        let log_m = (mrows as f32).ln();
+        self.e2.extend_from_slice(&fo[b * gd..rows * gd]);
+        // The target of element i standing in for "its" target: the sampled one, or k = c.
+        let tgt = |i: usize| (i * t + t - 1) * gd;
         self.gbuf.resize(gd, 0.0);
         self.zbuf.resize(gd, 0.0);
-        self.dbuf.resize(mrows, 0.0);
-        let (z, gbuf) = (&mut self.zbuf, &mut self.gbuf);
         self.log_z.clear();
-        for i in 0..b {
-            let psi = &self.psi[i * gd..(i + 1) * gd];
-            // log Z_b = logsumexp_m(−D(ψ_b − M_m)) − log |M| (step 5).
-            let mut mx = f32::NEG_INFINITY;
-            for (m, nd) in self.dbuf.iter_mut().enumerate() {
-                for j in 0..gd {
-                    z[j] = psi[j] - self.st.memory[m * gd + j];
+        if batch_partition {
+            // L_b = log mean over the other segments' states of exp(−D(ψ_b − f(s̃))) (eq. 11).
+            self.dbuf.resize(b, 0.0);
+            let (z, gbuf) = (&mut self.zbuf, &mut self.gbuf);
+            for i in 0..b {
+                let mut mx = f32::NEG_INFINITY;
+                for (j, nd) in self.dbuf.iter_mut().enumerate() {
+                    if j == i && b > 1 {
+                        *nd = f32::NEG_INFINITY;
+                        continue;
+                    }
+                    for q in 0..gd {
+                        z[q] = self.psi[i * gd + q] - self.e2[(b * t + j) * gd + q];
+                    }
+                    *nd = -distance(z, tau, kappa, gbuf);
+                    mx = mx.max(*nd);
                 }
-                *nd = -distance(z, tau, kappa, gbuf);
-                mx = mx.max(*nd);
+                let s: f32 = self.dbuf.iter().map(|v| (v - mx).exp()).sum();
+                self.log_z.push(mx + s.ln() - ((b.max(2) - 1) as f32).ln());
             }
-            let s: f32 = self.dbuf.iter().map(|v| (v - mx).exp()).sum();
-            self.log_z.push(mx + s.ln() - log_m);
+        } else {
+            // Memory first takes this batch's targets, then is read (reference §4 step 4).
+            let mut targets = std::mem::take(&mut self.dbuf);
+            targets.clear();
+            for i in 0..b {
+                targets.extend_from_slice(&self.e2[tgt(i)..tgt(i) + gd]);
+            }
+            self.push_memory(&targets);
+            let mrows = self.cfg.memory_size;
+            let log_m = (mrows as f32).ln();
+            targets.resize(mrows, 0.0);
+            let (z, gbuf) = (&mut self.zbuf, &mut self.gbuf);
+            for i in 0..b {
+                let psi = &self.psi[i * gd..(i + 1) * gd];
+                // log Z_b = logsumexp_m(−D(ψ_b − M_m)) − log |M| (step 5).
+                let mut mx = f32::NEG_INFINITY;
+                for (m, nd) in targets.iter_mut().enumerate() {
+                    for j in 0..gd {
+                        z[j] = psi[j] - self.st.memory[m * gd + j];
+                    }
+                    *nd = -distance(z, tau, kappa, gbuf);
+                    mx = mx.max(*nd);
+                }
+                let s: f32 = targets.iter().map(|v| (v - mx).exp()).sum();
+                self.log_z.push(mx + s.ln() - log_m);
+            }
+            self.dbuf = targets;
         }
         if let Some(fz) = &self.frozen_log_z {
             self.log_z.copy_from_slice(fz);
         }
         let z = &mut self.zbuf;
         self.d_f.clear();
-        self.d_f.resize(2 * b * gd, 0.0);
+        self.d_f.resize(rows * gd, 0.0);
         self.d_phi.clear();
         self.d_phi.resize(b * gd, 0.0);
-        // Attractive term: mean_b D(ψ_b − e2_b) (step 6).
+        // Attractive term: mean_b Σ_k p_k D(ψ_b − f(s_{t+k})) (weighted) or D(ψ_b − e2_b) (step 6).
         let mut close = 0.0;
         for i in 0..b {
-            for j in 0..gd {
-                z[j] = self.psi[i * gd + j] - self.e2[i * gd + j];
-            }
-            close += distance(z, tau, kappa, &mut self.gbuf);
-            for j in 0..gd {
-                let g = self.gbuf[j] / b as f32;
-                self.d_f[i * gd + j] += g;
-                self.d_phi[i * gd + j] += g;
-                self.d_f[(b + i) * gd + j] -= g;
+            for k in 0..t {
+                let w = if self.weighted { self.probs[k] } else { 1.0 };
+                let r = i * t + k;
+                for j in 0..gd {
+                    z[j] = self.psi[i * gd + j] - self.e2[r * gd + j];
+                }
+                close += w * distance(z, tau, kappa, &mut self.gbuf);
+                for j in 0..gd {
+                    let g = w * self.gbuf[j] / b as f32;
+                    self.d_f[i * gd + j] += g;
+                    self.d_phi[i * gd + j] += g;
+                    self.d_f[(b + r) * gd + j] -= g;
+                }
             }
         }
         close /= b as f32;
-        // Repulsive term: mean over b ≥ 1 of exp(−D(ψ_b − e2_{b−1}) − sg(log Z_b)) (step 7).
+        // Repulsive term: exp(−D(ψ_b − negative_b) − sg(L_b)), averaged (step 7 / eq. 11).
         let mut far = 0.0;
-        let nf = (b.max(2) - 1) as f32;
-        for i in 1..b {
+        let pairs: Vec<(usize, usize)> = if batch_partition {
+            (0..b).map(|i| (i, b * t + (i + 1) % b)).collect()
+        } else {
+            (1..b).map(|i| (i, tgt(i - 1) / gd)).collect()
+        };
+        let nf = pairs.len().max(1) as f32;
+        for (i, r) in pairs {
             for j in 0..gd {
-                z[j] = self.psi[i * gd + j] - self.e2[(i - 1) * gd + j];
+                z[j] = self.psi[i * gd + j] - self.e2[r * gd + j];
             }
             let d = distance(z, tau, kappa, &mut self.gbuf);
-            let t = (-d - self.log_z[i]).exp() / nf;
-            far += t;
+            let tt = (-d - self.log_z[i]).exp() / nf;
+            far += tt;
             for j in 0..gd {
-                let g = -t * self.gbuf[j];
+                let g = -tt * self.gbuf[j];
                 self.d_f[i * gd + j] += g;
                 self.d_phi[i * gd + j] += g;
-                self.d_f[(b + i - 1) * gd + j] -= g;
+                // The memory carries no gradient; f(s̃) and the batch's own targets do.
+                self.d_f[(b + r) * gd + j] -= g;
             }
         }
         (close + far, close, far)
+    }
+
+    /// Fill `self.horizon` for one update: B sampled horizons (ignored when weighted), then, for
+    /// the batch partition, B positions 0..=c of each segment's negative state.
+    fn draw_horizons(&mut self, b: usize, rng: &mut Rng) {
+        self.horizon.clear();
+        for _ in 0..b {
+            let k = self.sample_horizon(rng);
+            self.horizon.push(k);
+        }
+        if self.partition == Partition::Batch {
+            let c = self.cfg.meta_period;
+            for _ in 0..b {
+                self.horizon.push(rng.gen_range(0..=c));
+            }
+        }
     }
 
     /// f and φ parameters (for gradient checks).
@@ -397,11 +528,7 @@ impl RepresentationLearner for Norl {
                 expected: self.cfg.meta_period * self.action_dim,
             });
         }
-        self.horizon.clear();
-        for _ in 0..segments.len {
-            let k = self.sample_horizon(rng);
-            self.horizon.push(k);
-        }
+        self.draw_horizons(segments.len, rng);
         let loss = self.backprop(segments);
         if !loss.is_finite() {
             return Err(Error::NonFinite { what: "norl representation loss".into(), step: self.st.updates });
@@ -554,11 +681,51 @@ mod tests {
 
     #[test]
     fn loss_gradients_match_finite_differences() {
+        fd_check(NorlVariant::Reference, None, None);
+    }
+
+    #[test]
+    fn paper_variant_gradients_match_finite_differences() {
+        fd_check(NorlVariant::Paper, None, None);
+        // Each choice on its own.
+        fd_check(NorlVariant::Reference, Some(Partition::Batch), None);
+        fd_check(NorlVariant::Reference, None, Some(Horizon::Weighted));
+    }
+
+    #[test]
+    fn paper_weights_match_w_k_gamma_and_w_bar() {
+        let (w, total) = paper_weights(10, 0.99);
+        for k in 1..10 {
+            assert!((w[k - 1] - 0.99f64.powi(k as i32 - 1)).abs() < 1e-12);
+        }
+        // w_c = 1/(1−γ) = 100: the last weight is 100·0.99⁹.
+        assert!((w[9] - 100.0 * 0.99f64.powi(9)).abs() < 1e-9);
+        // W̄ = (1 − γ⁹)/(1 − γ) + γ⁹/(1 − γ) = 1/(1 − γ) = 100.
+        assert!((total - 100.0).abs() < 1e-9, "W̄ = {total}");
+        // The reference samples k with exactly these weights, normalised.
+        let p = horizon_probs(10, 0.99, 100.0);
+        for k in 0..10 {
+            assert!((p[k] - w[k] / total).abs() < 1e-6);
+        }
+        // c = 1: one weight, 1/(1−γ).
+        let (w1, t1) = paper_weights(1, 0.9);
+        assert!((w1[0] - 10.0).abs() < 1e-9 && (t1 - 10.0).abs() < 1e-9);
+    }
+
+    fn fd_check(variant: NorlVariant, partition: Option<Partition>, horizon: Option<Horizon>) {
         let mut rng = Rng::seed_from_u64(3);
         let mut n = norl(
             &mut rng,
             4,
-            NorlConfig { memory_size: 16, f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() },
+            NorlConfig {
+                variant,
+                partition,
+                horizon,
+                memory_size: 16,
+                f_hidden: vec![16],
+                phi_hidden: vec![16],
+                ..Default::default()
+            },
         );
         // Larger weights than the init so the Huber's quadratic and linear parts both show up.
         for net in [&mut n.st.f, &mut n.st.phi] {
@@ -569,7 +736,8 @@ mod tests {
         let (b, _) = segments(6, 4, &mut rng);
         let mem: Vec<f32> = (0..32).map(|_| rng.gen_range(-1.0..1.0)).collect();
         n.set_memory(&mem);
-        let hz = vec![1, 4, 2, 3, 4, 1];
+        // Sampled horizons, then (batch partition) each segment's negative position.
+        let hz = vec![1, 4, 2, 3, 4, 1, 0, 2, 4, 1, 3, 2];
         n.loss_at(&b, &hz);
         n.freeze_log_partition(true);
         n.grads_at(&b, &hz);
@@ -591,7 +759,10 @@ mod tests {
                 let fd = (at(p0 + h, &mut n) - at(p0 - h, &mut n)) / (2.0 * h as f64);
                 at(p0, &mut n);
                 let g = if which == 0 { gf[i] } else { gp[i] } as f64;
-                assert!((fd - g).abs() < 3e-3 + 0.02 * g.abs(), "net {which} param {i}: fd {fd} vs {g}");
+                assert!(
+                    (fd - g).abs() < 3e-3 + 0.02 * g.abs(),
+                    "{variant:?} {partition:?} {horizon:?}: net {which} param {i}: fd {fd} vs {g}"
+                );
                 checked += 1;
             }
         }
@@ -602,10 +773,16 @@ mod tests {
     /// segments at k = c: a scale-free measure of how well ψ predicts where the segment ends.
     #[allow(clippy::needless_range_loop)]
     fn predictive_ratio(n: &mut Norl, held: &SegmentBatch) -> f32 {
+        // Read with the reference's loss at k = c, whatever the learner trains with.
+        let (pa, we) = (n.partition, n.weighted);
+        n.partition = Partition::Memory;
+        n.weighted = false;
         n.horizon = vec![n.cfg.meta_period; held.len];
         let mem = n.st.memory.clone();
         let (_, close, _) = n.loss(held);
         n.st.memory = mem;
+        n.partition = pa;
+        n.weighted = we;
         let (mut g, mut z) = (vec![0.0; 2], vec![0.0; 2]);
         let mut neg = 0.0;
         for i in 1..held.len {
@@ -619,8 +796,17 @@ mod tests {
 
     #[test]
     fn learns_the_hidden_xy_and_its_loss_falls() {
+        learns_the_hidden_xy(NorlVariant::Reference);
+    }
+
+    #[test]
+    fn paper_variant_learns_the_hidden_xy() {
+        learns_the_hidden_xy(NorlVariant::Paper);
+    }
+
+    fn learns_the_hidden_xy(variant: NorlVariant) {
         let mut rng = Rng::seed_from_u64(4);
-        let mut n = norl(&mut rng, 10, NorlConfig { lr: 1e-3, ..Default::default() });
+        let mut n = norl(&mut rng, 10, NorlConfig { lr: 1e-3, variant, ..Default::default() });
         let (held, held_xy) = segments(500, 10, &mut rng);
         let mut f = vec![0.0; 1000];
         let mut m = goalspace_core::NoMetrics;
@@ -635,12 +821,13 @@ mod tests {
         }
         n.encode(&held.start, 500, &mut f);
         let r2 = affine_r2(&f, &held_xy);
-        assert!(r2 >= 0.9, "affine R² {r2}");
+        println!("{variant:?}: affine R² {r2}");
+        assert!(r2 >= 0.9, "{variant:?}: affine R² {r2}");
         // The raw loss is not scale-free (the memory's log-partition follows f as it spreads out
         // of its collapsed start, where the loss is ≈ 1), so the test reads its attractive term
         // relative to the negatives: it must fall from ≈ 1 to well below.
         assert!(r0 > 0.7, "at init ψ predicts nothing: {r0}");
         let last = *ratios.last().unwrap();
-        assert!(last < 0.3 && last < r0, "attractive/negative distance {r0} -> {ratios:?}");
+        assert!(last < 0.3 && last < r0, "{variant:?}: attractive/negative distance {r0} -> {ratios:?}");
     }
 }
