@@ -69,24 +69,37 @@ fn collect(p: &mut Plugins, hiro: &mut Hiro, n: u64, rng: &mut goalspace_core::R
     }
 }
 
-pub fn run(
-    reg: &Registry,
-    steps: u64,
-    fill_replay: bool,
-    json: bool,
-    serial: bool,
-    repr: &str,
-) -> anyhow::Result<()> {
+/// What `goalspace bench` measures.
+pub struct BenchArgs<'a> {
+    pub steps: u64,
+    pub fill_replay: bool,
+    pub json: bool,
+    pub serial: bool,
+    pub repr: &'a str,
+    pub env_name: &'a str,
+    pub repr_sets: &'a [String],
+}
+
+pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
+    let BenchArgs { steps, fill_replay, json, serial, repr, env_name, repr_sets } = args;
     let hcfg = HiroConfig { parallel: !serial, ..HiroConfig::default() };
+    let mut rs = serde_json::Map::new();
+    for raw in repr_sets {
+        let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--repr-set {raw}: {e}"))?;
+        rs.insert(k, serde_json::to_value(v)?);
+    }
+    let rsettings = reg
+        .resolve(goalspace_core::Kind::Representation, repr, serde_json::Value::Object(rs))
+        .map_err(|e| anyhow::anyhow!("{}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; ")))?;
     let cfg = RunConfig {
         env: Section {
-            name: "point_maze".into(),
-            settings: reg
-                .resolve(goalspace_core::Kind::Env, "point_maze", serde_json::json!({}))
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+            name: env_name.into(),
+            settings: reg.resolve(goalspace_core::Kind::Env, env_name, serde_json::json!({})).map_err(
+                |e| anyhow::anyhow!("{}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; ")),
+            )?,
         },
         agent: Section { name: "hiro".into(), settings: serde_json::to_value(&hcfg)? },
-        representation: Section { name: repr.into(), settings: serde_json::json!({}) },
+        representation: Section { name: repr.into(), settings: rsettings },
         train: TrainConfig::default(),
         output: OutputConfig::default(),
         overrides: vec![],
@@ -114,11 +127,14 @@ pub fn run(
     let full = t0.elapsed().as_secs_f64();
     let steps_per_s = steps as f64 / full;
     // Parts.
-    let n_env = 20_000;
+    let n_env = if spec.obs_dim() > 10 { 2_000 } else { 20_000 };
     let mut next = vec![0.0; spec.obs_dim()];
     let t0 = Instant::now();
+    let mut a = vec![0.0; spec.action_dim()];
     for i in 0..n_env {
-        let a = [((i as f32) * 0.37).sin(), ((i as f32) * 0.11).cos() * 0.25];
+        for (d, v) in a.iter_mut().enumerate() {
+            *v = spec.action.mid(d) + spec.action.half_range(d) * ((i as f32) * 0.37 + d as f32).sin();
+        }
         p.env.step(&a, &mut next);
     }
     let env_us = t0.elapsed().as_secs_f64() / n_env as f64 * 1e6;
@@ -174,7 +190,7 @@ pub fn run(
         println!(
             "{}",
             serde_json::json!({
-                "env": "point_maze", "representation": repr, "agent": "hiro", "repr_update_us": repr_us, "threads": if serial { 1 } else { 2 },
+                "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": "hiro", "repr_update_us": repr_us, "threads": if serial { 1 } else { 2 },
                 "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
                 "low_update_us": low_us, "meta_update_us": meta_us,
                 "sum_of_parts_steps_per_s": 1e6 / update_step_us,
@@ -183,7 +199,7 @@ pub fn run(
         );
     } else {
         println!(
-            "goalspace bench: point_maze + hiro + {repr}, batch 100, hidden 300-300, {} thread(s)",
+            "goalspace bench: {env_name} + hiro + {repr} {repr_sets:?}, batch 100, hidden 300-300, {} thread(s)",
             if serial { 1 } else { 2 }
         );
         println!("full training step           {steps_per_s:>10.1} agent steps/s  ({steps} steps)");

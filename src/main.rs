@@ -138,6 +138,12 @@ enum Cmd {
         /// One thread (agent.parallel = false).
         #[arg(long)]
         serial: bool,
+        /// The env (`point_maze`, `ant_maze`, …).
+        #[arg(long, default_value = "point_maze")]
+        env: String,
+        /// A representation setting, key=value (repeatable), e.g. `variant=paper`.
+        #[arg(long = "repr-set", value_name = "KEY=VALUE")]
+        repr_set: Vec<String>,
         /// The representation (`xy`, or `norl` to include its update in every step).
         #[arg(long, default_value = "xy")]
         representation: String,
@@ -417,8 +423,17 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Bench { steps, fill_replay, json, serial, representation } => {
-            match bench::run(&reg, steps, fill_replay, json, serial, &representation) {
+        Cmd::Bench { steps, fill_replay, json, serial, representation, env, repr_set } => {
+            let args = bench::BenchArgs {
+                steps,
+                fill_replay,
+                json,
+                serial,
+                repr: &representation,
+                env_name: &env,
+                repr_sets: &repr_set,
+            };
+            match bench::run(&reg, args) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("error: {e:#}");
