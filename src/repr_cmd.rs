@@ -44,15 +44,39 @@ pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u6
     let n = episode_of.len();
     let mut emb = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut emb);
+    let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
+    let _ = od;
+    Ok(Score {
+        states: n,
+        affine_r2: r2,
+        geodesic_spearman: geodesic.map(|x| x.0),
+        pairs: geodesic.map(|x| x.1).unwrap_or(0),
+    })
+}
+
+/// Affine R² from the embedding to the true x,y (fit on even episodes, scored on the odd ones)
+/// and, for mazes, Spearman's ρ between embedding distances and shortest-path distances over
+/// `pairs` random state pairs (with the number of pairs used).
+pub fn fidelity(
+    spec: &goalspace_core::EnvSpec,
+    states: &[f32],
+    episode_of: &[usize],
+    emb: &[f32],
+    gd: usize,
+    pairs: usize,
+    rng: &mut goalspace_core::Rng,
+) -> anyhow::Result<(f64, Option<(f64, usize)>)> {
+    let od = spec.obs_dim();
+    let n = episode_of.len();
     let [ix, iy] = spec.obs.xy;
     let xy: Vec<f32> = (0..n).flat_map(|i| [states[i * od + ix], states[i * od + iy]]).collect();
     // Fit on even episodes, score on odd ones (held-out states).
-    let (fit, eval): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| episode_of[i] % 2 == 0);
+    let (fit, eval): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| episode_of[i].is_multiple_of(2));
     if fit.is_empty() || eval.is_empty() {
-        bail!("need at least 2 episodes to hold states out (got {e})");
+        bail!("need at least 2 episodes to hold states out");
     }
-    let r2 = affine_r2(&emb, gd, &xy, 2, &fit, &eval);
-    let geodesic_spearman = spec.map.as_ref().map(|map| {
+    let r2 = affine_r2(emb, gd, &xy, 2, &fit, &eval);
+    let geodesic = spec.map.as_ref().map(|map| {
         let g = Geodesic::new(map, 4);
         let (mut de, mut dg) = (Vec::new(), Vec::new());
         let mut tries = 0;
@@ -67,10 +91,5 @@ pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u6
         }
         (spearman(&de, &dg), de.len())
     });
-    Ok(Score {
-        states: n,
-        affine_r2: r2,
-        geodesic_spearman: geodesic_spearman.map(|x| x.0),
-        pairs: geodesic_spearman.map(|x| x.1).unwrap_or(0),
-    })
+    Ok((r2, geodesic))
 }

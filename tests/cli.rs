@@ -660,3 +660,63 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     assert!(out_a.join("summary.parquet").exists() && out_a.join("figure3.png").exists());
     assert!(so.contains("final") && so.contains("best"), "{so}");
 }
+
+#[test]
+fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
+    let d = tmp("fit");
+    // A short trained run supplies the low level for the random high-level behaviour.
+    let o = run_small(&d, &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let run = run_dir(&d);
+    let p = write(
+        &d,
+        "fit.toml",
+        &SMALL.replace("name = \"xy\"", "name = \"norl\"\nf_hidden = [32, 32]\nphi_hidden = [32, 32]"),
+    );
+    let out = d.join("fit-out");
+    let o = bin()
+        .args(["repr", "fit"])
+        .arg(&p)
+        .args([
+            "--behaviour",
+            "random-high",
+            "--episodes",
+            "6",
+            "--updates",
+            "300",
+            "--eval-episodes",
+            "4",
+            "--from",
+        ])
+        .arg(&run)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("affine_r2") && so.contains("geodesic_spearman") && so.contains("repr_loss"), "{so}");
+    for f in ["representation.bin", "embedding.parquet", "embedding.csv", "fit_metrics.csv"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let emb = std::fs::read_to_string(out.join("embedding.csv")).unwrap();
+    assert_eq!(emb.lines().next().unwrap(), "episode,t,x,y,e0,e1");
+    // 4 held-out episodes of 101 states (100 steps).
+    assert_eq!(emb.lines().count(), 1 + 4 * 101);
+    let fm = std::fs::read_to_string(out.join("fit_metrics.csv")).unwrap();
+    assert_eq!(fm.lines().count(), 1 + 3, "{fm}");
+    // A behaviour that needs a run says so; a run of another env is refused.
+    let o = bin().args(["repr", "fit"]).arg(&p).args(["--behaviour", "policy"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("needs --from"), "{}", text(&o).1);
+    let ant = write(&d, "ant.toml", &SMALL.replace("name = \"point_maze\"", "name = \"ant_maze\""));
+    let o = bin()
+        .args(["repr", "fit"])
+        .arg(&ant)
+        .args(["--behaviour", "policy", "--from"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("was trained on point_maze"), "{}", text(&o).1);
+}

@@ -1,5 +1,6 @@
 //! The agent contract.
 
+use crate::replay::SegmentBatch;
 use crate::repr::RepresentationLearner;
 use crate::{MetricSink, Result};
 use rand_chacha::ChaCha8Rng;
@@ -59,4 +60,14 @@ pub trait Agent: Send {
     fn warmup_steps(&self) -> u64;
     fn save(&self) -> Vec<u8>;
     fn load(&mut self, bytes: &[u8]) -> Result<()>;
+    /// The deterministic low-level action toward an externally chosen goal (offline data from a
+    /// random high level over a trained low level). `false`: this agent has no such low level.
+    fn act_toward(&mut self, _obs: &[f32], _goal: &[f32], _action: &mut [f32]) -> bool {
+        false
+    }
+    /// Draw `n` c-step segments from the agent's own replay (offline fitting on a saved replay).
+    /// `false`: the agent keeps no segments.
+    fn sample_segments(&self, _n: usize, _rng: &mut ChaCha8Rng, _out: &mut SegmentBatch) -> bool {
+        false
+    }
 }

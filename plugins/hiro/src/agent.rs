@@ -332,6 +332,11 @@ impl Hiro {
         self.p.meta_replay.sample(n, rng, out);
     }
 
+    /// Number of c-step segments the meta replay holds.
+    pub fn segments_len(&self) -> usize {
+        self.p.meta_replay.len()
+    }
+
     fn episode(&mut self, mode: Mode) -> &mut Episode {
         match mode {
             Mode::Train => &mut self.p.train,
@@ -638,6 +643,19 @@ impl Agent for Hiro {
 
     fn warmup_steps(&self) -> u64 {
         self.cfg.warmup_steps
+    }
+
+    fn act_toward(&mut self, obs: &[f32], goal: &[f32], action: &mut [f32]) -> bool {
+        self.p.low.act_into(obs, goal, 1, action);
+        true
+    }
+
+    fn sample_segments(&self, n: usize, rng: &mut Rng, out: &mut SegmentBatch) -> bool {
+        if self.p.meta_replay.is_empty() {
+            return false;
+        }
+        self.p.meta_replay.sample(n, rng, out);
+        true
     }
 
     fn save(&self) -> Vec<u8> {

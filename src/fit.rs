@@ -1,0 +1,349 @@
+//! `goalspace repr fit MANIFEST`: learn the manifest's representation offline, on data from a
+//! stated behaviour (the paper's Figures 2 and 7), then write f, the embedding of held-out
+//! episodes and its fidelity.
+
+use crate::manifest::Manifest;
+use crate::runner::{Plugins, build, load_checkpoint};
+use anyhow::{Context, bail};
+use goalspace_analysis::{Column, ColumnData, write_table};
+use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay};
+use goalspace_core::{Env, EnvSpec, MetricSink, Mode, Registry, RepresentationLearner, rng_stream};
+use rand::Rng as _;
+use std::path::{Path, PathBuf};
+
+/// Where the data come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Behaviour {
+    /// Uniform random actions (no checkpoint needed).
+    RandomActions,
+    /// A random high level over a trained low level (`--from RUN`): every c steps a goal drawn
+    /// uniformly from the run's goal space, held and transitioned as in training (Figure 7).
+    RandomHigh,
+    /// The run's trained policies, deterministic, toward goals drawn from the training box.
+    Policy,
+    /// The run's saved meta replay (its checkpoint); held-out states come from its policy.
+    Replay,
+}
+
+pub struct FitArgs {
+    pub manifest: PathBuf,
+    pub set: Vec<String>,
+    pub behaviour: Behaviour,
+    pub from: Option<PathBuf>,
+    pub episodes: usize,
+    pub updates: usize,
+    pub batch: usize,
+    pub eval_episodes: usize,
+    pub out: Option<PathBuf>,
+    pub seed: u64,
+    pub pairs: usize,
+}
+
+pub struct FitReport {
+    pub out: PathBuf,
+    pub segments: usize,
+    pub first_loss: Option<f64>,
+    pub last_loss: Option<f64>,
+    pub states: usize,
+    pub affine_r2: f64,
+    pub geodesic: Option<(f64, usize)>,
+}
+
+/// Running mean of `repr/loss` between reads.
+#[derive(Default)]
+struct LossSink {
+    sum: f64,
+    n: u64,
+}
+
+impl MetricSink for LossSink {
+    fn record(&mut self, name: &str, value: f64) {
+        if name == "repr/loss" {
+            self.sum += value;
+            self.n += 1;
+        }
+    }
+}
+
+fn behaviour_plugins(reg: &Registry, run: &Path) -> anyhow::Result<Plugins> {
+    let cfg_path = run.join("config.toml");
+    if !cfg_path.exists() {
+        bail!("--from {}: not a run directory (no config.toml)", run.display());
+    }
+    let m = Manifest::load(&cfg_path, &[]).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
+    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
+    let mut p = build(reg, &cfg)?;
+    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    Ok(p)
+}
+
+/// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states).
+fn episode(
+    b: Behaviour,
+    bp: Option<&mut Plugins>,
+    env: &mut dyn Env,
+    c: usize,
+    len: usize,
+    rng: &mut goalspace_core::Rng,
+) -> (Vec<f32>, Vec<f32>) {
+    let spec = env.spec().clone();
+    let (od, ad) = (spec.obs_dim(), spec.action_dim());
+    let mut obs = vec![0.0; od];
+    let mut next = vec![0.0; od];
+    let mut action = vec![0.0; ad];
+    env.reset(rng, &mut obs);
+    let (mut states, mut actions) = (obs.clone(), Vec::with_capacity(len * ad));
+    let mut bp = bp;
+    // Episode state of the behaviours that need it.
+    let (mut goal, mut fpair) = (Vec::new(), Vec::new());
+    let (mut abs, mut g_agent, mut g_next) = (Vec::new(), Vec::new(), Vec::new());
+    if let (Behaviour::Policy | Behaviour::Replay, Some(p)) = (b, bp.as_deref_mut()) {
+        let box_ = &spec.task.train_goals;
+        let sampled: Vec<f32> = (0..box_.dim())
+            .map(|i| {
+                if box_.low[i] < box_.high[i] {
+                    rng.gen_range(box_.low[i]..box_.high[i])
+                } else {
+                    box_.low[i]
+                }
+            })
+            .collect();
+        spec.task.absolute_goal(&sampled, &obs, &mut abs);
+        g_agent = abs.clone();
+        g_next = abs.clone();
+        spec.task.agent_goal(&abs, &obs, &mut g_agent);
+        p.agent.reset(Mode::Eval, &obs, &g_agent, p.repr.as_mut());
+    }
+    for t in 0..len {
+        match (b, bp.as_deref_mut()) {
+            (Behaviour::RandomActions, _) | (_, None) => {
+                for (i, a) in action.iter_mut().enumerate() {
+                    *a = rng.gen_range(spec.action.low[i]..=spec.action.high[i]);
+                }
+            }
+            (Behaviour::RandomHigh, Some(p)) => {
+                let gs = p.repr.goal_space().clone();
+                let gd = gs.dim();
+                if t % c == 0 {
+                    goal = (0..gd).map(|i| rng.gen_range(gs.low[i]..=gs.high[i])).collect();
+                }
+                p.agent.act_toward(&obs, &goal, &mut action);
+                spec.action.clip(&mut action);
+            }
+            (Behaviour::Policy | Behaviour::Replay, Some(p)) => {
+                p.agent.act(Mode::Eval, &obs, &g_agent, p.repr.as_mut(), rng, &mut action);
+            }
+        }
+        env.step(&action, &mut next);
+        if let (Behaviour::RandomHigh, Some(p)) = (b, bp.as_deref_mut()) {
+            // Hold the goal's absolute target: g ← g + f(s) − f(s′) (reference §2).
+            let gd = goal.len();
+            let mut pair = obs.clone();
+            pair.extend_from_slice(&next);
+            fpair.resize(2 * gd, 0.0);
+            p.repr.encode(&pair, 2, &mut fpair);
+            for k in 0..gd {
+                goal[k] += fpair[k] - fpair[gd + k];
+            }
+        }
+        if let (Behaviour::Policy | Behaviour::Replay, Some(p)) = (b, bp.as_deref_mut()) {
+            spec.task.agent_goal(&abs, &next, &mut g_next);
+            let r = spec.task.reward(&next, &abs);
+            let rec = goalspace_core::StepRecord {
+                obs: &obs,
+                action: &action,
+                next_obs: &next,
+                task_reward: r,
+                task_goal: &g_agent,
+                next_task_goal: &g_next,
+            };
+            p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), rng);
+            std::mem::swap(&mut g_agent, &mut g_next);
+        }
+        actions.extend_from_slice(&action);
+        states.extend_from_slice(&next);
+        std::mem::swap(&mut obs, &mut next);
+    }
+    (states, actions)
+}
+
+/// Cut an episode into consecutive c-step segments (s_t, s_t..s_{t+c−1}, a_t..a_{t+c−1}, s_{t+c}).
+fn push_segments(
+    replay: &mut SegmentReplay,
+    states: &[f32],
+    actions: &[f32],
+    od: usize,
+    ad: usize,
+    c: usize,
+) {
+    let steps = actions.len() / ad;
+    let zeros_g = vec![0.0; replay.goal_dim];
+    let zeros_t = vec![0.0; replay.task_goal_dim];
+    let mut t = 0;
+    while t + c <= steps {
+        replay.push(&Segment {
+            start: &states[t * od..(t + 1) * od],
+            goal: &zeros_g,
+            reward: 0.0,
+            end: &states[(t + c) * od..(t + c + 1) * od],
+            states: &states[t * od..(t + c) * od],
+            actions: &actions[t * ad..(t + c) * ad],
+            task_goal: &zeros_t,
+            next_task_goal: &zeros_t,
+        });
+        t += c;
+    }
+}
+
+fn check_same_env(data: &EnvSpec, learner: &EnvSpec, from: &Path) -> anyhow::Result<()> {
+    if data.name != learner.name
+        || data.obs_dim() != learner.obs_dim()
+        || data.action_dim() != learner.action_dim()
+    {
+        bail!(
+            "--from {} was trained on {} ({}-D observations) but the manifest's env is {} ({}-D): the \
+             behaviour must act in the env the representation learns on",
+            from.display(),
+            data.name,
+            data.obs_dim(),
+            learner.name,
+            learner.obs_dim()
+        );
+    }
+    Ok(())
+}
+
+pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
+    let m = Manifest::load(&a.manifest, &a.set).map_err(|p| anyhow::anyhow!("{p}"))?;
+    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{p}"))?.remove(0);
+    let mut env = reg.build_env(&cfg.env.name, cfg.env.settings.clone())?;
+    let spec = env.spec().clone();
+    let mut init = rng_stream(a.seed, 1);
+    let mut learner: Box<dyn RepresentationLearner> = reg.build_representation(
+        &cfg.representation.name,
+        cfg.representation.settings.clone(),
+        &spec,
+        &mut init,
+    )?;
+    let c = learner.meta_period().unwrap_or(10);
+    let needs_run = a.behaviour != Behaviour::RandomActions;
+    let mut bp = match (&a.from, needs_run) {
+        (Some(r), true) => {
+            let p = behaviour_plugins(reg, r)?;
+            check_same_env(p.env.spec(), &spec, r)?;
+            Some(p)
+        }
+        (None, true) => bail!("--behaviour {:?} needs --from RUN_DIR (a run with a checkpoint)", a.behaviour),
+        (_, false) => None,
+    };
+    let out = a.out.clone().unwrap_or_else(|| {
+        Path::new(&cfg.output.dir)
+            .join(format!("{}-fit", cfg.output.experiment))
+            .join(format!("{}-{:?}", cfg.representation.name, a.behaviour))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let (od, ad) = (spec.obs_dim(), spec.action_dim());
+    let len = spec.episode_len;
+    // Training data.
+    let mut rng = rng_stream(a.seed, 2);
+    let mut replay = SegmentReplay::new(
+        od,
+        ad,
+        learner.goal_dim(),
+        spec.task.goal_dim(),
+        c,
+        (a.episodes * len / c).max(1),
+    );
+    if a.behaviour != Behaviour::Replay {
+        for _ in 0..a.episodes {
+            let (s, act) = episode(a.behaviour, bp.as_mut(), env.as_mut(), c, len, &mut rng);
+            push_segments(&mut replay, &s, &act, od, ad, c);
+        }
+    }
+    let segments = if a.behaviour == Behaviour::Replay {
+        let mut probe = SegmentBatch::default();
+        let p = bp.as_ref().expect("replay has a run");
+        if !p.agent.sample_segments(1, &mut rng, &mut probe) {
+            bail!("the run's agent holds no segments in its replay");
+        }
+        if probe.meta_period != c || probe.action_dim != ad {
+            bail!(
+                "the run's segments are {}-step ({} actions), the learner needs {c}-step",
+                probe.meta_period,
+                probe.action_dim
+            );
+        }
+        0
+    } else {
+        replay.len()
+    };
+    // Fit.
+    let mut batch = SegmentBatch::default();
+    let mut sink = LossSink::default();
+    let (mut steps, mut losses) = (Vec::new(), Vec::new());
+    if learner.trainable() {
+        for u in 1..=a.updates {
+            match (&bp, a.behaviour) {
+                (Some(p), Behaviour::Replay) => {
+                    p.agent.sample_segments(a.batch, &mut rng, &mut batch);
+                }
+                _ => replay.sample(a.batch, &mut rng, &mut batch),
+            }
+            learner
+                .update(&batch, &mut rng, &mut sink)
+                .with_context(|| format!("representation update {u}"))?;
+            if u % 100 == 0 || u == a.updates {
+                steps.push(u as u64);
+                losses.push(Some(sink.sum / sink.n.max(1) as f64));
+                sink = LossSink::default();
+            }
+        }
+    }
+    write_table(
+        &out.join("fit_metrics"),
+        vec![
+            Column::new("update", ColumnData::U64(steps)),
+            Column::new("repr_loss", ColumnData::F64(losses.clone())),
+        ],
+    )?;
+    std::fs::write(out.join("representation.bin"), learner.save())?;
+    // Held-out episodes from the same behaviour (the replay's run: its policy), new seed.
+    let mut rng = rng_stream(a.seed, 3);
+    let held_b = if a.behaviour == Behaviour::Replay { Behaviour::Policy } else { a.behaviour };
+    let (mut states, mut ep_of, mut t_of) = (Vec::new(), Vec::new(), Vec::new());
+    for e in 0..a.eval_episodes.max(2) {
+        let (s, _) = episode(held_b, bp.as_mut(), env.as_mut(), c, len, &mut rng);
+        let n = s.len() / od;
+        states.extend_from_slice(&s);
+        ep_of.extend(std::iter::repeat_n(e, n));
+        t_of.extend(0..n as u64);
+    }
+    let n = ep_of.len();
+    let gd = learner.goal_dim();
+    let mut emb = vec![0.0; n * gd];
+    learner.encode(&states, n, &mut emb);
+    let [ix, iy] = spec.obs.xy;
+    let mut cols = vec![
+        Column::new("episode", ColumnData::U64(ep_of.iter().map(|&e| e as u64).collect())),
+        Column::new("t", ColumnData::U64(t_of)),
+        Column::new("x", ColumnData::F64((0..n).map(|i| Some(states[i * od + ix] as f64)).collect())),
+        Column::new("y", ColumnData::F64((0..n).map(|i| Some(states[i * od + iy] as f64)).collect())),
+    ];
+    for j in 0..gd {
+        cols.push(Column::new(
+            format!("e{j}"),
+            ColumnData::F64((0..n).map(|i| Some(emb[i * gd + j] as f64)).collect()),
+        ));
+    }
+    write_table(&out.join("embedding"), cols)?;
+    let (r2, geo) = crate::repr_cmd::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
+    Ok(FitReport {
+        out,
+        segments,
+        first_loss: losses.first().copied().flatten(),
+        last_loss: losses.last().copied().flatten(),
+        states: n,
+        affine_r2: r2,
+        geodesic: geo,
+    })
+}
