@@ -78,9 +78,13 @@ fn behaviour_plugins(reg: &Registry, run: &Path) -> anyhow::Result<Plugins> {
 }
 
 /// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states).
+/// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states). The
+/// behaviour sees `proj` of each observation: the dims of its own env, picked by name (so a
+/// policy trained without images can drive the Images variant of its env).
 fn episode(
     b: Behaviour,
     bp: Option<&mut Plugins>,
+    proj: &[usize],
     env: &mut dyn Env,
     c: usize,
     len: usize,
@@ -88,10 +92,18 @@ fn episode(
 ) -> (Vec<f32>, Vec<f32>) {
     let spec = env.spec().clone();
     let (od, ad) = (spec.obs_dim(), spec.action_dim());
+    let project = |o: &[f32], out: &mut Vec<f32>| {
+        out.clear();
+        out.extend(proj.iter().map(|&i| o[i]));
+    };
+    let (mut bo, mut bn) = (Vec::new(), Vec::new());
+    // The behaviour's own task (its goals are in its own observation's terms).
+    let bspec = bp.as_ref().map(|p| p.env.spec().clone()).unwrap_or_else(|| spec.clone());
     let mut obs = vec![0.0; od];
     let mut next = vec![0.0; od];
     let mut action = vec![0.0; ad];
     env.reset(rng, &mut obs);
+    project(&obs, &mut bo);
     let (mut states, mut actions) = (obs.clone(), Vec::with_capacity(len * ad));
     let mut bp = bp;
     // Episode state of the behaviours that need it.
@@ -127,19 +139,20 @@ fn episode(
                 if t % c == 0 {
                     goal = (0..gd).map(|i| rng.gen_range(gs.low[i]..=gs.high[i])).collect();
                 }
-                p.agent.act_toward(&obs, &goal, &mut action);
+                p.agent.act_toward(&bo, &goal, &mut action);
                 spec.action.clip(&mut action);
             }
             (Behaviour::Policy | Behaviour::Replay, Some(p)) => {
-                p.agent.act(Mode::Eval, &obs, &g_agent, p.repr.as_mut(), rng, &mut action);
+                p.agent.act(Mode::Eval, &bo, &g_agent, p.repr.as_mut(), rng, &mut action);
             }
         }
         env.step(&action, &mut next);
+        project(&next, &mut bn);
         if let (Behaviour::RandomHigh, Some(p)) = (b, bp.as_deref_mut()) {
             // Hold the goal's absolute target: g ← g + f(s) − f(s′) (reference §2).
             let gd = goal.len();
-            let mut pair = obs.clone();
-            pair.extend_from_slice(&next);
+            let mut pair = bo.clone();
+            pair.extend_from_slice(&bn);
             fpair.resize(2 * gd, 0.0);
             p.repr.encode(&pair, 2, &mut fpair);
             for k in 0..gd {
@@ -147,12 +160,12 @@ fn episode(
             }
         }
         if let (Behaviour::Policy | Behaviour::Replay, Some(p)) = (b, bp.as_deref_mut()) {
-            spec.task.agent_goal(&abs, &next, &mut g_next);
-            let r = spec.task.reward(&next, &abs);
+            bspec.task.agent_goal(&abs, &bn, &mut g_next);
+            let r = bspec.task.reward(&bn, &abs);
             let rec = goalspace_core::StepRecord {
-                obs: &obs,
+                obs: &bo,
                 action: &action,
-                next_obs: &next,
+                next_obs: &bn,
                 task_reward: r,
                 task_goal: &g_agent,
                 next_task_goal: &g_next,
@@ -163,6 +176,7 @@ fn episode(
         actions.extend_from_slice(&action);
         states.extend_from_slice(&next);
         std::mem::swap(&mut obs, &mut next);
+        std::mem::swap(&mut bo, &mut bn);
     }
     (states, actions)
 }
@@ -195,22 +209,34 @@ fn push_segments(
     }
 }
 
-fn check_same_env(data: &EnvSpec, learner: &EnvSpec, from: &Path) -> anyhow::Result<()> {
-    if data.name != learner.name
-        || data.obs_dim() != learner.obs_dim()
-        || data.action_dim() != learner.action_dim()
-    {
-        bail!(
-            "--from {} was trained on {} ({}-D observations) but the manifest's env is {} ({}-D): the \
-             behaviour must act in the env the representation learns on",
+/// Where each of the behaviour's observation dims sits in the learner's observation (by name).
+fn projection(data: &EnvSpec, learner: &EnvSpec, from: &Path) -> anyhow::Result<Vec<usize>> {
+    let refuse = |why: String| {
+        anyhow::anyhow!(
+            "--from {} was trained on {} ({}-D observations) but the manifest's env is {} ({}-D): {why}; the \
+             behaviour must act in the env the representation learns on (its Images variant is fine)",
             from.display(),
             data.name,
             data.obs_dim(),
             learner.name,
             learner.obs_dim()
-        );
+        )
+    };
+    if data.name != learner.name || data.action_dim() != learner.action_dim() {
+        return Err(refuse("another env".into()));
     }
-    Ok(())
+    data.obs
+        .names
+        .iter()
+        .map(|n| {
+            learner
+                .obs
+                .names
+                .iter()
+                .position(|m| m == n)
+                .ok_or_else(|| refuse(format!("no `{n}` in its observation")))
+        })
+        .collect()
 }
 
 pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
@@ -227,10 +253,11 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     )?;
     let c = learner.meta_period().unwrap_or(10);
     let needs_run = a.behaviour != Behaviour::RandomActions;
+    let mut proj: Vec<usize> = (0..spec.obs_dim()).collect();
     let mut bp = match (&a.from, needs_run) {
         (Some(r), true) => {
             let p = behaviour_plugins(reg, r)?;
-            check_same_env(p.env.spec(), &spec, r)?;
+            proj = projection(p.env.spec(), &spec, r)?;
             Some(p)
         }
         (None, true) => bail!("--behaviour {:?} needs --from RUN_DIR (a run with a checkpoint)", a.behaviour),
@@ -256,7 +283,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     );
     if a.behaviour != Behaviour::Replay {
         for _ in 0..a.episodes {
-            let (s, act) = episode(a.behaviour, bp.as_mut(), env.as_mut(), c, len, &mut rng);
+            let (s, act) = episode(a.behaviour, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng);
             push_segments(&mut replay, &s, &act, od, ad, c);
         }
     }
@@ -265,6 +292,13 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         let p = bp.as_ref().expect("replay has a run");
         if !p.agent.sample_segments(1, &mut rng, &mut probe) {
             bail!("the run's agent holds no segments in its replay");
+        }
+        if probe.obs_dim != od {
+            bail!(
+                "the run's replay holds {}-D observations, the manifest's env {od}-D: learn from a replay on the \
+                 same env and settings (a random-high or policy behaviour can drive the Images variant instead)",
+                probe.obs_dim
+            );
         }
         if probe.meta_period != c || probe.action_dim != ad {
             bail!(
@@ -312,7 +346,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     let held_b = if a.behaviour == Behaviour::Replay { Behaviour::Policy } else { a.behaviour };
     let (mut states, mut ep_of, mut t_of) = (Vec::new(), Vec::new(), Vec::new());
     for e in 0..a.eval_episodes.max(2) {
-        let (s, _) = episode(held_b, bp.as_mut(), env.as_mut(), c, len, &mut rng);
+        let (s, _) = episode(held_b, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng);
         let n = s.len() / od;
         states.extend_from_slice(&s);
         ep_of.extend(std::iter::repeat_n(e, n));

@@ -718,5 +718,9 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(text(&o).1.contains("was trained on point_maze"), "{}", text(&o).1);
+    assert!(
+        text(&o).1.contains("was trained on point_maze") && text(&o).1.contains("another env"),
+        "{}",
+        text(&o).1
+    );
 }
