@@ -494,6 +494,11 @@ fn sanitize(s: &str) -> String {
     s.chars().map(|c| if c.is_ascii_alphanumeric() || "=,._-".contains(c) { c } else { '_' }).collect()
 }
 
+/// JSON → TOML as the resolved manifest prints it.
+pub fn json_value_to_toml(v: &Json) -> toml::Value {
+    json_to_toml(v)
+}
+
 /// JSON → TOML, printing f32 settings at their shortest (0.1, not 0.10000000149011612).
 fn json_to_toml(v: &Json) -> toml::Value {
     match v {

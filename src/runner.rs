@@ -321,6 +321,29 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
     Ok(goalspace_core::from_bytes(&read("run.bin")?, "run progress")?)
 }
 
+/// The resolved config without the plugin settings that the saved one lacks and that sit at
+/// their defaults: settings added to goalspace after the run was made, which it ran with by
+/// construction. A new setting given another value still makes the resume refuse.
+fn without_new_defaults(reg: &Registry, cfg: &RunConfig, prev: &toml::Table) -> toml::Table {
+    let mut now = cfg.to_toml();
+    for (sec, kind, name) in [
+        ("env", goalspace_core::Kind::Env, &cfg.env.name),
+        ("agent", goalspace_core::Kind::Agent, &cfg.agent.name),
+        ("representation", goalspace_core::Kind::Representation, &cfg.representation.name),
+    ] {
+        let Ok(defaults) = reg.resolve(kind, name, serde_json::json!({})) else { continue };
+        let (Some(toml::Value::Table(t)), Some(old)) = (now.get_mut(sec), prev.get(sec).and_then(|v| v.as_table()))
+        else {
+            continue;
+        };
+        t.retain(|k, v| {
+            old.contains_key(k)
+                || defaults.get(k).map(|d| crate::manifest::json_value_to_toml(d) != *v).unwrap_or(true)
+        });
+    }
+    now
+}
+
 /// The resolved config without `train.steps`, which a resume may raise to train longer.
 fn comparable(t: &toml::Table) -> toml::Table {
     let mut t = t.clone();
@@ -359,7 +382,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
     let prog = if opts.resume && config_path.exists() {
         let prev: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)
             .with_context(|| format!("reading {}", config_path.display()))?;
-        if comparable(&prev) != comparable(&cfg.to_toml()) {
+        if comparable(&prev) != comparable(&without_new_defaults(reg, cfg, &prev)) {
             bail!(
                 "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume); \
                  compare it with `goalspace check`, or use --overwrite to start over",
