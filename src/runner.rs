@@ -332,7 +332,8 @@ fn without_new_defaults(reg: &Registry, cfg: &RunConfig, prev: &toml::Table) -> 
         ("representation", goalspace_core::Kind::Representation, &cfg.representation.name),
     ] {
         let Ok(defaults) = reg.resolve(kind, name, serde_json::json!({})) else { continue };
-        let (Some(toml::Value::Table(t)), Some(old)) = (now.get_mut(sec), prev.get(sec).and_then(|v| v.as_table()))
+        let (Some(toml::Value::Table(t)), Some(old)) =
+            (now.get_mut(sec), prev.get(sec).and_then(|v| v.as_table()))
         else {
             continue;
         };

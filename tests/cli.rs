@@ -724,3 +724,27 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
         text(&o).1
     );
 }
+
+/// A run made before a setting existed (its config.toml lacks the key) resumes when the new
+/// setting is at its default, and refuses when it is not.
+#[test]
+fn resume_accepts_a_run_from_before_a_new_setting_at_its_default() {
+    let d = tmp("newkey");
+    let o = run_small(&d, &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let cfg = run_dir(&d).join("config.toml");
+    let old: String = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with("images =") && !l.starts_with("view ="))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&cfg, old).unwrap();
+    let o = run_small(&d, &["--resume", "--set", "env.images=true", "--set", "train.steps=1800"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("other settings"), "{}", text(&o).1);
+    let o = run_small(&d, &["--resume", "--set", "train.steps=1800"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let csv = std::fs::read_to_string(run_dir(&d).join("eval.csv")).unwrap();
+    assert!(csv.contains("\n1800,"), "{csv}");
+}

@@ -1098,27 +1098,38 @@ mod gait {
     #[ignore]
     fn gait_probe() {
         for (amp, period) in [(30.0f32, 4.0f32), (30.0, 6.0), (30.0, 10.0), (15.0, 6.0)] {
-          for pattern in 0..2 {
-            let mut e = AntMaze::new(AntConfig::<BlockL>::default()).unwrap();
-            let mut o = vec![0.0; 33];
-            e.observe(&mut o);
-            let (x0, y0) = (o[0], o[1]);
-            for t in 0..100 {
-                let ph = 2.0 * std::f32::consts::PI * t as f32 / period;
-                // joint order: hip1 ankle1 hip2 ankle2 hip3 ankle3 hip4 ankle4
-                let mut q = [0.0f32; 8];
-                for l in 0..4 {
-                    let off = if pattern == 0 { if l % 2 == 0 { 0.0 } else { std::f32::consts::PI } } else { l as f32 * std::f32::consts::FRAC_PI_2 };
-                    q[2 * l] = amp * (ph + off).sin();
-                    let s = if l == 0 || l == 3 { 1.0 } else { -1.0 };
-                    q[2 * l + 1] = s * amp * (ph + off).cos();
+            for pattern in 0..2 {
+                let mut e = AntMaze::new(AntConfig::<BlockL>::default()).unwrap();
+                let mut o = vec![0.0; 33];
+                e.observe(&mut o);
+                let (x0, y0) = (o[0], o[1]);
+                for t in 0..100 {
+                    let ph = 2.0 * std::f32::consts::PI * t as f32 / period;
+                    // joint order: hip1 ankle1 hip2 ankle2 hip3 ankle3 hip4 ankle4
+                    let mut q = [0.0f32; 8];
+                    for l in 0..4 {
+                        let off = if pattern == 0 {
+                            if l % 2 == 0 { 0.0 } else { std::f32::consts::PI }
+                        } else {
+                            l as f32 * std::f32::consts::FRAC_PI_2
+                        };
+                        q[2 * l] = amp * (ph + off).sin();
+                        let s = if l == 0 || l == 3 { 1.0 } else { -1.0 };
+                        q[2 * l + 1] = s * amp * (ph + off).cos();
+                    }
+                    let mut a = [0.0f32; 8];
+                    for (ai, &j) in ACTION_TO_JOINT.iter().enumerate() {
+                        a[ai] = q[j];
+                    }
+                    e.step(&a, &mut o);
                 }
-                let mut a = [0.0f32; 8];
-                for (ai, &j) in ACTION_TO_JOINT.iter().enumerate() { a[ai] = q[j]; }
-                e.step(&a, &mut o);
+                println!(
+                    "amp {amp} period {period} pattern {pattern}: displacement ({:.2}, {:.2}) z {:.2}",
+                    o[0] - x0,
+                    o[1] - y0,
+                    o[2]
+                );
             }
-            println!("amp {amp} period {period} pattern {pattern}: displacement ({:.2}, {:.2}) z {:.2}", o[0]-x0, o[1]-y0, o[2]);
-          }
         }
     }
 }
