@@ -364,7 +364,7 @@ fn quickstart_with_few_steps_writes_every_file() {
 
 #[test]
 fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
-    for repr in ["xy", "hiro_orig", "whole_obs", "norl"] {
+    for repr in ["xy", "hiro_orig", "whole_obs", "norl", "vae", "beta_vae"] {
         let d = tmp(&format!("repr-{repr}"));
         let o = run_small(
             &d,

@@ -2,6 +2,7 @@
 
 pub mod fixed;
 pub mod norl;
+pub mod vae;
 
 use goalspace_core::Registry;
 
@@ -16,6 +17,16 @@ pub fn register(r: &mut Registry) {
         "norl",
         "The paper's learned representation (reference variant): f and φ trained with the near-optimal loss",
         |c, env, rng| Ok(Box::new(norl::Norl::new(c, env, rng)?)),
+    );
+    r.add_representation::<vae::VaeConfig<vae::PlainVae>>(
+        "vae",
+        "VAE baseline: f(s) = μ(s) of a 2-D Gaussian latent, trained on replay states (β = 1)",
+        |c, env, rng| Ok(Box::new(vae::Vae::new(c, env, rng)?)),
+    );
+    r.add_representation::<vae::VaeConfig<vae::BetaVae>>(
+        "beta_vae",
+        "β-VAE baseline: the VAE with the KL weighted by β (default 4)",
+        |c, env, rng| Ok(Box::new(vae::Vae::new(c, env, rng)?)),
     );
     r.add_representation::<fixed::HiroOrigConfig>(
         "hiro_orig",

@@ -1,0 +1,508 @@
+//! The VAE and β-VAE baselines (paper: Baselines; Kingma & Welling 2013, Higgins et al. 2017).
+//!
+//! Encoder: observation → hidden → (μ, log σ²) of a `goal_dim`-D latent; decoder: z → hidden →
+//! (mean, log variance) per observation dim. f(s) = μ(s). Observations are standardized per dim
+//! with running statistics of every state trained on (no gradient). The likelihood is Gaussian
+//! and its variance **is learned**: the decoder outputs a log variance per dim and state (with a
+//! fixed unit variance the VAE treats everything below the data's own spread as noise and encodes
+//! almost nothing). Loss per state (the negative ELBO up to a constant):
+//! Σ_i m_i·½[(x̂_i − x_i)² e^(−v_i) + v_i] + β·KL(N(μ, σ²) ‖ N(0, I)), m the visible dims (the
+//! env's mask, time dropped). β = 1 is the plain VAE (`vae`), `beta_vae` defaults to β = 4.
+
+use goalspace_core::nn::{Adam, Mlp, MlpSpec};
+use goalspace_core::replay::SegmentBatch;
+use goalspace_core::{
+    AgentHints, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
+};
+use serde::{Deserialize, Serialize};
+
+/// The default β of a registered name, as a type (one config type per name).
+pub trait BetaDefault: Clone + std::fmt::Debug + Default + Send + Sync + 'static {
+    const BETA: f32;
+}
+#[derive(Clone, Debug, Default)]
+pub struct PlainVae;
+impl BetaDefault for PlainVae {
+    const BETA: f32 = 1.0;
+}
+#[derive(Clone, Debug, Default)]
+pub struct BetaVae;
+impl BetaDefault for BetaVae {
+    const BETA: f32 = 4.0;
+}
+
+/// Settings of `vae` / `beta_vae`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default, bound = "")]
+pub struct VaeConfig<B: BetaDefault = PlainVae> {
+    /// Weight of the KL term (1: VAE; > 1: β-VAE).
+    pub beta: f32,
+    pub goal_dim: usize,
+    /// Goals g ∈ [−goal_range, goal_range]^goal_dim: the latent is ≈ N(0, 1), so ±3 spans it.
+    pub goal_range: f32,
+    /// Suggested meta exploration std in latent units.
+    pub meta_explore_std: f32,
+    pub hidden: Vec<usize>,
+    pub lr: f32,
+    /// States per update: the start states of the agent's segment batch, or with `all_states`
+    /// every state of every segment.
+    pub all_states: bool,
+    #[serde(skip)]
+    _b: std::marker::PhantomData<B>,
+}
+
+impl<B: BetaDefault> Default for VaeConfig<B> {
+    fn default() -> Self {
+        Self {
+            beta: B::BETA,
+            goal_dim: 2,
+            goal_range: 3.0,
+            meta_explore_std: 1.0,
+            hidden: vec![100, 100],
+            lr: 1e-3,
+            all_states: false,
+            _b: std::marker::PhantomData,
+        }
+    }
+}
+
+impl<B: BetaDefault> PluginConfig for VaeConfig<B> {
+    fn validate(&self) -> Vec<(String, String)> {
+        let mut p = Vec::new();
+        for (k, v) in
+            [("goal_range", self.goal_range), ("lr", self.lr), ("meta_explore_std", self.meta_explore_std)]
+        {
+            if !(v.is_finite() && v > 0.0) {
+                p.push((k.to_string(), format!("must be > 0, got {v}")));
+            }
+        }
+        if !(self.beta.is_finite() && self.beta >= 0.0) {
+            p.push(("beta".into(), format!("must be ≥ 0, got {}", self.beta)));
+        }
+        if self.goal_dim == 0 {
+            p.push(("goal_dim".into(), "must be ≥ 1".into()));
+        }
+        if self.hidden.contains(&0) {
+            p.push(("hidden".into(), "layer widths must be ≥ 1".into()));
+        }
+        p
+    }
+}
+
+/// Running per-dim mean and variance (Welford), for standardizing observations.
+#[derive(Clone, Serialize, Deserialize)]
+struct Stats {
+    n: f64,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+}
+
+impl Stats {
+    fn push(&mut self, x: &[f32]) {
+        self.n += 1.0;
+        for (i, &v) in x.iter().enumerate() {
+            let d = v as f64 - self.mean[i];
+            self.mean[i] += d / self.n;
+            self.m2[i] += d * (v as f64 - self.mean[i]);
+        }
+    }
+    fn std(&self, i: usize) -> f32 {
+        if self.n < 2.0 { 1.0 } else { ((self.m2[i] / (self.n - 1.0)).sqrt() as f32).max(1e-3) }
+    }
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+struct State {
+    enc: Mlp,
+    dec: Mlp,
+    enc_opt: Adam,
+    dec_opt: Adam,
+    stats: Stats,
+    updates: u64,
+}
+
+/// Terms of the last loss evaluation (means over the batch).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct VaeLoss {
+    pub reconstruction: f32,
+    pub kl: f32,
+    pub loss: f32,
+}
+
+pub struct Vae {
+    beta: f32,
+    gd: usize,
+    od: usize,
+    all_states: bool,
+    /// 1 on the dims the likelihood scores (visible and not time).
+    visible: Vec<f32>,
+    space: BoxSpace,
+    hints: AgentHints,
+    st: State,
+    // Scratch.
+    x: Vec<f32>,
+    z: Vec<f32>,
+    eps: Vec<f32>,
+    d_out: Vec<f32>,
+    d_enc: Vec<f32>,
+}
+
+impl Vae {
+    pub fn new<B: BetaDefault>(cfg: VaeConfig<B>, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
+        let (od, gd) = (env.obs_dim(), cfg.goal_dim);
+        let mut visible = env.obs.mask.clone();
+        if let Some(t) = env.obs.time_index {
+            visible[t] = 0.0;
+        }
+        let enc = Mlp::new(MlpSpec::new(od, &cfg.hidden, 2 * gd).with_mask(Some(visible.clone())), rng);
+        let dec = Mlp::new(MlpSpec::new(gd, &cfg.hidden, 2 * od), rng);
+        let st = State {
+            enc_opt: Adam::new(enc.num_params(), cfg.lr),
+            dec_opt: Adam::new(dec.num_params(), cfg.lr),
+            enc,
+            dec,
+            stats: Stats { n: 0.0, mean: vec![0.0; od], m2: vec![0.0; od] },
+            updates: 0,
+        };
+        Ok(Self {
+            beta: cfg.beta,
+            gd,
+            od,
+            all_states: cfg.all_states,
+            visible,
+            space: BoxSpace::symmetric(gd, cfg.goal_range),
+            hints: AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: false },
+            st,
+            x: Vec::new(),
+            z: Vec::new(),
+            eps: Vec::new(),
+            d_out: Vec::new(),
+            d_enc: Vec::new(),
+        })
+    }
+
+    fn standardize(&self, obs: &[f32], rows: usize, out: &mut Vec<f32>) {
+        out.clear();
+        let s = &self.st.stats;
+        for r in 0..rows {
+            for i in 0..self.od {
+                out.push((obs[r * self.od + i] - s.mean[i] as f32) / s.std(i));
+            }
+        }
+    }
+
+    /// Negative ELBO on `rows` observations with the noise in `self.eps`, gradients into the
+    /// networks' `grads` (zeroed first).
+    fn loss_and_grads(&mut self, obs: &[f32], rows: usize) -> VaeLoss {
+        let (gd, od, beta) = (self.gd, self.od, self.beta);
+        let mut x = std::mem::take(&mut self.x);
+        self.standardize(obs, rows, &mut x);
+        let h = self.st.enc.forward(&x, None, rows).to_vec();
+        self.z.clear();
+        for r in 0..rows {
+            for j in 0..gd {
+                let (mu, lv) = (h[r * 2 * gd + j], h[r * 2 * gd + gd + j].clamp(-10.0, 10.0));
+                self.z.push(mu + (0.5 * lv).exp() * self.eps[r * gd + j]);
+            }
+        }
+        let xh = self.st.dec.forward(&self.z, None, rows);
+        let n = rows as f32;
+        let (mut rec, mut kl) = (0.0f32, 0.0f32);
+        self.d_out.clear();
+        self.d_out.resize(rows * 2 * od, 0.0);
+        const LV: std::ops::RangeInclusive<f32> = -8.0..=4.0;
+        for r in 0..rows {
+            for i in 0..od {
+                let m = self.visible[i];
+                let (mean, v_raw) = (xh[r * 2 * od + i], xh[r * 2 * od + od + i]);
+                let v = v_raw.clamp(*LV.start(), *LV.end());
+                let e = mean - x[r * od + i];
+                let prec = (-v).exp();
+                rec += m * 0.5 * (e * e * prec + v);
+                self.d_out[r * 2 * od + i] = m * e * prec / n;
+                self.d_out[r * 2 * od + od + i] =
+                    if LV.contains(&v_raw) { m * 0.5 * (1.0 - e * e * prec) / n } else { 0.0 };
+            }
+        }
+        self.st.dec.zero_grad();
+        self.st.dec.backward(&self.d_out, true, true);
+        let dz = self.st.dec.dx();
+        self.d_enc.clear();
+        self.d_enc.resize(rows * 2 * gd, 0.0);
+        for r in 0..rows {
+            for j in 0..gd {
+                let (mu, lv_raw) = (h[r * 2 * gd + j], h[r * 2 * gd + gd + j]);
+                let lv = lv_raw.clamp(-10.0, 10.0);
+                let var = lv.exp();
+                kl += 0.5 * (mu * mu + var - lv - 1.0);
+                let g = dz[r * gd + j];
+                self.d_enc[r * 2 * gd + j] = g + beta * mu / n;
+                let dlv = g * 0.5 * (0.5 * lv).exp() * self.eps[r * gd + j] + beta * 0.5 * (var - 1.0) / n;
+                self.d_enc[r * 2 * gd + gd + j] = if (-10.0..=10.0).contains(&lv_raw) { dlv } else { 0.0 };
+            }
+        }
+        self.st.enc.zero_grad();
+        let d_enc = std::mem::take(&mut self.d_enc);
+        self.st.enc.backward(&d_enc, true, false);
+        self.d_enc = d_enc;
+        self.x = x;
+        VaeLoss { reconstruction: rec / n, kl: kl / n, loss: (rec + beta * kl) / n }
+    }
+
+    /// One update on `obs` (rows × obs_dim); returns the loss terms before the step.
+    pub fn train_on(&mut self, obs: &[f32], rows: usize, rng: &mut Rng) -> VaeLoss {
+        for r in 0..rows {
+            self.st.stats.push(&obs[r * self.od..(r + 1) * self.od]);
+        }
+        self.eps.clear();
+        for _ in 0..rows * self.gd {
+            self.eps.push(goalspace_core::normal(rng));
+        }
+        let l = self.loss_and_grads(obs, rows);
+        self.st.enc_opt.step(&mut self.st.enc);
+        self.st.dec_opt.step(&mut self.st.dec);
+        self.st.updates += 1;
+        l
+    }
+
+    /// The loss terms on `obs` with fixed noise `eps`, nothing updated (tests, evaluation).
+    pub fn evaluate(&mut self, obs: &[f32], rows: usize, eps: &[f32]) -> VaeLoss {
+        self.eps = eps.to_vec();
+        self.loss_and_grads(obs, rows)
+    }
+
+    /// Encoder and decoder (gradient checks).
+    pub fn nets_mut(&mut self) -> (&mut Mlp, &mut Mlp) {
+        (&mut self.st.enc, &mut self.st.dec)
+    }
+}
+
+impl RepresentationLearner for Vae {
+    fn goal_dim(&self) -> usize {
+        self.gd
+    }
+    fn goal_space(&self) -> &BoxSpace {
+        &self.space
+    }
+    fn hints(&self) -> AgentHints {
+        self.hints
+    }
+    fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+        let mut x = std::mem::take(&mut self.x);
+        self.standardize(obs, rows, &mut x);
+        let h = self.st.enc.forward(&x, None, rows);
+        let gd = self.gd;
+        for r in 0..rows {
+            out[r * gd..(r + 1) * gd].copy_from_slice(&h[r * 2 * gd..r * 2 * gd + gd]);
+        }
+        self.x = x;
+    }
+    fn trainable(&self) -> bool {
+        true
+    }
+    fn update(&mut self, segments: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
+        if segments.obs_dim != self.od {
+            return Err(Error::Dimension {
+                what: "segments given to the VAE".into(),
+                got: segments.obs_dim,
+                expected: self.od,
+            });
+        }
+        let l = if self.all_states {
+            let rows = segments.len * segments.meta_period;
+            let states = segments.states.clone();
+            self.train_on(&states, rows, rng)
+        } else {
+            let start = segments.start.clone();
+            self.train_on(&start, segments.len, rng)
+        };
+        if !l.loss.is_finite() {
+            return Err(Error::NonFinite { what: "VAE loss".into(), step: self.st.updates });
+        }
+        metrics.record("repr/loss", l.loss as f64);
+        metrics.record("repr/reconstruction", l.reconstruction as f64);
+        metrics.record("repr/kl", l.kl as f64);
+        Ok(())
+    }
+    fn save(&self) -> Vec<u8> {
+        goalspace_core::to_bytes(&self.st)
+    }
+    fn load(&mut self, bytes: &[u8]) -> Result<()> {
+        let st: State = goalspace_core::from_bytes(bytes, "VAE representation")?;
+        if st.enc.spec != self.st.enc.spec || st.dec.spec != self.st.dec.spec {
+            return Err(Error::Checkpoint(
+                "the saved VAE networks have other shapes than this manifest builds".into(),
+            ));
+        }
+        self.st = st;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use goalspace_core::{ObsSpec, SuccessRule, TaskSpec};
+    use rand::{Rng as _, SeedableRng};
+
+    fn spec(od: usize) -> EnvSpec {
+        let mut mask = vec![1.0; od];
+        mask[od - 1] = 1.0;
+        EnvSpec {
+            name: "synthetic".into(),
+            obs: ObsSpec {
+                dim: od,
+                names: (0..od).map(|i| format!("o{i}")).collect(),
+                xy: [0, 1],
+                time_index: Some(od - 1),
+                mask,
+                half_range: vec![1.0; od],
+                position_dims: vec![0, 1],
+                position_half_range: vec![1.0, 1.0],
+            },
+            action: BoxSpace::symmetric(2, 1.0),
+            episode_len: 10,
+            task: TaskSpec {
+                goal_indices: vec![0, 1],
+                train_goals: BoxSpace::symmetric(2, 1.0),
+                eval_goals: vec![vec![0.0, 0.0]],
+                success_rule: SuccessRule::Final,
+                success_threshold: 1.0,
+                relative_goal: false,
+            },
+            map: None,
+        }
+    }
+
+    /// Observations: a non-linear mix of a 2-D latent (x, y) plus small noise, then time.
+    fn data(n: usize, rng: &mut Rng) -> (Vec<f32>, Vec<[f32; 2]>) {
+        let (mut o, mut xy) = (Vec::new(), Vec::new());
+        for _ in 0..n {
+            let (x, y): (f32, f32) = (rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+            let noise = |rng: &mut Rng| 0.05 * goalspace_core::normal(rng);
+            o.extend_from_slice(&[
+                3.0 * x + noise(rng),
+                y + 0.3 * x * x + noise(rng),
+                (x + y).tanh() + noise(rng),
+                x - 2.0 * y + noise(rng),
+                0.7 * rng.gen_range(0.0..1.0),
+            ]);
+            xy.push([x, y]);
+        }
+        (o, xy)
+    }
+
+    fn vae(beta: f32, rng: &mut Rng) -> Vae {
+        Vae::new(
+            VaeConfig::<PlainVae> { beta, lr: 3e-3, hidden: vec![64, 64], ..Default::default() },
+            &spec(5),
+            rng,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn elbo_rises_on_data_with_a_known_latent() {
+        let mut rng = Rng::seed_from_u64(1);
+        let mut v = vae(1.0, &mut rng);
+        let (held, xy) = data(500, &mut rng);
+        let eps: Vec<f32> = (0..500 * 2).map(|_| goalspace_core::normal(&mut rng)).collect();
+        // Standardization statistics from one pass first, so the held-out loss is comparable.
+        let (warm, _) = data(100, &mut rng);
+        v.train_on(&warm, 100, &mut rng);
+        let before = v.evaluate(&held, 500, &eps);
+        for _ in 0..1500 {
+            let (b, _) = data(100, &mut rng);
+            v.train_on(&b, 100, &mut rng);
+        }
+        let after = v.evaluate(&held, 500, &eps);
+        assert!(after.loss < 0.5 * before.loss, "negative ELBO {before:?} -> {after:?}");
+        // μ recovers the latent up to an affine map.
+        let mut f = vec![0.0; 1000];
+        v.encode(&held, 500, &mut f);
+        let xy_flat: Vec<f32> = xy.iter().flat_map(|p| [p[0], p[1]]).collect();
+        let idx: Vec<usize> = (0..500).collect();
+        let r2 = goalspace_core::fidelity::affine_r2(&f, 2, &xy_flat, 2, &idx, &idx);
+        println!("negative ELBO {:.3} -> {:.3}, affine R² {r2:.3}", before.loss, after.loss);
+        assert!(r2 > 0.8, "affine R² of μ to the latent {r2}");
+    }
+
+    #[test]
+    fn beta_controls_the_kl() {
+        let kl = |beta: f32| {
+            let mut rng = Rng::seed_from_u64(2);
+            let mut v = vae(beta, &mut rng);
+            let mut last = VaeLoss::default();
+            for _ in 0..800 {
+                let (b, _) = data(100, &mut rng);
+                last = v.train_on(&b, 100, &mut rng);
+            }
+            last
+        };
+        let (k1, k8) = (kl(1.0), kl(8.0));
+        println!("β = 1: {k1:?}; β = 8: {k8:?}");
+        assert!(k8.kl < 0.6 * k1.kl, "β = 8 should squeeze the KL: {k1:?} vs {k8:?}");
+        assert!(k8.reconstruction > k1.reconstruction, "and pay in reconstruction: {k1:?} vs {k8:?}");
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = Rng::seed_from_u64(3);
+        let mut v = Vae::new(
+            VaeConfig::<PlainVae> { beta: 2.0, hidden: vec![8], ..Default::default() },
+            &spec(5),
+            &mut rng,
+        )
+        .unwrap();
+        let (obs, _) = data(7, &mut rng);
+        v.train_on(&obs, 7, &mut rng);
+        for net in [&mut v.st.enc, &mut v.st.dec] {
+            for p in net.params.iter_mut() {
+                *p = rng.gen_range(-0.5..0.5);
+            }
+        }
+        let eps: Vec<f32> = (0..14).map(|_| goalspace_core::normal(&mut rng)).collect();
+        v.evaluate(&obs, 7, &eps);
+        let (ge, gdc) = (v.st.enc.grads.clone(), v.st.dec.grads.clone());
+        let h = 1e-3f32;
+        for which in 0..2 {
+            let len = if which == 0 { ge.len() } else { gdc.len() };
+            for i in (0..len).step_by(3) {
+                let set = |v: &mut Vae, x: f32| {
+                    if which == 0 { v.st.enc.params[i] = x } else { v.st.dec.params[i] = x }
+                };
+                let p0 = if which == 0 { v.st.enc.params[i] } else { v.st.dec.params[i] };
+                set(&mut v, p0 + h);
+                let a = v.evaluate(&obs, 7, &eps).loss as f64;
+                set(&mut v, p0 - h);
+                let b = v.evaluate(&obs, 7, &eps).loss as f64;
+                set(&mut v, p0);
+                let fd = (a - b) / (2.0 * h as f64);
+                let g = if which == 0 { ge[i] } else { gdc[i] } as f64;
+                assert!((fd - g).abs() < 2e-3 + 0.02 * g.abs(), "net {which} param {i}: fd {fd} vs {g}");
+            }
+        }
+    }
+
+    #[test]
+    fn save_load_round_trips_exactly() {
+        let mut rng = Rng::seed_from_u64(4);
+        let mut v = vae(1.0, &mut rng);
+        for _ in 0..20 {
+            let (b, _) = data(50, &mut rng);
+            v.train_on(&b, 50, &mut rng);
+        }
+        let bytes = v.save();
+        let mut w = vae(1.0, &mut Rng::seed_from_u64(99));
+        w.load(&bytes).unwrap();
+        let (probe, _) = data(30, &mut rng);
+        let (mut a, mut b) = (vec![0.0; 60], vec![0.0; 60]);
+        v.encode(&probe, 30, &mut a);
+        w.encode(&probe, 30, &mut b);
+        assert_eq!(a, b);
+        let mut other =
+            Vae::new(VaeConfig::<PlainVae> { hidden: vec![3], ..Default::default() }, &spec(5), &mut rng)
+                .unwrap();
+        assert!(other.load(&bytes).is_err());
+    }
+}
