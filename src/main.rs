@@ -5,7 +5,9 @@ mod bench;
 mod figure;
 mod fit;
 mod manifest;
+mod perturb;
 mod repr_cmd;
+mod rr;
 mod runner;
 mod sweep;
 mod world_cmd;
@@ -106,6 +108,23 @@ enum Cmd {
         #[arg(long, default_value_t = 10)]
         episodes: usize,
     },
+    /// Figure 4 for Block tasks: f along a trajectory and with the ant's or the block's x,y moved
+    /// over a grid, at four time steps; perturb.rrd, perturb.{parquet,csv} and the sensitivity ratio.
+    Perturb {
+        run: PathBuf,
+        #[arg(long, default_value_t = 4)]
+        times: usize,
+        /// Offsets per axis.
+        #[arg(long, default_value_t = 9)]
+        grid: usize,
+        /// Largest offset (world units).
+        #[arg(long, default_value_t = 4.0)]
+        radius: f32,
+    },
+    /// Open a run's .rrd recordings in the Rerun viewer (or say how to install it).
+    View { run: PathBuf },
+    /// What an .rrd holds: per entity path, rows, timelines and 2-D points.
+    RrdInfo { file: PathBuf },
     /// Representation tools.
     #[command(subcommand)]
     Repr(ReprCmd),
@@ -448,6 +467,42 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Cmd::Perturb { run, times, grid, radius } => {
+            match perturb::perturb(&reg, &run, times, grid, radius) {
+                Ok(r) => {
+                    println!(
+                        "mean shift of f: ant x,y moved {:.4}, block x,y moved {:.4}",
+                        r.ant_mean, r.block_mean
+                    );
+                    println!("sensitivity ratio (block / ant) {:.3}", r.ratio);
+                    println!("wrote {} (and .csv), {}", r.table.display(), r.rrd.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::View { run } => match perturb::view(&run) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
+        Cmd::RrdInfo { file } => match perturb::rrd_info(&file) {
+            Ok(info) => {
+                for (path, (rows, timelines, points)) in info {
+                    println!("{path}\trows {rows}\ttimelines {}\tpoints {points}", timelines.join(","));
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Cmd::Describe(DescribeCmd::Env { name, set }) => match world_cmd::build(&reg, &name, &set) {
             Ok(env) => {
                 println!(

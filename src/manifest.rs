@@ -55,6 +55,7 @@ impl PluginConfig for OutputConfig {
                 p.push((k.to_string(), format!("`{v}` must be a plain name, not a path")));
             }
         }
+        p.extend(self.rerun.validate());
         p
     }
 }
@@ -81,11 +82,18 @@ pub struct OutputConfig {
     pub experiment: String,
     /// Empty = `default`, or the sweep's settings for a sweep run.
     pub variant: String,
+    /// `[output.rerun]`: the live Figure 2 (issue 5).
+    pub rerun: crate::rr::RerunConfig,
 }
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self { dir: "runs".into(), experiment: String::new(), variant: String::new() }
+        Self {
+            dir: "runs".into(),
+            experiment: String::new(),
+            variant: String::new(),
+            rerun: crate::rr::RerunConfig::default(),
+        }
     }
 }
 

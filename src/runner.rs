@@ -207,10 +207,12 @@ pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<E
 
 /// `embedding.png`: one deterministic trajectory per evaluation goal, its x,y over the maze
 /// beside its f(s) (the first two dims of f), coloured by time (the paper's Figure 2).
-pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<PathBuf> {
+/// One deterministic trajectory per evaluation goal with its embedding (Figure 2's data), from
+/// the random stream `stream` (so drawing never touches training's streams).
+pub fn figure_trajectories(p: &mut Plugins, seed: u64, stream: u64) -> Vec<crate::rr::Trajectory> {
     let spec = p.eval_env.spec().clone();
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
-    let mut rng = rng_stream(seed, streams::FIGURE);
+    let mut rng = rng_stream(seed, stream);
     let mut trajs = Vec::new();
     for goal in &spec.task.eval_goals {
         let mut states = Vec::new();
@@ -219,11 +221,24 @@ pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<Pa
         let mut emb = vec![0.0; n * gd];
         p.repr.encode(&states, n, &mut emb);
         let [ix, iy] = spec.obs.xy;
-        trajs.push(crate::figure::Trajectory {
+        trajs.push(crate::rr::Trajectory {
+            label: goal_label(goal),
             xy: (0..n).map(|i| (states[i * od + ix], states[i * od + iy])).collect(),
-            emb: (0..n).map(|i| (emb[i * gd], if gd > 1 { emb[i * gd + 1] } else { 0.0 })).collect(),
+            emb: (0..n).map(|i| emb[i * gd..(i + 1) * gd].to_vec()).collect(),
         });
     }
+    trajs
+}
+
+pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<PathBuf> {
+    let spec = p.eval_env.spec().clone();
+    let trajs: Vec<crate::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)
+        .into_iter()
+        .map(|t| crate::figure::Trajectory {
+            xy: t.xy,
+            emb: t.emb.iter().map(|e| (e[0], *e.get(1).unwrap_or(&0.0))).collect(),
+        })
+        .collect();
     let path = dir.join("embedding.png");
     crate::figure::embedding_png(&path, spec.map.as_ref(), &trajs)?;
     Ok(path)
@@ -456,6 +471,10 @@ fn train_loop(
         format!("{sps:.0} steps/s · success {}", succ.map(|s| format!("{s:.2}")).unwrap_or("-".into()))
     };
     bar.set_message(msg(sps_shown, last_success));
+    let rr = crate::rr::Recorder::open(&cfg.output.rerun, dir, &dir.display().to_string(), prog.step)?;
+    if let Some(map) = &spec.map {
+        rr.log_map(map);
+    }
     while prog.step < t.steps {
         if prog.ep_step == 0 {
             p.env.reset(&mut prog.env_rng, &mut prog.obs);
@@ -520,6 +539,11 @@ fn train_loop(
             values.push(("steps_per_s".into(), sps));
             sps_shown = sps;
             bar.set_message(msg(sps_shown, last_success));
+            let named: Vec<(String, f64)> = values
+                .iter()
+                .map(|(k, v)| (if k.contains('/') { k.clone() } else { format!("train/{k}") }, *v))
+                .collect();
+            rr.log_scalars(prog.step, &named);
             prog.metric_rows.push(MetricRow { step: prog.step, episode: prog.episode, values });
             last_log = Instant::now();
             last_log_step = prog.step;
@@ -530,6 +554,22 @@ fn train_loop(
         let eval_now = prog.step.is_multiple_of(t.eval_every) || prog.step == t.steps;
         if eval_now {
             let rows = evaluate(p, t.eval_episodes, prog.step, t.seed);
+            if rr.enabled() {
+                let mut per_goal: Vec<(String, f64)> = Vec::new();
+                for r in &rows {
+                    let k = format!("eval/success/{}", crate::rr::goal_entity(&r.eval_goal));
+                    match per_goal.iter_mut().find(|(n, _)| *n == k) {
+                        Some((_, v)) => *v += r.success as u8 as f64,
+                        None => per_goal.push((k, r.success as u8 as f64)),
+                    }
+                }
+                for (_, v) in per_goal.iter_mut() {
+                    *v /= t.eval_episodes.max(1) as f64;
+                }
+                rr.log_scalars(prog.step, &per_goal);
+                let trajs = figure_trajectories(p, t.seed, streams::FIGURE + 1 + prog.step);
+                rr.log_eval(prog.step, &trajs);
+            }
             prog.eval_rows.extend(rows);
             last_success = last_success_rate(&prog.eval_rows);
             bar.set_message(msg(sps_shown, last_success));
@@ -548,6 +588,7 @@ fn train_loop(
         }
     }
     bar.finish_and_clear();
+    rr.flush();
     write_figure(p, dir, t.seed).context("drawing embedding.png")?;
     let summary = serde_json::json!({
         "steps": prog.step,

@@ -748,3 +748,127 @@ fn resume_accepts_a_run_from_before_a_new_setting_at_its_default() {
     let csv = std::fs::read_to_string(run_dir(&d).join("eval.csv")).unwrap();
     assert!(csv.contains("\n1800,"), "{csv}");
 }
+
+fn rrd_info(file: &Path) -> String {
+    let o = bin().arg("rrd-info").arg(file).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    so
+}
+
+/// The .rrd is written while the run goes: a run that crashes right after its first checkpoint
+/// (step 600, after the evaluation at 400) leaves a recording with the Figure 2 entities.
+#[test]
+fn rerun_recording_is_written_during_the_run_and_decodes() {
+    let d = tmp("rrd");
+    let o = run_small(&d, &["--crash-after-checkpoint"]);
+    assert!(!o.status.success(), "the run should have aborted");
+    let rrd = run_dir(&d).join("embeddings.rrd");
+    assert!(rrd.exists(), "no embeddings.rrd after the crash");
+    let info = rrd_info(&rrd);
+    let line = |path: &str| {
+        info.lines()
+            .find(|l| l.starts_with(&format!("{path}\t")))
+            .unwrap_or_else(|| panic!("{path} missing:\n{info}"))
+    };
+    // One evaluation (step 400): 100 states per goal as points, the agent along episode_step.
+    for g in ["goal_8_0", "goal_8_8", "goal_0_8"] {
+        let l = line(&format!("/embedding/{g}"));
+        assert!(l.contains("points 100") && l.contains("step"), "{l}");
+        let l = line(&format!("/maze/agent/{g}"));
+        assert!(l.contains("episode_step") && l.contains("rows 100"), "{l}");
+        assert!(line(&format!("/eval/success/{g}")).contains("rows 1"));
+    }
+    assert!(line("/maze/walls").contains("rows 1"));
+    assert!(line("/train/steps_per_s").contains("step"));
+    assert!(line("/low/critic_loss").contains("rows"));
+    // Off writes nothing.
+    let d2 = tmp("rrd-off");
+    let o = run_small(&d2, &["--set", "output.rerun.mode=off", "--set", "train.steps=400"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(
+        !std::fs::read_dir(run_dir(&d2)).unwrap().any(|e| e
+            .unwrap()
+            .path()
+            .extension()
+            .is_some_and(|x| x == "rrd"))
+    );
+    // `view` without a viewer says how to get the matching one.
+    let o = bin().arg("view").arg(run_dir(&d)).env("PATH", d.join("no-bin")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("pip install rerun-sdk==0.36.3"), "{}", text(&o).1);
+}
+
+/// Connect mode reaches a gRPC server on loopback: the run opens an HTTP/2 connection to it.
+#[test]
+fn rerun_connect_mode_reaches_a_server_on_loopback() {
+    use std::io::Read;
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let d = tmp("rrd-connect");
+    let p = write(&d, "small.toml", SMALL);
+    let mut child = bin()
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
+        .args(["--set", "output.rerun.mode=connect"])
+        .args(["--set", &format!("output.rerun.url=rerun+http://127.0.0.1:{port}/proxy")])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    listener.set_nonblocking(true).unwrap();
+    let t0 = std::time::Instant::now();
+    let mut stream = loop {
+        match listener.accept() {
+            Ok((s, _)) => break s,
+            Err(_) if t0.elapsed().as_secs() < 60 => std::thread::sleep(std::time::Duration::from_millis(20)),
+            Err(e) => {
+                let _ = child.kill();
+                panic!("no connection from the run: {e}");
+            }
+        }
+    };
+    stream.set_nonblocking(false).unwrap();
+    stream.set_read_timeout(Some(std::time::Duration::from_secs(30))).unwrap();
+    let mut buf = [0u8; 24];
+    let r = stream.read_exact(&mut buf);
+    let _ = child.kill();
+    let _ = child.wait();
+    r.unwrap();
+    assert_eq!(&buf, b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n", "not an HTTP/2 (gRPC) client preface");
+}
+
+#[test]
+fn perturb_measures_block_versus_ant_sensitivity() {
+    let d = tmp("perturb");
+    let body =
+        SMALL.replace("name = \"point_maze\"", "name = \"ant_block\"").replace("steps = 1200", "steps = 400");
+    let p = write(&d, "blk.toml", &body);
+    let o = bin()
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.eval_every=400"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let run = d.join("runs/blk/default/seed-3");
+    let o = bin().arg("perturb").arg(&run).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("sensitivity ratio (block / ant)"), "{so}");
+    let info = rrd_info(&run.join("perturb.rrd"));
+    assert!(info.lines().any(|l| l.starts_with("/perturb/t0/ant\t") && l.contains("points 81")), "{info}");
+    assert!(info.lines().any(|l| l.starts_with("/perturb/t0/block\t") && l.contains("points 81")), "{info}");
+    let csv = std::fs::read_to_string(run.join("perturb.csv")).unwrap();
+    // 4 times × 2 kinds × 81 offsets.
+    assert_eq!(csv.lines().count(), 1 + 4 * 2 * 81);
+    // A task without a block is refused with a reason.
+    let o = run_small(&d, &["--set", "train.steps=400"]);
+    assert!(o.status.success());
+    let o = bin().arg("perturb").arg(run_dir(&d)).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("needs a Block task"), "{}", text(&o).1);
+}
