@@ -191,9 +191,13 @@ enum RenderCmd {
         out: PathBuf,
         #[arg(long, default_value_t = 500)]
         steps: usize,
-        /// `random` (uniform actions) or `zero`.
+        /// `random` (uniform actions) or `zero`; ignored with --from.
         #[arg(long, default_value = "random")]
         policy: String,
+        /// Draw a trained run's deterministic policy instead (one episode per evaluation goal,
+        /// joined in one path); NAME and --set are then taken from the run.
+        #[arg(long)]
+        from: Option<PathBuf>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -516,9 +520,12 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Render(RenderCmd::Env { name, out, steps, policy, seed, set }) => {
-            let r = world_cmd::build(&reg, &name, &set)
-                .and_then(|mut env| world_cmd::render(env.as_mut(), &out, steps, &policy, seed));
+        Cmd::Render(RenderCmd::Env { name, out, steps, policy, seed, set, from }) => {
+            let r = match &from {
+                Some(run) => world_cmd::render_run(&reg, run, &out, seed),
+                None => world_cmd::build(&reg, &name, &set)
+                    .and_then(|mut env| world_cmd::render(env.as_mut(), &out, steps, &policy, seed)),
+            };
             match r {
                 Ok(()) => {
                     println!("wrote {}", out.display());

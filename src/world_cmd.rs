@@ -86,6 +86,36 @@ pub fn render(env: &mut dyn Env, out: &Path, steps: usize, policy: &str, seed: u
     draw(out, &first, &last, &traj, &goals)
 }
 
+/// Roll out a trained run's deterministic policy toward each evaluation goal and draw it.
+pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::Result<()> {
+    let cfg_path = run.join("config.toml");
+    if !cfg_path.exists() {
+        bail!("{} is not a run directory (no config.toml)", run.display());
+    }
+    let m = crate::manifest::Manifest::load(&cfg_path, &[])
+        .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
+    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
+    let mut p = crate::runner::build(reg, &cfg)?;
+    crate::runner::load_checkpoint(run, &mut p)
+        .with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    let spec = p.eval_env.spec().clone();
+    let [ix, iy] = spec.obs.xy;
+    let mut rng = rng_stream(seed, 0);
+    let mut first = None;
+    let mut traj = Vec::new();
+    let goals = spec.task.eval_goals.clone();
+    for g in &goals {
+        crate::runner::eval_episode(&mut p, g, &mut rng, &mut |o| traj.push((o[ix], o[iy])));
+        if first.is_none() {
+            first = p.eval_env.scene();
+        }
+    }
+    let first = first.context("this env has no top-down scene to draw")?;
+    let last = p.eval_env.scene().context("scene")?;
+    let pts: Vec<(f32, f32)> = goals.iter().map(|g| (g[0], g[1])).collect();
+    draw(out, &first, &last, &traj, &pts)
+}
+
 fn draw(
     out: &Path,
     first: &Scene,

@@ -456,6 +456,19 @@ fn render_env_writes_a_png() {
     let bytes = std::fs::read(&out).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
     assert!(bytes.len() > 2000);
+    // A trained run's policy.
+    let o = run_small(&d, &["--set", "train.steps=400"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let out = d.join("run.png");
+    let o = bin()
+        .args(["render", "env", "point_maze", "--from"])
+        .arg(run_dir(&d))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert_eq!(&std::fs::read(&out).unwrap()[1..4], b"PNG");
 }
 
 /// The ant trains through the whole pipeline, Images variant included (relative goals, 105-D
