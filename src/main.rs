@@ -144,7 +144,7 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
-    /// Time the full training step and its parts on Point Maze (agent steps/s, µs per part).
+    /// Time the full training step and its parts (agent steps/s, µs per part; `--env`, default Point Maze).
     Bench {
         /// Timed training steps.
         #[arg(long, default_value_t = 2000)]

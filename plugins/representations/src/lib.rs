@@ -15,7 +15,7 @@ pub fn register(r: &mut Registry) {
     );
     r.add_representation::<norl::NorlConfig>(
         "norl",
-        "The paper's learned representation (reference variant): f and φ trained with the near-optimal loss",
+        "The paper's learned representation (variant = reference | paper): f and φ trained with the near-optimal loss",
         |c, env, rng| Ok(Box::new(norl::Norl::new(c, env, rng)?)),
     );
     r.add_representation::<vae::VaeConfig<vae::PlainVae>>(
