@@ -118,10 +118,10 @@ pub fn analyze(dir: &Path, out: &Path, reps: usize, seed: u64, figure: bool) -> 
         );
     }
     let per_run = aggregate::concat_runs(frames)?;
-    let summary = aggregate::summarize(per_run, reps, seed)?;
+    let mut summary = aggregate::summarize(per_run, reps, seed)?;
     std::fs::create_dir_all(out)?;
     let stem = out.join("summary");
-    aggregate::write_frame(&stem, &summary)?;
+    goalspace_analysis::write_frame(&stem, &mut summary)?;
     let rows = aggregate::rows(&summary)?;
     let fig = if figure {
         let p = out.join("figure3.png");

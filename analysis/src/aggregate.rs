@@ -12,7 +12,7 @@ use polars::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// One run found under the analysed directory.
 #[derive(Clone, Debug)]
@@ -204,25 +204,6 @@ fn hash(x: &impl std::fmt::Debug) -> u64 {
 pub fn concat_runs(frames: Vec<DataFrame>) -> anyhow::Result<DataFrame> {
     let lfs: Vec<LazyFrame> = frames.into_iter().map(|f| f.lazy()).collect();
     Ok(concat(lfs, UnionArgs::default())?.collect()?)
-}
-
-/// Write a frame as `stem.parquet` and `stem.csv`, atomically.
-pub fn write_frame(stem: &Path, df: &DataFrame) -> anyhow::Result<()> {
-    for (ext, parquet) in [("parquet", true), ("csv", false)] {
-        let path = stem.with_extension(ext);
-        let tmp = path.with_extension(format!("{ext}.tmp"));
-        {
-            let f = std::fs::File::create(&tmp)?;
-            let mut df = df.clone();
-            if parquet {
-                ParquetWriter::new(f).finish(&mut df)?;
-            } else {
-                CsvWriter::new(f).include_header(true).finish(&mut df)?;
-            }
-        }
-        std::fs::rename(&tmp, &path)?;
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -54,7 +54,11 @@ fn tmp_path(p: &Path) -> PathBuf {
 /// Write `stem.parquet` and `stem.csv`, each atomically (temp file, then rename), so a reader or
 /// a crash never sees half a table.
 pub fn write_table(stem: &Path, cols: Vec<Column>) -> anyhow::Result<()> {
-    let mut df = frame(cols)?;
+    write_frame(stem, &mut frame(cols)?)
+}
+
+/// [`write_table`] for a frame that already exists.
+pub fn write_frame(stem: &Path, df: &mut DataFrame) -> anyhow::Result<()> {
     let pq = stem.with_extension("parquet");
     let csv = stem.with_extension("csv");
     for (path, parquet) in [(pq, true), (csv, false)] {
@@ -62,9 +66,9 @@ pub fn write_table(stem: &Path, cols: Vec<Column>) -> anyhow::Result<()> {
         {
             let f = File::create(&tmp)?;
             if parquet {
-                ParquetWriter::new(f).finish(&mut df)?;
+                ParquetWriter::new(f).finish(df)?;
             } else {
-                CsvWriter::new(f).include_header(true).finish(&mut df)?;
+                CsvWriter::new(f).include_header(true).finish(df)?;
             }
         }
         std::fs::rename(&tmp, &path)?;
