@@ -3,7 +3,7 @@
 //! episodes and its fidelity.
 
 use crate::manifest::Manifest;
-use crate::runner::{Plugins, build, load_checkpoint};
+use crate::runner::Plugins;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay};
@@ -66,15 +66,7 @@ impl MetricSink for LossSink {
 }
 
 fn behaviour_plugins(reg: &Registry, run: &Path) -> anyhow::Result<Plugins> {
-    let cfg_path = run.join("config.toml");
-    if !cfg_path.exists() {
-        bail!("--from {}: not a run directory (no config.toml)", run.display());
-    }
-    let m = Manifest::load(&cfg_path, &[]).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
-    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
-    let mut p = build(reg, &cfg)?;
-    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
-    Ok(p)
+    crate::runner::open_run(reg, run).map(|(_, p)| p).with_context(|| format!("--from {}", run.display()))
 }
 
 /// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states).

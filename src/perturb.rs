@@ -1,7 +1,6 @@
 //! `goalspace perturb RUN` (the paper's Figure 4), `goalspace view RUN` and `goalspace rrd-info`.
 
-use crate::manifest::Manifest;
-use crate::runner::{build, eval_episode, load_checkpoint};
+use crate::runner::eval_episode;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::{Registry, rng_stream};
@@ -28,13 +27,7 @@ pub fn perturb(
     grid: usize,
     radius: f32,
 ) -> anyhow::Result<PerturbReport> {
-    let cfg_path = run.join("config.toml");
-    if !cfg_path.exists() {
-        bail!("{} is not a run directory (no config.toml)", run.display());
-    }
-    let m = Manifest::load(&cfg_path, &[]).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
-    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
-    let mut p = build(reg, &cfg)?;
+    let (cfg, mut p) = crate::runner::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let find = |n: &str| spec.obs.names.iter().position(|m| m == n);
     let (Some(bx), Some(by)) = (find("block_x"), find("block_y")) else {
@@ -43,7 +36,6 @@ pub fn perturb(
             spec.name
         );
     };
-    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
     let [ix, iy] = spec.obs.xy;
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(cfg.train.seed, 91);

@@ -1,9 +1,8 @@
 //! `goalspace repr score RUN`: how faithful a run's learned representation is to the agent's
 //! position, on states from the trained policy (NORL issue, fidelity score).
 
-use crate::manifest::Manifest;
-use crate::runner::{build, eval_episode, load_checkpoint};
-use anyhow::{Context, bail};
+use crate::runner::eval_episode;
+use anyhow::bail;
 use goalspace_core::fidelity::{Geodesic, affine_r2, spearman};
 use goalspace_core::{Registry, rng_stream};
 use rand::Rng as _;
@@ -19,14 +18,7 @@ pub struct Score {
 /// Roll out the run's deterministic policies from its checkpoint (`episodes` per evaluation
 /// goal), embed every state, and score the embedding.
 pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u64) -> anyhow::Result<Score> {
-    let cfg_path = run.join("config.toml");
-    if !cfg_path.exists() {
-        bail!("{} is not a run directory (no config.toml)", run.display());
-    }
-    let m = Manifest::load(&cfg_path, &[]).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
-    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
-    let mut p = build(reg, &cfg)?;
-    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    let (_, mut p) = crate::runner::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(seed, 77);

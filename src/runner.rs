@@ -336,6 +336,21 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
     Ok(goalspace_core::from_bytes(&read("run.bin")?, "run progress")?)
 }
 
+/// A finished or interrupted run, rebuilt from its `config.toml` with its last checkpoint loaded
+/// (for `repr score`, `repr fit --from`, `perturb`, `render --from`).
+pub fn open_run(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugins)> {
+    let cfg_path = run.join("config.toml");
+    if !cfg_path.exists() {
+        bail!("{} is not a run directory (no config.toml)", run.display());
+    }
+    let m = crate::manifest::Manifest::load(&cfg_path, &[])
+        .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
+    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
+    let mut p = build(reg, &cfg)?;
+    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    Ok((cfg, p))
+}
+
 /// The resolved config without the plugin settings that the saved one lacks and that sit at
 /// their defaults: settings added to goalspace after the run was made, which it ran with by
 /// construction. A new setting given another value still makes the resume refuse.

@@ -88,16 +88,7 @@ pub fn render(env: &mut dyn Env, out: &Path, steps: usize, policy: &str, seed: u
 
 /// Roll out a trained run's deterministic policy toward each evaluation goal and draw it.
 pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::Result<()> {
-    let cfg_path = run.join("config.toml");
-    if !cfg_path.exists() {
-        bail!("{} is not a run directory (no config.toml)", run.display());
-    }
-    let m = crate::manifest::Manifest::load(&cfg_path, &[])
-        .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
-    let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
-    let mut p = crate::runner::build(reg, &cfg)?;
-    crate::runner::load_checkpoint(run, &mut p)
-        .with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    let (_, mut p) = crate::runner::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let [ix, iy] = spec.obs.xy;
     let mut rng = rng_stream(seed, 0);
