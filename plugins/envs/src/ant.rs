@@ -353,50 +353,44 @@ impl AntMaze {
         self.write_obs(obs)
     }
 
+    fn block_xyz(&self, k: usize) -> [f32; 3] {
+        self.st.world.bodies[self.st.handles.blocks[k].0].translation().to_array()
+    }
+
+    /// The observation, written in place (no allocation: this runs every env step).
     fn write_obs(&self, obs: &mut [f32]) {
         let w = &self.st.world;
         let torso = &w.bodies[self.st.handles.torso];
         let p = torso.translation();
         let q = *torso.rotation();
-        let (id, mb) = {
-            let id = w.multibody_joints.rigid_body_link(self.st.handles.torso).expect("torso");
-            (id, w.multibody_joints.get_multibody(id.multibody).expect("ant"))
-        };
-        let _ = id;
+        let id = w.multibody_joints.rigid_body_link(self.st.handles.torso).expect("torso");
+        let mb = w.multibody_joints.get_multibody(id.multibody).expect("ant");
         let gv = mb.generalized_velocity();
-        let mut o = Vec::with_capacity(ANT_OBS);
-        o.extend_from_slice(&[p.x, p.y, p.z, q.w, q.x, q.y, q.z]);
-        let mut jv = [0.0; JOINTS];
+        obs[..3].copy_from_slice(&[p.x, p.y, p.z]);
+        let mut i = 3;
+        // Block tasks observe the block's x,y,z right after the torso position (reference §1.3).
+        if matches!(self.maze.layout, MazeLayout::Block | MazeLayout::BlockMaze) {
+            for k in 0..self.st.handles.blocks.len() {
+                obs[i..i + 3].copy_from_slice(&self.block_xyz(k));
+                i += 3;
+            }
+        }
+        obs[i..i + 4].copy_from_slice(&[q.w, q.x, q.y, q.z]);
+        i += 4;
+        // Joint angles, then (after the torso velocities) joint velocities.
+        let vel0 = i + JOINTS + 6;
         for (k, (_, child, _)) in self.st.handles.joints.iter().enumerate() {
             let cid = w.multibody_joints.rigid_body_link(*child).expect("link");
             let link = mb.link(cid.id).expect("link");
-            o.push(link.joint.coords()[3]);
-            jv[k] = gv[link.assembly_id()];
+            obs[i + k] = link.joint.coords()[3];
+            obs[vel0 + k] = gv[link.assembly_id()];
         }
+        i += JOINTS;
         let v = torso.linvel();
         // MuJoCo's free joint: linear velocity in the world frame, angular in the body frame.
         let wl = q.inverse() * torso.angvel();
-        o.extend_from_slice(&[v.x, v.y, v.z, wl.x, wl.y, wl.z]);
-        o.extend_from_slice(&jv);
-        let mut i = 0;
-        let mut put = |x: f32, obs: &mut [f32]| {
-            obs[i] = x;
-            i += 1;
-        };
-        for &x in &o[..3] {
-            put(x, obs);
-        }
-        // Block tasks observe the block's x,y,z right after the torso position (reference §1.3).
-        if matches!(self.maze.layout, MazeLayout::Block | MazeLayout::BlockMaze) {
-            for b in self.blocks() {
-                for x in b {
-                    put(x, obs);
-                }
-            }
-        }
-        for &x in &o[3..] {
-            put(x, obs);
-        }
+        obs[i..i + 6].copy_from_slice(&[v.x, v.y, v.z, wl.x, wl.y, wl.z]);
+        i += 6 + JOINTS;
         if self.cfg.images {
             let v = &mut obs[i..i + view::LEN];
             v.fill(0.0);
@@ -405,7 +399,8 @@ impl AntMaze {
                 view::add_object(v, self.cfg.view, s, [p.x, p.y], [x, y], ch);
             }
             let ch = self.cfg.channels.channel(Class::Block);
-            for b in self.blocks() {
+            for k in 0..self.st.handles.blocks.len() {
+                let b = self.block_xyz(k);
                 view::add_object(v, self.cfg.view, s, [p.x, p.y], [b[0], b[1]], ch);
             }
             i += view::LEN;
