@@ -25,17 +25,33 @@ pub enum Behaviour {
     Replay,
 }
 
+#[derive(clap::Args)]
 pub struct FitArgs {
     pub manifest: PathBuf,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    #[arg(long, value_enum, default_value = "random-actions")]
     pub behaviour: Behaviour,
+    /// The run whose checkpoint supplies the low level, the policy or the replay.
+    #[arg(long)]
     pub from: Option<PathBuf>,
+    /// Episodes of training data.
+    #[arg(long, default_value_t = 100)]
     pub episodes: usize,
+    /// Representation updates.
+    #[arg(long, default_value_t = 5000)]
     pub updates: usize,
+    #[arg(long, default_value_t = 100)]
     pub batch: usize,
+    /// Held-out episodes for the embedding table and the fidelity.
+    #[arg(long, default_value_t = 10)]
     pub eval_episodes: usize,
+    #[arg(long)]
     pub out: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Random state pairs for the geodesic correlation.
+    #[arg(long, default_value_t = 2000)]
     pub pairs: usize,
 }
 
@@ -99,7 +115,7 @@ fn episode(
     let (mut states, mut actions) = (obs.clone(), Vec::with_capacity(len * ad));
     let mut bp = bp;
     // Episode state of the behaviours that need it.
-    let (mut goal, mut fpair) = (Vec::new(), Vec::new());
+    let (mut goal, mut fpair, mut pair) = (Vec::new(), Vec::new(), Vec::new());
     let (mut abs, mut g_agent, mut g_next) = (Vec::new(), Vec::new(), Vec::new());
     if let (Behaviour::Policy | Behaviour::Replay, Some(p)) = (b, bp.as_deref_mut()) {
         let box_ = &spec.task.train_goals;
@@ -126,10 +142,9 @@ fn episode(
                 }
             }
             (Behaviour::RandomHigh, Some(p)) => {
-                let gs = p.repr.goal_space().clone();
-                let gd = gs.dim();
                 if t % c == 0 {
-                    goal = (0..gd).map(|i| rng.gen_range(gs.low[i]..=gs.high[i])).collect();
+                    let gs = p.repr.goal_space();
+                    goal = (0..gs.dim()).map(|i| rng.gen_range(gs.low[i]..=gs.high[i])).collect();
                 }
                 p.agent.act_toward(&bo, &goal, &mut action);
                 spec.action.clip(&mut action);
@@ -143,7 +158,8 @@ fn episode(
         if let (Behaviour::RandomHigh, Some(p)) = (b, bp.as_deref_mut()) {
             // Hold the goal's absolute target: g ← g + f(s) − f(s′) (reference §2).
             let gd = goal.len();
-            let mut pair = bo.clone();
+            pair.clear();
+            pair.extend_from_slice(&bo);
             pair.extend_from_slice(&bn);
             fpair.resize(2 * gd, 0.0);
             p.repr.encode(&pair, 2, &mut fpair);

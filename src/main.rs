@@ -210,33 +210,7 @@ enum ReprCmd {
     /// Learn MANIFEST's representation offline on data from a behaviour; writes f
     /// (representation.bin), embedding.{parquet,csv} (episode, t, x, y, e0, e1) of held-out
     /// episodes, fit_metrics.{parquet,csv}, and prints the fidelity.
-    Fit {
-        manifest: PathBuf,
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        #[arg(long, value_enum, default_value = "random-actions")]
-        behaviour: fit::Behaviour,
-        /// The run whose checkpoint supplies the low level, the policy or the replay.
-        #[arg(long)]
-        from: Option<PathBuf>,
-        /// Episodes of training data.
-        #[arg(long, default_value_t = 100)]
-        episodes: usize,
-        /// Representation updates.
-        #[arg(long, default_value_t = 5000)]
-        updates: usize,
-        #[arg(long, default_value_t = 100)]
-        batch: usize,
-        /// Held-out episodes for the embedding table and the fidelity.
-        #[arg(long, default_value_t = 10)]
-        eval_episodes: usize,
-        #[arg(long)]
-        out: Option<PathBuf>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        #[arg(long, default_value_t = 2000)]
-        pairs: usize,
-    },
+    Fit(fit::FitArgs),
     /// Fidelity of a run's representation: affine R² from f(s) to the true x,y on held-out states
     /// of the trained policy, and Spearman's ρ between embedding and in-maze shortest-path distances.
     Score {
@@ -336,55 +310,28 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Repr(ReprCmd::Fit {
-            manifest,
-            set,
-            behaviour,
-            from,
-            episodes,
-            updates,
-            batch,
-            eval_episodes,
-            out,
-            seed,
-            pairs,
-        }) => {
-            let args = fit::FitArgs {
-                manifest,
-                set,
-                behaviour,
-                from,
-                episodes,
-                updates,
-                batch,
-                eval_episodes,
-                out,
-                seed,
-                pairs,
-            };
-            match fit::fit(&reg, args) {
-                Ok(r) => {
-                    if r.segments > 0 {
-                        println!("segments {}", r.segments);
-                    }
-                    if let (Some(a), Some(b)) = (r.first_loss, r.last_loss) {
-                        println!("repr_loss {a:.4} -> {b:.4}");
-                    }
-                    println!("held-out states {}", r.states);
-                    println!("affine_r2 {:.4}", r.affine_r2);
-                    match r.geodesic {
-                        Some((rho, n)) => println!("geodesic_spearman {rho:.4} ({n} pairs)"),
-                        None => println!("geodesic_spearman - (the env has no maze map)"),
-                    }
-                    println!("wrote {}", r.out.display());
-                    ExitCode::SUCCESS
+        Cmd::Repr(ReprCmd::Fit(args)) => match fit::fit(&reg, args) {
+            Ok(r) => {
+                if r.segments > 0 {
+                    println!("segments {}", r.segments);
                 }
-                Err(e) => {
-                    eprintln!("error: {e:#}");
-                    ExitCode::FAILURE
+                if let (Some(a), Some(b)) = (r.first_loss, r.last_loss) {
+                    println!("repr_loss {a:.4} -> {b:.4}");
                 }
+                println!("held-out states {}", r.states);
+                println!("affine_r2 {:.4}", r.affine_r2);
+                match r.geodesic {
+                    Some((rho, n)) => println!("geodesic_spearman {rho:.4} ({n} pairs)"),
+                    None => println!("geodesic_spearman - (the env has no maze map)"),
+                }
+                println!("wrote {}", r.out.display());
+                ExitCode::SUCCESS
             }
-        }
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed }) => {
             match repr_cmd::score(&reg, &run, episodes, pairs, seed) {
                 Ok(s) => {
