@@ -20,7 +20,7 @@ pub struct Score {
 pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u64) -> anyhow::Result<Score> {
     let (_, mut p) = crate::runner::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
-    let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
+    let gd = p.repr.goal_dim();
     let mut rng = rng_stream(seed, 77);
     let (mut states, mut episode_of) = (Vec::new(), Vec::new());
     let mut e = 0usize;
@@ -37,7 +37,6 @@ pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u6
     let mut emb = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut emb);
     let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
-    let _ = od;
     Ok(Score {
         states: n,
         affine_r2: r2,
