@@ -1,7 +1,10 @@
 //! goalspace-representations: one module per representation learner.
 
+pub mod cpc;
 pub mod fixed;
 pub mod norl;
+#[cfg(test)]
+mod testdata;
 pub mod vae;
 
 use goalspace_core::Registry;
@@ -27,6 +30,11 @@ pub fn register(r: &mut Registry) {
         "beta_vae",
         "β-VAE baseline: the VAE with the KL weighted by β (default 4)",
         |c, env, rng| Ok(Box::new(vae::Vae::new(c, env, rng)?)),
+    );
+    r.add_representation::<cpc::CpcConfig>(
+        "cpc",
+        "CPC-style variant of the paper's objective: InfoNCE over batch negatives, energy = distance | dot",
+        |c, env, rng| Ok(Box::new(cpc::Cpc::new(c, env, rng)?)),
     );
     r.add_representation::<fixed::HiroOrigConfig>(
         "hiro_orig",

@@ -560,81 +560,8 @@ impl RepresentationLearner for Norl {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use goalspace_core::{ObsSpec, SuccessRule, TaskSpec};
+    use crate::testdata::{DISTRACT, affine_r2, env_spec, segments};
     use rand::SeedableRng;
-
-    /// A point walking in a box; obs = an invertible non-linear mix of x,y, then distractors.
-    fn env_spec(obs_dim: usize) -> EnvSpec {
-        EnvSpec {
-            name: "synthetic".into(),
-            obs: ObsSpec {
-                dim: obs_dim,
-                names: (0..obs_dim).map(|i| format!("o{i}")).collect(),
-                xy: [0, 1],
-                time_index: None,
-                mask: vec![1.0; obs_dim],
-                half_range: vec![1.0; obs_dim],
-                position_dims: vec![0, 1],
-                position_half_range: vec![1.0, 1.0],
-            },
-            action: BoxSpace::symmetric(2, 1.0),
-            episode_len: 100,
-            task: TaskSpec {
-                goal_indices: vec![0, 1],
-                train_goals: BoxSpace::symmetric(2, 1.0),
-                eval_goals: vec![],
-                success_rule: SuccessRule::Final,
-                success_threshold: 1.0,
-                relative_goal: false,
-            },
-            map: None,
-        }
-    }
-
-    const DISTRACT: usize = 4;
-    fn observe(x: f32, y: f32, rng: &mut Rng, out: &mut Vec<f32>) {
-        // (u, v) = (x + 0.3·tanh(y/4)·4, y + 0.05·x²/8) is invertible on the box.
-        out.push(0.25 * (x + 1.2 * (y / 4.0).tanh()));
-        out.push(0.25 * (y + 0.05 * x * x / 8.0));
-        for _ in 0..DISTRACT {
-            out.push(3.0 * goalspace_core::normal(rng));
-        }
-    }
-
-    fn segments(n: usize, c: usize, rng: &mut Rng) -> (SegmentBatch, Vec<[f32; 2]>) {
-        let od = 2 + DISTRACT;
-        let mut b = SegmentBatch { len: n, meta_period: c, obs_dim: od, action_dim: 2, ..Default::default() };
-        let mut xy = Vec::new();
-        for _ in 0..n {
-            let (mut x, mut y) = (rng.gen_range(-8.0..8.0f32), rng.gen_range(-8.0..8.0f32));
-            let mut s = Vec::new();
-            observe(x, y, rng, &mut s);
-            b.start.extend_from_slice(&s);
-            xy.push([x, y]);
-            for i in 0..c {
-                if i > 0 {
-                    s.clear();
-                    observe(x, y, rng, &mut s);
-                }
-                b.states.extend_from_slice(&s);
-                let a = [rng.gen_range(-1.0..1.0f32), rng.gen_range(-1.0..1.0f32)];
-                b.actions.extend_from_slice(&a);
-                x = (x + a[0]).clamp(-10.0, 10.0);
-                y = (y + a[1]).clamp(-10.0, 10.0);
-            }
-            s.clear();
-            observe(x, y, rng, &mut s);
-            b.end.extend_from_slice(&s);
-        }
-        (b, xy)
-    }
-
-    /// Affine R² of predicting x and y from f, fitted and scored on the same states.
-    fn affine_r2(f: &[f32], xy: &[[f32; 2]]) -> f64 {
-        let t: Vec<f32> = xy.iter().flatten().copied().collect();
-        let all: Vec<usize> = (0..xy.len()).collect();
-        goalspace_core::fidelity::affine_r2(f, 2, &t, 2, &all, &all)
-    }
 
     #[test]
     fn horizon_sampler_matches_its_distribution() {
