@@ -388,8 +388,12 @@ mod tests {
 
     fn fd_check(energy: Energy) {
         let mut rng = Rng::seed_from_u64(3);
-        let mut m =
-            cpc(energy, 4, CpcConfig { f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() }, &mut rng);
+        let mut m = cpc(
+            energy,
+            4,
+            CpcConfig { f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() },
+            &mut rng,
+        );
         for net in m.nets_mut() {
             for p in net.params.iter_mut() {
                 *p += rng.gen_range(-0.5..0.5);
@@ -412,7 +416,10 @@ mod tests {
                 let fd = (at(p0 + h) - at(p0 - h)) / (2.0 * h as f64);
                 at(p0);
                 let g = grads[which][i] as f64;
-                assert!((fd - g).abs() < 3e-3 + 0.02 * g.abs(), "{energy:?} net {which} param {i}: fd {fd} vs {g}");
+                assert!(
+                    (fd - g).abs() < 3e-3 + 0.02 * g.abs(),
+                    "{energy:?} net {which} param {i}: fd {fd} vs {g}"
+                );
                 checked += 1;
             }
         }

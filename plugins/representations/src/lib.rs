@@ -1,6 +1,7 @@
 //! goalspace-representations: one module per representation learner.
 
 pub mod cpc;
+pub mod e2c;
 pub mod fixed;
 pub mod norl;
 #[cfg(test)]
@@ -35,6 +36,11 @@ pub fn register(r: &mut Registry) {
         "cpc",
         "CPC-style variant of the paper's objective: InfoNCE over batch negatives, energy = distance | dot",
         |c, env, rng| Ok(Box::new(cpc::Cpc::new(c, env, rng)?)),
+    );
+    r.add_representation::<e2c::E2cConfig>(
+        "e2c",
+        "E2C baseline: a variational 2-D latent with locally linear dynamics over each segment's c actions, f(s) = μ(s)",
+        |c, env, rng| Ok(Box::new(e2c::E2c::new(c, env, rng)?)),
     );
     r.add_representation::<fixed::HiroOrigConfig>(
         "hiro_orig",

@@ -47,7 +47,8 @@ pub fn observe(x: f32, y: f32, rng: &mut Rng, out: &mut Vec<f32>) {
 /// `n` segments of `c` uniform random steps in [−1, 1]² from uniform starts in ±8; returns the
 /// batch and the true start x,y.
 pub fn segments(n: usize, c: usize, rng: &mut Rng) -> (SegmentBatch, Vec<[f32; 2]>) {
-    let mut b = SegmentBatch { len: n, meta_period: c, obs_dim: OBS_DIM, action_dim: 2, ..Default::default() };
+    let mut b =
+        SegmentBatch { len: n, meta_period: c, obs_dim: OBS_DIM, action_dim: 2, ..Default::default() };
     let mut xy = Vec::new();
     for _ in 0..n {
         let (mut x, mut y) = (rng.gen_range(-8.0..8.0f32), rng.gen_range(-8.0..8.0f32));

@@ -89,16 +89,61 @@ impl<B: BetaDefault> PluginConfig for VaeConfig<B> {
     }
 }
 
+/// Σ over rows and visible dims of the Gaussian NLL ½[(x̂ − x)² e^(−v) + v] (up to a constant),
+/// the decoder's output per row being [means (od), log variances (od)] (log variances clamped to
+/// [−8, 4]). Writes ∂(NLL/n)/∂output into `d_out` (rows × 2·od).
+pub(crate) fn gaussian_nll(
+    xh: &[f32],
+    x: &[f32],
+    visible: &[f32],
+    rows: usize,
+    n: f32,
+    d_out: &mut Vec<f32>,
+) -> f32 {
+    let od = visible.len();
+    let mut rec = 0.0f32;
+    d_out.clear();
+    d_out.resize(rows * 2 * od, 0.0);
+    const LV: std::ops::RangeInclusive<f32> = -8.0..=4.0;
+    for r in 0..rows {
+        for i in 0..od {
+            let m = visible[i];
+            let (mean, v_raw) = (xh[r * 2 * od + i], xh[r * 2 * od + od + i]);
+            let v = v_raw.clamp(*LV.start(), *LV.end());
+            let e = mean - x[r * od + i];
+            let prec = (-v).exp();
+            rec += m * 0.5 * (e * e * prec + v);
+            d_out[r * 2 * od + i] = m * e * prec / n;
+            d_out[r * 2 * od + od + i] =
+                if LV.contains(&v_raw) { m * 0.5 * (1.0 - e * e * prec) / n } else { 0.0 };
+        }
+    }
+    rec
+}
+
 /// Running per-dim mean and variance (Welford), for standardizing observations.
 #[derive(Clone, Serialize, Deserialize)]
-struct Stats {
+pub(crate) struct Stats {
     n: f64,
     mean: Vec<f64>,
     m2: Vec<f64>,
 }
 
 impl Stats {
-    fn push(&mut self, x: &[f32]) {
+    pub(crate) fn new(dim: usize) -> Self {
+        Self { n: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim] }
+    }
+    /// Standardize `rows` observations into `out`.
+    pub(crate) fn standardize(&self, obs: &[f32], rows: usize, out: &mut Vec<f32>) {
+        let od = self.mean.len();
+        out.clear();
+        for r in 0..rows {
+            for i in 0..od {
+                out.push((obs[r * od + i] - self.mean[i] as f32) / self.std(i));
+            }
+        }
+    }
+    pub(crate) fn push(&mut self, x: &[f32]) {
         self.n += 1.0;
         for (i, &v) in x.iter().enumerate() {
             let d = v as f64 - self.mean[i];
@@ -161,7 +206,7 @@ impl Vae {
             dec_opt: Adam::new(dec.num_params(), cfg.lr),
             enc,
             dec,
-            stats: Stats { n: 0.0, mean: vec![0.0; od], m2: vec![0.0; od] },
+            stats: Stats::new(od),
             updates: 0,
         };
         Ok(Self {
@@ -182,19 +227,13 @@ impl Vae {
     }
 
     fn standardize(&self, obs: &[f32], rows: usize, out: &mut Vec<f32>) {
-        out.clear();
-        let s = &self.st.stats;
-        for r in 0..rows {
-            for i in 0..self.od {
-                out.push((obs[r * self.od + i] - s.mean[i] as f32) / s.std(i));
-            }
-        }
+        self.st.stats.standardize(obs, rows, out)
     }
 
     /// Negative ELBO on `rows` observations with the noise in `self.eps`, gradients into the
     /// networks' `grads` (zeroed first).
     fn loss_and_grads(&mut self, obs: &[f32], rows: usize) -> VaeLoss {
-        let (gd, od, beta) = (self.gd, self.od, self.beta);
+        let (gd, beta) = (self.gd, self.beta);
         let mut x = std::mem::take(&mut self.x);
         self.standardize(obs, rows, &mut x);
         let h = self.st.enc.forward(&x, None, rows).to_vec();
@@ -207,23 +246,8 @@ impl Vae {
         }
         let xh = self.st.dec.forward(&self.z, None, rows);
         let n = rows as f32;
-        let (mut rec, mut kl) = (0.0f32, 0.0f32);
-        self.d_out.clear();
-        self.d_out.resize(rows * 2 * od, 0.0);
-        const LV: std::ops::RangeInclusive<f32> = -8.0..=4.0;
-        for r in 0..rows {
-            for i in 0..od {
-                let m = self.visible[i];
-                let (mean, v_raw) = (xh[r * 2 * od + i], xh[r * 2 * od + od + i]);
-                let v = v_raw.clamp(*LV.start(), *LV.end());
-                let e = mean - x[r * od + i];
-                let prec = (-v).exp();
-                rec += m * 0.5 * (e * e * prec + v);
-                self.d_out[r * 2 * od + i] = m * e * prec / n;
-                self.d_out[r * 2 * od + od + i] =
-                    if LV.contains(&v_raw) { m * 0.5 * (1.0 - e * e * prec) / n } else { 0.0 };
-            }
-        }
+        let mut kl = 0.0f32;
+        let rec = gaussian_nll(xh, &x, &self.visible, rows, n, &mut self.d_out);
         self.st.dec.zero_grad();
         self.st.dec.backward(&self.d_out, true, true);
         let dz = self.st.dec.dx();
