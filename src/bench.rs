@@ -154,7 +154,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
     let n_meta = 100;
     let t0 = Instant::now();
     for _ in 0..n_meta {
-        hiro.update_meta(p.repr.as_mut(), &mut rng, &mut m);
+        hiro.update_meta(p.repr.as_mut(), &mut rng, &mut m)?;
     }
     let meta_us = t0.elapsed().as_secs_f64() / n_meta as f64 * 1e6;
     let mut repr_us = 0.0;

@@ -53,6 +53,11 @@ pub struct FitArgs {
     /// Random state pairs for the geodesic correlation.
     #[arg(long, default_value_t = 2000)]
     pub pairs: usize,
+    /// Take the learner, trained, from this run's checkpoint and only score it on the collected
+    /// data (no updates): an online representation (e2e, or any other) on the same data as the
+    /// offline ones. The run must have the manifest's env and observation.
+    #[arg(long, value_name = "RUN")]
+    pub representation_from: Option<PathBuf>,
 }
 
 pub struct FitReport {
@@ -259,6 +264,26 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         &spec,
         &mut init,
     )?;
+    if let Some(run) = &a.representation_from {
+        let (_, p) = crate::runner::open_run(reg, run)
+            .with_context(|| format!("--representation-from {}", run.display()))?;
+        let od = p.eval_env.spec().obs_dim();
+        if od != spec.obs_dim() {
+            bail!(
+                "--representation-from {}: its learner reads {od}-D observations, the manifest's env gives {}-D",
+                run.display(),
+                spec.obs_dim()
+            );
+        }
+        learner = p.repr;
+    } else if learner.meta_input() != goalspace_core::MetaInput::Observation {
+        bail!(
+            "`{}` learns only from the agent's meta critic, so it cannot be fitted offline: train it with \
+             `goalspace run` and score it here with --representation-from RUN",
+            cfg.representation.name
+        );
+    }
+    let fit_updates = if a.representation_from.is_some() { 0 } else { a.updates };
     let c = learner.meta_period().unwrap_or(10);
     let needs_run = a.behaviour != Behaviour::RandomActions;
     let mut proj: Vec<usize> = (0..spec.obs_dim()).collect();
@@ -324,7 +349,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     let mut sink = LossSink::default();
     let (mut steps, mut losses) = (Vec::new(), Vec::new());
     if learner.trainable() {
-        for u in 1..=a.updates {
+        for u in 1..=fit_updates {
             match (&bp, a.behaviour) {
                 (Some(p), Behaviour::Replay) => {
                     p.agent.sample_segments(a.batch, &mut rng, &mut batch);
@@ -334,7 +359,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
             learner
                 .update(&batch, &mut rng, &mut sink)
                 .with_context(|| format!("representation update {u}"))?;
-            if u % 100 == 0 || u == a.updates {
+            if u % 100 == 0 || u == fit_updates {
                 steps.push(u as u64);
                 losses.push(Some(sink.sum / sink.n.max(1) as f64));
                 sink = LossSink::default();

@@ -364,23 +364,43 @@ fn quickstart_with_few_steps_writes_every_file() {
 
 #[test]
 fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
-    for repr in ["xy", "hiro_orig", "whole_obs", "norl", "vae", "beta_vae"] {
-        let d = tmp(&format!("repr-{repr}"));
+    let all = ["xy", "hiro_orig", "whole_obs", "norl", "vae", "beta_vae", "cpc", "e2c", "e2e"];
+    for (repr, images) in all.iter().flat_map(|r| [(r, false), (r, true)]) {
+        let d = tmp(&format!("repr-{repr}-{images}"));
         let o = run_small(
             &d,
             &[
                 "--set",
                 &format!("representation.name={repr}"),
                 "--set",
+                &format!("env.images={images}"),
+                "--set",
                 "train.steps=400",
                 "--set",
                 "train.eval_every=400",
             ],
         );
-        assert!(o.status.success(), "{repr}: {}", text(&o).1);
+        assert!(o.status.success(), "{repr} (images {images}): {}", text(&o).1);
         let cfg = std::fs::read_to_string(run_dir(&d).join("config.toml")).unwrap();
         assert!(cfg.contains(&format!("name = \"{repr}\"")));
+        let metrics = std::fs::read_to_string(run_dir(&d).join("metrics.csv")).unwrap();
+        let key = match *repr {
+            "e2e" => Some("repr/grad_norm"),
+            "e2c" => Some("repr/transition_kl"),
+            "cpc" => Some("repr/accuracy"),
+            "norl" | "vae" | "beta_vae" => Some("repr/loss"),
+            _ => None,
+        };
+        if let Some(k) = key {
+            assert!(metrics.lines().next().unwrap().contains(k), "{repr}: no {k} in metrics.csv");
+        }
     }
+    // e2e has no offline loss: `repr fit` says how to score it instead.
+    let p = write(&tmp("e2e-fit"), "e2e.toml", &SMALL.replace("name = \"xy\"", "name = \"e2e\""));
+    let o =
+        bin().args(["repr", "fit"]).arg(&p).args(["--updates", "10", "--episodes", "2"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("--representation-from"), "{}", text(&o).1);
     // norl's segments must have the agent's length.
     let d = tmp("c-mismatch");
     let o = run_small(&d, &["--set", "representation.name=norl", "--set", "agent.meta_period=5"]);
@@ -475,25 +495,29 @@ fn render_env_writes_a_png() {
 /// observations with x,y masked).
 #[test]
 fn hiro_trains_on_the_ant_maze_images_variant() {
-    let d = tmp("ant");
-    let body = SMALL.replace("name = \"point_maze\"", "name = \"ant_maze\"\nimages = true");
-    let p = write(&d, "ant.toml", &body);
-    let o = bin()
-        .arg("run")
-        .arg(&p)
-        .arg("--quiet")
-        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=500"])
-        .args(["--set", "train.eval_every=500", "--set", "train.checkpoint_every=500"])
-        .output()
-        .unwrap();
-    let (out, err) = text(&o);
-    assert!(o.status.success(), "{out}\n{err}");
-    let dir = d.join("runs/ant/default/seed-3");
-    for f in ["eval.parquet", "metrics.csv", "embedding.png", "done"] {
-        assert!(dir.join(f).exists(), "{f} missing");
+    for repr in ["xy", "norl", "cpc", "e2c", "e2e", "vae"] {
+        let d = tmp(&format!("ant-{repr}"));
+        let body = SMALL
+            .replace("name = \"point_maze\"", "name = \"ant_maze\"\nimages = true")
+            .replace("name = \"xy\"", &format!("name = \"{repr}\""));
+        let p = write(&d, "ant.toml", &body);
+        let o = bin()
+            .arg("run")
+            .arg(&p)
+            .arg("--quiet")
+            .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
+            .args(["--set", "train.eval_every=400", "--set", "train.checkpoint_every=400"])
+            .output()
+            .unwrap();
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{repr}: {out}\n{err}");
+        let dir = d.join("runs/ant/default/seed-3");
+        for f in ["eval.parquet", "metrics.csv", "embedding.png", "done"] {
+            assert!(dir.join(f).exists(), "{repr}: {f} missing");
+        }
+        let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+        assert!(csv.contains("low/subgoal_final_distance"), "{csv}");
     }
-    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    assert!(csv.contains("low/subgoal_final_distance"), "{csv}");
 }
 
 /// Three small runs, one at a time; the sweep is killed while the second runs (after its first
@@ -718,6 +742,23 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
     assert_eq!(emb.lines().count(), 1 + 4 * 101);
     let fm = std::fs::read_to_string(out.join("fit_metrics.csv")).unwrap();
     assert_eq!(fm.lines().count(), 1 + 3, "{fm}");
+    // --representation-from scores a run's own learner on the same data, untrained further:
+    // the run's xy oracle gives R² = 1.
+    let o = bin()
+        .args(["repr", "fit"])
+        .arg(&p)
+        .args(["--behaviour", "random-high", "--episodes", "3", "--eval-episodes", "4", "--from"])
+        .arg(&run)
+        .arg("--representation-from")
+        .arg(&run)
+        .arg("--out")
+        .arg(d.join("fit-from"))
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let r2 = so.lines().find(|l| l.starts_with("affine_r2")).expect(&so);
+    assert!(r2.contains("1.000"), "{so}");
     // A behaviour that needs a run says so; a run of another env is refused.
     let o = bin().args(["repr", "fit"]).arg(&p).args(["--behaviour", "policy"]).output().unwrap();
     assert!(!o.status.success());

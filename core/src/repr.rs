@@ -13,6 +13,16 @@ pub struct AgentHints {
     pub low_zero_xy: bool,
 }
 
+/// What the agent's meta actor and critic take as their observation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MetaInput {
+    /// The raw observation (HIRO, and every learner but E2E).
+    Observation,
+    /// [f(s)], or [f(s), s] with `with_obs` (the E2E baseline): the agent hands
+    /// ∂(meta critic loss)/∂f(s) back through `apply_goal_gradient`.
+    Representation { with_obs: bool },
+}
+
 /// f: observation → goal space. Goals g are deltas in this space (reference §2).
 pub trait RepresentationLearner: Send {
     /// Dimension of f(s) and of the goals the high level emits.
@@ -44,6 +54,21 @@ pub trait RepresentationLearner: Send {
     /// r = −√(‖f(s) + g − f(s′)‖² + 1e-10).
     fn low_reward(&self, f_s: &[f32], goal: &[f32], f_next: &[f32], rows: usize, out: &mut [f32]) {
         negative_distance_reward(self.goal_dim(), f_s, goal, f_next, rows, out)
+    }
+    /// How the meta level sees the observation.
+    fn meta_input(&self) -> MetaInput {
+        MetaInput::Observation
+    }
+    /// E2E: backpropagate the agent's ∂loss/∂f(s) (rows × goal_dim) for `obs` (rows × obs_dim)
+    /// through f and take one step. Learners with `MetaInput::Observation` are never called.
+    fn apply_goal_gradient(
+        &mut self,
+        _obs: &[f32],
+        _rows: usize,
+        _d_f: &[f32],
+        _metrics: &mut dyn MetricSink,
+    ) -> Result<()> {
+        Err(crate::Error::config("representation", "this learner takes no gradient from the agent"))
     }
     fn save(&self) -> Vec<u8>;
     fn load(&mut self, bytes: &[u8]) -> Result<()>;

@@ -6,8 +6,8 @@ use crate::relabel::{Relabel, RelabelScratch, relabel_goals};
 use crate::td3::{DelayedActor, Prefix, Td3, Td3Settings};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
 use goalspace_core::{
-    Agent, BoxSpace, EnvSpec, Error, MetricSink, Mode, PluginConfig, RepresentationLearner, Result, Rng,
-    StepRecord,
+    Agent, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig, RepresentationLearner,
+    Result, Rng, StepRecord,
 };
 use serde::{Deserialize, Serialize};
 
@@ -216,6 +216,12 @@ struct Scratch {
     relabel: RelabelScratch,
     pair: Vec<f32>,
     f_pair: Vec<f32>,
+    /// E2E: f rows, the meta observations of starts and ends, ∂loss/∂(meta observation), ∂loss/∂f.
+    meta_f: Vec<f32>,
+    meta_start: Vec<f32>,
+    meta_end: Vec<f32>,
+    meta_grad: Vec<f32>,
+    d_f: Vec<f32>,
     workspaces: [goalspace_core::nn::Workspace; 2],
 }
 
@@ -226,6 +232,8 @@ pub struct Hiro {
     goal_space: BoxSpace,
     action_space: BoxSpace,
     meta_explore_std: f32,
+    /// What the meta networks see: the observation, or f(s) (E2E).
+    meta_input: MetaInput,
     p: Persist,
     eval: Episode,
     sc: Scratch,
@@ -286,11 +294,23 @@ impl Hiro {
             settings(cfg.actor_lr, cfg.critic_lr, cfg.gamma),
             rng,
         );
+        // The meta level's observation: s, or [f(s)] / [f(s), s] for E2E (f is always visible).
+        let meta_input = repr.meta_input();
+        let meta_mask: Vec<f32> = match meta_input {
+            MetaInput::Observation => env.obs.mask.clone(),
+            MetaInput::Representation { with_obs } => {
+                let mut m = vec![1.0; gd];
+                if with_obs {
+                    m.extend_from_slice(&env.obs.mask);
+                }
+                m
+            }
+        };
         let meta = Td3::new(
-            od,
+            meta_mask.len(),
             td,
             goal_space.clone(),
-            &env.obs.mask,
+            &meta_mask,
             settings(cfg.meta_actor_lr, cfg.meta_critic_lr, cfg.meta_gamma),
             rng,
         );
@@ -303,6 +323,7 @@ impl Hiro {
         };
         Ok(Self {
             meta_explore_std: cfg.meta_explore_std.or(hints.meta_explore_std),
+            meta_input,
             cfg,
             obs_dim: od,
             goal_dim: gd,
@@ -383,20 +404,23 @@ impl Hiro {
             rng,
             &mut sink,
             Prefix { critic_loss: "low/critic_loss", actor_loss: "low/actor_loss", q: "low/q" },
+            None,
         );
         sink.last
     }
 
-    /// One meta update (with relabelling when on); returns the critic loss.
+    /// One meta update (with relabelling when on); returns the critic loss. With E2E the critic
+    /// loss's gradient into f(s_start) goes to the representation (the target's f(s_end) and the
+    /// actor's loss give none).
     pub fn update_meta(
         &mut self,
         repr: &mut dyn RepresentationLearner,
         rng: &mut Rng,
         m: &mut dyn MetricSink,
-    ) -> f64 {
+    ) -> Result<f64> {
         let n = self.cfg.batch_size;
-        let gd = self.goal_dim;
-        let Self { p, sc, cfg, goal_space, action_space, .. } = self;
+        let (gd, od) = (self.goal_dim, self.obs_dim);
+        let Self { p, sc, cfg, goal_space, action_space, meta_input, .. } = self;
         p.meta_replay.sample(n, rng, &mut sc.sb);
         sc.goals.resize(n * gd, 0.0);
         match cfg.relabel {
@@ -445,21 +469,61 @@ impl Hiro {
         }
         let sb = &sc.sb;
         m.record("meta/reward", sb.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
+        let e2e = *meta_input != MetaInput::Observation;
+        let start = meta_obs(*meta_input, repr, &sb.start, n, od, gd, &mut sc.meta_f, &mut sc.meta_start);
+        let end = meta_obs(*meta_input, repr, &sb.end, n, od, gd, &mut sc.meta_f, &mut sc.meta_end);
         let mut sink = Tap { inner: m, last: 0.0, key: "meta/critic_loss" };
         p.meta.update(
-            &sb.start,
+            start,
             &sb.task_goal,
             &sc.goals,
             &sb.reward,
-            &sb.end,
+            end,
             &sb.next_task_goal,
             n,
             rng,
             &mut sink,
             Prefix { critic_loss: "meta/critic_loss", actor_loss: "meta/actor_loss", q: "meta/q" },
+            if e2e { Some(&mut sc.meta_grad) } else { None },
         );
-        sink.last
+        let loss = sink.last;
+        if e2e && loss.is_finite() {
+            let w = p.meta.obs_dim;
+            sc.d_f.clear();
+            for r in 0..n {
+                sc.d_f.extend_from_slice(&sc.meta_grad[r * w..r * w + gd]);
+            }
+            repr.apply_goal_gradient(&sb.start, n, &sc.d_f, m)?;
+        }
+        Ok(loss)
     }
+}
+
+/// The meta level's observation rows: `obs` itself, or [f(s)] / [f(s), s] (E2E) built in `buf`.
+#[allow(clippy::too_many_arguments)]
+fn meta_obs<'a>(
+    mi: MetaInput,
+    repr: &mut dyn RepresentationLearner,
+    obs: &'a [f32],
+    rows: usize,
+    od: usize,
+    gd: usize,
+    f: &mut Vec<f32>,
+    buf: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    let MetaInput::Representation { with_obs } = mi else {
+        return obs;
+    };
+    f.resize(rows * gd, 0.0);
+    repr.encode(&obs[..rows * od], rows, f);
+    buf.clear();
+    for r in 0..rows {
+        buf.extend_from_slice(&f[r * gd..(r + 1) * gd]);
+        if with_obs {
+            buf.extend_from_slice(&obs[r * od..(r + 1) * od]);
+        }
+    }
+    buf
 }
 
 /// Passes metrics through and remembers one of them (to check for NaN).
@@ -529,7 +593,10 @@ impl Agent for Hiro {
         }
         if t.is_multiple_of(c) {
             // A new subgoal from the state reached after this step (reference §2 timeline).
-            self.p.meta.act_into(st.next_obs, st.next_task_goal, 1, &mut new_goal);
+            let sc = &mut self.sc;
+            let mi =
+                meta_obs(self.meta_input, repr, st.next_obs, 1, od, gd, &mut sc.meta_f, &mut sc.meta_start);
+            self.p.meta.act_into(mi, st.next_task_goal, 1, &mut new_goal);
             if train {
                 for g in new_goal.iter_mut() {
                     *g += self.meta_explore_std * goalspace_core::normal(rng);
@@ -626,7 +693,7 @@ impl Agent for Hiro {
             repr.update(&self.sc.rb, rng, m)?;
         }
         if env_steps.is_multiple_of(self.cfg.meta_update_every) && !self.p.meta_replay.is_empty() {
-            let loss = self.update_meta(repr, rng, m);
+            let loss = self.update_meta(repr, rng, m)?;
             if !loss.is_finite() {
                 return Err(Error::NonFinite { what: "meta critic loss".into(), step: env_steps });
             }

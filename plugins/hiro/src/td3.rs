@@ -172,7 +172,8 @@ impl Td3 {
         &sc.y
     }
 
-    /// One TD3 training call on a batch.
+    /// One TD3 training call on a batch. With `obs_grad`, also ∂(critic loss)/∂obs (rows ×
+    /// obs_dim, both critics, before their step) for a representation trained end to end.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
@@ -186,6 +187,7 @@ impl Td3 {
         rng: &mut Rng,
         metrics: &mut dyn MetricSink,
         prefix: Prefix,
+        mut obs_grad: Option<&mut Vec<f32>>,
     ) {
         self.target(reward, next_obs, next_cond, rows, rng);
         let sc = &mut self.scratch;
@@ -194,6 +196,7 @@ impl Td3 {
         let norm = 1.0 / (2.0 * rows as f32);
         let delta = self.s.huber_delta;
         let (x, y) = (&sc.x, &sc.y);
+        let want_dx = obs_grad.is_some();
         let step = |critic: &mut Mlp, opt: &mut Adam, dq: &mut Vec<f32>| -> (f64, f64) {
             let q = critic.forward(x, Some(action), rows);
             let (mut loss, mut qsum) = (0.0f64, 0.0f64);
@@ -204,12 +207,30 @@ impl Td3 {
                 qsum += *q as f64;
                 dq.push(dh * norm);
             }
-            critic.backward(dq, true, false);
+            critic.backward(dq, true, want_dx);
             opt.step(critic);
             (loss, qsum)
         };
         let r1 = step(&mut self.critic1, &mut self.critic1_opt, &mut sc.dq);
+        if let Some(g) = obs_grad.as_deref_mut() {
+            g.clear();
+            g.resize(rows * self.obs_dim, 0.0);
+        }
+        let (od, id) = (self.obs_dim, self.obs_dim + self.cond_dim);
+        let add_dx = |g: &mut Vec<f32>, dx: &[f32]| {
+            for r in 0..rows {
+                for (a, b) in g[r * od..(r + 1) * od].iter_mut().zip(&dx[r * id..r * id + od]) {
+                    *a += b;
+                }
+            }
+        };
+        if let Some(g) = obs_grad.as_deref_mut() {
+            add_dx(g, self.critic1.dx());
+        }
         let r2 = step(&mut self.critic2, &mut self.critic2_opt, &mut sc.dq2);
+        if let Some(g) = obs_grad {
+            add_dx(g, self.critic2.dx());
+        }
         let loss = r1.0 + r2.0;
         let qmean = r1.1 + r2.1;
         metrics.record(prefix.critic_loss, loss * norm as f64);
@@ -335,6 +356,76 @@ mod tests {
         }
     }
 
+    struct Last(f64);
+    impl MetricSink for Last {
+        fn record(&mut self, name: &'static str, value: f64) {
+            if name == "c" {
+                self.0 = value;
+            }
+        }
+    }
+
+    /// E2E's gradient: ∂(critic loss)/∂obs from `update` equals finite differences of the
+    /// critic loss (the same target noise each time: one seed per call).
+    #[test]
+    fn critic_loss_gradient_into_the_observation_matches_finite_differences() {
+        let mut rng = Rng::seed_from_u64(7);
+        let mut s = settings();
+        s.huber_delta = 0.5;
+        let mut t = Td3::new(3, 2, BoxSpace::symmetric(2, 1.0), &[1.0, 1.0, 1.0], s, &mut rng);
+        for net in [&mut t.critic1, &mut t.critic2] {
+            for p in net.params.iter_mut() {
+                *p = rand::Rng::gen_range(&mut rng, -0.6..0.6);
+            }
+        }
+        let rows = 5;
+        let r = |n: usize, rng: &mut Rng| -> Vec<f32> {
+            (0..n).map(|_| rand::Rng::gen_range(rng, -1.0..1.0)).collect()
+        };
+        let (obs, cond, act, rew, obs2, cond2) = (
+            r(rows * 3, &mut rng),
+            r(rows * 2, &mut rng),
+            r(rows * 2, &mut rng),
+            r(rows, &mut rng),
+            r(rows * 3, &mut rng),
+            r(rows * 2, &mut rng),
+        );
+        let loss_at = |o: &[f32], grad: Option<&mut Vec<f32>>| {
+            let mut t = t.clone();
+            let mut sink = Last(0.0);
+            t.update(
+                o,
+                &cond,
+                &act,
+                &rew,
+                &obs2,
+                &cond2,
+                rows,
+                &mut Rng::seed_from_u64(1),
+                &mut sink,
+                Prefix { critic_loss: "c", actor_loss: "a", q: "q" },
+                grad,
+            );
+            sink.0
+        };
+        let mut g = Vec::new();
+        loss_at(&obs, Some(&mut g));
+        assert_eq!(g.len(), rows * 3);
+        let h = 1e-3;
+        let mut nonzero = 0;
+        for i in 0..obs.len() {
+            let (mut a, mut b) = (obs.clone(), obs.clone());
+            a[i] += h;
+            b[i] -= h;
+            let fd = (loss_at(&a, None) - loss_at(&b, None)) / (2.0 * h as f64);
+            assert!((fd - g[i] as f64).abs() < 1e-3 + 0.02 * fd.abs(), "obs {i}: fd {fd} vs {}", g[i]);
+            if fd.abs() > 1e-3 {
+                nonzero += 1;
+            }
+        }
+        assert!(nonzero > 5, "the check must see real gradients");
+    }
+
     #[test]
     fn huber_matches_definition() {
         assert_eq!(huber(0.5, 1.0), (0.125, 0.5));
@@ -370,6 +461,7 @@ mod tests {
                 &mut rng,
                 &mut goalspace_core::NoMetrics,
                 Prefix { critic_loss: "c", actor_loss: "a", q: "q" },
+                None,
             );
         }
         let mut out = [0.0];

@@ -406,8 +406,8 @@ mod tests {
         let h = 1e-3f32;
         let mut checked = 0;
         let nets = if energy == Energy::Dot { 3 } else { 2 };
-        for which in 0..nets {
-            for i in (0..grads[which].len()).step_by(5) {
+        for (which, gw) in grads.iter().enumerate().take(nets) {
+            for i in (0..gw.len()).step_by(5) {
                 let p0 = m.nets_mut()[which].params[i];
                 let mut at = |v: f32| {
                     m.nets_mut()[which].params[i] = v;
@@ -415,7 +415,7 @@ mod tests {
                 };
                 let fd = (at(p0 + h) - at(p0 - h)) / (2.0 * h as f64);
                 at(p0);
-                let g = grads[which][i] as f64;
+                let g = gw[i] as f64;
                 assert!(
                     (fd - g).abs() < 3e-3 + 0.02 * g.abs(),
                     "{energy:?} net {which} param {i}: fd {fd} vs {g}"

@@ -9,6 +9,7 @@
 //!
 //! Loss per segment (E2C eq. 12): reconstruction_weight·[−log p(x_t | z̄) − log p(x_{t+c} | ẑ)]
 //! + prior_weight·KL(q(z | x_t) ‖ N(0, I)) + transition_weight·KL(q̂(ẑ | z̄, u) ‖ q(z | x_{t+c})).
+//!
 //! f(s) = μ(s).
 
 use crate::vae::{Stats, gaussian_nll};
@@ -526,7 +527,7 @@ mod tests {
             ];
             obs(x, rng, &mut b.start);
             let l = b.start.len();
-            b.states.extend_from_slice(&b.start[l - 6..].to_vec());
+            b.states.extend_from_slice(&b.start[l - 6..]);
             b.actions.extend_from_slice(&u);
             obs(x2, rng, &mut b.end);
             xs.push(x);
@@ -615,8 +616,8 @@ mod tests {
         let grads: Vec<Vec<f32>> = m.nets_mut().iter().map(|n| n.grads.clone()).collect();
         let h = 1e-3f32;
         let mut checked = 0;
-        for which in 0..3 {
-            for i in (0..grads[which].len()).step_by(3) {
+        for (which, gw) in grads.iter().enumerate() {
+            for i in (0..gw.len()).step_by(3) {
                 let p0 = m.nets_mut()[which].params[i];
                 let mut at = |v: f32| {
                     m.nets_mut()[which].params[i] = v;
@@ -624,7 +625,7 @@ mod tests {
                 };
                 let fd = (at(p0 + h) - at(p0 - h)) / (2.0 * h as f64);
                 at(p0);
-                let g = grads[which][i] as f64;
+                let g = gw[i] as f64;
                 assert!((fd - g).abs() < 3e-3 + 0.02 * g.abs(), "net {which} param {i}: fd {fd} vs {g}");
                 checked += 1;
             }

@@ -2,6 +2,7 @@
 
 pub mod cpc;
 pub mod e2c;
+pub mod e2e;
 pub mod fixed;
 pub mod norl;
 #[cfg(test)]
@@ -41,6 +42,11 @@ pub fn register(r: &mut Registry) {
         "e2c",
         "E2C baseline: a variational 2-D latent with locally linear dynamics over each segment's c actions, f(s) = μ(s)",
         |c, env, rng| Ok(Box::new(e2c::E2c::new(c, env, rng)?)),
+    );
+    r.add_representation::<e2e::E2eConfig>(
+        "e2e",
+        "E2E baseline: the meta actor and critic take f(s), and f learns only from the meta critic's gradient",
+        |c, env, rng| Ok(Box::new(e2e::E2e::new(c, env, rng)?)),
     );
     r.add_representation::<fixed::HiroOrigConfig>(
         "hiro_orig",
