@@ -395,6 +395,22 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
             assert!(metrics.lines().next().unwrap().contains(k), "{repr}: no {k} in metrics.csv");
         }
     }
+    // The paper's norl: batch partition, weighted horizons and eq. 13 from segments.
+    let d = tmp("norl-paper");
+    let o = run_small(
+        &d,
+        &[
+            "--set",
+            "representation.name=norl",
+            "--set",
+            "representation.variant=paper",
+            "--set",
+            "train.steps=400",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o).1);
+    let metrics = std::fs::read_to_string(run_dir(&d).join("metrics.csv")).unwrap();
+    assert!(metrics.lines().count() > 2 && metrics.contains("low/reward"), "{metrics}");
     // e2e has no offline loss: `repr fit` says how to score it instead.
     let p = write(&tmp("e2e-fit"), "e2e.toml", &SMALL.replace("name = \"xy\"", "name = \"e2e\""));
     let o =

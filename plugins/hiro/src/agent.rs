@@ -222,6 +222,11 @@ struct Scratch {
     meta_end: Vec<f32>,
     meta_grad: Vec<f32>,
     d_f: Vec<f32>,
+    /// Eq. 13: the segments the low level learns from, the step of each, f(s_t), continuation.
+    lb: SegmentBatch,
+    ks: Vec<usize>,
+    f_start: Vec<f32>,
+    not_done: Vec<f32>,
     workspaces: [goalspace_core::nn::Workspace; 2],
 }
 
@@ -372,6 +377,67 @@ impl Hiro {
         }
     }
 
+    /// One low-level TD3 update on transitions cut from c-step segments (the paper's eq. 13):
+    /// step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the current f, the
+    /// learner's reward, and the transition into k = c terminal (§4.2: one segment is the low
+    /// level's episode). Returns the critic loss.
+    fn update_low_from_segments(
+        &mut self,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        m: &mut dyn MetricSink,
+    ) -> f64 {
+        let (n, gd, c) = (self.cfg.batch_size, self.goal_dim, self.cfg.meta_period);
+        let sc = &mut self.sc;
+        self.p.meta_replay.sample(n, rng, &mut sc.lb);
+        let (lb, tb) = (&sc.lb, &mut sc.tb);
+        let ad = lb.action_dim;
+        sc.ks.clear();
+        sc.ks.extend((0..n).map(|_| rand::Rng::gen_range(rng, 1..=c)));
+        for v in [&mut tb.obs, &mut tb.next_obs, &mut tb.action, &mut tb.goal, &mut tb.next_goal] {
+            v.clear();
+        }
+        sc.not_done.clear();
+        for (b, &k) in sc.ks.iter().enumerate() {
+            tb.obs.extend_from_slice(lb.state_at(b, k - 1));
+            tb.next_obs.extend_from_slice(lb.state_at(b, k));
+            tb.action.extend_from_slice(&lb.actions[(b * c + k - 1) * ad..(b * c + k) * ad]);
+            sc.not_done.push(if k == c { 0.0 } else { 1.0 });
+        }
+        tb.len = n;
+        for v in [&mut sc.f_start, &mut sc.f_s, &mut sc.f_s2] {
+            v.resize(n * gd, 0.0);
+        }
+        repr.encode(&lb.start, n, &mut sc.f_start);
+        repr.encode(&tb.obs, n, &mut sc.f_s);
+        repr.encode(&tb.next_obs, n, &mut sc.f_s2);
+        for i in 0..n * gd {
+            let target = lb.goal[i] + sc.f_start[i];
+            tb.goal.push(target - sc.f_s[i]);
+            tb.next_goal.push(target - sc.f_s2[i]);
+        }
+        sc.reward.resize(n, 0.0);
+        repr.segment_low_reward(lb, &sc.ks, &mut sc.reward);
+        m.record("low/reward", sc.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
+        let tb = &sc.tb;
+        let mut sink = Tap { inner: m, last: 0.0, key: "low/critic_loss" };
+        self.p.low.update(
+            &tb.obs,
+            &tb.goal,
+            &tb.action,
+            &sc.reward,
+            &tb.next_obs,
+            &tb.next_goal,
+            Some(&sc.not_done),
+            n,
+            rng,
+            &mut sink,
+            Prefix { critic_loss: "low/critic_loss", actor_loss: "low/actor_loss", q: "low/q" },
+            None,
+        );
+        sink.last
+    }
+
     /// One low-level TD3 update; returns the critic loss.
     pub fn update_low(
         &mut self,
@@ -379,6 +445,13 @@ impl Hiro {
         rng: &mut Rng,
         m: &mut dyn MetricSink,
     ) -> f64 {
+        if repr.segment_rewards() {
+            return if self.p.meta_replay.is_empty() {
+                0.0
+            } else {
+                self.update_low_from_segments(repr, rng, m)
+            };
+        }
         let n = self.cfg.batch_size;
         let gd = self.goal_dim;
         let sc = &mut self.sc;
@@ -400,6 +473,7 @@ impl Hiro {
             &sc.reward,
             &tb.next_obs,
             &tb.next_goal,
+            None,
             n,
             rng,
             &mut sink,
@@ -480,6 +554,7 @@ impl Hiro {
             &sb.reward,
             end,
             &sb.next_task_goal,
+            None,
             n,
             rng,
             &mut sink,

@@ -138,13 +138,15 @@ impl Td3 {
         out[..a.len()].copy_from_slice(a);
     }
 
-    /// The TD3 target y = r + γ·min(Q1′, Q2′)(s′, π′(s′) + clip(N(0, σ²), ±c)); a′ is not clipped
-    /// to the action bounds (reference §3.3). Written to the scratch `y`, also returned.
+    /// The TD3 target y = r + γ·d·min(Q1′, Q2′)(s′, π′(s′) + clip(N(0, σ²), ±c)); a′ is not
+    /// clipped to the action bounds (reference §3.3). d = `not_done` per row (1 without it: the
+    /// reference never treats a transition as terminal). Written to the scratch `y`, also returned.
     pub fn target(
         &mut self,
         reward: &[f32],
         s2: &[f32],
         cond2: &[f32],
+        not_done: Option<&[f32]>,
         rows: usize,
         rng: &mut Rng,
     ) -> &[f32] {
@@ -166,8 +168,9 @@ impl Td3 {
         c2.forward(x2, Some(a2), rows);
         y.clear();
         y.extend_from_slice(c1.output());
-        for ((y, q2), r) in y.iter_mut().zip(c2.output()).zip(reward) {
-            *y = r + self.s.gamma * y.min(*q2);
+        for (i, ((y, q2), r)) in y.iter_mut().zip(c2.output()).zip(reward).enumerate() {
+            let d = not_done.map_or(1.0, |d| d[i]);
+            *y = r + self.s.gamma * d * y.min(*q2);
         }
         &sc.y
     }
@@ -183,13 +186,14 @@ impl Td3 {
         reward: &[f32],
         next_obs: &[f32],
         next_cond: &[f32],
+        not_done: Option<&[f32]>,
         rows: usize,
         rng: &mut Rng,
         metrics: &mut dyn MetricSink,
         prefix: Prefix,
         mut obs_grad: Option<&mut Vec<f32>>,
     ) {
-        self.target(reward, next_obs, next_cond, rows, rng);
+        self.target(reward, next_obs, next_cond, not_done, rows, rng);
         let sc = &mut self.scratch;
         concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
         // Critic loss: Huber on both critics, averaged over 2·rows elements (reference §3.3).
@@ -343,14 +347,19 @@ mod tests {
         let n = t.actor_target.params.len();
         t.actor_target.params[n - 1] = 0.5f32.atanh();
         t.s.target_noise = 0.0;
-        let y = t.target(&[1.0, -2.0], &[0.3, 0.4, 7.0, 8.0], &[0.0, 1.0], 2, &mut rng).to_vec();
+        let y = t.target(&[1.0, -2.0], &[0.3, 0.4, 7.0, 8.0], &[0.0, 1.0], None, 2, &mut rng).to_vec();
         // a′ = 0.5: Q1′ = 4, Q2′ = 3, min = 3 ⇒ y = r + 0.99·3.
         assert!((y[0] - (1.0 + 0.99 * 3.0)).abs() < 1e-5, "{y:?}");
         assert!((y[1] - (-2.0 + 0.99 * 3.0)).abs() < 1e-5);
+        // A terminal row (d = 0) keeps only its reward.
+        let y = t
+            .target(&[1.0, -2.0], &[0.3, 0.4, 7.0, 8.0], &[0.0, 1.0], Some(&[1.0, 0.0]), 2, &mut rng)
+            .to_vec();
+        assert!((y[0] - (1.0 + 0.99 * 3.0)).abs() < 1e-5 && (y[1] + 2.0).abs() < 1e-6, "{y:?}");
         // With noise clipped at ±0.5 the target stays within the clip's reach.
         t.s.target_noise = 100.0;
         for _ in 0..20 {
-            let y = t.target(&[0.0], &[0.0, 0.0], &[0.0], 1, &mut rng)[0];
+            let y = t.target(&[0.0], &[0.0, 0.0], &[0.0], None, 1, &mut rng)[0];
             // a′ ∈ [0, 1] ⇒ Q1′ ∈ [3, 5], Q2′ ∈ [1, 5]; min(Q1′, Q2′) ∈ [1, 5].
             assert!((0.99..=0.99 * 5.0 + 1e-4).contains(&y), "y = {y}");
         }
@@ -400,6 +409,7 @@ mod tests {
                 &rew,
                 &obs2,
                 &cond2,
+                None,
                 rows,
                 &mut Rng::seed_from_u64(1),
                 &mut sink,
@@ -457,6 +467,7 @@ mod tests {
                 &r,
                 &obs,
                 &obs,
+                None,
                 rows,
                 &mut rng,
                 &mut goalspace_core::NoMetrics,

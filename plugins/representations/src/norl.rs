@@ -50,6 +50,18 @@ pub enum Horizon {
     Weighted,
 }
 
+/// The low level's reward.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LowReward {
+    /// −‖f(s) + g − f(s′)‖₂ per step (reference §3.1).
+    Reference,
+    /// Eq. 13: w_k·[−D(f(s_{t+k}), f(s_t) + g) + D(f(s_{t+k}), ψ(s_t, a_{t:t+c−1})) + L], learned
+    /// from segments, with the transition into k = c terminal (the paper's §4.2 low-level
+    /// return Σ_k γ^(k−1) w_k r_k over one segment; w_c = tail_weight stands for the tail).
+    Paper,
+}
+
 /// Settings of `norl` (defaults: reference §4, §6).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -59,6 +71,8 @@ pub struct NorlConfig {
     pub partition: Option<Partition>,
     /// `sampled` | `weighted`; unset: the variant's (reference: sampled, paper: weighted).
     pub horizon: Option<Horizon>,
+    /// `reference` | `paper`; unset: the variant's.
+    pub low_reward: Option<LowReward>,
     /// c: must equal the agent's meta period (the segments hold c actions).
     pub meta_period: usize,
     pub goal_dim: usize,
@@ -85,6 +99,7 @@ impl Default for NorlConfig {
             variant: NorlVariant::Reference,
             partition: None,
             horizon: None,
+            low_reward: None,
             meta_period: 10,
             goal_dim: 2,
             goal_range: 10.0,
@@ -149,6 +164,35 @@ pub fn distance(z: &[f32], tau: f32, kappa: f32, grad: &mut [f32]) -> f32 {
     tau * d
 }
 
+/// log mean_m exp(−D(ψ − n_m)) over the rows n_m of `neg` (ψ's width each), leaving out row
+/// `skip`: the log-partition L of eq. 11 / reference §4 step 5. `buf` is scratch.
+pub fn log_mean_exp_neg_d(
+    psi: &[f32],
+    neg: &[f32],
+    skip: Option<usize>,
+    tau: f32,
+    kappa: f32,
+    buf: &mut Vec<f32>,
+) -> f32 {
+    let gd = psi.len();
+    let (mut z, mut g) = (vec![0.0; gd], vec![0.0; gd]);
+    buf.clear();
+    let mut mx = f32::NEG_INFINITY;
+    for (m, row) in neg.chunks_exact(gd).enumerate() {
+        if Some(m) == skip {
+            continue;
+        }
+        for j in 0..gd {
+            z[j] = psi[j] - row[j];
+        }
+        let nd = -distance(&z, tau, kappa, &mut g);
+        mx = mx.max(nd);
+        buf.push(nd);
+    }
+    let s: f32 = buf.iter().map(|v| (v - mx).exp()).sum();
+    mx + s.ln() - (buf.len().max(1) as f32).ln()
+}
+
 /// The paper's weights (§3): w_k = 1 for k < c, w_c = 1/(1−γ); returns (w_k γ^(k−1) for
 /// k = 1..=c, W̄ = Σ_k γ^(k−1) w_k).
 pub fn paper_weights(c: usize, gamma: f64) -> (Vec<f64>, f64) {
@@ -181,6 +225,7 @@ pub struct Norl {
     cfg: NorlConfig,
     partition: Partition,
     weighted: bool,
+    low_reward: LowReward,
     /// P(k), k = 1..=c: the sampling distribution, and the weights of `Horizon::Weighted`.
     probs: Vec<f32>,
     obs_dim: usize,
@@ -242,9 +287,14 @@ impl Norl {
             NorlVariant::Reference => Horizon::Sampled,
             NorlVariant::Paper => Horizon::Weighted,
         }) == Horizon::Weighted;
+        let low_reward = cfg.low_reward.unwrap_or(match cfg.variant {
+            NorlVariant::Reference => LowReward::Reference,
+            NorlVariant::Paper => LowReward::Paper,
+        });
         Ok(Self {
             partition,
             weighted,
+            low_reward,
             probs: p.iter().map(|v| *v as f32).collect(),
             space: BoxSpace::symmetric(gd, cfg.goal_range),
             obs_dim: od,
@@ -340,23 +390,11 @@ impl Norl {
         self.log_z.clear();
         if batch_partition {
             // L_b = log mean over the other segments' states of exp(−D(ψ_b − f(s̃))) (eq. 11).
-            self.dbuf.resize(b, 0.0);
-            let (z, gbuf) = (&mut self.zbuf, &mut self.gbuf);
+            let neg = &self.e2[b * t * gd..(b * t + b) * gd];
             for i in 0..b {
-                let mut mx = f32::NEG_INFINITY;
-                for (j, nd) in self.dbuf.iter_mut().enumerate() {
-                    if j == i && b > 1 {
-                        *nd = f32::NEG_INFINITY;
-                        continue;
-                    }
-                    for q in 0..gd {
-                        z[q] = self.psi[i * gd + q] - self.e2[(b * t + j) * gd + q];
-                    }
-                    *nd = -distance(z, tau, kappa, gbuf);
-                    mx = mx.max(*nd);
-                }
-                let s: f32 = self.dbuf.iter().map(|v| (v - mx).exp()).sum();
-                self.log_z.push(mx + s.ln() - ((b.max(2) - 1) as f32).ln());
+                let skip = (b > 1).then_some(i);
+                let psi = &self.psi[i * gd..(i + 1) * gd];
+                self.log_z.push(log_mean_exp_neg_d(psi, neg, skip, tau, kappa, &mut self.dbuf));
             }
         } else {
             // Memory first takes this batch's targets, then is read (reference §4 step 4).
@@ -366,25 +404,12 @@ impl Norl {
                 targets.extend_from_slice(&self.e2[tgt(i)..tgt(i) + gd]);
             }
             self.push_memory(&targets);
-            let mrows = self.cfg.memory_size;
-            let log_m = (mrows as f32).ln();
-            targets.resize(mrows, 0.0);
-            let (z, gbuf) = (&mut self.zbuf, &mut self.gbuf);
-            for i in 0..b {
-                let psi = &self.psi[i * gd..(i + 1) * gd];
-                // log Z_b = logsumexp_m(−D(ψ_b − M_m)) − log |M| (step 5).
-                let mut mx = f32::NEG_INFINITY;
-                for (m, nd) in targets.iter_mut().enumerate() {
-                    for j in 0..gd {
-                        z[j] = psi[j] - self.st.memory[m * gd + j];
-                    }
-                    *nd = -distance(z, tau, kappa, gbuf);
-                    mx = mx.max(*nd);
-                }
-                let s: f32 = targets.iter().map(|v| (v - mx).exp()).sum();
-                self.log_z.push(mx + s.ln() - log_m);
-            }
             self.dbuf = targets;
+            for i in 0..b {
+                // log Z_b = logsumexp_m(−D(ψ_b − M_m)) − log |M| (step 5).
+                let psi = &self.psi[i * gd..(i + 1) * gd];
+                self.log_z.push(log_mean_exp_neg_d(psi, &self.st.memory, None, tau, kappa, &mut self.dbuf));
+            }
         }
         if let Some(fz) = &self.frozen_log_z {
             self.log_z.copy_from_slice(fz);
@@ -455,6 +480,52 @@ impl Norl {
         }
     }
 
+    /// Eq. 13 for the transition into step k[b] of segment b: w_k·[−D(f(s_{t+k}) − f(s_t) − g)
+    /// + D(f(s_{t+k}) − ψ_b) + L_b], L_b from the learner's partition (the memory as it stands,
+    /// or the batch's other s_{t+k}), w_k = 1 for k < c and tail_weight at k = c.
+    pub fn eq13_rewards(&mut self, seg: &SegmentBatch, k: &[usize], out: &mut [f32]) {
+        let (b, od, ad, gd, c) =
+            (seg.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
+        let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
+        self.f_in.clear();
+        self.f_in.extend_from_slice(&seg.start[..b * od]);
+        for (i, &ki) in k.iter().enumerate().take(b) {
+            self.f_in.extend_from_slice(seg.state_at(i, ki));
+        }
+        let fo = self.st.f.forward(&self.f_in, None, 2 * b).to_vec();
+        self.phi_in.clear();
+        for i in 0..b {
+            self.phi_in.extend_from_slice(&seg.actions[i * c * ad..(i + 1) * c * ad]);
+            self.phi_in.extend_from_slice(&seg.start[i * od..(i + 1) * od]);
+        }
+        let po = self.st.phi.forward(&self.phi_in, None, b);
+        let psi: Vec<f32> = fo[..b * gd].iter().zip(po).map(|(a, p)| a + p).collect();
+        let fk = &fo[b * gd..];
+        let (mut z, mut g) = (vec![0.0; gd], vec![0.0; gd]);
+        for i in 0..b {
+            let row = |v: &[f32]| v[i * gd..(i + 1) * gd].to_vec();
+            let (ps, f_k, f_t, goal) = (row(&psi), row(fk), row(&fo), row(&seg.goal));
+            for j in 0..gd {
+                z[j] = f_k[j] - f_t[j] - goal[j];
+            }
+            let to_goal = distance(&z, tau, kappa, &mut g);
+            for j in 0..gd {
+                z[j] = f_k[j] - ps[j];
+            }
+            let to_pred = distance(&z, tau, kappa, &mut g);
+            let l = match self.partition {
+                Partition::Memory => {
+                    log_mean_exp_neg_d(&ps, &self.st.memory, None, tau, kappa, &mut self.dbuf)
+                }
+                Partition::Batch => {
+                    log_mean_exp_neg_d(&ps, fk, (b > 1).then_some(i), tau, kappa, &mut self.dbuf)
+                }
+            };
+            let w = if k[i] == c { self.cfg.tail_weight } else { 1.0 };
+            out[i] = w * (-to_goal + to_pred + l);
+        }
+    }
+
     /// f and φ parameters (for gradient checks).
     pub fn nets_mut(&mut self) -> (&mut Mlp, &mut Mlp) {
         (&mut self.st.f, &mut self.st.phi)
@@ -519,6 +590,12 @@ impl RepresentationLearner for Norl {
     }
     fn trainable(&self) -> bool {
         true
+    }
+    fn segment_rewards(&self) -> bool {
+        self.low_reward == LowReward::Paper
+    }
+    fn segment_low_reward(&mut self, segments: &SegmentBatch, k: &[usize], out: &mut [f32]) {
+        self.eq13_rewards(segments, k, out)
     }
     fn update(&mut self, segments: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
         if segments.meta_period != self.cfg.meta_period || segments.action_dim != self.action_dim {
@@ -719,6 +796,53 @@ mod tests {
             neg += distance(&z, n.cfg.tau, n.cfg.kappa, &mut g);
         }
         close / (neg / (held.len - 1) as f32)
+    }
+
+    /// With φ ≡ 0 (ψ = f(s_t)), g = 0 and a memory whose rows all equal v, eq. 13 reduces to
+    /// r = −w_k·D(f(s_t) − v): L = −D(ψ − v) and the goal and prediction terms cancel.
+    #[test]
+    fn eq13_reward_has_its_known_value() {
+        let mut rng = Rng::seed_from_u64(8);
+        let mut n = norl(
+            &mut rng,
+            3,
+            NorlConfig {
+                variant: NorlVariant::Paper,
+                partition: Some(Partition::Memory),
+                memory_size: 4,
+                ..Default::default()
+            },
+        );
+        assert!(n.segment_rewards());
+        n.st.phi.params.fill(0.0);
+        for p in n.st.f.params.iter_mut() {
+            *p = rng.gen_range(-0.5..0.5);
+        }
+        let (mut b, _) = segments(4, 3, &mut rng);
+        b.goal = vec![0.0; 8];
+        let v = [0.3f32, -0.2];
+        n.set_memory(&v.repeat(4));
+        let k = [1, 3, 2, 3];
+        let mut r = vec![0.0; 4];
+        n.segment_low_reward(&b, &k, &mut r);
+        let mut f = vec![0.0; 8];
+        n.encode(&b.start, 4, &mut f);
+        let mut g = [0.0; 2];
+        for i in 0..4 {
+            let d = distance(&[f[2 * i] - v[0], f[2 * i + 1] - v[1]], 2.0, 0.1, &mut g);
+            let w = if k[i] == 3 { 100.0 } else { 1.0 };
+            assert!((r[i] + w * d).abs() < 1e-3 * (1.0 + w * d), "element {i}: {} vs {}", r[i], -w * d);
+        }
+        // A goal that points where the segment went raises the reward.
+        let mut fk = vec![0.0; 2];
+        n.encode(b.state_at(0, 1), 1, &mut fk);
+        b.goal[0] = fk[0] - f[0];
+        b.goal[1] = fk[1] - f[1];
+        let mut r2 = vec![0.0; 4];
+        n.segment_low_reward(&b, &k, &mut r2);
+        assert!(r2[0] >= r[0], "{} < {}", r2[0], r[0]);
+        // The reference variant keeps the per-step reward.
+        assert!(!norl(&mut rng, 3, NorlConfig::default()).segment_rewards());
     }
 
     #[test]
