@@ -480,9 +480,10 @@ impl Norl {
         }
     }
 
-    /// Eq. 13 for the transition into step k[b] of segment b: w_k·[−D(f(s_{t+k}) − f(s_t) − g)
-    /// + D(f(s_{t+k}) − ψ_b) + L_b], L_b from the learner's partition (the memory as it stands,
-    /// or the batch's other s_{t+k}), w_k = 1 for k < c and tail_weight at k = c.
+    /// Eq. 13 for the transition into step k[b] of segment b:
+    /// w_k·[−D(f(s_{t+k}) − f(s_t) − g) + D(f(s_{t+k}) − ψ_b) + L_b], L_b from the learner's
+    /// partition (the memory as it stands, or the batch's other s_{t+k}), w_k = 1 for k < c and
+    /// tail_weight at k = c.
     pub fn eq13_rewards(&mut self, seg: &SegmentBatch, k: &[usize], out: &mut [f32]) {
         let (b, od, ad, gd, c) =
             (seg.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
