@@ -90,3 +90,98 @@ dispatch! {
         }
     }
 }
+
+dispatch! {
+    /// out[m] = −τ·Σ_j h_κ(ψ_j − n_mj) for every row n_m of `neg` (width ψ.len()), h_κ the
+    /// Huber x²/(2κ) | |x| − κ/2: the representation's −D against a block of negatives.
+    pub fn neg_huber_rows(psi: &[f32], neg: &[f32], out: &mut [f32], tau: f32, kappa: f32) {
+        let (half_k, inv_2k) = (0.5 * kappa, 0.5 / kappa);
+        let h = |x: f32| {
+            let a = x.abs();
+            if a <= kappa { a * a * inv_2k } else { a - half_k }
+        };
+        if psi.len() == 2 {
+            let (p0, p1) = (psi[0], psi[1]);
+            for (o, r) in out.iter_mut().zip(neg.chunks_exact(2)) {
+                *o = -tau * (h(p0 - r[0]) + h(p1 - r[1]));
+            }
+        } else {
+            for (o, r) in out.iter_mut().zip(neg.chunks_exact(psi.len())) {
+                *o = -tau * psi.iter().zip(r).map(|(p, n)| h(p - n)).sum::<f32>();
+            }
+        }
+    }
+}
+
+dispatch! {
+    /// v ← e^(v − shift) for v ≤ shift (clamped below at e^−87): 2^n by the exponent bits times
+    /// a degree-7 Taylor polynomial of 2^f on [0, 1), relative error < 1e-5 (f32 range reduction; < 2e-6 for v − shift > −10).
+    pub fn exp_shifted(v: &mut [f32], shift: f32) {
+        const C: [f32; 7] = [0.693_147_2, 0.240_226_5, 0.055_504_11, 0.009_618_129, 0.001_333_355_8, 1.540_353e-4, 1.525_273_4e-5];
+        for x in v.iter_mut() {
+            let t = ((*x - shift).max(-87.0)) * std::f32::consts::LOG2_E;
+            let n = t.floor();
+            let f = t - n;
+            let p = 1.0 + f * (C[0] + f * (C[1] + f * (C[2] + f * (C[3] + f * (C[4] + f * (C[5] + f * C[6]))))));
+            *x = p * f32::from_bits(((n as i32 + 127) << 23) as u32);
+        }
+    }
+}
+
+/// Σ v and max v over a slice with 8 independent lanes (so the loop vectorizes).
+pub fn sum(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let chunks = v.chunks_exact(8);
+    let rest: f32 = chunks.remainder().iter().sum();
+    for c in chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            *a += x;
+        }
+    }
+    acc.iter().sum::<f32>() + rest
+}
+
+pub fn max(v: &[f32]) -> f32 {
+    let mut acc = [f32::NEG_INFINITY; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder().iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    for c in chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            *a = if *x > *a { *x } else { *a };
+        }
+    }
+    acc.iter().copied().fold(rest, f32::max)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn exp_shifted_matches_exp() {
+        let mut v: Vec<f32> = (0..2000).map(|i| -(i as f32) * 0.05).collect();
+        let want: Vec<f32> = v.iter().map(|x| (x - 0.5).exp()).collect();
+        super::exp_shifted(&mut v, 0.5);
+        for (a, b) in v.iter().zip(&want) {
+            assert!((a - b).abs() <= 1e-5 * b.abs() + 1e-37, "{a} vs {b}");
+        }
+        let mut near: Vec<f32> = (0..1000).map(|i| -(i as f32) * 0.01).collect();
+        let want: Vec<f32> = near.iter().map(|x| x.exp()).collect();
+        super::exp_shifted(&mut near, 0.0);
+        for (a, b) in near.iter().zip(&want) {
+            assert!((a - b).abs() <= 2e-6 * b.abs(), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn neg_huber_rows_matches_the_definition() {
+        let psi = [0.3f32, -0.2];
+        let neg = [0.3, -0.2, 0.35, 0.0, -1.0, 2.0];
+        let mut out = [0.0; 3];
+        super::neg_huber_rows(&psi, &neg, &mut out, 2.0, 0.1);
+        // Row 0: 0. Row 1: x = −0.05 (quadratic: 0.0125), y = −0.2 (linear: 0.15); ×−2.
+        assert!(out[0].abs() < 1e-7 && (out[1] + 2.0 * (0.0125 + 0.15)).abs() < 1e-6, "{out:?}");
+        assert!((out[2] + 2.0 * ((1.3 - 0.05) + (2.2 - 0.05))).abs() < 1e-5, "{out:?}");
+        let (s, m) =
+            (super::sum(&[1.0; 13]), super::max(&[1.0, 5.0, -2.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 7.0]));
+        assert_eq!((s, m), (13.0, 7.0));
+    }
+}

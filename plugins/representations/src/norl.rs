@@ -174,23 +174,20 @@ pub fn log_mean_exp_neg_d(
     kappa: f32,
     buf: &mut Vec<f32>,
 ) -> f32 {
-    let gd = psi.len();
-    let (mut z, mut g) = (vec![0.0; gd], vec![0.0; gd]);
+    use goalspace_core::simd;
+    let rows = neg.len() / psi.len();
     buf.clear();
-    let mut mx = f32::NEG_INFINITY;
-    for (m, row) in neg.chunks_exact(gd).enumerate() {
-        if Some(m) == skip {
-            continue;
-        }
-        for j in 0..gd {
-            z[j] = psi[j] - row[j];
-        }
-        let nd = -distance(&z, tau, kappa, &mut g);
-        mx = mx.max(nd);
-        buf.push(nd);
+    buf.resize(rows, 0.0);
+    simd::neg_huber_rows(psi, neg, buf, tau, kappa);
+    let mut count = rows;
+    if let Some(s) = skip.filter(|&s| s < rows) {
+        buf[s] = f32::NEG_INFINITY;
+        count -= 1;
     }
-    let s: f32 = buf.iter().map(|v| (v - mx).exp()).sum();
-    mx + s.ln() - (buf.len().max(1) as f32).ln()
+    let mx = simd::max(buf);
+    // The left-out row's e^(−∞) is clamped to e^−87 ≈ 1e-38: nothing next to e^0 = 1.
+    simd::exp_shifted(buf, mx);
+    mx + simd::sum(buf).ln() - (count.max(1) as f32).ln()
 }
 
 /// The paper's weights (§3): w_k = 1 for k < c, w_c = 1/(1−γ); returns (w_k γ^(k−1) for
