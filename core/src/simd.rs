@@ -117,7 +117,7 @@ dispatch! {
     /// v ← e^(v − shift) for v ≤ shift (clamped below at e^−87): 2^n by the exponent bits times
     /// a degree-7 Taylor polynomial of 2^f on [0, 1), relative error < 1e-5 (f32 range reduction; < 2e-6 for v − shift > −10).
     pub fn exp_shifted(v: &mut [f32], shift: f32) {
-        const C: [f32; 7] = [0.693_147_2, 0.240_226_5, 0.055_504_11, 0.009_618_129, 0.001_333_355_8, 1.540_353e-4, 1.525_273_4e-5];
+        const C: [f32; 7] = [std::f32::consts::LN_2, 0.240_226_5, 0.055_504_11, 0.009_618_129, 0.001_333_355_8, 1.540_353e-4, 1.525_273_4e-5];
         for x in v.iter_mut() {
             let t = ((*x - shift).max(-87.0)) * std::f32::consts::LOG2_E;
             let n = t.floor();
