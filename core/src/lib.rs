@@ -27,6 +27,21 @@ pub trait MetricSink {
     fn record(&mut self, name: &'static str, value: f64);
 }
 
+/// Run `a` and `b`, on two threads when `parallel` (independent network passes; a scoped spawn
+/// costs ≈ 36 µs on the 2-core VM).
+pub fn both(parallel: bool, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
+    if parallel {
+        std::thread::scope(|s| {
+            let h = s.spawn(b);
+            a();
+            h.join().expect("worker thread panicked");
+        });
+    } else {
+        a();
+        b();
+    }
+}
+
 /// A sink that drops everything (benchmarks, tests).
 pub struct NoMetrics;
 impl MetricSink for NoMetrics {

@@ -270,19 +270,7 @@ impl Td3 {
     }
 }
 
-/// Run `a` and `b`, on two threads when `parallel`.
-pub fn both(parallel: bool, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
-    if parallel {
-        std::thread::scope(|s| {
-            let h = s.spawn(b);
-            a();
-            h.join().expect("worker thread panicked");
-        });
-    } else {
-        a();
-        b();
-    }
-}
+pub use goalspace_core::both;
 
 /// Metric names of one level.
 #[derive(Clone, Copy)]

@@ -91,6 +91,9 @@ pub struct NorlConfig {
     pub lr: f32,
     pub f_hidden: Vec<usize>,
     pub phi_hidden: Vec<usize>,
+    /// Run f's and φ's forward and backward passes on two threads (off by default: on the 2-core
+    /// VM it slowed the reference variant by ≈ 1 ms and did not reliably help the paper one).
+    pub parallel: bool,
 }
 
 impl Default for NorlConfig {
@@ -112,6 +115,7 @@ impl Default for NorlConfig {
             lr: 1e-4,
             f_hidden: vec![100, 100],
             phi_hidden: vec![400, 300],
+            parallel: false,
         }
     }
 }
@@ -364,15 +368,25 @@ impl Norl {
             }
         }
         let rows = neg0 + if batch_partition { b } else { 0 };
-        self.st.f.forward(&self.f_in, None, rows);
-        let fo = self.st.f.output();
         // φ on [actions, s_start]; ψ = f(s_start) + φ.
         self.phi_in.clear();
         for i in 0..b {
             self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
             self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
         }
-        let po = self.st.phi.forward(&self.phi_in, None, b);
+        {
+            let (f, phi, f_in, phi_in) = (&mut self.st.f, &mut self.st.phi, &self.f_in, &self.phi_in);
+            goalspace_core::both(
+                self.cfg.parallel,
+                || {
+                    f.forward(f_in, None, rows);
+                },
+                || {
+                    phi.forward(phi_in, None, b);
+                },
+            );
+        }
+        let (fo, po) = (self.st.f.output(), self.st.phi.output());
         self.psi.clear();
         for i in 0..b * gd {
             self.psi.push(fo[i] + po[i]);
@@ -549,13 +563,19 @@ impl Norl {
 
     fn backprop(&mut self, batch: &SegmentBatch) -> f32 {
         let (loss, _, _) = self.loss(batch);
-        // φ's cache holds this batch; f's cache holds [starts; targets].
-        self.st.phi.zero_grad();
-        self.st.phi.backward(&self.d_phi, true, false);
-        self.st.f.zero_grad();
-        let d_f = std::mem::take(&mut self.d_f);
-        self.st.f.backward(&d_f, true, false);
-        self.d_f = d_f;
+        // φ's cache holds this batch; f's cache holds [starts; targets (; negatives)].
+        let (f, phi, d_f, d_phi) = (&mut self.st.f, &mut self.st.phi, &self.d_f, &self.d_phi);
+        goalspace_core::both(
+            self.cfg.parallel,
+            || {
+                f.zero_grad();
+                f.backward(d_f, true, false);
+            },
+            || {
+                phi.zero_grad();
+                phi.backward(d_phi, true, false);
+            },
+        );
         loss
     }
 
