@@ -37,7 +37,7 @@ pub struct E2cConfig {
     pub lr: f32,
     pub reconstruction_weight: f32,
     pub prior_weight: f32,
-    /// λ of E2C eq. 12 (Watter et al. use 0.25).
+    /// λ of E2C eq. 12 (the transition-consistency KL weight).
     pub transition_weight: f32,
 }
 
