@@ -1127,6 +1127,35 @@ mod tests {
 #[cfg(test)]
 mod gait {
     use super::*;
+    /// How far Gaussian action noise moves the ant (compare with MuJoCo's: DIFFERENCES.md).
+    #[test]
+    #[ignore]
+    fn noise_probe() {
+        use rand::SeedableRng;
+        let mut rng = goalspace_core::Rng::seed_from_u64(0);
+        for sd in [1.0f32, 3.0, 10.0] {
+            let (mut d10, mut d100) = (0.0, 0.0);
+            for _ in 0..20 {
+                let mut e = AntMaze::new(AntConfig::<BlockL>::default()).unwrap();
+                let mut o = vec![0.0; 33];
+                e.observe(&mut o);
+                for _ in 0..10 {
+                    e.step(&[0.0; 8], &mut o);
+                }
+                let (x0, y0) = (o[0], o[1]);
+                for t in 0..100 {
+                    let a: Vec<f32> =
+                        (0..8).map(|_| (sd * goalspace_core::normal(&mut rng)).clamp(-30.0, 30.0)).collect();
+                    e.step(&a, &mut o);
+                    if t == 9 {
+                        d10 += ((o[0] - x0).powi(2) + (o[1] - y0).powi(2)).sqrt() / 20.0;
+                    }
+                }
+                d100 += ((o[0] - x0).powi(2) + (o[1] - y0).powi(2)).sqrt() / 20.0;
+            }
+            println!("rapier sd {sd:4.1}: mean |dxy| after 10 steps {d10:.4}, after 100 steps {d100:.3}");
+        }
+    }
     #[test]
     #[ignore]
     fn gait_probe() {
