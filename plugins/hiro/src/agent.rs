@@ -820,6 +820,153 @@ impl Agent for Hiro {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use goalspace_core::{ObsSpec, SuccessRule, TaskSpec};
+    use rand::SeedableRng;
+
+    /// f(s) = W s, fed to the meta level (E2E-style); keeps the gradient the agent hands back.
+    struct Linear {
+        w: Vec<f32>,
+        od: usize,
+        space: BoxSpace,
+        got: Vec<f32>,
+    }
+    impl RepresentationLearner for Linear {
+        fn goal_dim(&self) -> usize {
+            2
+        }
+        fn goal_space(&self) -> &BoxSpace {
+            &self.space
+        }
+        fn hints(&self) -> goalspace_core::AgentHints {
+            goalspace_core::AgentHints { meta_explore_std: 1.0, low_zero_xy: false }
+        }
+        fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+            for r in 0..rows {
+                for i in 0..2 {
+                    out[r * 2 + i] =
+                        (0..self.od).map(|j| self.w[i * self.od + j] * obs[r * self.od + j]).sum();
+                }
+            }
+        }
+        fn meta_input(&self) -> MetaInput {
+            MetaInput::Representation { with_obs: false }
+        }
+        fn apply_goal_gradient(
+            &mut self,
+            _: &[f32],
+            _: usize,
+            d_f: &[f32],
+            _: &mut dyn MetricSink,
+        ) -> Result<()> {
+            self.got = d_f.to_vec();
+            Ok(())
+        }
+        fn save(&self) -> Vec<u8> {
+            Vec::new()
+        }
+        fn load(&mut self, _: &[u8]) -> Result<()> {
+            Ok(())
+        }
+    }
+
+    fn spec(od: usize) -> EnvSpec {
+        EnvSpec {
+            name: "synthetic".into(),
+            obs: ObsSpec {
+                dim: od,
+                names: (0..od).map(|i| format!("o{i}")).collect(),
+                xy: [0, 1],
+                time_index: None,
+                mask: vec![1.0; od],
+                half_range: vec![1.0; od],
+                position_dims: vec![0, 1],
+                position_half_range: vec![1.0, 1.0],
+            },
+            action: BoxSpace::symmetric(2, 1.0),
+            episode_len: 100,
+            task: TaskSpec {
+                goal_indices: vec![0, 1],
+                train_goals: BoxSpace::symmetric(2, 1.0),
+                eval_goals: vec![],
+                success_rule: SuccessRule::Final,
+                success_threshold: 1.0,
+                relative_goal: false,
+            },
+            map: None,
+        }
+    }
+
+    /// E2E through the agent: the ∂(meta critic loss)/∂f(s) it hands the learner, chained through
+    /// f = W s, equals finite differences of the meta critic loss in W (meta γ = 0, so the target
+    /// does not move with f; no relabelling, so no argmax).
+    #[test]
+    fn e2e_gradient_into_f_matches_finite_differences_through_the_agent() {
+        let (od, c) = (4, 3);
+        let mut rng = Rng::seed_from_u64(1);
+        let w: Vec<f32> = (0..2 * od).map(|_| rand::Rng::gen_range(&mut rng, -1.0..1.0)).collect();
+        let mut repr = Linear { w, od, space: BoxSpace::symmetric(2, 2.0), got: vec![] };
+        let cfg = HiroConfig {
+            meta_period: c,
+            hidden: vec![16, 16],
+            batch_size: 8,
+            buffer_size: 64,
+            relabel: RelabelMode::None,
+            meta_gamma: 0.0,
+            meta_critic_lr: 0.0,
+            ..Default::default()
+        };
+        let env = spec(od);
+        let mut h = Hiro::new(cfg, &env, &repr, &mut rng).unwrap();
+        assert_eq!(h.p.meta.obs_dim, 2, "the meta level sees f(s), not s");
+        let v = |n: usize, rng: &mut Rng| -> Vec<f32> {
+            (0..n).map(|_| rand::Rng::gen_range(rng, -1.0..1.0)).collect()
+        };
+        for _ in 0..20 {
+            let (s0, g, s1, st, a, tg) = (
+                v(od, &mut rng),
+                v(2, &mut rng),
+                v(od, &mut rng),
+                v(c * od, &mut rng),
+                v(c * 2, &mut rng),
+                v(2, &mut rng),
+            );
+            let reward = 3.0 * rand::Rng::gen_range(&mut rng, -1.0..1.0f32);
+            h.p.meta_replay.push(&Segment {
+                start: &s0,
+                goal: &g,
+                reward,
+                end: &s1,
+                states: &st,
+                actions: &a,
+                task_goal: &tg,
+                next_task_goal: &tg,
+            });
+        }
+        let saved = h.p.clone();
+        let mut loss_at = |h: &mut Hiro, repr: &mut Linear| {
+            h.p = saved.clone();
+            h.update_meta(repr, &mut Rng::seed_from_u64(9), &mut goalspace_core::NoMetrics).unwrap()
+        };
+        loss_at(&mut h, &mut repr);
+        let (d_f, starts) = (repr.got.clone(), h.sc.sb.start.clone());
+        assert_eq!(d_f.len(), 8 * 2);
+        let eps = 1e-3;
+        let mut seen = 0;
+        for q in 0..2 * od {
+            let (i, j) = (q / od, q % od);
+            let analytic: f64 = (0..8).map(|r| (d_f[r * 2 + i] * starts[r * od + j]) as f64).sum();
+            let w0 = repr.w[q];
+            repr.w[q] = w0 + eps;
+            let a = loss_at(&mut h, &mut repr);
+            repr.w[q] = w0 - eps;
+            let b = loss_at(&mut h, &mut repr);
+            repr.w[q] = w0;
+            let fd = (a - b) / (2.0 * eps as f64);
+            assert!((fd - analytic).abs() < 2e-3 + 0.02 * fd.abs(), "W[{i},{j}]: fd {fd} vs {analytic}");
+            seen += usize::from(fd.abs() > 1e-2);
+        }
+        assert!(seen >= 4, "the check must see real gradients ({seen} of 8)");
+    }
 
     #[test]
     fn goal_transition_keeps_the_absolute_target() {
