@@ -942,8 +942,14 @@ mod tests {
                 next_task_goal: &tg,
             });
         }
+        // Weights larger than the init (output layer U(±0.003)), so dQ/df is not ≈ 0.
+        for net in [&mut h.p.meta.critic1, &mut h.p.meta.critic2] {
+            for p in net.params.iter_mut() {
+                *p = rand::Rng::gen_range(&mut rng, -0.5..0.5);
+            }
+        }
         let saved = h.p.clone();
-        let mut loss_at = |h: &mut Hiro, repr: &mut Linear| {
+        let loss_at = |h: &mut Hiro, repr: &mut Linear| {
             h.p = saved.clone();
             h.update_meta(repr, &mut Rng::seed_from_u64(9), &mut goalspace_core::NoMetrics).unwrap()
         };
