@@ -203,6 +203,35 @@ pub struct EnvSpec {
 }
 
 impl EnvSpec {
+    /// A bare spec for tests and tools: `obs_dim` named, visible, unit-scaled dims (x,y = dims
+    /// 0 and 1, no time feature), a `action_dim`-D action in [−1, 1], 2-D goals on x,y in
+    /// [−1, 1], no map.
+    pub fn synthetic(obs_dim: usize, action_dim: usize) -> Self {
+        EnvSpec {
+            name: "synthetic".into(),
+            obs: ObsSpec {
+                dim: obs_dim,
+                names: (0..obs_dim).map(|i| format!("o{i}")).collect(),
+                xy: [0, 1],
+                time_index: None,
+                mask: vec![1.0; obs_dim],
+                half_range: vec![1.0; obs_dim],
+                position_dims: vec![0, 1],
+                position_half_range: vec![1.0, 1.0],
+            },
+            action: BoxSpace::symmetric(action_dim, 1.0),
+            episode_len: 100,
+            task: TaskSpec {
+                goal_indices: vec![0, 1],
+                train_goals: BoxSpace::symmetric(2, 1.0),
+                eval_goals: vec![],
+                success_rule: SuccessRule::Final,
+                success_threshold: 1.0,
+                relative_goal: false,
+            },
+            map: None,
+        }
+    }
     pub fn obs_dim(&self) -> usize {
         self.obs.dim
     }

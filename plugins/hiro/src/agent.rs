@@ -820,7 +820,6 @@ impl Agent for Hiro {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use goalspace_core::{ObsSpec, SuccessRule, TaskSpec};
     use rand::SeedableRng;
 
     /// f(s) = W s, fed to the meta level (E2E-style); keeps the gradient the agent hands back.
@@ -869,33 +868,6 @@ mod tests {
         }
     }
 
-    fn spec(od: usize) -> EnvSpec {
-        EnvSpec {
-            name: "synthetic".into(),
-            obs: ObsSpec {
-                dim: od,
-                names: (0..od).map(|i| format!("o{i}")).collect(),
-                xy: [0, 1],
-                time_index: None,
-                mask: vec![1.0; od],
-                half_range: vec![1.0; od],
-                position_dims: vec![0, 1],
-                position_half_range: vec![1.0, 1.0],
-            },
-            action: BoxSpace::symmetric(2, 1.0),
-            episode_len: 100,
-            task: TaskSpec {
-                goal_indices: vec![0, 1],
-                train_goals: BoxSpace::symmetric(2, 1.0),
-                eval_goals: vec![],
-                success_rule: SuccessRule::Final,
-                success_threshold: 1.0,
-                relative_goal: false,
-            },
-            map: None,
-        }
-    }
-
     /// E2E through the agent: the ∂(meta critic loss)/∂f(s) it hands the learner, chained through
     /// f = W s, equals finite differences of the meta critic loss in W (meta γ = 0, so the target
     /// does not move with f; no relabelling, so no argmax).
@@ -915,7 +887,7 @@ mod tests {
             meta_critic_lr: 0.0,
             ..Default::default()
         };
-        let env = spec(od);
+        let env = EnvSpec::synthetic(od, 2);
         let mut h = Hiro::new(cfg, &env, &repr, &mut rng).unwrap();
         assert_eq!(h.p.meta.obs_dim, 2, "the meta level sees f(s), not s");
         let v = |n: usize, rng: &mut Rng| -> Vec<f32> {

@@ -8,7 +8,7 @@
 //! - `dot`: E(b, j) = f(s′_j)ᵀ (W_k ψ_b + c_k), a learned linear map per horizon k (CPC's W_k,
 //!   started at the identity; the paper: "worse").
 
-use crate::norl::{distance, horizon_probs};
+use crate::norl::{Predictor, distance, horizon_probs, validate_predictor};
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
@@ -67,32 +67,21 @@ impl Default for CpcConfig {
 
 impl PluginConfig for CpcConfig {
     fn validate(&self) -> Vec<(String, String)> {
-        let mut p = Vec::new();
-        let mut need = |ok: bool, k: &str, m: &str| {
-            if !ok {
-                p.push((k.to_string(), m.to_string()));
-            }
-        };
-        need(self.meta_period >= 1, "meta_period", "must be ≥ 1");
-        need(self.goal_dim >= 1, "goal_dim", "must be ≥ 1");
-        for (k, v) in [
-            ("goal_range", self.goal_range),
-            ("tau", self.tau),
-            ("kappa", self.kappa),
-            ("lr", self.lr),
-            ("tail_weight", self.tail_weight),
-            ("meta_explore_std", self.meta_explore_std),
-        ] {
-            need(v > 0.0 && v.is_finite(), k, "must be > 0");
-        }
-        need(
-            self.horizon_discount > 0.0 && self.horizon_discount <= 1.0,
-            "horizon_discount",
-            "must lie in (0, 1]",
-        );
-        need(self.f_hidden.iter().all(|&h| h > 0), "f_hidden", "layer widths must be ≥ 1");
-        need(self.phi_hidden.iter().all(|&h| h > 0), "phi_hidden", "layer widths must be ≥ 1");
-        p
+        validate_predictor(&Predictor {
+            meta_period: self.meta_period,
+            goal_dim: self.goal_dim,
+            positive: [
+                ("goal_range", self.goal_range),
+                ("tau", self.tau),
+                ("kappa", self.kappa),
+                ("lr", self.lr),
+                ("tail_weight", self.tail_weight),
+                ("meta_explore_std", self.meta_explore_std),
+            ],
+            horizon_discount: self.horizon_discount,
+            f_hidden: &self.f_hidden,
+            phi_hidden: &self.phi_hidden,
+        })
     }
 }
 

@@ -122,34 +122,55 @@ impl Default for NorlConfig {
 
 impl PluginConfig for NorlConfig {
     fn validate(&self) -> Vec<(String, String)> {
-        let mut p = Vec::new();
-        let mut need = |ok: bool, k: &str, m: &str| {
-            if !ok {
-                p.push((k.to_string(), m.to_string()));
-            }
-        };
-        need(self.meta_period >= 1, "meta_period", "must be ≥ 1");
-        need(self.goal_dim >= 1, "goal_dim", "must be ≥ 1");
-        need(self.memory_size >= 1, "memory_size", "must be ≥ 1");
-        for (k, v) in [
-            ("goal_range", self.goal_range),
-            ("tau", self.tau),
-            ("kappa", self.kappa),
-            ("lr", self.lr),
-            ("tail_weight", self.tail_weight),
-            ("meta_explore_std", self.meta_explore_std),
-        ] {
-            need(v > 0.0 && v.is_finite(), k, "must be > 0");
+        let mut p = validate_predictor(&Predictor {
+            meta_period: self.meta_period,
+            goal_dim: self.goal_dim,
+            positive: [
+                ("goal_range", self.goal_range),
+                ("tau", self.tau),
+                ("kappa", self.kappa),
+                ("lr", self.lr),
+                ("tail_weight", self.tail_weight),
+                ("meta_explore_std", self.meta_explore_std),
+            ],
+            horizon_discount: self.horizon_discount,
+            f_hidden: &self.f_hidden,
+            phi_hidden: &self.phi_hidden,
+        });
+        if self.memory_size == 0 {
+            p.push(("memory_size".into(), "must be ≥ 1".into()));
         }
-        need(
-            self.horizon_discount > 0.0 && self.horizon_discount <= 1.0,
-            "horizon_discount",
-            "must lie in (0, 1]",
-        );
-        need(self.f_hidden.iter().all(|&h| h > 0), "f_hidden", "layer widths must be ≥ 1");
-        need(self.phi_hidden.iter().all(|&h| h > 0), "phi_hidden", "layer widths must be ≥ 1");
         p
     }
+}
+
+/// The settings norl and cpc share (f, φ, D and the horizon sampler), for one validation.
+pub(crate) struct Predictor<'a> {
+    pub meta_period: usize,
+    pub goal_dim: usize,
+    /// (key, value) pairs that must be finite and > 0.
+    pub positive: [(&'static str, f32); 6],
+    pub horizon_discount: f32,
+    pub f_hidden: &'a [usize],
+    pub phi_hidden: &'a [usize],
+}
+
+pub(crate) fn validate_predictor(c: &Predictor) -> Vec<(String, String)> {
+    let mut p = Vec::new();
+    let mut need = |ok: bool, k: &str, m: &str| {
+        if !ok {
+            p.push((k.to_string(), m.to_string()));
+        }
+    };
+    need(c.meta_period >= 1, "meta_period", "must be ≥ 1");
+    need(c.goal_dim >= 1, "goal_dim", "must be ≥ 1");
+    for (k, v) in c.positive {
+        need(v > 0.0 && v.is_finite(), k, "must be > 0");
+    }
+    need(c.horizon_discount > 0.0 && c.horizon_discount <= 1.0, "horizon_discount", "must lie in (0, 1]");
+    need(c.f_hidden.iter().all(|&h| h > 0), "f_hidden", "layer widths must be ≥ 1");
+    need(c.phi_hidden.iter().all(|&h| h > 0), "phi_hidden", "layer widths must be ≥ 1");
+    p
 }
 
 /// The Huber-based distance of reference §4: D(z) = τ·Σ_j h(z_j), h(x) = x²/(2κ) for |x| ≤ κ,

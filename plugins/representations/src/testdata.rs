@@ -2,37 +2,14 @@
 //! observation = an invertible non-linear mix of its x,y, then high-variance distractors.
 
 use goalspace_core::replay::SegmentBatch;
-use goalspace_core::{BoxSpace, EnvSpec, ObsSpec, Rng, SuccessRule, TaskSpec};
+use goalspace_core::{EnvSpec, Rng};
 use rand::Rng as _;
 
 pub const DISTRACT: usize = 4;
 pub const OBS_DIM: usize = 2 + DISTRACT;
 
 pub fn env_spec(obs_dim: usize) -> EnvSpec {
-    EnvSpec {
-        name: "synthetic".into(),
-        obs: ObsSpec {
-            dim: obs_dim,
-            names: (0..obs_dim).map(|i| format!("o{i}")).collect(),
-            xy: [0, 1],
-            time_index: None,
-            mask: vec![1.0; obs_dim],
-            half_range: vec![1.0; obs_dim],
-            position_dims: vec![0, 1],
-            position_half_range: vec![1.0, 1.0],
-        },
-        action: BoxSpace::symmetric(2, 1.0),
-        episode_len: 100,
-        task: TaskSpec {
-            goal_indices: vec![0, 1],
-            train_goals: BoxSpace::symmetric(2, 1.0),
-            eval_goals: vec![],
-            success_rule: SuccessRule::Final,
-            success_threshold: 1.0,
-            relative_goal: false,
-        },
-        map: None,
-    }
+    EnvSpec::synthetic(obs_dim, 2)
 }
 
 pub fn observe(x: f32, y: f32, rng: &mut Rng, out: &mut Vec<f32>) {

@@ -366,36 +366,13 @@ impl RepresentationLearner for Vae {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use goalspace_core::{ObsSpec, SuccessRule, TaskSpec};
     use rand::{Rng as _, SeedableRng};
 
+    /// The last dim is the time feature (neither seen nor scored).
     fn spec(od: usize) -> EnvSpec {
-        let mut mask = vec![1.0; od];
-        mask[od - 1] = 1.0;
-        EnvSpec {
-            name: "synthetic".into(),
-            obs: ObsSpec {
-                dim: od,
-                names: (0..od).map(|i| format!("o{i}")).collect(),
-                xy: [0, 1],
-                time_index: Some(od - 1),
-                mask,
-                half_range: vec![1.0; od],
-                position_dims: vec![0, 1],
-                position_half_range: vec![1.0, 1.0],
-            },
-            action: BoxSpace::symmetric(2, 1.0),
-            episode_len: 10,
-            task: TaskSpec {
-                goal_indices: vec![0, 1],
-                train_goals: BoxSpace::symmetric(2, 1.0),
-                eval_goals: vec![vec![0.0, 0.0]],
-                success_rule: SuccessRule::Final,
-                success_threshold: 1.0,
-                relative_goal: false,
-            },
-            map: None,
-        }
+        let mut s = EnvSpec::synthetic(od, 2);
+        s.obs.time_index = Some(od - 1);
+        s
     }
 
     /// Observations: a non-linear mix of a 2-D latent (x, y) plus small noise, then time.
