@@ -403,6 +403,19 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         ));
     }
     write_table(&out.join("embedding"), cols)?;
+    // The Figure 2 panel of the first three held-out episodes (the first two embedding dims).
+    if gd >= 2 {
+        let trajs: Vec<crate::figure::Trajectory> = (0..3.min(a.eval_episodes.max(2)))
+            .map(|e| {
+                let rows = (0..n).filter(|&i| ep_of[i] == e);
+                crate::figure::Trajectory {
+                    xy: rows.clone().map(|i| (states[i * od + ix], states[i * od + iy])).collect(),
+                    emb: rows.map(|i| (emb[i * gd], emb[i * gd + 1])).collect(),
+                }
+            })
+            .collect();
+        crate::figure::embedding_png(&out.join("embedding.png"), spec.map.as_ref(), &trajs)?;
+    }
     let (r2, geo) = crate::repr_cmd::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
     Ok(FitReport {
         out,

@@ -749,7 +749,8 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("affine_r2") && so.contains("geodesic_spearman") && so.contains("repr_loss"), "{so}");
-    for f in ["representation.bin", "embedding.parquet", "embedding.csv", "fit_metrics.csv"] {
+    for f in ["representation.bin", "embedding.parquet", "embedding.csv", "embedding.png", "fit_metrics.csv"]
+    {
         assert!(out.join(f).exists(), "{f} missing");
     }
     let emb = std::fs::read_to_string(out.join("embedding.csv")).unwrap();
