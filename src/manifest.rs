@@ -525,7 +525,10 @@ fn json_to_toml(v: &Json) -> toml::Value {
         }
         Json::String(s) => toml::Value::String(s.clone()),
         Json::Array(a) => toml::Value::Array(a.iter().map(json_to_toml).collect()),
-        Json::Object(o) => toml::Value::Table(o.iter().map(|(k, v)| (k.clone(), json_to_toml(v))).collect()),
+        // TOML has no null: an unset optional setting is left out (it reads back as unset).
+        Json::Object(o) => toml::Value::Table(
+            o.iter().filter(|(_, v)| !v.is_null()).map(|(k, v)| (k.clone(), json_to_toml(v))).collect(),
+        ),
     }
 }
 

@@ -375,12 +375,22 @@ fn without_new_defaults(reg: &Registry, cfg: &RunConfig, prev: &toml::Table) -> 
     now
 }
 
-/// The resolved config without `train.steps`, which a resume may raise to train longer.
+/// The resolved config without `train.steps`, which a resume may raise to train longer, and
+/// with `""` read as `"auto"` (config.toml files before 2026-12-13 wrote unset settings as "").
 fn comparable(t: &toml::Table) -> toml::Table {
+    fn auto(v: &mut toml::Value) {
+        match v {
+            toml::Value::String(s) if s.is_empty() => *s = "auto".into(),
+            toml::Value::Table(t) => t.iter_mut().for_each(|(_, v)| auto(v)),
+            toml::Value::Array(a) => a.iter_mut().for_each(auto),
+            _ => {}
+        }
+    }
     let mut t = t.clone();
     if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
         tr.remove("steps");
     }
+    t.iter_mut().for_each(|(_, v)| auto(v));
     t
 }
 

@@ -394,6 +394,12 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
         if let Some(k) = key {
             assert!(metrics.lines().next().unwrap().contains(k), "{repr}: no {k} in metrics.csv");
         }
+        // The run's own config.toml reads back (unset norl choices were once written as "").
+        if !images && ["norl", "e2e", "cpc"].contains(repr) {
+            let o =
+                bin().args(["repr", "score"]).arg(run_dir(&d)).args(["--episodes", "1"]).output().unwrap();
+            assert!(o.status.success() && text(&o).0.contains("affine_r2"), "{repr}: {}", text(&o).1);
+        }
     }
     // The paper's norl: batch partition, weighted horizons and eq. 13 from segments.
     let d = tmp("norl-paper");
@@ -818,6 +824,24 @@ fn resume_accepts_a_run_from_before_a_new_setting_at_its_default() {
     assert!(o.status.success(), "{}", text(&o).1);
     let csv = std::fs::read_to_string(run_dir(&d).join("eval.csv")).unwrap();
     assert!(csv.contains("\n1800,"), "{csv}");
+    // A norl run whose config.toml has the old "" for its unset choices resumes as "auto".
+    let d = tmp("oldauto");
+    let norl = [
+        "--set",
+        "representation.name=norl",
+        "--set",
+        "representation.f_hidden=[16]",
+        "--set",
+        "representation.phi_hidden=[16]",
+    ];
+    let o = run_small(&d, &norl);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let cfg = run_dir(&d).join("config.toml");
+    let text_now = std::fs::read_to_string(&cfg).unwrap();
+    assert!(text_now.contains("partition = \"auto\""), "{text_now}");
+    std::fs::write(&cfg, text_now.replace("\"auto\"", "\"\"")).unwrap();
+    let o = run_small(&d, &[&norl[..], &["--resume", "--set", "train.steps=1800"]].concat());
+    assert!(o.status.success(), "{}", text(&o).1);
 }
 
 fn rrd_info(file: &Path) -> String {

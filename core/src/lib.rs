@@ -27,6 +27,33 @@ pub trait MetricSink {
     fn record(&mut self, name: &'static str, value: f64);
 }
 
+/// A setting that is either `"auto"` (chosen by something else: the representation's hints, a
+/// variant) or a value.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+pub enum Auto<T> {
+    Auto(AutoTag),
+    Value(T),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoTag {
+    /// `""` too: config.toml files written before 2026-12-13 held unset settings as "".
+    #[serde(alias = "")]
+    Auto,
+}
+
+impl<T: Copy> Auto<T> {
+    pub const AUTO: Self = Auto::Auto(AutoTag::Auto);
+    pub fn or(self, default: T) -> T {
+        match self {
+            Auto::Auto(_) => default,
+            Auto::Value(v) => v,
+        }
+    }
+}
+
 /// Run `a` and `b`, on two threads when `parallel` (independent network passes; a scoped spawn
 /// costs ≈ 36 µs on the 2-core VM).
 pub fn both(parallel: bool, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {

@@ -11,28 +11,7 @@ use goalspace_core::{
 };
 use serde::{Deserialize, Serialize};
 
-/// A setting that is either `"auto"` (taken from the representation's hints) or a value.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum Auto<T> {
-    Auto(AutoTag),
-    Value(T),
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AutoTag {
-    Auto,
-}
-
-impl<T: Copy> Auto<T> {
-    pub fn or(self, default: T) -> T {
-        match self {
-            Auto::Auto(_) => default,
-            Auto::Value(v) => v,
-        }
-    }
-}
+pub use goalspace_core::{Auto, AutoTag};
 
 /// `relabel = "hiro" | "none"` (reference §3.5; the FuN variant is not offered).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

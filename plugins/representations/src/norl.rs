@@ -9,7 +9,7 @@
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
-    AgentHints, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
+    AgentHints, Auto, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
 };
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -67,12 +67,12 @@ pub enum LowReward {
 #[serde(deny_unknown_fields, default)]
 pub struct NorlConfig {
     pub variant: NorlVariant,
-    /// `memory` | `batch`; unset: the variant's (reference: memory, paper: batch).
-    pub partition: Option<Partition>,
-    /// `sampled` | `weighted`; unset: the variant's (reference: sampled, paper: weighted).
-    pub horizon: Option<Horizon>,
-    /// `reference` | `paper`; unset: the variant's.
-    pub low_reward: Option<LowReward>,
+    /// `memory` | `batch`; `auto`: the variant's (reference: memory, paper: batch).
+    pub partition: Auto<Partition>,
+    /// `sampled` | `weighted`; `auto`: the variant's (reference: sampled, paper: weighted).
+    pub horizon: Auto<Horizon>,
+    /// `reference` | `paper`; `auto`: the variant's.
+    pub low_reward: Auto<LowReward>,
     /// c: must equal the agent's meta period (the segments hold c actions).
     pub meta_period: usize,
     pub goal_dim: usize,
@@ -100,9 +100,9 @@ impl Default for NorlConfig {
     fn default() -> Self {
         Self {
             variant: NorlVariant::Reference,
-            partition: None,
-            horizon: None,
-            low_reward: None,
+            partition: Auto::AUTO,
+            horizon: Auto::AUTO,
+            low_reward: Auto::AUTO,
             meta_period: 10,
             goal_dim: 2,
             goal_range: 10.0,
@@ -301,15 +301,15 @@ impl Norl {
             memory: vec![0.0; cfg.memory_size * gd],
             updates: 0,
         };
-        let partition = cfg.partition.unwrap_or(match cfg.variant {
+        let partition = cfg.partition.or(match cfg.variant {
             NorlVariant::Reference => Partition::Memory,
             NorlVariant::Paper => Partition::Batch,
         });
-        let weighted = cfg.horizon.unwrap_or(match cfg.variant {
+        let weighted = cfg.horizon.or(match cfg.variant {
             NorlVariant::Reference => Horizon::Sampled,
             NorlVariant::Paper => Horizon::Weighted,
         }) == Horizon::Weighted;
-        let low_reward = cfg.low_reward.unwrap_or(match cfg.variant {
+        let low_reward = cfg.low_reward.or(match cfg.variant {
             NorlVariant::Reference => LowReward::Reference,
             NorlVariant::Paper => LowReward::Paper,
         });
@@ -735,6 +735,20 @@ mod tests {
         fd_check(NorlVariant::Reference, None, Some(Horizon::Weighted));
     }
 
+    /// "auto" round-trips through the resolved manifest; "" (config.toml files before
+    /// 2026-12-13) reads as "auto".
+    #[test]
+    fn unset_choices_read_back_as_auto() {
+        let v = serde_json::to_value(NorlConfig::default()).unwrap();
+        assert_eq!(v["partition"], "auto");
+        let back: NorlConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(back.partition, Auto::AUTO);
+        let old: NorlConfig =
+            serde_json::from_value(serde_json::json!({"partition": "", "horizon": "weighted"})).unwrap();
+        assert_eq!((old.partition, old.horizon), (Auto::AUTO, Auto::Value(Horizon::Weighted)));
+        assert!(serde_json::from_value::<NorlConfig>(serde_json::json!({"partition": "fifo"})).is_err());
+    }
+
     #[test]
     fn paper_weights_match_w_k_gamma_and_w_bar() {
         let (w, total) = paper_weights(10, 0.99);
@@ -762,8 +776,8 @@ mod tests {
             4,
             NorlConfig {
                 variant,
-                partition,
-                horizon,
+                partition: partition.map_or(Auto::AUTO, Auto::Value),
+                horizon: horizon.map_or(Auto::AUTO, Auto::Value),
                 memory_size: 16,
                 f_hidden: vec![16],
                 phi_hidden: vec![16],
@@ -847,7 +861,7 @@ mod tests {
             3,
             NorlConfig {
                 variant: NorlVariant::Paper,
-                partition: Some(Partition::Memory),
+                partition: Auto::Value(Partition::Memory),
                 memory_size: 4,
                 ..Default::default()
             },
