@@ -503,10 +503,6 @@ fn sanitize(s: &str) -> String {
 }
 
 /// JSON → TOML as the resolved manifest prints it.
-pub fn json_value_to_toml(v: &Json) -> toml::Value {
-    json_to_toml(v)
-}
-
 /// JSON → TOML, printing f32 settings at their shortest (0.1, not 0.10000000149011612).
 fn json_to_toml(v: &Json) -> toml::Value {
     match v {

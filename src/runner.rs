@@ -351,46 +351,21 @@ pub fn open_run(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugin
     Ok((cfg, p))
 }
 
-/// The resolved config without the plugin settings that the saved one lacks and that sit at
-/// their defaults: settings added to goalspace after the run was made, which it ran with by
-/// construction. A new setting given another value still makes the resume refuse.
-fn without_new_defaults(reg: &Registry, cfg: &RunConfig, prev: &toml::Table) -> toml::Table {
-    let mut now = cfg.to_toml();
-    for (sec, kind, name) in [
-        ("env", goalspace_core::Kind::Env, &cfg.env.name),
-        ("agent", goalspace_core::Kind::Agent, &cfg.agent.name),
-        ("representation", goalspace_core::Kind::Representation, &cfg.representation.name),
-    ] {
-        let Ok(defaults) = reg.resolve(kind, name, serde_json::json!({})) else { continue };
-        let (Some(toml::Value::Table(t)), Some(old)) =
-            (now.get_mut(sec), prev.get(sec).and_then(|v| v.as_table()))
-        else {
-            continue;
-        };
-        t.retain(|k, v| {
-            old.contains_key(k)
-                || defaults.get(k).map(|d| crate::manifest::json_value_to_toml(d) != *v).unwrap_or(true)
-        });
-    }
-    now
+/// A run's saved config.toml resolved again through the registry: settings added to goalspace
+/// since it was written take their defaults (it ran with them by construction) and old spellings
+/// read as today's (an unset choice once written as "" is "auto"), so it compares with a fresh
+/// resolution of the manifest.
+fn resolve_saved(reg: &Registry, path: &Path) -> anyhow::Result<toml::Table> {
+    let m = crate::manifest::Manifest::load(path, &[]).map_err(|p| anyhow::anyhow!("{p}"))?;
+    Ok(m.runs(reg).map_err(|p| anyhow::anyhow!("{p}"))?.remove(0).to_toml())
 }
 
-/// The resolved config without `train.steps`, which a resume may raise to train longer, and
-/// with `""` read as `"auto"` (config.toml files before 2026-12-13 wrote unset settings as "").
+/// The resolved config without `train.steps`, which a resume may raise to train longer.
 fn comparable(t: &toml::Table) -> toml::Table {
-    fn auto(v: &mut toml::Value) {
-        match v {
-            toml::Value::String(s) if s.is_empty() => *s = "auto".into(),
-            toml::Value::Table(t) => t.iter_mut().for_each(|(_, v)| auto(v)),
-            toml::Value::Array(a) => a.iter_mut().for_each(auto),
-            _ => {}
-        }
-    }
     let mut t = t.clone();
     if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
         tr.remove("steps");
     }
-    t.iter_mut().for_each(|(_, v)| auto(v));
     t
 }
 
@@ -421,9 +396,8 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         }
     }
     let prog = if opts.resume && config_path.exists() {
-        let prev: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)
-            .with_context(|| format!("reading {}", config_path.display()))?;
-        if comparable(&prev) != comparable(&without_new_defaults(reg, cfg, &prev)) {
+        let prev = resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
+        if comparable(&prev) != comparable(&cfg.to_toml()) {
             bail!(
                 "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume); \
                  compare it with `goalspace check`, or use --overwrite to start over",
