@@ -502,8 +502,7 @@ fn sanitize(s: &str) -> String {
     s.chars().map(|c| if c.is_ascii_alphanumeric() || "=,._-".contains(c) { c } else { '_' }).collect()
 }
 
-/// JSON → TOML as the resolved manifest prints it.
-/// JSON → TOML, printing f32 settings at their shortest (0.1, not 0.10000000149011612).
+/// JSON → TOML as the resolved manifest prints it, f32 settings at their shortest (0.1, not 0.10000000149011612).
 fn json_to_toml(v: &Json) -> toml::Value {
     match v {
         Json::Null => toml::Value::String(String::new()),
