@@ -396,7 +396,8 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         }
     }
     let prog = if opts.resume && config_path.exists() {
-        let prev = resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
+        let prev =
+            resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
         if comparable(&prev) != comparable(&cfg.to_toml()) {
             bail!(
                 "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume); \

@@ -525,33 +525,38 @@ impl Norl {
         for (i, &ki) in k.iter().enumerate().take(b) {
             self.f_in.extend_from_slice(seg.state_at(i, ki));
         }
-        let fo = self.st.f.forward(&self.f_in, None, 2 * b).to_vec();
+        // Scratch, no per-step allocation: e2 = [f(s_t); f(s_{t+k})], psi = ψ.
+        self.e2.clear();
+        self.e2.extend_from_slice(self.st.f.forward(&self.f_in, None, 2 * b));
         self.phi_in.clear();
         for i in 0..b {
             self.phi_in.extend_from_slice(&seg.actions[i * c * ad..(i + 1) * c * ad]);
             self.phi_in.extend_from_slice(&seg.start[i * od..(i + 1) * od]);
         }
         let po = self.st.phi.forward(&self.phi_in, None, b);
-        let psi: Vec<f32> = fo[..b * gd].iter().zip(po).map(|(a, p)| a + p).collect();
-        let fk = &fo[b * gd..];
-        let (mut z, mut g) = (vec![0.0; gd], vec![0.0; gd]);
+        self.psi.clear();
+        self.psi.extend(self.e2[..b * gd].iter().zip(po).map(|(a, p)| a + p));
+        let (f_t, f_k) = self.e2.split_at(b * gd);
+        self.zbuf.resize(gd, 0.0);
+        self.gbuf.resize(gd, 0.0);
+        let (z, g) = (&mut self.zbuf, &mut self.gbuf);
         for i in 0..b {
-            let row = |v: &[f32]| v[i * gd..(i + 1) * gd].to_vec();
-            let (ps, f_k, f_t, goal) = (row(&psi), row(fk), row(&fo), row(&seg.goal));
+            let r = i * gd..(i + 1) * gd;
+            let (ps, fk, ft, goal) = (&self.psi[r.clone()], &f_k[r.clone()], &f_t[r.clone()], &seg.goal[r]);
             for j in 0..gd {
-                z[j] = f_k[j] - f_t[j] - goal[j];
+                z[j] = fk[j] - ft[j] - goal[j];
             }
-            let to_goal = distance(&z, tau, kappa, &mut g);
+            let to_goal = distance(z, tau, kappa, g);
             for j in 0..gd {
-                z[j] = f_k[j] - ps[j];
+                z[j] = fk[j] - ps[j];
             }
-            let to_pred = distance(&z, tau, kappa, &mut g);
+            let to_pred = distance(z, tau, kappa, g);
             let l = match self.partition {
                 Partition::Memory => {
-                    log_mean_exp_neg_d(&ps, &self.st.memory, None, tau, kappa, &mut self.dbuf)
+                    log_mean_exp_neg_d(ps, &self.st.memory, None, tau, kappa, &mut self.dbuf)
                 }
                 Partition::Batch => {
-                    log_mean_exp_neg_d(&ps, fk, (b > 1).then_some(i), tau, kappa, &mut self.dbuf)
+                    log_mean_exp_neg_d(ps, f_k, (b > 1).then_some(i), tau, kappa, &mut self.dbuf)
                 }
             };
             let w = if k[i] == c { self.cfg.tail_weight } else { 1.0 };
