@@ -356,16 +356,11 @@ impl Hiro {
         }
     }
 
-    /// One low-level TD3 update on transitions cut from c-step segments (the paper's eq. 13):
-    /// step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the current f, the
-    /// learner's reward, and the transition into k = c terminal (§4.2: one segment is the low
-    /// level's episode). Returns the critic loss.
-    fn update_low_from_segments(
-        &mut self,
-        repr: &mut dyn RepresentationLearner,
-        rng: &mut Rng,
-        m: &mut dyn MetricSink,
-    ) -> f64 {
+    /// The low-level batch cut from c-step segments (the paper's eq. 13) into `sc.tb`, `sc.reward`
+    /// and `sc.not_done`: step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the
+    /// current f, the learner's reward, and the transition into k = c terminal (§4.2: one segment
+    /// is the low level's episode).
+    fn low_batch_from_segments(&mut self, repr: &mut dyn RepresentationLearner, rng: &mut Rng) {
         let (n, gd, c) = (self.cfg.batch_size, self.goal_dim, self.cfg.meta_period);
         let sc = &mut self.sc;
         self.p.meta_replay.sample(n, rng, &mut sc.lb);
@@ -397,24 +392,6 @@ impl Hiro {
         }
         sc.reward.resize(n, 0.0);
         repr.segment_low_reward(lb, &sc.ks, &mut sc.reward);
-        m.record("low/reward", sc.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
-        let tb = &sc.tb;
-        let mut sink = Tap { inner: m, last: 0.0, key: "low/critic_loss" };
-        self.p.low.update(
-            &tb.obs,
-            &tb.goal,
-            &tb.action,
-            &sc.reward,
-            &tb.next_obs,
-            &tb.next_goal,
-            Some(&sc.not_done),
-            n,
-            rng,
-            &mut sink,
-            Prefix { critic_loss: "low/critic_loss", actor_loss: "low/actor_loss", q: "low/q" },
-            None,
-        );
-        sink.last
     }
 
     /// One low-level TD3 update; returns the critic loss.
@@ -424,24 +401,25 @@ impl Hiro {
         rng: &mut Rng,
         m: &mut dyn MetricSink,
     ) -> f64 {
-        if repr.segment_rewards() {
-            return if self.p.meta_replay.is_empty() {
-                0.0
-            } else {
-                self.update_low_from_segments(repr, rng, m)
-            };
+        let (n, gd) = (self.cfg.batch_size, self.goal_dim);
+        let segments = repr.segment_rewards();
+        if segments {
+            if self.p.meta_replay.is_empty() {
+                return 0.0;
+            }
+            self.low_batch_from_segments(repr, rng);
+        } else {
+            let sc = &mut self.sc;
+            self.p.low_replay.sample(n, rng, &mut sc.tb);
+            sc.f_s.resize(n * gd, 0.0);
+            sc.f_s2.resize(n * gd, 0.0);
+            repr.encode(&sc.tb.obs, n, &mut sc.f_s);
+            repr.encode(&sc.tb.next_obs, n, &mut sc.f_s2);
+            sc.reward.resize(n, 0.0);
+            // The low-level reward is recomputed at training time with the current f (reference §3.4).
+            repr.low_reward(&sc.f_s, &sc.tb.goal, &sc.f_s2, n, &mut sc.reward);
         }
-        let n = self.cfg.batch_size;
-        let gd = self.goal_dim;
-        let sc = &mut self.sc;
-        self.p.low_replay.sample(n, rng, &mut sc.tb);
-        sc.f_s.resize(n * gd, 0.0);
-        sc.f_s2.resize(n * gd, 0.0);
-        repr.encode(&sc.tb.obs, n, &mut sc.f_s);
-        repr.encode(&sc.tb.next_obs, n, &mut sc.f_s2);
-        sc.reward.resize(n, 0.0);
-        // The low-level reward is recomputed at training time with the current f (reference §3.4).
-        repr.low_reward(&sc.f_s, &sc.tb.goal, &sc.f_s2, n, &mut sc.reward);
+        let sc = &self.sc;
         m.record("low/reward", sc.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
         let tb = &sc.tb;
         let mut sink = Tap { inner: m, last: 0.0, key: "low/critic_loss" };
@@ -452,7 +430,7 @@ impl Hiro {
             &sc.reward,
             &tb.next_obs,
             &tb.next_goal,
-            None,
+            segments.then_some(&sc.not_done[..]),
             n,
             rng,
             &mut sink,
