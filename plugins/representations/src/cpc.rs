@@ -8,13 +8,14 @@
 //! - `dot`: E(b, j) = f(s′_j)ᵀ (W_k ψ_b + c_k), a learned linear map per horizon k (CPC's W_k,
 //!   started at the identity; the paper: "worse").
 
-use crate::norl::{Predictor, distance, horizon_probs, validate_predictor};
+use crate::norl::{
+    Predictor, distance, draw_horizon, horizon_cdf, horizon_probs, predictor_nets, validate_predictor,
+};
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
     AgentHints, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
 };
-use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 /// The energy whose exp scores a (prediction, target) pair.
@@ -125,15 +126,7 @@ pub struct Cpc {
 impl Cpc {
     pub fn new(cfg: CpcConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
         let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.goal_dim, cfg.meta_period);
-        // Masks as norl's: f without time (and x,y with images), φ without time.
-        let mut f_mask = env.obs.mask.clone();
-        let mut phi_mask = vec![1.0; c * ad + od];
-        if let Some(t) = env.obs.time_index {
-            f_mask[t] = 0.0;
-            phi_mask[c * ad + t] = 0.0;
-        }
-        let f = Mlp::new(MlpSpec::new(od, &cfg.f_hidden, gd).with_mask(Some(f_mask)), rng);
-        let phi = Mlp::new(MlpSpec::new(c * ad + od, &cfg.phi_hidden, gd).with_mask(Some(phi_mask)), rng);
+        let (f, phi) = predictor_nets(env, gd, c, &cfg.f_hidden, &cfg.phi_hidden, rng);
         let mut w = Mlp::new(MlpSpec::new(gd, &[], c * gd), rng);
         // W_k = I, c_k = 0 (weights row-major in × out).
         w.params.fill(0.0);
@@ -142,13 +135,7 @@ impl Cpc {
                 w.params[q * c * gd + k * gd + q] = 1.0;
             }
         }
-        let cdf = horizon_probs(c, cfg.horizon_discount, cfg.tail_weight)
-            .iter()
-            .scan(0.0, |s, v| {
-                *s += v;
-                Some(*s)
-            })
-            .collect();
+        let cdf = horizon_cdf(&horizon_probs(c, cfg.horizon_discount, cfg.tail_weight));
         let st = State {
             f_opt: Adam::new(f.num_params(), cfg.lr),
             phi_opt: Adam::new(phi.num_params(), cfg.lr),
@@ -179,8 +166,7 @@ impl Cpc {
     fn draw_horizons(&mut self, b: usize, rng: &mut Rng) {
         self.horizon.clear();
         for _ in 0..b {
-            let u: f64 = rng.r#gen();
-            self.horizon.push(self.cdf.iter().position(|&c| u < c).unwrap_or(self.cdf.len() - 1) + 1);
+            self.horizon.push(draw_horizon(&self.cdf, rng));
         }
     }
 
@@ -369,7 +355,7 @@ impl RepresentationLearner for Cpc {
 mod tests {
     use super::*;
     use crate::testdata::{OBS_DIM, affine_r2, env_spec, segments};
-    use rand::SeedableRng;
+    use rand::{Rng as _, SeedableRng};
 
     fn cpc(energy: Energy, c: usize, cfg: CpcConfig, rng: &mut Rng) -> Cpc {
         Cpc::new(CpcConfig { energy, meta_period: c, ..cfg }, &env_spec(OBS_DIM), rng).unwrap()

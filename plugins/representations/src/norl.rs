@@ -224,6 +224,45 @@ pub fn paper_weights(c: usize, gamma: f64) -> (Vec<f64>, f64) {
     (w, total)
 }
 
+/// f = obs → f_hidden → d and φ = [c actions, s_start] → phi_hidden → d (reference §4): f sees
+/// the observation with time zeroed and the env's mask (x,y hidden with images); φ keeps x,y
+/// even with images but not time. Shared by norl and cpc.
+pub(crate) fn predictor_nets(
+    env: &EnvSpec,
+    gd: usize,
+    c: usize,
+    f_hidden: &[usize],
+    phi_hidden: &[usize],
+    rng: &mut Rng,
+) -> (Mlp, Mlp) {
+    let (od, ad) = (env.obs_dim(), env.action_dim());
+    let mut f_mask = env.obs.mask.clone();
+    let mut phi_mask = vec![1.0; c * ad + od];
+    if let Some(t) = env.obs.time_index {
+        f_mask[t] = 0.0;
+        phi_mask[c * ad + t] = 0.0;
+    }
+    let f = Mlp::new(MlpSpec::new(od, f_hidden, gd).with_mask(Some(f_mask)), rng);
+    let phi = Mlp::new(MlpSpec::new(c * ad + od, phi_hidden, gd).with_mask(Some(phi_mask)), rng);
+    (f, phi)
+}
+
+/// The cumulative distribution of P(k), for `draw_horizon`.
+pub(crate) fn horizon_cdf(p: &[f64]) -> Vec<f64> {
+    p.iter()
+        .scan(0.0, |s, v| {
+            *s += v;
+            Some(*s)
+        })
+        .collect()
+}
+
+/// k ∈ 1..=c drawn from its cumulative distribution.
+pub(crate) fn draw_horizon(cdf: &[f64], rng: &mut Rng) -> usize {
+    let u: f64 = rng.r#gen();
+    cdf.iter().position(|&c| u < c).unwrap_or(cdf.len() - 1) + 1
+}
+
 /// P(k) for k = 1..=c (reference §4 step 1).
 pub fn horizon_probs(c: usize, discount: f32, tail: f32) -> Vec<f64> {
     let mut w: Vec<f64> = (1..=c).map(|k| (discount as f64).powi(k as i32 - 1)).collect();
@@ -275,24 +314,9 @@ pub struct Norl {
 impl Norl {
     pub fn new(cfg: NorlConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
         let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.goal_dim, cfg.meta_period);
-        // f sees the observation with time zeroed and the env's mask (x,y hidden with images).
-        let mut f_mask = env.obs.mask.clone();
-        // φ keeps x,y even with images (reference §4) but not time.
-        let mut phi_mask = vec![1.0; c * ad + od];
-        if let Some(t) = env.obs.time_index {
-            f_mask[t] = 0.0;
-            phi_mask[c * ad + t] = 0.0;
-        }
-        let f = Mlp::new(MlpSpec::new(od, &cfg.f_hidden, gd).with_mask(Some(f_mask)), rng);
-        let phi = Mlp::new(MlpSpec::new(c * ad + od, &cfg.phi_hidden, gd).with_mask(Some(phi_mask)), rng);
+        let (f, phi) = predictor_nets(env, gd, c, &cfg.f_hidden, &cfg.phi_hidden, rng);
         let p = horizon_probs(c, cfg.horizon_discount, cfg.tail_weight);
-        let cdf = p
-            .iter()
-            .scan(0.0, |s, v| {
-                *s += v;
-                Some(*s)
-            })
-            .collect();
+        let cdf = horizon_cdf(&p);
         let st = State {
             f_opt: Adam::new(f.num_params(), cfg.lr),
             phi_opt: Adam::new(phi.num_params(), cfg.lr),
@@ -341,8 +365,7 @@ impl Norl {
 
     /// Draw k ∈ 1..=c from P(k).
     pub fn sample_horizon(&self, rng: &mut Rng) -> usize {
-        let u: f64 = rng.r#gen();
-        self.cdf.iter().position(|&c| u < c).unwrap_or(self.cdf.len() - 1) + 1
+        draw_horizon(&self.cdf, rng)
     }
 
     /// The FIFO memory, oldest row first.
