@@ -12,7 +12,7 @@
 //!
 //! f(s) = μ(s).
 
-use crate::vae::{Stats, gaussian_nll};
+use crate::vae::{Stats, encode_mean, gaussian_nll};
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
@@ -460,14 +460,7 @@ impl RepresentationLearner for E2c {
         Some(self.cfg.meta_period)
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
-        let mut x = std::mem::take(&mut self.x);
-        self.st.stats.standardize(obs, rows, &mut x);
-        let h = self.st.enc.forward(&x, None, rows);
-        let gd = self.gd;
-        for r in 0..rows {
-            out[r * gd..(r + 1) * gd].copy_from_slice(&h[r * 2 * gd..r * 2 * gd + gd]);
-        }
-        self.x = x;
+        encode_mean(&self.st.stats, &mut self.st.enc, &mut self.x, obs, rows, out);
     }
     fn trainable(&self) -> bool {
         true

@@ -121,6 +121,24 @@ pub(crate) fn gaussian_nll(
     rec
 }
 
+/// f(s) = μ(s): the encoder's first half (of [μ, log σ²]) on the standardized observation,
+/// `x` being scratch. Shared by the VAE and E2C.
+pub(crate) fn encode_mean(
+    stats: &Stats,
+    enc: &mut Mlp,
+    x: &mut Vec<f32>,
+    obs: &[f32],
+    rows: usize,
+    out: &mut [f32],
+) {
+    stats.standardize(obs, rows, x);
+    let gd = enc.output_dim() / 2;
+    let h = enc.forward(x, None, rows);
+    for r in 0..rows {
+        out[r * gd..(r + 1) * gd].copy_from_slice(&h[r * 2 * gd..r * 2 * gd + gd]);
+    }
+}
+
 /// Running per-dim mean and variance (Welford), for standardizing observations.
 #[derive(Clone, Serialize, Deserialize)]
 pub(crate) struct Stats {
@@ -312,14 +330,7 @@ impl RepresentationLearner for Vae {
         self.hints
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
-        let mut x = std::mem::take(&mut self.x);
-        self.standardize(obs, rows, &mut x);
-        let h = self.st.enc.forward(&x, None, rows);
-        let gd = self.gd;
-        for r in 0..rows {
-            out[r * gd..(r + 1) * gd].copy_from_slice(&h[r * 2 * gd..r * 2 * gd + gd]);
-        }
-        self.x = x;
+        encode_mean(&self.st.stats, &mut self.st.enc, &mut self.x, obs, rows, out);
     }
     fn trainable(&self) -> bool {
         true
