@@ -129,14 +129,13 @@ pub struct E2c {
 const LV_MAX: f32 = 10.0;
 const MIN_DET: f32 = 1e-4;
 
-/// ln |det A| and A⁻ᵀ for a small d×d row-major matrix (Gauss–Jordan with partial pivoting);
-/// `None` when |det A| < MIN_DET.
-fn log_det_inv_t(a: &[f32], d: usize) -> Option<(f32, Vec<f32>)> {
-    let mut m: Vec<f64> = a.iter().map(|&v| v as f64).collect();
-    let mut inv = vec![0.0f64; d * d];
-    for i in 0..d {
-        inv[i * d + i] = 1.0;
-    }
+/// ln |det A| and A⁻ᵀ (into `inv_t`) for a small d×d row-major matrix (Gauss–Jordan with
+/// partial pivoting, `work` scratch); `None` when |det A| < MIN_DET.
+fn log_det_inv_t(a: &[f32], d: usize, work: &mut Vec<f64>, inv_t: &mut [f32]) -> Option<f32> {
+    work.clear();
+    work.extend(a.iter().map(|&v| v as f64));
+    work.extend((0..d * d).map(|q| if q / d == q % d { 1.0 } else { 0.0 }));
+    let (m, inv) = work.split_at_mut(d * d);
     let mut log_det = 0.0f64;
     for col in 0..d {
         let piv = (col..d).max_by(|&p, &q| m[p * d + col].abs().total_cmp(&m[q * d + col].abs()))?;
@@ -168,13 +167,12 @@ fn log_det_inv_t(a: &[f32], d: usize) -> Option<(f32, Vec<f32>)> {
     if (log_det as f32) < MIN_DET.ln() {
         return None;
     }
-    let mut inv_t = vec![0.0f32; d * d];
     for i in 0..d {
         for j in 0..d {
             inv_t[i * d + j] = inv[j * d + i] as f32;
         }
     }
-    Some((log_det as f32, inv_t))
+    Some(log_det as f32)
 }
 
 impl E2c {
@@ -284,6 +282,8 @@ impl E2c {
         let mut d_trans = vec![0.0f32; n * tw];
         let mut dz: Vec<f32> = dz_dec[..n * gd].to_vec();
         let (mut kl, mut tkl) = (0.0f32, 0.0f32);
+        // Per-row scratch for A, A⁻ᵀ and the elimination.
+        let (mut a, mut inv_t, mut work) = (vec![0.0f32; gd * gd], vec![0.0f32; gd * gd], Vec::new());
         for r in 0..n {
             let zh_grad = &dz_dec[(n + r) * gd..(n + r + 1) * gd];
             // Through ẑ = A z̄ + B u + o.
@@ -308,8 +308,10 @@ impl E2c {
             }
             // Transition KL(N(m, A Σ Aᵀ) ‖ N(μ′, Σ′)).
             let r2 = n + r;
-            let a: Vec<f32> = (0..gd * gd).map(|q| a_at(r, q / gd, q % gd)).collect();
-            let ld = log_det_inv_t(&a, gd);
+            for (q, v) in a.iter_mut().enumerate() {
+                *v = a_at(r, q / gd, q % gd);
+            }
+            let ld = log_det_inv_t(&a, gd, &mut work, &mut inv_t);
             let mut t = -(gd as f32);
             for i in 0..gd {
                 let p = (-lv(r2, i)).exp();
@@ -346,7 +348,7 @@ impl E2c {
                 }
             }
             // −2 ln |det A| (held constant where A is near singular).
-            if let Some((l, inv_t)) = ld {
+            if let Some(l) = ld {
                 t -= 2.0 * l;
                 for q in 0..gd * gd {
                     d_trans[r * tw + q] -= wt / nf * inv_t[q];
@@ -628,13 +630,14 @@ mod tests {
 
     #[test]
     fn log_det_and_inverse_of_a_known_matrix() {
-        let (l, inv_t) = log_det_inv_t(&[2.0, 1.0, 0.0, 3.0], 2).unwrap();
+        let (mut work, mut inv_t) = (Vec::new(), [0.0f32; 4]);
+        let l = log_det_inv_t(&[2.0, 1.0, 0.0, 3.0], 2, &mut work, &mut inv_t).unwrap();
         assert!((l - 6f32.ln()).abs() < 1e-6);
         // A⁻¹ = [[1/2, −1/6], [0, 1/3]], so A⁻ᵀ = [[1/2, 0], [−1/6, 1/3]].
         for (a, b) in inv_t.iter().zip([0.5, 0.0, -1.0 / 6.0, 1.0 / 3.0]) {
             assert!((a - b).abs() < 1e-6);
         }
-        assert!(log_det_inv_t(&[1.0, 2.0, 2.0, 4.0], 2).is_none());
+        assert!(log_det_inv_t(&[1.0, 2.0, 2.0, 4.0], 2, &mut work, &mut inv_t).is_none());
     }
 
     #[test]
