@@ -6,6 +6,7 @@ pub mod env;
 pub mod error;
 pub mod fidelity;
 pub mod nn;
+pub mod par;
 pub mod registry;
 pub mod replay;
 pub mod repr;
@@ -54,20 +55,7 @@ impl<T: Copy> Auto<T> {
     }
 }
 
-/// Run `a` and `b`, on two threads when `parallel` (independent network passes; a scoped spawn
-/// costs ≈ 36 µs on the 2-core VM).
-pub fn both(parallel: bool, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
-    if parallel {
-        std::thread::scope(|s| {
-            let h = s.spawn(b);
-            a();
-            h.join().expect("worker thread panicked");
-        });
-    } else {
-        a();
-        b();
-    }
-}
+pub use par::both;
 
 /// A sink that drops everything (benchmarks, tests).
 pub struct NoMetrics;

@@ -49,6 +49,20 @@ pub fn matmul(
         }
         return;
     }
+    // An output layer of a few units (f's and φ's 2, a critic's 1): gemm packs for tiles these
+    // shapes do not fill (≈ 12 GFLOP/s at 1100×2×100); dots and axpys run them 3–6× faster.
+    if m > 4 && n <= NARROW && !ta && !tb {
+        narrow_forward(m, n, k, a, b, dst, accumulate);
+        return;
+    }
+    if k <= NARROW && !ta && tb {
+        narrow_input_grad(m, n, k, a, b, dst, accumulate);
+        return;
+    }
+    if n <= NARROW && ta && !tb {
+        narrow_weight_grad(m, n, k, a, b, dst, accumulate);
+        return;
+    }
     let (a_rs, a_cs) = if ta { (1, m as isize) } else { (k as isize, 1) };
     let (b_rs, b_cs) = if tb { (1, k as isize) } else { (n as isize, 1) };
     // SAFETY: the asserts above bound every index the strides reach.
@@ -75,6 +89,55 @@ pub fn matmul(
             gemm::Parallelism::None,
         );
     }
+}
+
+/// Widest "few units" side the narrow kernels take.
+const NARROW: usize = 4;
+
+thread_local! {
+    static NARROW_SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// `scratch` ← the n×k transpose of the k×n row-major `b`, then `f(scratch)`.
+fn with_transpose<R>(k: usize, n: usize, b: &[f32], f: impl FnOnce(&[f32]) -> R) -> R {
+    NARROW_SCRATCH.with(|s| {
+        let mut s = s.borrow_mut();
+        s.clear();
+        s.resize(n * k, 0.0);
+        for (kk, row) in b[..k * n].chunks_exact(n).enumerate() {
+            for (j, v) in row.iter().enumerate() {
+                s[j * k + kk] = *v;
+            }
+        }
+        f(&s)
+    })
+}
+
+/// dst (m×n) [+]= a (m×k) · b (k×n), n small: one dot per output.
+fn narrow_forward(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], dst: &mut [f32], acc: bool) {
+    with_transpose(k, n, b, |bt| crate::simd::rows_dot(&a[..m * k], bt, k, &mut dst[..m * n], acc))
+}
+
+/// dst (m×n) [+]= a (m×k) · bᵀ, b stored n×k, k small (δ Wᵀ through an output layer).
+fn narrow_input_grad(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], dst: &mut [f32], acc: bool) {
+    with_transpose(n, k, b, |bt| crate::simd::rows_combine(&a[..m * k], bt, k, &mut dst[..m * n], acc))
+}
+
+/// dst (m×n) [+]= aᵀ · b, a stored k×m, b k×n, n small (an output layer's xᵀδ): an n×m
+/// accumulator, added transposed.
+fn narrow_weight_grad(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], dst: &mut [f32], acc: bool) {
+    NARROW_SCRATCH.with(|s| {
+        let mut s = s.borrow_mut();
+        s.clear();
+        s.resize(n * m, 0.0);
+        crate::simd::outer_accumulate(&a[..k * m], &b[..k * n], m, &mut s);
+        for i in 0..m {
+            for j in 0..n {
+                let v = s[j * m + i];
+                dst[i * n + j] = if acc { dst[i * n + j] + v } else { v };
+            }
+        }
+    })
 }
 
 /// Activation applied after a layer.
@@ -494,6 +557,39 @@ mod tests {
             let lm = loss(&mut net, &x, &ep, rows);
             let fd = (lp - lm) / (2.0 * h as f64);
             assert!((fd - de[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "extra {i}");
+        }
+    }
+
+    /// Every path of `matmul` (gemm, few rows, the narrow output-layer kernels) against the
+    /// definition, with and without transposes and accumulation.
+    #[test]
+    fn matmul_paths_match_the_definition() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for (m, n, k) in
+            [(37, 2, 100), (37, 100, 2), (100, 2, 37), (3, 5, 7), (50, 40, 30), (9, 1, 19), (9, 19, 1)]
+        {
+            for (ta, tb) in [(false, false), (false, true), (true, false), (true, true)] {
+                let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                let at = |i: usize, l: usize| if ta { a[l * m + i] } else { a[i * k + l] };
+                let bt = |l: usize, j: usize| if tb { b[j * k + l] } else { b[l * n + j] };
+                for acc in [false, true] {
+                    let init: Vec<f32> = (0..m * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                    let mut dst = init.clone();
+                    matmul(m, n, k, &a, ta, &b, tb, &mut dst, acc);
+                    for i in 0..m {
+                        for j in 0..n {
+                            let want: f32 = (0..k).map(|l| at(i, l) * bt(l, j)).sum::<f32>()
+                                + if acc { init[i * n + j] } else { 0.0 };
+                            let got = dst[i * n + j];
+                            assert!(
+                                (got - want).abs() < 1e-4 * (1.0 + want.abs()),
+                                "{m}×{n}×{k} ta {ta} tb {tb} acc {acc}: [{i},{j}] {got} vs {want}"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 

@@ -128,6 +128,74 @@ dispatch! {
     }
 }
 
+/// Σ a_i b_i with 16 independent lanes and a tree reduction (so it vectorizes; fixed order).
+#[inline(always)]
+fn dot16(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let (ca, cb) = (a.chunks_exact(16), b.chunks_exact(16));
+    let rest: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..16 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let mut w = 8;
+    while w > 0 {
+        for i in 0..w {
+            acc[i] += acc[i + w];
+        }
+        w /= 2;
+    }
+    acc[0] + rest
+}
+
+dispatch! {
+    /// dst row r, column j [+]= a_r · bt_j, for the k-wide rows a_r of `a` and the n rows bt_j of
+    /// `bt` (n small: an output layer's forward pass).
+    pub fn rows_dot(a: &[f32], bt: &[f32], k: usize, dst: &mut [f32], acc: bool) {
+        let n = bt.len() / k;
+        for (row, out) in a.chunks_exact(k).zip(dst.chunks_exact_mut(n)) {
+            for (o, b) in out.iter_mut().zip(bt.chunks_exact(k)) {
+                let d = dot16(row, b);
+                *o = if acc { *o + d } else { d };
+            }
+        }
+    }
+}
+
+dispatch! {
+    /// dst row r [+]= Σ_l a[r, l]·bt_l, for the k rows bt_l (width n) of `bt` (k small: δ Wᵀ
+    /// through an output layer).
+    pub fn rows_combine(a: &[f32], bt: &[f32], k: usize, dst: &mut [f32], acc: bool) {
+        let n = bt.len() / k;
+        for (coef, out) in a.chunks_exact(k).zip(dst.chunks_exact_mut(n)) {
+            if !acc {
+                out.fill(0.0);
+            }
+            for (c, b) in coef.iter().zip(bt.chunks_exact(n)) {
+                for (o, v) in out.iter_mut().zip(b) {
+                    *o += c * v;
+                }
+            }
+        }
+    }
+}
+
+dispatch! {
+    /// s row j += Σ_r b[r, j]·a_r over the m-wide rows a_r of `a` (s: n rows of width m; n small:
+    /// an output layer's weight gradient xᵀδ, transposed).
+    pub fn outer_accumulate(a: &[f32], b: &[f32], m: usize, s: &mut [f32]) {
+        let n = s.len() / m;
+        for (row, coef) in a.chunks_exact(m).zip(b.chunks_exact(n)) {
+            for (c, acc) in coef.iter().zip(s.chunks_exact_mut(m)) {
+                for (o, v) in acc.iter_mut().zip(row) {
+                    *o += c * v;
+                }
+            }
+        }
+    }
+}
+
 /// Σ v and max v over a slice with 8 independent lanes (so the loop vectorizes).
 pub fn sum(v: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
