@@ -73,6 +73,13 @@ pub struct NorlConfig {
     pub horizon: Auto<Horizon>,
     /// `reference` | `paper`; `auto`: the variant's.
     pub low_reward: Auto<LowReward>,
+    /// The log-partition's states S̃ include this batch's targets, as the reference's memory does
+    /// (it takes them before it is read, §4 step 4). `false` leaves them out: eq. 11 literally
+    /// for the `batch` partition (S̃ only the other segments' states), and for the `memory` one
+    /// the memory read before this batch enters. Without the targets the loss has no lower bound
+    /// once f separates ψ_b's target from every s̃, and f spreads without limit online
+    /// (DIFFERENCES.md); with them L_b ≥ −D(ψ_b, target_b) − log|S̃| bounds it.
+    pub partition_targets: bool,
     /// c: must equal the agent's meta period (the segments hold c actions).
     pub meta_period: usize,
     pub goal_dim: usize,
@@ -91,8 +98,8 @@ pub struct NorlConfig {
     pub lr: f32,
     pub f_hidden: Vec<usize>,
     pub phi_hidden: Vec<usize>,
-    /// Run f's and φ's forward and backward passes on two threads (off by default: on the 2-core
-    /// VM it slowed the reference variant by ≈ 1 ms and did not reliably help the paper one).
+    /// Run f's and φ's forward and backward passes and Adam steps on two threads (f on the
+    /// caller's, φ on a rayon worker). Same numbers either way.
     pub parallel: bool,
 }
 
@@ -103,6 +110,7 @@ impl Default for NorlConfig {
             partition: Auto::AUTO,
             horizon: Auto::AUTO,
             low_reward: Auto::AUTO,
+            partition_targets: true,
             meta_period: 10,
             goal_dim: 2,
             goal_range: 10.0,
@@ -115,7 +123,7 @@ impl Default for NorlConfig {
             lr: 1e-4,
             f_hidden: vec![100, 100],
             phi_hidden: vec![400, 300],
-            parallel: false,
+            parallel: true,
         }
     }
 }
@@ -306,6 +314,8 @@ pub struct Norl {
     gbuf: Vec<f32>,
     zbuf: Vec<f32>,
     dbuf: Vec<f32>,
+    s_tilde: Vec<f32>,
+    neg_rows: Vec<usize>,
     /// Tests: hold log Z fixed (it is a stop-gradient), so finite differences see the same loss
     /// the gradient is of.
     frozen_log_z: Option<Vec<f32>>,
@@ -359,6 +369,8 @@ impl Norl {
             gbuf: Vec::new(),
             zbuf: Vec::new(),
             dbuf: Vec::new(),
+            s_tilde: Vec::new(),
+            neg_rows: Vec::new(),
             frozen_log_z: None,
         })
     }
@@ -383,17 +395,20 @@ impl Norl {
     }
 
     /// The loss on `batch` and its gradients into `d_f` and `d_phi`; forward passes are left in
-    /// the networks' caches. f runs once on [starts (B); targets (B·T); negatives (B, `batch`
-    /// partition only)], T = 1 with sampled horizons (k from `self.horizon`) and T = c with
-    /// weighted ones. `self.horizon` also holds, for the `batch` partition, the position of each
-    /// segment's negative state (entries B..2B). Returns (loss, close, far).
+    /// the networks' caches. f runs once on [starts (B); targets (B·T)], T = 1 with sampled
+    /// horizons (k from `self.horizon`) and T = c with weighted ones, plus, for the `batch`
+    /// partition with sampled horizons, the B negatives (with weighted ones every negative, a
+    /// position 0..=c of a segment, is already a start or a target row). `self.horizon` also
+    /// holds, for the `batch` partition, each segment's negative position (entries B..2B).
+    /// Returns (loss, close, far).
     #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, targets and negatives
     fn loss(&mut self, batch: &SegmentBatch) -> (f32, f32, f32) {
         let (b, od, ad, gd, c) =
             (batch.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
         let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
         let t = if self.weighted { c } else { 1 };
-        let neg0 = b + b * t;
+        // f rows: starts 0..B, element i's k-th target (k = 0..T) at B + i·T + k.
+        let target_row = |i: usize, k: usize| b + i * t + k;
         self.f_in.clear();
         self.f_in.extend_from_slice(&batch.start[..b * od]);
         for i in 0..b {
@@ -406,12 +421,23 @@ impl Norl {
             }
         }
         let batch_partition = self.partition == Partition::Batch;
+        // The f row of each segment's negative state (batch partition).
+        self.neg_rows.clear();
         if batch_partition {
             for i in 0..b {
-                self.f_in.extend_from_slice(batch.state_at(i, self.horizon[b + i]));
+                let p = self.horizon[b + i];
+                let row = if !self.weighted {
+                    self.f_in.extend_from_slice(batch.state_at(i, p));
+                    b + b * t + i
+                } else if p == 0 {
+                    i
+                } else {
+                    target_row(i, p - 1)
+                };
+                self.neg_rows.push(row);
             }
         }
-        let rows = neg0 + if batch_partition { b } else { 0 };
+        let rows = self.f_in.len() / od;
         // φ on [actions, s_start]; ψ = f(s_start) + φ.
         self.phi_in.clear();
         for i in 0..b {
@@ -435,36 +461,51 @@ impl Norl {
         for i in 0..b * gd {
             self.psi.push(fo[i] + po[i]);
         }
-        // e2: every f row after the starts (targets, then negatives).
+        // e2: every f row.
         self.e2.clear();
-        self.e2.extend_from_slice(&fo[b * gd..rows * gd]);
+        self.e2.extend_from_slice(&fo[..rows * gd]);
         // The target of element i standing in for "its" target: the sampled one, or k = c.
-        let tgt = |i: usize| (i * t + t - 1) * gd;
+        let tgt = |i: usize| target_row(i, t - 1);
         self.gbuf.resize(gd, 0.0);
         self.zbuf.resize(gd, 0.0);
         self.log_z.clear();
+        // This batch's targets (S̃'s first B rows with `partition_targets`, the memory's input).
+        let with_targets = self.cfg.partition_targets;
+        self.s_tilde.clear();
+        for i in 0..b {
+            self.s_tilde.extend_from_slice(&self.e2[tgt(i) * gd..(tgt(i) + 1) * gd]);
+        }
         if batch_partition {
-            // L_b = log mean over the other segments' states of exp(−D(ψ_b − f(s̃))) (eq. 11).
-            let neg = &self.e2[b * t * gd..(b * t + b) * gd];
+            // L_b = log mean over S̃ of exp(−D(ψ_b − f(s̃))) (eq. 11), S̃ = the other segments'
+            // states (b's own left out) and, with `partition_targets`, the batch's targets.
+            let off = if with_targets { b } else { 0 };
+            if !with_targets {
+                self.s_tilde.clear();
+            }
+            for &r in &self.neg_rows {
+                self.s_tilde.extend_from_slice(&self.e2[r * gd..(r + 1) * gd]);
+            }
             for i in 0..b {
-                let skip = (b > 1).then_some(i);
+                let skip = (b > 1).then_some(off + i);
                 let psi = &self.psi[i * gd..(i + 1) * gd];
-                self.log_z.push(log_mean_exp_neg_d(psi, neg, skip, tau, kappa, &mut self.dbuf));
+                self.log_z.push(log_mean_exp_neg_d(psi, &self.s_tilde, skip, tau, kappa, &mut self.dbuf));
             }
         } else {
-            // Memory first takes this batch's targets, then is read (reference §4 step 4).
-            let mut targets = std::mem::take(&mut self.dbuf);
-            targets.clear();
-            for i in 0..b {
-                targets.extend_from_slice(&self.e2[tgt(i)..tgt(i) + gd]);
+            // The memory takes this batch's targets, and is read after them (reference §4 step 4)
+            // or, without `partition_targets`, before.
+            let targets = std::mem::take(&mut self.s_tilde);
+            if with_targets {
+                self.push_memory(&targets);
             }
-            self.push_memory(&targets);
-            self.dbuf = targets;
             for i in 0..b {
                 // log Z_b = logsumexp_m(−D(ψ_b − M_m)) − log |M| (step 5).
                 let psi = &self.psi[i * gd..(i + 1) * gd];
                 self.log_z.push(log_mean_exp_neg_d(psi, &self.st.memory, None, tau, kappa, &mut self.dbuf));
             }
+            if !with_targets {
+                self.push_memory(&targets);
+            }
+            self.s_tilde = targets;
         }
         if let Some(fz) = &self.frozen_log_z {
             self.log_z.copy_from_slice(fz);
@@ -479,7 +520,7 @@ impl Norl {
         for i in 0..b {
             for k in 0..t {
                 let w = if self.weighted { self.probs[k] } else { 1.0 };
-                let r = i * t + k;
+                let r = target_row(i, k);
                 for j in 0..gd {
                     z[j] = self.psi[i * gd + j] - self.e2[r * gd + j];
                 }
@@ -488,20 +529,19 @@ impl Norl {
                     let g = w * self.gbuf[j] / b as f32;
                     self.d_f[i * gd + j] += g;
                     self.d_phi[i * gd + j] += g;
-                    self.d_f[(b + r) * gd + j] -= g;
+                    self.d_f[r * gd + j] -= g;
                 }
             }
         }
         close /= b as f32;
         // Repulsive term: exp(−D(ψ_b − negative_b) − sg(L_b)), averaged (step 7 / eq. 11).
         let mut far = 0.0;
-        let pairs: Vec<(usize, usize)> = if batch_partition {
-            (0..b).map(|i| (i, b * t + (i + 1) % b)).collect()
-        } else {
-            (1..b).map(|i| (i, tgt(i - 1) / gd)).collect()
-        };
-        let nf = pairs.len().max(1) as f32;
-        for (i, r) in pairs {
+        let pairs = if batch_partition { b } else { b.saturating_sub(1) };
+        let nf = pairs.max(1) as f32;
+        for p in 0..pairs {
+            // (element, f row of its negative): the next segment's state, or the previous
+            // element's target.
+            let (i, r) = if batch_partition { (p, self.neg_rows[(p + 1) % b]) } else { (p + 1, tgt(p)) };
             for j in 0..gd {
                 z[j] = self.psi[i * gd + j] - self.e2[r * gd + j];
             }
@@ -513,7 +553,7 @@ impl Norl {
                 self.d_f[i * gd + j] += g;
                 self.d_phi[i * gd + j] += g;
                 // The memory carries no gradient; f(s̃) and the batch's own targets do.
-                self.d_f[(b + r) * gd + j] -= g;
+                self.d_f[r * gd + j] -= g;
             }
         }
         (close + far, close, far)
@@ -578,8 +618,10 @@ impl Norl {
                 Partition::Memory => {
                     log_mean_exp_neg_d(ps, &self.st.memory, None, tau, kappa, &mut self.dbuf)
                 }
+                // S̃ = the batch's s_{t+k}; b's own is the target that `partition_targets` keeps.
                 Partition::Batch => {
-                    log_mean_exp_neg_d(ps, f_k, (b > 1).then_some(i), tau, kappa, &mut self.dbuf)
+                    let skip = (b > 1 && !self.cfg.partition_targets).then_some(i);
+                    log_mean_exp_neg_d(ps, f_k, skip, tau, kappa, &mut self.dbuf)
                 }
             };
             let w = if k[i] == c { self.cfg.tail_weight } else { 1.0 };
@@ -677,8 +719,9 @@ impl RepresentationLearner for Norl {
         if !loss.is_finite() {
             return Err(Error::NonFinite { what: "norl representation loss".into(), step: self.st.updates });
         }
-        self.st.f_opt.step(&mut self.st.f);
-        self.st.phi_opt.step(&mut self.st.phi);
+        let st = &mut self.st;
+        let (f, phi, f_opt, phi_opt) = (&mut st.f, &mut st.phi, &mut st.f_opt, &mut st.phi_opt);
+        goalspace_core::both(self.cfg.parallel, || f_opt.step(f), || phi_opt.step(phi));
         self.st.updates += 1;
         metrics.record("repr/loss", loss as f64);
         Ok(())
@@ -704,7 +747,7 @@ impl RepresentationLearner for Norl {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::testdata::{DISTRACT, affine_r2, env_spec, segments};
+    use crate::testdata::{DISTRACT, OBS_DIM, affine_r2, env_spec, segments};
     use rand::SeedableRng;
 
     #[test]
@@ -795,6 +838,64 @@ mod tests {
         // c = 1: one weight, 1/(1−γ).
         let (w1, t1) = paper_weights(1, 0.9);
         assert!((w1[0] - 10.0).abs() < 1e-9 && (t1 - 10.0).abs() < 1e-9);
+    }
+
+    /// The objective J = close + mean_b L_b when every prediction is exact (segments that stand
+    /// still, φ ≡ 0, so ψ_b = f(target_b)) and f is scaled by α. Eq. 11 literally (S̃ without the
+    /// batch's targets): J falls without bound as α grows, which is how f spreads online. With
+    /// the targets in S̃ (the reference's memory does the same): J ≥ −ln|S̃| for every α.
+    #[test]
+    fn batch_partition_is_bounded_only_with_the_targets() {
+        let (nb, c) = (20, 4);
+        let mut rng = Rng::seed_from_u64(5);
+        let (mut b, _) = segments(nb, c, &mut rng);
+        for i in 0..nb {
+            let s = b.start[i * OBS_DIM..(i + 1) * OBS_DIM].to_vec();
+            b.end[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(&s);
+            for k in 0..c {
+                let o = (i * c + k) * OBS_DIM;
+                b.states[o..o + OBS_DIM].copy_from_slice(&s);
+            }
+        }
+        let mut hz: Vec<usize> = (0..nb).map(|i| 1 + i % c).collect();
+        hz.extend((0..nb).map(|i| i % (c + 1)));
+        let objective = |targets: bool, rng: &mut Rng| {
+            let mut n = norl(
+                rng,
+                c,
+                NorlConfig {
+                    partition: Auto::Value(Partition::Batch),
+                    horizon: Auto::Value(Horizon::Sampled),
+                    partition_targets: targets,
+                    f_hidden: vec![16],
+                    phi_hidden: vec![16],
+                    ..Default::default()
+                },
+            );
+            let last = n.st.f.params.len() - (16 * 2 + 2);
+            for p in n.st.f.params[last..].iter_mut() {
+                *p = rng.gen_range(-0.5..0.5);
+            }
+            n.st.phi.params.iter_mut().for_each(|p| *p = 0.0);
+            let base = n.st.f.params.clone();
+            let mut j = Vec::new();
+            for alpha in [1.0f32, 10.0, 100.0] {
+                for (p, q) in n.st.f.params[last..].iter_mut().zip(&base[last..]) {
+                    *p = alpha * q;
+                }
+                n.horizon = hz.clone();
+                let (_, close, _) = n.loss(&b);
+                assert!(close.abs() < 1e-4, "every prediction is exact: close = {close}");
+                j.push(close + n.log_z.iter().sum::<f32>() / nb as f32);
+            }
+            j
+        };
+        let floor = -((2 * nb - 1) as f32).ln();
+        let with = objective(true, &mut rng.clone());
+        let literal = objective(false, &mut rng);
+        assert!(with.iter().all(|&v| v >= floor - 1e-4), "with the targets J = {with:?}, floor {floor}");
+        assert!(literal[0] > literal[1] && literal[1] > literal[2], "literal J = {literal:?}");
+        assert!(literal[2] < 10.0 * floor, "literal J = {literal:?} keeps falling (floor {floor})");
     }
 
     fn fd_check(variant: NorlVariant, partition: Option<Partition>, horizon: Option<Horizon>) {
