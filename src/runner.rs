@@ -366,6 +366,12 @@ fn comparable(t: &toml::Table) -> toml::Table {
     if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
         tr.remove("steps");
     }
+    // Threading changes no number (tests: det-serial, norl's parallel_changes_no_number).
+    for section in ["agent", "representation"] {
+        if let Some(toml::Value::Table(s)) = t.get_mut(section) {
+            s.remove("parallel");
+        }
+    }
     t
 }
 

@@ -840,6 +840,32 @@ mod tests {
         assert!((w1[0] - 10.0).abs() < 1e-9 && (t1 - 10.0).abs() < 1e-9);
     }
 
+    /// f and φ on two threads give the same bits as on one (resume treats `parallel` as free).
+    #[test]
+    fn parallel_changes_no_number() {
+        let mut params = Vec::new();
+        for parallel in [false, true] {
+            let mut rng = Rng::seed_from_u64(8);
+            let mut n = norl(
+                &mut rng,
+                4,
+                NorlConfig {
+                    variant: NorlVariant::Paper,
+                    parallel,
+                    f_hidden: vec![32],
+                    phi_hidden: vec![32],
+                    ..Default::default()
+                },
+            );
+            for _ in 0..20 {
+                let (b, _) = segments(50, 4, &mut rng);
+                n.update(&b, &mut rng, &mut goalspace_core::NoMetrics).unwrap();
+            }
+            params.push((n.st.f.params.clone(), n.st.phi.params.clone()));
+        }
+        assert!(params[0] == params[1], "parallel norl differs from serial");
+    }
+
     /// The objective J = close + mean_b L_b when every prediction is exact (segments that stand
     /// still, φ ≡ 0, so ψ_b = f(target_b)) and f is scaled by α. Eq. 11 literally (S̃ without the
     /// batch's targets): J falls without bound as α grows, which is how f spreads online. With
