@@ -7,7 +7,8 @@
 f = obs → 100 → 100 → 2, φ = [c·A actions, obs] → 400 → 300 → 2, D = τ Σ Huber_κ (τ 2, κ 0.1),
 batch 100, c = 10, Adam 1e-4. reference: one sampled horizon per element, 1024-entry FIFO
 memory for the log-partition, the previous element's target as negative. paper: every horizon
-weighted by w_k γ^(k−1)/W̄, the log-partition over one state of every other segment.
+weighted by w_k γ^(k−1)/W̄, the log-partition over one state of every other segment and the
+batch's targets (`--no-partition-targets`: the other segments' states only).
 """
 import argparse
 import json
@@ -41,6 +42,8 @@ def main():
     ap.add_argument("--updates", type=int, default=500)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--variant", choices=["reference", "paper"], default="reference")
+    ap.add_argument("--no-partition-targets", dest="partition_targets", action="store_false",
+                    help="paper: the log-partition over the other segments' states only (eq. 11 literally)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -77,7 +80,12 @@ def main():
             neg = f(st[torch.arange(B), kn])
             dn = -huber_d(psi[:, None] - neg[None])
             dn = dn.masked_fill(torch.eye(B, dtype=torch.bool), float("-inf"))
-            logz = torch.logsumexp(dn, 1) - math.log(B - 1)
+            if args.partition_targets:
+                # S̃ also holds the batch's targets (goalspace's default `partition_targets`).
+                dt = -huber_d(psi[:, None] - tg[:, -1][None])
+                logz = torch.logsumexp(torch.cat([dt, dn], 1), 1) - math.log(2 * B - 1)
+            else:
+                logz = torch.logsumexp(dn, 1) - math.log(B - 1)
             far = torch.exp(-huber_d(psi - neg.roll(-1, 0)) - logz.detach()).mean()
         loss = close + far
         opt.zero_grad()
@@ -92,7 +100,7 @@ def main():
         update()
     us = (time.perf_counter() - t) / args.updates * 1e6
     print(json.dumps({"peer": "torch", "torch": torch.__version__, "variant": args.variant,
-                      "threads": args.threads, "obs": od, "act": ad, "norl_update_us": us}))
+                      "threads": args.threads, "partition_targets": args.partition_targets, "obs": od, "act": ad, "norl_update_us": us}))
 
 
 if __name__ == "__main__":

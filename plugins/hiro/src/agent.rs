@@ -60,9 +60,9 @@ pub struct HiroConfig {
     pub relabel_sigma_scale: f32,
     /// Segments per representation update (reference: 100).
     pub repr_batch_size: usize,
-    /// Split the relabelling forward pass (10 candidates × c states × batch rows through the
-    /// low-level actor) over two threads. The results are identical either way; turn it off when
-    /// runs share the cores.
+    /// Use two threads: the twin critics of both levels side by side, and the relabelling
+    /// forward pass (10 candidates × c states × batch rows through the low-level actor) split in
+    /// two. The results are identical either way; turn it off when runs share the cores.
     pub parallel: bool,
 }
 
@@ -298,6 +298,8 @@ impl Hiro {
             settings(cfg.meta_actor_lr, cfg.meta_critic_lr, cfg.meta_gamma),
             rng,
         );
+        let (mut low, mut meta) = (low, meta);
+        (low.parallel, meta.parallel) = (cfg.parallel, cfg.parallel);
         let p = Persist {
             low,
             meta,
@@ -770,6 +772,7 @@ impl Agent for Hiro {
             ));
         }
         self.p = p;
+        (self.p.low.parallel, self.p.meta.parallel) = (self.cfg.parallel, self.cfg.parallel);
         Ok(())
     }
 }

@@ -54,6 +54,10 @@ pub struct Td3 {
     critic2_opt: Adam,
     pub critic_updates: u64,
     pub train_calls: u64,
+    /// Run the twin critics (and their targets) on two threads (`goalspace_core::both`); the
+    /// same numbers either way. Set by the agent, not saved.
+    #[serde(skip)]
+    pub parallel: bool,
     #[serde(skip)]
     scratch: Scratch,
 }
@@ -122,6 +126,7 @@ impl Td3 {
             s,
             critic_updates: 0,
             train_calls: 0,
+            parallel: false,
             scratch: Scratch::default(),
         }
     }
@@ -162,10 +167,15 @@ impl Td3 {
         let (c1, c2) = (&mut self.critic1_target, &mut self.critic2_target);
         let (x2, a2) = (&sc.x2, &sc.a2);
         let y = &mut sc.y;
-        // Twin critics run one after the other: on two threads they measured slower (the
-        // six networks and their Adam states already overflow one core's L2).
-        c1.forward(x2, Some(a2), rows);
-        c2.forward(x2, Some(a2), rows);
+        both(
+            self.parallel,
+            || {
+                c1.forward(x2, Some(a2), rows);
+            },
+            || {
+                c2.forward(x2, Some(a2), rows);
+            },
+        );
         y.clear();
         y.extend_from_slice(c1.output());
         for (i, ((y, q2), r)) in y.iter_mut().zip(c2.output()).zip(reward).enumerate() {
@@ -215,7 +225,11 @@ impl Td3 {
             opt.step(critic);
             (loss, qsum)
         };
-        let r1 = step(&mut self.critic1, &mut self.critic1_opt, &mut sc.dq);
+        let (mut r1, mut r2) = ((0.0, 0.0), (0.0, 0.0));
+        let (c1, o1, c2, o2) =
+            (&mut self.critic1, &mut self.critic1_opt, &mut self.critic2, &mut self.critic2_opt);
+        let (dq1, dq2) = (&mut sc.dq, &mut sc.dq2);
+        both(self.parallel, || r1 = step(c1, o1, dq1), || r2 = step(c2, o2, dq2));
         if let Some(g) = obs_grad.as_deref_mut() {
             g.clear();
             g.resize(rows * self.obs_dim, 0.0);
@@ -228,11 +242,8 @@ impl Td3 {
                 }
             }
         };
-        if let Some(g) = obs_grad.as_deref_mut() {
-            add_dx(g, self.critic1.dx());
-        }
-        let r2 = step(&mut self.critic2, &mut self.critic2_opt, &mut sc.dq2);
         if let Some(g) = obs_grad {
+            add_dx(g, self.critic1.dx());
             add_dx(g, self.critic2.dx());
         }
         let loss = r1.0 + r2.0;
@@ -262,9 +273,22 @@ impl Td3 {
         // Soft targets on the first call and every `target_period` calls after.
         if self.train_calls.is_multiple_of(self.s.target_period) {
             let tau = self.s.tau;
-            self.actor_target.soft_update_from(&self.actor, tau);
-            self.critic1_target.soft_update_from(&self.critic1, tau);
-            self.critic2_target.soft_update_from(&self.critic2, tau);
+            let (at, a, c1t, c1, c2t, c2) = (
+                &mut self.actor_target,
+                &self.actor,
+                &mut self.critic1_target,
+                &self.critic1,
+                &mut self.critic2_target,
+                &self.critic2,
+            );
+            both(
+                self.parallel,
+                || {
+                    at.soft_update_from(a, tau);
+                    c1t.soft_update_from(c1, tau);
+                },
+                || c2t.soft_update_from(c2, tau),
+            );
         }
         self.train_calls += 1;
     }
