@@ -88,9 +88,12 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--repr-set {raw}: {e}"))?;
         rs.insert(k, serde_json::to_value(v)?);
     }
-    let rsettings = reg
+    let mut rsettings = reg
         .resolve(goalspace_core::Kind::Representation, repr, serde_json::Value::Object(rs))
         .map_err(|e| anyhow::anyhow!("{}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; ")))?;
+    if serial && let Some(p) = rsettings.get_mut("parallel").filter(|p| p.is_boolean()) {
+        *p = serde_json::Value::Bool(false);
+    }
     let cfg = RunConfig {
         env: Section {
             name: env_name.into(),

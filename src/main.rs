@@ -155,7 +155,7 @@ enum Cmd {
         /// Print one JSON object instead of the table.
         #[arg(long)]
         json: bool,
-        /// One thread (agent.parallel = false).
+        /// One thread (agent.parallel = false, and the representation's `parallel` where it has one).
         #[arg(long)]
         serial: bool,
         /// The env (`point_maze`, `ant_maze`, …).

@@ -134,9 +134,29 @@ fn error_line(log: &Path) -> String {
         .to_string()
 }
 
-/// Run every run, `jobs` at a time; one status per run, in manifest order.
+/// `parallel = false` in every section that has the setting: with several runs at a time the
+/// cores are taken, and a second thread per run only competes (the numbers are the same).
+pub fn single_threaded(r: &RunConfig) -> RunConfig {
+    let mut r = r.clone();
+    for s in [&mut r.agent.settings, &mut r.representation.settings] {
+        if let Some(p) = s.get_mut("parallel").filter(|p| p.is_boolean()) {
+            *p = serde_json::Value::Bool(false);
+        }
+    }
+    r
+}
+
+/// Run every run, `jobs` at a time (each on one thread when `jobs` > 1); one status per run, in
+/// manifest order.
 pub fn run(runs: &[RunConfig], jobs: usize) -> anyhow::Result<Vec<Status>> {
     let jobs = jobs.max(1);
+    let owned: Vec<RunConfig>;
+    let runs = if jobs > 1 {
+        owned = runs.iter().map(single_threaded).collect();
+        &owned[..]
+    } else {
+        runs
+    };
     let mut status: Vec<Option<Status>> = (0..runs.len()).map(|_| None).collect();
     let mut pending: std::collections::VecDeque<usize> = (0..runs.len()).collect();
     let mut running: Vec<Running> = Vec::new();

@@ -580,6 +580,9 @@ fn killed_sweep_resumes_and_finishes_with_no_run_done_twice() {
     assert!(out.contains("seed-1 [train.seed=1] skipped (already done)"), "{out}");
     assert!(out.contains("seed-2 [train.seed=2] done (resumed from its checkpoint)"), "{out}");
     assert!(out.contains("seed-3 [train.seed=3] done"), "{out}");
+    // Two at a time, each run is on one thread (seed 2 was started on two: resuming it is fine).
+    let cfg3 = std::fs::read_to_string(run(3).join("config.toml")).unwrap();
+    assert!(cfg3.contains("parallel = false"), "{cfg3}");
     for s in 1..=3 {
         assert!(run(s).join("done").exists());
         let csv = std::fs::read_to_string(run(s).join("eval.csv")).unwrap();
