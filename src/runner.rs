@@ -361,10 +361,32 @@ fn resolve_saved(reg: &Registry, path: &Path) -> anyhow::Result<toml::Table> {
 }
 
 /// The resolved config without `train.steps`, which a resume may raise to train longer.
+/// `key: saved → now` for every setting that differs between two resolved configs.
+fn table_diffs(prefix: &str, was: &toml::Table, now: &toml::Table, out: &mut Vec<String>) {
+    let mut keys: Vec<&String> = was.keys().chain(now.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    for k in keys {
+        let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        match (was.get(k), now.get(k)) {
+            (Some(toml::Value::Table(a)), Some(toml::Value::Table(b))) => table_diffs(&path, a, b, out),
+            (a, b) if a != b => {
+                let show = |v: Option<&toml::Value>| v.map_or("(unset)".to_string(), |v| v.to_string());
+                out.push(format!("{path}: saved {} → now {}", show(a), show(b)));
+            }
+            _ => {}
+        }
+    }
+}
+
 fn comparable(t: &toml::Table) -> toml::Table {
     let mut t = t.clone();
     if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
         tr.remove("steps");
+    }
+    // Where the run lives is not what it is (a moved or copied run directory resumes).
+    if let Some(toml::Value::Table(o)) = t.get_mut("output") {
+        o.remove("dir");
     }
     // Threading changes no number (tests: det-serial, norl's parallel_changes_no_number).
     for section in ["agent", "representation"] {
@@ -404,11 +426,15 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
     let prog = if opts.resume && config_path.exists() {
         let prev =
             resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
-        if comparable(&prev) != comparable(&cfg.to_toml()) {
+        let (was, now) = (comparable(&prev), comparable(&cfg.to_toml()));
+        if was != now {
+            let mut diffs = Vec::new();
+            table_diffs("", &was, &now, &mut diffs);
             bail!(
-                "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume); \
+                "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume): {}; \
                  compare it with `goalspace check`, or use --overwrite to start over",
-                config_path.display()
+                config_path.display(),
+                diffs.join(", ")
             );
         }
         let prog = load_checkpoint(&dir, &mut p)

@@ -306,6 +306,7 @@ fn crash_after_checkpoint_then_resume_matches_an_uninterrupted_run() {
     let o = run_small(&cut, &["--resume", "--set", "agent.batch_size=16"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("config.toml"), "{}", text(&o).1);
+    assert!(text(&o).1.contains("agent.batch_size: saved 32 → now 16"), "{}", text(&o).1);
     // Thread settings are not: they change no number.
     let o = run_small(&cut, &["--resume", "--set", "agent.parallel=false"]);
     assert!(o.status.success(), "{}", text(&o).1);
