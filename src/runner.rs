@@ -360,7 +360,6 @@ fn resolve_saved(reg: &Registry, path: &Path) -> anyhow::Result<toml::Table> {
     Ok(m.runs(reg).map_err(|p| anyhow::anyhow!("{p}"))?.remove(0).to_toml())
 }
 
-/// The resolved config without `train.steps`, which a resume may raise to train longer.
 /// `key: saved → now` for every setting that differs between two resolved configs.
 fn table_diffs(prefix: &str, was: &toml::Table, now: &toml::Table, out: &mut Vec<String>) {
     let mut keys: Vec<&String> = was.keys().chain(now.keys()).collect();
@@ -379,6 +378,20 @@ fn table_diffs(prefix: &str, was: &toml::Table, now: &toml::Table, out: &mut Vec
     }
 }
 
+/// Settings `now` has that the saved file does not spell out: added to the code since the run
+/// started, so a resume takes their defaults (which may not be what the run did before).
+fn missing_keys(prefix: &str, saved: &toml::Table, now: &toml::Table, out: &mut Vec<String>) {
+    for (k, v) in now {
+        let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        match (saved.get(k), v) {
+            (None, v) => out.push(format!("{path} = {v}")),
+            (Some(toml::Value::Table(a)), toml::Value::Table(b)) => missing_keys(&path, a, b, out),
+            _ => {}
+        }
+    }
+}
+
+/// The resolved config without `train.steps`, which a resume may raise to train longer.
 fn comparable(t: &toml::Table) -> toml::Table {
     let mut t = t.clone();
     if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
@@ -435,6 +448,17 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
                  compare it with `goalspace check`, or use --overwrite to start over",
                 config_path.display(),
                 diffs.join(", ")
+            );
+        }
+        let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
+        let mut added = Vec::new();
+        missing_keys("", &raw, &now, &mut added);
+        if !added.is_empty() {
+            eprintln!(
+                "warning: {} does not name {} (settings added since the run started); resuming with {}",
+                config_path.display(),
+                if added.len() == 1 { "this setting" } else { "these settings" },
+                added.join(", ")
             );
         }
         let prog = load_checkpoint(&dir, &mut p)

@@ -846,9 +846,12 @@ fn resume_accepts_a_run_from_before_a_new_setting_at_its_default() {
     let cfg = run_dir(&d).join("config.toml");
     let text_now = std::fs::read_to_string(&cfg).unwrap();
     assert!(text_now.contains("partition = \"auto\""), "{text_now}");
-    std::fs::write(&cfg, text_now.replace("\"auto\"", "\"\"")).unwrap();
+    // As written before `partition_targets` existed, too: the resume says it takes the default.
+    let old = text_now.replace("\"auto\"", "\"\"").replace("partition_targets = true\n", "");
+    std::fs::write(&cfg, old).unwrap();
     let o = run_small(&d, &[&norl[..], &["--resume", "--set", "train.steps=1800"]].concat());
     assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).1.contains("resuming with representation.partition_targets = true"), "{}", text(&o).1);
 }
 
 fn rrd_info(file: &Path) -> String {
