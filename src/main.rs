@@ -233,6 +233,9 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Denormals flushed to zero, as in the reference's TensorFlow (DIFFERENCES.md): the numbers
+    // of every command are computed on this thread or in its mode.
+    goalspace_core::flush_denormals();
     let cli = Cli::parse();
     let reg = registry();
     match cli.cmd {

@@ -55,7 +55,7 @@ impl<T: Copy> Auto<T> {
     }
 }
 
-pub use par::both;
+pub use par::{both, flush_denormals};
 
 /// A sink that drops everything (benchmarks, tests).
 pub struct NoMetrics;

@@ -24,11 +24,52 @@ const DONE: u8 = 3;
 
 type Job = *mut (dyn FnMut() + Send + 'static);
 
+/// The x86 MXCSR bits that flush denormal results to zero (FTZ, bit 15) and read denormal inputs
+/// as zero (DAZ, bit 6).
+#[cfg(target_arch = "x86_64")]
+const FTZ_DAZ: u32 = 0x8040;
+
+/// This thread's floating-point control word (0 where there is none to read).
+pub fn fp_mode() -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let mut csr: u32 = 0;
+        // SAFETY: stmxcsr stores the 32-bit control register to the given address.
+        unsafe { std::arch::asm!("stmxcsr [{}]", in(reg) &mut csr, options(nostack, preserves_flags)) };
+        csr
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    0
+}
+
+/// Set this thread's floating-point control word (a value `fp_mode` returned).
+pub fn set_fp_mode(csr: u32) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: ldmxcsr loads a control word read by stmxcsr (possibly with FTZ/DAZ set), which
+    // changes rounding of denormals only; no exception is unmasked.
+    unsafe {
+        std::arch::asm!("ldmxcsr [{}]", in(reg) &csr, options(nostack, preserves_flags))
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = csr;
+}
+
+/// Flush denormals to zero on this thread (and on the helper while it runs this thread's jobs),
+/// as TensorFlow's CPU kernels do for the reference. Without it a long run slows down ≈ 2×: Adam's
+/// second moments of rarely-used weights decay into the denormal range, where every operation on
+/// them takes ≈ 100 cycles (measured: 48 % of an ant run's time in Adam at 450k steps).
+pub fn flush_denormals() {
+    #[cfg(target_arch = "x86_64")]
+    set_fp_mode(fp_mode() | FTZ_DAZ);
+}
+
 struct Helper {
     state: AtomicU8,
     /// Written by the claimant between CLAIMED and READY, read by the helper between READY and
     /// DONE: never both at once.
     job: UnsafeCell<Option<Job>>,
+    /// The claimant's floating-point mode, set on the helper for its job (same bits as serial).
+    mode: std::sync::atomic::AtomicU32,
     panicked: AtomicBool,
     /// None where no thread could be started: then `both` runs serially.
     thread: OnceLock<Option<Thread>>,
@@ -40,6 +81,7 @@ unsafe impl Sync for Helper {}
 static HELPER: Helper = Helper {
     state: AtomicU8::new(IDLE),
     job: UnsafeCell::new(None),
+    mode: std::sync::atomic::AtomicU32::new(0),
     panicked: AtomicBool::new(false),
     thread: OnceLock::new(),
 };
@@ -69,6 +111,7 @@ fn helper_loop(h: &'static Helper) {
         // SAFETY: READY means the claimant stored a job that stays alive until we say DONE.
         let job = unsafe { (*h.job.get()).take() };
         if let Some(job) = job {
+            set_fp_mode(h.mode.load(Ordering::Relaxed));
             // SAFETY: as above; the claimant waits for DONE before its closure goes out of scope.
             let f = unsafe { &mut *job };
             if catch_unwind(AssertUnwindSafe(f)).is_err() {
@@ -103,6 +146,7 @@ pub fn both(parallel: bool, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
     // longer touches `call`, before `call` (and what `b` borrows) goes out of scope.
     let ptr: Job = unsafe { std::mem::transmute(ptr) };
     unsafe { *h.job.get() = Some(ptr) };
+    h.mode.store(fp_mode(), Ordering::Relaxed);
     h.state.store(READY, Ordering::Release);
     thread.unpark();
     let ra = catch_unwind(AssertUnwindSafe(a));
@@ -154,6 +198,22 @@ mod tests {
         let mut v = 0;
         both(true, || {}, || v = 7);
         assert_eq!(v, 7);
+        // The helper computes in the caller's floating-point mode: a denormal result is kept
+        // by default and flushed after `flush_denormals`, on both halves alike.
+        let tiny = std::hint::black_box(1e-20f32);
+        for flush in [false, true] {
+            std::thread::scope(|s| {
+                s.spawn(move || {
+                    if flush {
+                        super::flush_denormals();
+                    }
+                    let (mut a, mut b) = (1.0f32, 1.0f32);
+                    both(true, || a = tiny * tiny, || b = tiny * tiny);
+                    assert_eq!(a.to_bits(), b.to_bits());
+                    assert_eq!(a == 0.0, flush, "1e-40 is a denormal unless flushed: {a:e}");
+                });
+            });
+        }
         std::thread::scope(|s| {
             for t in 0..4u64 {
                 s.spawn(move || {
