@@ -45,6 +45,8 @@ pub struct CpcConfig {
     pub lr: f32,
     pub f_hidden: Vec<usize>,
     pub phi_hidden: Vec<usize>,
+    /// f's and φ's passes and Adam steps on two threads (`goalspace_core::both`; same numbers).
+    pub parallel: bool,
 }
 
 impl Default for CpcConfig {
@@ -62,6 +64,7 @@ impl Default for CpcConfig {
             lr: 1e-4,
             f_hidden: vec![100, 100],
             phi_hidden: vec![400, 300],
+            parallel: true,
         }
     }
 }
@@ -121,6 +124,11 @@ pub struct Cpc {
     d_f: Vec<f32>,
     d_psi: Vec<f32>,
     d_w: Vec<f32>,
+    // Scratch: f's outputs [starts; targets], the predictions, one distance's argument and gradient.
+    fo: Vec<f32>,
+    pred: Vec<f32>,
+    zbuf: Vec<f32>,
+    gbuf: Vec<f32>,
 }
 
 impl Cpc {
@@ -160,6 +168,10 @@ impl Cpc {
             d_f: Vec::new(),
             d_psi: Vec::new(),
             d_w: Vec::new(),
+            fo: Vec::new(),
+            pred: Vec::new(),
+            zbuf: Vec::new(),
+            gbuf: Vec::new(),
         })
     }
 
@@ -183,30 +195,45 @@ impl Cpc {
         for i in 0..b {
             self.f_in.extend_from_slice(batch.state_at(i, self.horizon[i]));
         }
-        let fo = self.st.f.forward(&self.f_in, None, 2 * b).to_vec();
         self.phi_in.clear();
         for i in 0..b {
             self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
             self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
         }
-        let po = self.st.phi.forward(&self.phi_in, None, b);
+        {
+            let (f, phi, f_in, phi_in) = (&mut self.st.f, &mut self.st.phi, &self.f_in, &self.phi_in);
+            goalspace_core::both(
+                self.cfg.parallel,
+                || {
+                    f.forward(f_in, None, 2 * b);
+                },
+                || {
+                    phi.forward(phi_in, None, b);
+                },
+            );
+        }
+        self.fo.clear();
+        self.fo.extend_from_slice(self.st.f.output());
+        let po = self.st.phi.output();
         self.psi.clear();
-        self.psi.extend(fo[..b * gd].iter().zip(po).map(|(a, p)| a + p));
-        let tg = &fo[b * gd..];
+        self.psi.extend(self.fo[..b * gd].iter().zip(po).map(|(a, p)| a + p));
+        let tg = &self.fo[b * gd..];
         // The prediction each target is scored against: ψ_b itself, or W_k ψ_b + c_k.
-        let pred: Vec<f32> = if dot {
+        self.pred.clear();
+        if dot {
             let wo = self.st.w.forward(&self.psi, None, b);
-            (0..b)
-                .flat_map(|i| {
-                    let o = i * c * gd + (self.horizon[i] - 1) * gd;
-                    wo[o..o + gd].to_vec()
-                })
-                .collect()
+            for i in 0..b {
+                let o = i * c * gd + (self.horizon[i] - 1) * gd;
+                self.pred.extend_from_slice(&wo[o..o + gd]);
+            }
         } else {
-            self.psi.clone()
-        };
+            self.pred.extend_from_slice(&self.psi);
+        }
+        let pred = &self.pred;
         // Energies E(i, j), then softmax over j.
-        let (mut z, mut g) = (vec![0.0; gd], vec![0.0; gd]);
+        self.zbuf.resize(gd, 0.0);
+        self.gbuf.resize(gd, 0.0);
+        let (z, g) = (&mut self.zbuf, &mut self.gbuf);
         self.scores.clear();
         self.scores.resize(b * b, 0.0);
         for i in 0..b {
@@ -217,7 +244,7 @@ impl Cpc {
                     for q in 0..gd {
                         z[q] = pred[i * gd + q] - tg[j * gd + q];
                     }
-                    -distance(&z, tau, kappa, &mut g)
+                    -distance(z, tau, kappa, g)
                 };
             }
         }
@@ -247,7 +274,7 @@ impl Cpc {
                     for q in 0..gd {
                         z[q] = pred[i * gd + q] - tg[j * gd + q];
                     }
-                    distance(&z, tau, kappa, &mut g);
+                    distance(z, tau, kappa, g);
                     // E = −D(ψ_i − t_j).
                     for q in 0..gd {
                         self.d_psi[i * gd + q] -= ds * g[q];
@@ -272,13 +299,19 @@ impl Cpc {
         for i in 0..b * gd {
             self.d_f[i] += self.d_psi[i];
         }
-        self.st.phi.zero_grad();
-        self.st.phi.backward(&self.d_psi, true, false);
-        self.st.f.zero_grad();
         // f's cache still holds [starts; targets].
-        let d_f = std::mem::take(&mut self.d_f);
-        self.st.f.backward(&d_f, true, false);
-        self.d_f = d_f;
+        let (f, phi, d_f, d_psi) = (&mut self.st.f, &mut self.st.phi, &self.d_f, &self.d_psi);
+        goalspace_core::both(
+            self.cfg.parallel,
+            || {
+                f.zero_grad();
+                f.backward(d_f, true, false);
+            },
+            || {
+                phi.zero_grad();
+                phi.backward(d_psi, true, false);
+            },
+        );
         CpcLoss { loss: loss / n, accuracy: hits as f32 / n }
     }
 
@@ -326,8 +359,9 @@ impl RepresentationLearner for Cpc {
         if !l.loss.is_finite() {
             return Err(Error::NonFinite { what: "cpc representation loss".into(), step: self.st.updates });
         }
-        self.st.f_opt.step(&mut self.st.f);
-        self.st.phi_opt.step(&mut self.st.phi);
+        let st = &mut self.st;
+        let (f, phi, f_opt, phi_opt) = (&mut st.f, &mut st.phi, &mut st.f_opt, &mut st.phi_opt);
+        goalspace_core::both(self.cfg.parallel, || f_opt.step(f), || phi_opt.step(phi));
         if self.cfg.energy == Energy::Dot {
             self.st.w_opt.step(&mut self.st.w);
         }
