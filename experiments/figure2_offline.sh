@@ -7,7 +7,7 @@
 # POINT_RUN: a trained HIRO + xy Point Maze run (its low level drives the random high level);
 # E2E_RUN / E2E_IMAGES_RUN: trained e2e runs (plain / images), scored on the same data with
 # --representation-from. Ant Maze data are uniform random actions (no trained ant low level
-# walks yet, see experiments/evidence/README.md). Each fit's output lands in $OUT/<tag>/ and
+# walked when the table was made, see experiments/evidence/README.md). Each fit's output lands in $OUT/<tag>/ and
 # its printout in $OUT/<tag>.txt; the script skips tags already done, so it resumes.
 set -euo pipefail
 G=${GOALSPACE:-target/release/goalspace}
