@@ -9,7 +9,8 @@
 //!   started at the identity; the paper: "worse").
 
 use crate::norl::{
-    Predictor, distance, draw_horizon, horizon_cdf, horizon_probs, predictor_nets, validate_predictor,
+    Predictor, backward_pair, distance, draw_horizon, forward_pair, horizon_cdf, horizon_probs,
+    predictor_nets, step_pair, validate_predictor,
 };
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
@@ -200,18 +201,12 @@ impl Cpc {
             self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
             self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
         }
-        {
-            let (f, phi, f_in, phi_in) = (&mut self.st.f, &mut self.st.phi, &self.f_in, &self.phi_in);
-            goalspace_core::both(
-                self.cfg.parallel,
-                || {
-                    f.forward(f_in, None, 2 * b);
-                },
-                || {
-                    phi.forward(phi_in, None, b);
-                },
-            );
-        }
+        forward_pair(
+            self.cfg.parallel,
+            (&mut self.st.f, &mut self.st.phi),
+            (&self.f_in, 2 * b),
+            (&self.phi_in, b),
+        );
         self.fo.clear();
         self.fo.extend_from_slice(self.st.f.output());
         let po = self.st.phi.output();
@@ -300,18 +295,7 @@ impl Cpc {
             self.d_f[i] += self.d_psi[i];
         }
         // f's cache still holds [starts; targets].
-        let (f, phi, d_f, d_psi) = (&mut self.st.f, &mut self.st.phi, &self.d_f, &self.d_psi);
-        goalspace_core::both(
-            self.cfg.parallel,
-            || {
-                f.zero_grad();
-                f.backward(d_f, true, false);
-            },
-            || {
-                phi.zero_grad();
-                phi.backward(d_psi, true, false);
-            },
-        );
+        backward_pair(self.cfg.parallel, (&mut self.st.f, &mut self.st.phi), &self.d_f, &self.d_psi);
         CpcLoss { loss: loss / n, accuracy: hits as f32 / n }
     }
 
@@ -360,8 +344,7 @@ impl RepresentationLearner for Cpc {
             return Err(Error::NonFinite { what: "cpc representation loss".into(), step: self.st.updates });
         }
         let st = &mut self.st;
-        let (f, phi, f_opt, phi_opt) = (&mut st.f, &mut st.phi, &mut st.f_opt, &mut st.phi_opt);
-        goalspace_core::both(self.cfg.parallel, || f_opt.step(f), || phi_opt.step(phi));
+        step_pair(self.cfg.parallel, (&mut st.f, &mut st.phi), (&mut st.f_opt, &mut st.phi_opt));
         if self.cfg.energy == Energy::Dot {
             self.st.w_opt.step(&mut self.st.w);
         }

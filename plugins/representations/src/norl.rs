@@ -255,6 +255,48 @@ pub(crate) fn predictor_nets(
     (f, phi)
 }
 
+/// f and φ forward on their inputs, side by side when `parallel` (shared by norl and cpc).
+pub(crate) fn forward_pair(
+    parallel: bool,
+    nets: (&mut Mlp, &mut Mlp),
+    f_in: (&[f32], usize),
+    phi_in: (&[f32], usize),
+) {
+    let (f, phi) = nets;
+    goalspace_core::both(
+        parallel,
+        || {
+            f.forward(f_in.0, None, f_in.1);
+        },
+        || {
+            phi.forward(phi_in.0, None, phi_in.1);
+        },
+    );
+}
+
+/// f's and φ's parameter gradients (zeroed first) from ∂loss/∂output through their last forward
+/// passes, side by side when `parallel`.
+pub(crate) fn backward_pair(parallel: bool, nets: (&mut Mlp, &mut Mlp), d_f: &[f32], d_phi: &[f32]) {
+    let (f, phi) = nets;
+    goalspace_core::both(
+        parallel,
+        || {
+            f.zero_grad();
+            f.backward(d_f, true, false);
+        },
+        || {
+            phi.zero_grad();
+            phi.backward(d_phi, true, false);
+        },
+    );
+}
+
+/// One Adam step on f and one on φ, side by side when `parallel`.
+pub(crate) fn step_pair(parallel: bool, nets: (&mut Mlp, &mut Mlp), opts: (&mut Adam, &mut Adam)) {
+    let ((f, phi), (f_opt, phi_opt)) = (nets, opts);
+    goalspace_core::both(parallel, || f_opt.step(f), || phi_opt.step(phi));
+}
+
 /// The cumulative distribution of P(k), for `draw_horizon`.
 pub(crate) fn horizon_cdf(p: &[f64]) -> Vec<f64> {
     p.iter()
@@ -444,18 +486,12 @@ impl Norl {
             self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
             self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
         }
-        {
-            let (f, phi, f_in, phi_in) = (&mut self.st.f, &mut self.st.phi, &self.f_in, &self.phi_in);
-            goalspace_core::both(
-                self.cfg.parallel,
-                || {
-                    f.forward(f_in, None, rows);
-                },
-                || {
-                    phi.forward(phi_in, None, b);
-                },
-            );
-        }
+        forward_pair(
+            self.cfg.parallel,
+            (&mut self.st.f, &mut self.st.phi),
+            (&self.f_in, rows),
+            (&self.phi_in, b),
+        );
         let (fo, po) = (self.st.f.output(), self.st.phi.output());
         self.psi.clear();
         for i in 0..b * gd {
@@ -589,14 +625,20 @@ impl Norl {
             self.f_in.extend_from_slice(seg.state_at(i, ki));
         }
         // Scratch, no per-step allocation: e2 = [f(s_t); f(s_{t+k})], psi = ψ.
-        self.e2.clear();
-        self.e2.extend_from_slice(self.st.f.forward(&self.f_in, None, 2 * b));
         self.phi_in.clear();
         for i in 0..b {
             self.phi_in.extend_from_slice(&seg.actions[i * c * ad..(i + 1) * c * ad]);
             self.phi_in.extend_from_slice(&seg.start[i * od..(i + 1) * od]);
         }
-        let po = self.st.phi.forward(&self.phi_in, None, b);
+        forward_pair(
+            self.cfg.parallel,
+            (&mut self.st.f, &mut self.st.phi),
+            (&self.f_in, 2 * b),
+            (&self.phi_in, b),
+        );
+        self.e2.clear();
+        self.e2.extend_from_slice(self.st.f.output());
+        let po = self.st.phi.output();
         self.psi.clear();
         self.psi.extend(self.e2[..b * gd].iter().zip(po).map(|(a, p)| a + p));
         let (f_t, f_k) = self.e2.split_at(b * gd);
@@ -655,18 +697,7 @@ impl Norl {
     fn backprop(&mut self, batch: &SegmentBatch) -> f32 {
         let (loss, _, _) = self.loss(batch);
         // φ's cache holds this batch; f's cache holds [starts; targets (; negatives)].
-        let (f, phi, d_f, d_phi) = (&mut self.st.f, &mut self.st.phi, &self.d_f, &self.d_phi);
-        goalspace_core::both(
-            self.cfg.parallel,
-            || {
-                f.zero_grad();
-                f.backward(d_f, true, false);
-            },
-            || {
-                phi.zero_grad();
-                phi.backward(d_phi, true, false);
-            },
-        );
+        backward_pair(self.cfg.parallel, (&mut self.st.f, &mut self.st.phi), &self.d_f, &self.d_phi);
         loss
     }
 
@@ -720,8 +751,7 @@ impl RepresentationLearner for Norl {
             return Err(Error::NonFinite { what: "norl representation loss".into(), step: self.st.updates });
         }
         let st = &mut self.st;
-        let (f, phi, f_opt, phi_opt) = (&mut st.f, &mut st.phi, &mut st.f_opt, &mut st.phi_opt);
-        goalspace_core::both(self.cfg.parallel, || f_opt.step(f), || phi_opt.step(phi));
+        step_pair(self.cfg.parallel, (&mut st.f, &mut st.phi), (&mut st.f_opt, &mut st.phi_opt));
         self.st.updates += 1;
         metrics.record("repr/loss", loss as f64);
         Ok(())
