@@ -88,12 +88,9 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--repr-set {raw}: {e}"))?;
         rs.insert(k, serde_json::to_value(v)?);
     }
-    let mut rsettings = reg
+    let rsettings = reg
         .resolve(goalspace_core::Kind::Representation, repr, serde_json::Value::Object(rs))
         .map_err(|e| anyhow::anyhow!("{}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; ")))?;
-    if serial && let Some(p) = rsettings.get_mut("parallel").filter(|p| p.is_boolean()) {
-        *p = serde_json::Value::Bool(false);
-    }
     let cfg = RunConfig {
         env: Section {
             name: env_name.into(),
@@ -107,6 +104,8 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         output: OutputConfig::default(),
         overrides: vec![],
     };
+    // --serial: the representation's threads off too (the agent's come from `hcfg`).
+    let cfg = if serial { crate::sweep::single_threaded(&cfg) } else { cfg };
     let mut p = build(reg, &cfg)?;
     let spec = p.env.spec().clone();
     let mut init = rng_stream(0, 99);

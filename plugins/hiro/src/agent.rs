@@ -270,7 +270,7 @@ impl Hiro {
             hidden: cfg.hidden.clone(),
             delayed_actor: cfg.delayed_actor,
         };
-        let low = Td3::new(
+        let mut low = Td3::new(
             od,
             gd,
             env.action.clone(),
@@ -290,7 +290,7 @@ impl Hiro {
                 m
             }
         };
-        let meta = Td3::new(
+        let mut meta = Td3::new(
             meta_mask.len(),
             td,
             goal_space.clone(),
@@ -298,7 +298,6 @@ impl Hiro {
             settings(cfg.meta_actor_lr, cfg.meta_critic_lr, cfg.meta_gamma),
             rng,
         );
-        let (mut low, mut meta) = (low, meta);
         (low.parallel, meta.parallel) = (cfg.parallel, cfg.parallel);
         let p = Persist {
             low,
