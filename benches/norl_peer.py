@@ -43,7 +43,7 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--variant", choices=["reference", "paper"], default="reference")
     ap.add_argument("--no-partition-targets", dest="partition_targets", action="store_false",
-                    help="paper: the log-partition over the other segments' states only (eq. 11 literally)")
+                    help="paper: the log-partition over the other segments' states only (eq. 15 literally)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)

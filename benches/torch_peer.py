@@ -19,6 +19,7 @@ import torch.nn.functional as F
 OBS, ACT, GOAL, TASK, C, K, B, H = 7, 2, 2, 2, 10, 10, 100, 300
 ACT_LO = torch.tensor([-1.0, -0.25])
 ACT_HI = torch.tensor([1.0, 0.25])
+CRITIC_ACTION = "input_and_hidden"
 
 
 def init_linear(layer, out):
@@ -42,14 +43,18 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
+    """The reference's TD3 critic (spec §3.2): [s, g, a] in, a again after the first layer;
+    `--critic-action hidden` leaves a out of the input (goalspace's `critic_action = "hidden"`)."""
+
     def __init__(self, inp, act):
         super().__init__()
-        self.l1 = init_linear(nn.Linear(inp, H), False)
+        self.a_in = CRITIC_ACTION == "input_and_hidden"
+        self.l1 = init_linear(nn.Linear(inp + (act if self.a_in else 0), H), False)
         self.l2 = init_linear(nn.Linear(H + act, H), False)
         self.l3 = init_linear(nn.Linear(H, 1), True)
 
     def forward(self, x, a):
-        h = F.relu(self.l1(x))
+        h = F.relu(self.l1(torch.cat([x, a], 1) if self.a_in else x))
         return self.l3(F.relu(self.l2(torch.cat([h, a], 1)))).squeeze(1)
 
 
@@ -97,7 +102,10 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--threads", type=int, default=0)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--critic-action", choices=["input_and_hidden", "hidden"], default="input_and_hidden")
     args = ap.parse_args()
+    global CRITIC_ACTION
+    CRITIC_ACTION = args.critic_action
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)

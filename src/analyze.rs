@@ -25,6 +25,10 @@ pub struct Report {
     pub runs: usize,
     pub skipped: Vec<Skipped>,
     pub rows: Vec<Row>,
+    /// Per env, the label of its headline evaluation goal (the paper's single hard goal).
+    pub headline: BTreeMap<String, String>,
+    /// Per (env, representation, variant), the commits that trained its runs.
+    pub commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
     pub summary: PathBuf,
     pub figure: Option<PathBuf>,
 }
@@ -43,6 +47,36 @@ fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The headline goal's label (as the eval table writes goals) of the env a run's config.toml
+/// builds, or why it cannot be had.
+fn headline_of(reg: &goalspace_core::Registry, dir: &Path) -> Result<String, String> {
+    let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("config.toml: {e}"))?;
+    let t: toml::Table = text.parse().map_err(|e| format!("config.toml does not parse: {e}"))?;
+    let mut env = t.get("env").and_then(|v| v.as_table()).cloned().ok_or("config.toml has no [env]")?;
+    let name =
+        env.remove("name").and_then(|v| v.as_str().map(String::from)).ok_or("config.toml lacks env.name")?;
+    let settings = serde_json::to_value(&env).map_err(|e| e.to_string())?;
+    let env = reg.build_env(&name, settings).map_err(|e| e.to_string())?;
+    env.spec().task.headline().map(crate::runner::goal_label).ok_or("the env has no evaluation goal".into())
+}
+
+/// The commits that trained a run: provenance.json's segments, else the eval table's `commit`
+/// column; runs from before provenance say so.
+fn commits_of(dir: &Path) -> Vec<String> {
+    let from_prov = crate::provenance::Provenance::read(dir).map(|p| p.commits()).unwrap_or_default();
+    if !from_prov.is_empty() {
+        return from_prov;
+    }
+    let from_table = goalspace_analysis::read_parquet(&dir.join("eval.parquet")).ok().and_then(|df| {
+        let c = df.column("commit").ok()?.str().ok()?.clone();
+        let mut v: Vec<String> = c.iter().flatten().map(String::from).collect();
+        v.sort();
+        v.dedup();
+        Some(v)
+    });
+    from_table.filter(|v| !v.is_empty()).unwrap_or_else(|| vec!["unknown (no provenance)".into()])
 }
 
 fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
@@ -81,12 +115,21 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
 }
 
 /// Analyse every run under `dir`; write `out/summary.{parquet,csv}` and `out/figure3.png`.
-pub fn analyze(dir: &Path, out: &Path, reps: usize, seed: u64, figure: bool) -> anyhow::Result<Report> {
+pub fn analyze(
+    reg: &goalspace_core::Registry,
+    dir: &Path,
+    out: &Path,
+    reps: usize,
+    seed: u64,
+    figure: bool,
+) -> anyhow::Result<Report> {
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
     let mut skipped = Vec::new();
     let mut frames = Vec::new();
     let mut scoring: BTreeMap<String, (Scoring, std::collections::BTreeSet<i64>)> = BTreeMap::new();
+    let mut headline: BTreeMap<String, String> = BTreeMap::new();
+    let mut commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>> = BTreeMap::new();
     for d in dirs {
         let (meta, sc) = match meta_of(&d) {
             Ok(m) => m,
@@ -103,6 +146,24 @@ pub fn analyze(dir: &Path, out: &Path, reps: usize, seed: u64, figure: bool) -> 
             Ok(f) => {
                 let e = scoring.entry(meta.env.clone()).or_insert((sc, Default::default()));
                 e.1.insert(meta.seed);
+                match headline_of(reg, &d) {
+                    Ok(h) => match headline.get(&meta.env) {
+                        Some(prev) if *prev != h => eprintln!(
+                            "warning: {} has headline goal {h}, other {} runs {prev} (another maze scale?); \
+                             the table and figure use {prev}",
+                            d.display(),
+                            meta.env
+                        ),
+                        _ => {
+                            headline.entry(meta.env.clone()).or_insert(h);
+                        }
+                    },
+                    Err(why) => eprintln!("warning: no headline goal for {}: {why}", d.display()),
+                }
+                commits
+                    .entry((meta.env.clone(), meta.representation.clone(), meta.variant.clone()))
+                    .or_default()
+                    .extend(commits_of(&d));
                 frames.push(f);
             }
             Err(why) => skipped.push(Skipped { dir: d, why: format!("eval.parquet: {why}") }),
@@ -135,31 +196,71 @@ pub fn analyze(dir: &Path, out: &Path, reps: usize, seed: u64, figure: bool) -> 
                 )
             })
             .collect();
-        draw(&p, &rows, &labels)?;
+        draw(&p, &rows, &labels, &headline)?;
         Some(p)
     } else {
         None
     };
-    Ok(Report { runs, skipped, rows, summary: stem.with_extension("parquet"), figure: fig })
+    Ok(Report {
+        runs,
+        skipped,
+        rows,
+        headline,
+        commits,
+        summary: stem.with_extension("parquet"),
+        figure: fig,
+    })
 }
 
-/// The rows of the printed table: per method, the final step and the step with the best median.
-pub fn print_table(rows: &[Row]) {
+/// The goal an env's table row and panel report: its headline goal, or every goal pooled
+/// ("all") where the headline is unknown.
+fn shown_goal<'a>(headline: &'a BTreeMap<String, String>, env: &str) -> &'a str {
+    headline.get(env).map(String::as_str).unwrap_or("all")
+}
+
+/// The commits behind each group, with a warning where a group mixes several.
+pub fn print_commits(commits: &BTreeMap<(String, String, String), std::collections::BTreeSet<String>>) {
+    println!("commits per group:");
+    for ((env, rep, var), cs) in commits {
+        let list: Vec<&str> = cs.iter().map(String::as_str).collect();
+        println!("  {env} / {rep} / {var}: {}", list.join(", "));
+        if cs.len() > 1 {
+            println!(
+                "  warning: {env} / {rep} / {var} mixes {} commits; its numbers may not come from one code",
+                cs.len()
+            );
+        }
+    }
+}
+
+/// The rows of the printed table: per method, success at the env's headline goal at the final
+/// step and at the step with the best median (summary.csv keeps every goal and "all").
+pub fn print_table(rows: &[Row], headline: &BTreeMap<String, String>) {
     let mut by: BTreeMap<(String, String, String), Vec<&Row>> = BTreeMap::new();
-    for r in rows.iter().filter(|r| r.eval_goal == "all") {
+    for r in rows.iter().filter(|r| r.eval_goal == shown_goal(headline, &r.env)) {
         by.entry((r.env.clone(), r.representation.clone(), r.variant.clone())).or_default().push(r);
     }
     println!(
-        "{:<22} {:<14} {:<22} {:>5} {:>9} {:>3} {:>7} {:>15} {:>6} {:>21}",
-        "env", "representation", "variant", "at", "step", "n", "median", "[p30, p70]", "mean", "IQM [95% CI]"
+        "{:<22} {:<14} {:<22} {:<12} {:>5} {:>9} {:>3} {:>7} {:>15} {:>6} {:>21}",
+        "env",
+        "representation",
+        "variant",
+        "goal",
+        "at",
+        "step",
+        "n",
+        "median",
+        "[p30, p70]",
+        "mean",
+        "IQM [95% CI]"
     );
     for ((env, rep, var), rs) in by {
         let last = rs.iter().max_by_key(|r| r.step).unwrap();
         let best = rs.iter().max_by(|a, b| a.median.total_cmp(&b.median).then(b.step.cmp(&a.step))).unwrap();
         for (at, r) in [("final", last), ("best", best)] {
             println!(
-                "{env:<22} {rep:<14} {var:<22} {at:>5} {:>9} {:>3} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]",
-                r.step, r.n, r.median, r.p30, r.p70, r.mean, r.iqm, r.iqm_low, r.iqm_high
+                "{env:<22} {rep:<14} {var:<22} {:<12} {at:>5} {:>9} {:>3} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]",
+                r.eval_goal, r.step, r.n, r.median, r.p30, r.p70, r.mean, r.iqm, r.iqm_low, r.iqm_high
             );
         }
     }
@@ -207,7 +308,12 @@ const PALETTE: [RGBColor; 8] = [
 /// over seeds as a line with its p30–p70 band, steps on the x axis. Text (titles, the success
 /// rule, threshold, maze scale, seed count, legend) needs a font; without one the panels are
 /// drawn bare and the captions are written to `figure3.txt` beside the PNG.
-fn draw(path: &Path, rows: &[Row], labels: &BTreeMap<String, String>) -> anyhow::Result<()> {
+fn draw(
+    path: &Path,
+    rows: &[Row],
+    labels: &BTreeMap<String, String>,
+    headline: &BTreeMap<String, String>,
+) -> anyhow::Result<()> {
     let err = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
     let text = load_font();
     let envs: Vec<String> = labels.keys().cloned().collect();
@@ -224,12 +330,13 @@ fn draw(path: &Path, rows: &[Row], labels: &BTreeMap<String, String>) -> anyhow:
     let panels = root.split_evenly((nrows, cols));
     let mut captions = Vec::new();
     for (env, panel) in envs.iter().zip(panels.iter()) {
-        let rs: Vec<&Row> = rows.iter().filter(|r| &r.env == env && r.eval_goal == "all").collect();
+        let goal = shown_goal(headline, env);
+        let rs: Vec<&Row> = rows.iter().filter(|r| &r.env == env && r.eval_goal == goal).collect();
         let xmax = rs.iter().map(|r| r.step).max().unwrap_or(1).max(1) as f64;
         let mut b = ChartBuilder::on(panel);
         b.margin(8);
         if text {
-            b.caption(format!("{env}  ({})", labels[env]), ("sans-serif", 13))
+            b.caption(format!("{env}, goal {goal}  ({})", labels[env]), ("sans-serif", 13))
                 .x_label_area_size(28)
                 .y_label_area_size(34);
         }
@@ -244,7 +351,7 @@ fn draw(path: &Path, rows: &[Row], labels: &BTreeMap<String, String>) -> anyhow:
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
         }
-        captions.push(format!("{env}: {}", labels[env]));
+        captions.push(format!("{env}, goal {goal}: {}", labels[env]));
         for (k, m) in methods.iter().enumerate() {
             let mut pts: Vec<&&Row> =
                 rs.iter().filter(|r| (&r.representation, &r.variant) == (&m.0, &m.1)).collect();

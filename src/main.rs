@@ -6,6 +6,7 @@ mod figure;
 mod fit;
 mod manifest;
 mod perturb;
+mod provenance;
 mod repr_cmd;
 mod rr;
 mod runner;
@@ -361,14 +362,14 @@ fn main() -> ExitCode {
                 }
             };
             if dry_run {
-                sweep::dry_run(&runs);
+                sweep::dry_run(&reg, &runs);
                 return ExitCode::SUCCESS;
             }
-            match sweep::run(&runs, jobs) {
+            match sweep::run(&reg, &runs, jobs) {
                 Ok(st) => {
                     let failed = st
                         .iter()
-                        .filter(|s| s.state.starts_with("FAILED") || s.state.starts_with("failed"))
+                        .filter(|s| ["FAILED", "failed", "CONFLICT"].iter().any(|p| s.state.starts_with(p)))
                         .count();
                     for (i, s) in st.iter().enumerate() {
                         println!(
@@ -390,13 +391,17 @@ fn main() -> ExitCode {
         }
         Cmd::Analyze { dir, out, bootstrap, seed, no_figure } => {
             let out = out.unwrap_or_else(|| dir.clone());
-            match analyze::analyze(&dir, &out, bootstrap, seed, !no_figure) {
+            match analyze::analyze(&reg, &dir, &out, bootstrap, seed, !no_figure) {
                 Ok(rep) => {
                     println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
                     for s in &rep.skipped {
                         println!("left out: {}: {}", s.dir.display(), s.why);
                     }
-                    analyze::print_table(&rep.rows);
+                    for (env, g) in &rep.headline {
+                        println!("{env}: headline goal {g}");
+                    }
+                    analyze::print_table(&rep.rows, &rep.headline);
+                    analyze::print_commits(&rep.commits);
                     println!("wrote {} (and .csv)", rep.summary.display());
                     if let Some(m) = bench::peak_rss_mib() {
                         println!("peak resident memory {m:.0} MiB");

@@ -191,7 +191,8 @@ const SECTIONS: [&str; 6] = ["env", "agent", "representation", "train", "output"
 pub struct Manifest {
     pub path: PathBuf,
     figment: Figment,
-    sweep: Vec<(String, Vec<toml::Value>)>,
+    /// One grid per `[sweep]` table (`[[sweep]]` gives several, run one after another).
+    sweep: Vec<Vec<(String, Vec<toml::Value>)>>,
 }
 
 impl Manifest {
@@ -224,72 +225,87 @@ impl Manifest {
             }
         }
         let mut sweep = Vec::new();
-        if let Some(s) = top.get("sweep") {
-            match s.as_dict() {
-                Some(d) => {
-                    // `"train.seed" = [..]` in a file is one quoted key; `--set sweep.train.seed=[..]`
-                    // and GOALSPACE_SWEEP__… arrive as nested tables. Flatten those to key paths;
-                    // they win over the file's entry for the same path.
-                    let mut flat: Vec<(String, figment::value::Value)> = Vec::new();
-                    fn nested(
-                        prefix: &str,
-                        v: &figment::value::Value,
-                        out: &mut Vec<(String, figment::value::Value)>,
-                    ) {
-                        match v.as_dict() {
-                            Some(d) => {
-                                for (k, v) in d {
-                                    nested(&format!("{prefix}.{k}"), v, out);
-                                }
-                            }
-                            None => out.push((prefix.to_string(), v.clone())),
+        // One grid from one sweep table; `at` is its key path for messages ("sweep", "sweep[1]").
+        let grid = |d: &Dict, at: &str, problems: &mut Vec<Problem>| {
+            let mut sweep: Vec<(String, Vec<toml::Value>)> = Vec::new();
+            // `"train.seed" = [..]` in a file is one quoted key; `--set sweep.train.seed=[..]`
+            // and GOALSPACE_SWEEP__… arrive as nested tables. Flatten those to key paths;
+            // they win over the file's entry for the same path.
+            let mut flat: Vec<(String, figment::value::Value)> = Vec::new();
+            fn nested(
+                prefix: &str,
+                v: &figment::value::Value,
+                out: &mut Vec<(String, figment::value::Value)>,
+            ) {
+                match v.as_dict() {
+                    Some(d) => {
+                        for (k, v) in d {
+                            nested(&format!("{prefix}.{k}"), v, out);
                         }
                     }
-                    let mut from_nested = Vec::new();
-                    for (k, v) in d {
-                        if v.as_dict().is_some() {
-                            nested(k, v, &mut from_nested);
-                        } else {
-                            flat.push((k.clone(), v.clone()));
-                        }
-                    }
-                    for (k, v) in from_nested {
-                        flat.retain(|(f, _)| f != &k);
-                        flat.push((k, v));
-                    }
-                    for (k, v) in &flat {
-                        let key = format!("sweep.{k}");
-                        let src = source_of(&figment, &key, &file);
-                        let vals: Option<Vec<toml::Value>> = v
-                            .as_array()
-                            .map(|a| a.iter().filter_map(|x| x.deserialize::<toml::Value>().ok()).collect());
-                        match vals {
-                            Some(vs) if !vs.is_empty() => {
-                                if k == "sweep" || !SECTIONS[..5].contains(&k.split('.').next().unwrap_or(""))
-                                {
-                                    problems.push(Problem {
+                    None => out.push((prefix.to_string(), v.clone())),
+                }
+            }
+            let mut from_nested = Vec::new();
+            for (k, v) in d {
+                if v.as_dict().is_some() {
+                    nested(k, v, &mut from_nested);
+                } else {
+                    flat.push((k.clone(), v.clone()));
+                }
+            }
+            for (k, v) in from_nested {
+                flat.retain(|(f, _)| f != &k);
+                flat.push((k, v));
+            }
+            for (k, v) in &flat {
+                let key = format!("{at}.{k}");
+                let src = source_of(&figment, &key, &file);
+                let vals: Option<Vec<toml::Value>> = v
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.deserialize::<toml::Value>().ok()).collect());
+                match vals {
+                    Some(vs) if !vs.is_empty() => {
+                        if k == "sweep" || !SECTIONS[..5].contains(&k.split('.').next().unwrap_or("")) {
+                            problems.push(Problem {
                                         path: key,
                                         source: src,
                                         message: "a sweep key must be a quoted key path into env, agent, representation, train or output, e.g. \"train.seed\" = [0, 1, 2]".into(),
                                     });
-                                } else {
-                                    sweep.push((k.clone(), vs));
-                                }
-                            }
-                            _ => problems.push(Problem {
-                                path: key,
-                                source: src,
-                                message: "must be a non-empty list of values".into(),
-                            }),
+                        } else {
+                            sweep.push((k.clone(), vs));
                         }
                     }
+                    _ => problems.push(Problem {
+                        path: key,
+                        source: src,
+                        message: "must be a non-empty list of values".into(),
+                    }),
                 }
-                None => problems.push(Problem {
-                    path: "sweep".into(),
-                    source: source_of(&figment, "sweep", &file),
-                    message: "must be a table of key path = [values]".into(),
-                }),
             }
+
+            sweep
+        };
+        match top.get("sweep") {
+            None => {}
+            Some(s) if s.as_dict().is_some() => {
+                let g = grid(s.as_dict().unwrap(), "sweep", &mut problems);
+                sweep.push(g);
+            }
+            Some(s)
+                if s.as_array().is_some_and(|a| !a.is_empty() && a.iter().all(|t| t.as_dict().is_some())) =>
+            {
+                for (i, t) in s.as_array().unwrap().iter().enumerate() {
+                    let g = grid(t.as_dict().unwrap(), &format!("sweep[{i}]"), &mut problems);
+                    sweep.push(g);
+                }
+            }
+            Some(_) => problems.push(Problem {
+                path: "sweep".into(),
+                source: source_of(&figment, "sweep", &file),
+                message: "must be a table of key path = [values], or an array of such tables ([[sweep]])"
+                    .into(),
+            }),
         }
         if !problems.is_empty() {
             return Err(Problems(problems));
@@ -300,18 +316,23 @@ impl Manifest {
     /// Every run of the manifest: one without a sweep, the cartesian product of the sweep's lists
     /// with one.
     pub fn runs(&self, registry: &Registry) -> Result<Vec<RunConfig>, Problems> {
-        let mut combos: Vec<Vec<(String, toml::Value)>> = vec![vec![]];
-        for (k, vals) in &self.sweep {
-            combos = combos
-                .into_iter()
-                .flat_map(|c| {
-                    vals.iter().map(move |v| {
-                        let mut c = c.clone();
-                        c.push((k.clone(), v.clone()));
-                        c
+        let mut combos: Vec<Vec<(String, toml::Value)>> = Vec::new();
+        let no_grid = vec![vec![]];
+        for grid in if self.sweep.is_empty() { &no_grid } else { &self.sweep } {
+            let mut g: Vec<Vec<(String, toml::Value)>> = vec![vec![]];
+            for (k, vals) in grid {
+                g = g
+                    .into_iter()
+                    .flat_map(|c| {
+                        vals.iter().map(move |v| {
+                            let mut c = c.clone();
+                            c.push((k.clone(), v.clone()));
+                            c
+                        })
                     })
-                })
-                .collect();
+                    .collect();
+            }
+            combos.extend(g);
         }
         let mut out = Vec::new();
         let mut problems = Vec::new();
@@ -480,10 +501,18 @@ fn resolve(
         output.experiment =
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or("experiment".into());
     }
+    // `~/…` is the user's home (campaign outputs live outside any checkout).
+    if let Some(rest) = output.dir.strip_prefix("~/")
+        && let Some(home) = std::env::var_os("HOME")
+    {
+        output.dir = Path::new(&home).join(rest).display().to_string();
+    }
     if output.variant.is_empty() {
+        // The seed has its own directory level, and how long a run trains is not what it is (a
+        // run resumed with more steps keeps its directory).
         let parts: Vec<String> = overrides
             .iter()
-            .filter(|(k, _)| k != "train.seed")
+            .filter(|(k, _)| k != "train.seed" && k != "train.steps")
             .map(|(k, v)| format!("{k}={}", plain(v)))
             .collect();
         output.variant = if parts.is_empty() { "default".into() } else { sanitize(&parts.join(",")) };

@@ -37,6 +37,14 @@ pub fn perturb(
         );
     };
     let [ix, iy] = spec.obs.xy;
+    if spec.obs.mask[ix] == 0.0 || spec.obs.mask[iy] == 0.0 {
+        bail!(
+            "perturb moves the ant's x,y in the observation, which the Images variant of {} hides from the \
+             networks (its top-down view would have to be redrawn for the move to be seen): run it on the \
+             task without images",
+            spec.name
+        );
+    }
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(cfg.train.seed, 91);
     let mut states = Vec::new();
@@ -116,8 +124,15 @@ pub fn perturb(
     let stem = run.join("perturb");
     write_table(&stem, table)?;
     let (am, bm) = (ant_sum / count.max(1) as f64, block_sum / count.max(1) as f64);
+    if !(am > 0.0 && am.is_finite() && bm.is_finite()) {
+        bail!(
+            "f does not move when the ant's x,y move (mean shift {am}, block {bm}): the sensitivity ratio \
+             is undefined for this representation (table written to {})",
+            stem.with_extension("csv").display()
+        );
+    }
     Ok(PerturbReport {
-        ratio: if am > 0.0 { bm / am } else { f64::INFINITY },
+        ratio: bm / am,
         ant_mean: am,
         block_mean: bm,
         table: stem.with_extension("parquet"),

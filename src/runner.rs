@@ -1,9 +1,10 @@
 //! The training/evaluation loop that drives the traits, with checkpoints and result tables.
 //!
 //! Run directory (DESIGN.md): `config.toml` (resolved), `metrics.parquet|csv`,
-//! `eval.parquet|csv`, `checkpoint/`, and `done`, written last.
+//! `eval.parquet|csv`, `provenance.json`, `checkpoint/`, and `done`, written last.
 
 use crate::manifest::RunConfig;
+use crate::provenance::{self, Provenance};
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::{
@@ -130,7 +131,7 @@ pub struct Outcome {
     pub skipped: bool,
 }
 
-fn goal_label(g: &[f32]) -> String {
+pub fn goal_label(g: &[f32]) -> String {
     let parts: Vec<String> = g.iter().map(|v| format!("{v}")).collect();
     format!("({})", parts.join(","))
 }
@@ -244,24 +245,64 @@ pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<Pa
     Ok(path)
 }
 
-fn write_eval(dir: &Path, rows: &[EvalRow]) -> anyhow::Result<()> {
-    write_table(
-        &dir.join("eval"),
-        vec![
-            Column::new("step", ColumnData::U64(rows.iter().map(|r| r.step).collect())),
-            Column::new("eval_goal", ColumnData::Str(rows.iter().map(|r| r.eval_goal.clone()).collect())),
-            Column::new("episode", ColumnData::U64(rows.iter().map(|r| r.episode).collect())),
-            Column::new("success", ColumnData::Bool(rows.iter().map(|r| r.success).collect())),
-            Column::new(
-                "final_distance",
-                ColumnData::F64(rows.iter().map(|r| Some(r.final_distance)).collect()),
-            ),
-            Column::new("return", ColumnData::F64(rows.iter().map(|r| Some(r.ret)).collect())),
-        ],
-    )
+/// What a table is, written into it as columns so that a copy out of its run directory still
+/// says so: env, representation, the run's variant, the representation's own `variant`
+/// setting where it has one, seed, and per row the commit of the binary that produced it.
+pub struct Identity {
+    env: String,
+    representation: String,
+    variant: String,
+    repr_variant: String,
+    seed: u64,
 }
 
-fn write_metrics(dir: &Path, rows: &[MetricRow]) -> anyhow::Result<()> {
+impl Identity {
+    pub fn of(cfg: &RunConfig) -> Self {
+        let images = cfg.env.settings.get("images").and_then(|v| v.as_bool()).unwrap_or(false);
+        Self {
+            env: format!("{}{}", cfg.env.name, if images { " (images)" } else { "" }),
+            representation: cfg.representation.name.clone(),
+            variant: cfg.output.variant.clone(),
+            repr_variant: cfg
+                .representation
+                .settings
+                .get("variant")
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string(),
+            seed: cfg.train.seed,
+        }
+    }
+
+    fn columns(&self, steps: &[u64], prov: &Provenance) -> Vec<Column> {
+        let n = steps.len();
+        let rep = |v: &str| ColumnData::Str(vec![v.to_string(); n]);
+        vec![
+            Column::new("env", rep(&self.env)),
+            Column::new("representation", rep(&self.representation)),
+            Column::new("variant", rep(&self.variant)),
+            Column::new("repr_variant", rep(&self.repr_variant)),
+            Column::new("seed", ColumnData::U64(vec![self.seed; n])),
+            Column::new("commit", ColumnData::Str(steps.iter().map(|s| prov.commit_at(*s)).collect())),
+        ]
+    }
+}
+
+fn write_eval(dir: &Path, rows: &[EvalRow], id: &Identity, prov: &Provenance) -> anyhow::Result<()> {
+    let steps: Vec<u64> = rows.iter().map(|r| r.step).collect();
+    let mut cols = vec![
+        Column::new("step", ColumnData::U64(rows.iter().map(|r| r.step).collect())),
+        Column::new("eval_goal", ColumnData::Str(rows.iter().map(|r| r.eval_goal.clone()).collect())),
+        Column::new("episode", ColumnData::U64(rows.iter().map(|r| r.episode).collect())),
+        Column::new("success", ColumnData::Bool(rows.iter().map(|r| r.success).collect())),
+        Column::new("final_distance", ColumnData::F64(rows.iter().map(|r| Some(r.final_distance)).collect())),
+        Column::new("return", ColumnData::F64(rows.iter().map(|r| Some(r.ret)).collect())),
+    ];
+    cols.extend(id.columns(&steps, prov));
+    write_table(&dir.join("eval"), cols)
+}
+
+fn write_metrics(dir: &Path, rows: &[MetricRow], id: &Identity, prov: &Provenance) -> anyhow::Result<()> {
     let mut names: Vec<String> = Vec::new();
     for r in rows {
         for (k, _) in &r.values {
@@ -279,6 +320,8 @@ fn write_metrics(dir: &Path, rows: &[MetricRow]) -> anyhow::Result<()> {
         let v = rows.iter().map(|r| r.values.iter().find(|(k, _)| *k == n).map(|(_, v)| *v)).collect();
         cols.push(Column::new(n, ColumnData::F64(v)));
     }
+    let steps: Vec<u64> = rows.iter().map(|r| r.step).collect();
+    cols.extend(id.columns(&steps, prov));
     write_table(&dir.join("metrics"), cols)
 }
 
@@ -299,7 +342,13 @@ fn write_checkpoint(dir: &Path, p: &Plugins, prog: &Progress) -> anyhow::Result<
     for (name, bytes) in files {
         std::fs::write(tmp.join(name), bytes)?;
     }
-    let meta = serde_json::json!({ "step": prog.step, "episode": prog.episode, "format": 1 });
+    let meta = serde_json::json!({
+        "step": prog.step,
+        "episode": prog.episode,
+        "format": provenance::CHECKPOINT_FORMAT,
+        "kernel": provenance::kernel(),
+        "commit": provenance::commit_label(),
+    });
     std::fs::write(tmp.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
     // Swap in: the old checkpoint stays until the new one is complete.
     if fin.exists() {
@@ -330,6 +379,31 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
     let read = |n: &str| {
         std::fs::read(ck.join(n)).with_context(|| format!("reading checkpoint file {}", ck.join(n).display()))
     };
+    // Format and kernel path (issue 13): another format does not load; another matmul path
+    // loads, but the run's bits then differ from what the old path would have given.
+    let meta: serde_json::Value = serde_json::from_slice(&read("meta.json")?)
+        .with_context(|| format!("{} does not parse", ck.join("meta.json").display()))?;
+    let format = meta.get("format").and_then(|v| v.as_u64()).unwrap_or(0);
+    if format != provenance::CHECKPOINT_FORMAT {
+        bail!(
+            "the checkpoint in {} has format {format}; this goalspace ({}) reads format {} (format 1 predates the \
+             reference TD3 critic of issue 13). Finish that run with the binary that wrote it (provenance.json \
+             names its commit), or start over with --overwrite",
+            ck.display(),
+            provenance::commit_label(),
+            provenance::CHECKPOINT_FORMAT
+        );
+    }
+    if let Some(k) = meta.get("kernel").and_then(|v| v.as_str())
+        && k != provenance::kernel()
+    {
+        eprintln!(
+            "warning: the checkpoint in {} was written on the {k} matmul path and resumes on {}: the numbers \
+             from here on will not match bit for bit what the {k} path gives (provenance.json records both)",
+            ck.display(),
+            provenance::kernel()
+        );
+    }
     p.agent.load(&read("agent.bin")?)?;
     p.repr.load(&read("representation.bin")?)?;
     p.env.load_state(&read("env.bin")?)?;
@@ -410,6 +484,21 @@ fn comparable(t: &toml::Table) -> toml::Table {
     t
 }
 
+/// For a run directory holding a run: every setting (but train.steps, output.dir and the
+/// thread switches) where its saved config.toml differs from `cfg`, or None when they agree.
+pub fn finished_differences(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Option<String>> {
+    let config_path = cfg.run_dir().join("config.toml");
+    let prev =
+        resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
+    let (was, now) = (comparable(&prev), comparable(&cfg.to_toml()));
+    if was == now {
+        return Ok(None);
+    }
+    let mut diffs = Vec::new();
+    table_diffs("", &was, &now, &mut diffs);
+    Ok(Some(diffs.join(", ")))
+}
+
 /// Run (or resume) one configuration to completion.
 pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<Outcome> {
     let dir = cfg.run_dir();
@@ -428,12 +517,30 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         bail!("{} is in use by another goalspace process (lock {})", dir.display(), lock_path.display());
     }
     if dir.join("done").exists() && !opts.overwrite {
-        let prev: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
-        let same_steps = prev.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer())
-            == Some(cfg.train.steps as i64);
-        if same_steps || !opts.resume {
+        // A finished run is the answer only to the settings that made it (issue 13): any other
+        // setting is refused by name, and more steps need --resume.
+        if let Some(diffs) = finished_differences(reg, cfg)? {
+            bail!(
+                "{} is a finished run made by other settings than this manifest resolves to: {diffs}; \
+                 its result is kept: give this run another output.variant, or use --overwrite to replace it",
+                dir.display()
+            );
+        }
+        let prev =
+            resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
+        let saved_steps = prev.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer());
+        if saved_steps == Some(cfg.train.steps as i64) {
             let rows = read_eval_rows(&dir).unwrap_or_default();
             return Ok(Outcome { dir, eval_rows: rows, skipped: true });
+        }
+        if !opts.resume {
+            bail!(
+                "{} finished at train.steps = {}; this manifest asks for {}: use --resume to train it on \
+                 from its checkpoint, or --overwrite to start over",
+                dir.display(),
+                saved_steps.map_or("?".into(), |s| s.to_string()),
+                cfg.train.steps
+            );
         }
     }
     let prog = if opts.resume && config_path.exists() {
@@ -527,6 +634,13 @@ fn train_loop(
         format!("{sps:.0} steps/s · success {}", succ.map(|s| format!("{s:.2}")).unwrap_or("-".into()))
     };
     bar.set_message(msg(sps_shown, last_success));
+    let id = Identity::of(cfg);
+    let mut prov = Provenance::read(dir)?;
+    let parallel =
+        |s: &crate::manifest::Section| s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false);
+    let threads = if parallel(&cfg.agent) || parallel(&cfg.representation) { 2 } else { 1 };
+    prov.start_segment(prog.step, threads);
+    prov.write(dir)?;
     let rr = crate::rr::Recorder::open(&cfg.output.rerun, dir, &dir.display().to_string(), prog.step)?;
     if let Some(map) = &spec.map {
         rr.log_map(map);
@@ -593,6 +707,7 @@ fn train_loop(
             let sps = (prog.step - last_log_step) as f64 / dt.max(1e-9);
             let mut values = prog.window.drain_means();
             values.push(("steps_per_s".into(), sps));
+            prov.advance(prog.step, Some(sps));
             sps_shown = sps;
             bar.set_message(msg(sps_shown, last_success));
             let named: Vec<(String, f64)> = values
@@ -629,15 +744,19 @@ fn train_loop(
             prog.eval_rows.extend(rows);
             last_success = last_success_rate(&prog.eval_rows);
             bar.set_message(msg(sps_shown, last_success));
-            write_eval(dir, &prog.eval_rows)?;
-            write_metrics(dir, &prog.metric_rows)?;
+            prov.advance(prog.step, None);
+            write_eval(dir, &prog.eval_rows, &id, &prov)?;
+            write_metrics(dir, &prog.metric_rows, &id, &prov)?;
+            prov.write(dir)?;
         }
         let ck_now =
             (t.checkpoint_every > 0 && prog.step.is_multiple_of(t.checkpoint_every)) || prog.step == t.steps;
         if ck_now {
-            write_eval(dir, &prog.eval_rows)?;
-            write_metrics(dir, &prog.metric_rows)?;
+            prov.advance(prog.step, None);
+            write_eval(dir, &prog.eval_rows, &id, &prov)?;
+            write_metrics(dir, &prog.metric_rows, &id, &prov)?;
             write_checkpoint(dir, p, &prog)?;
+            prov.write(dir)?;
             if opts.crash_after_checkpoint && prog.step < t.steps {
                 std::process::abort();
             }
@@ -646,6 +765,8 @@ fn train_loop(
     bar.finish_and_clear();
     rr.flush();
     write_figure(p, dir, t.seed).context("drawing embedding.png")?;
+    prov.advance(prog.step, None);
+    prov.write(dir)?;
     let summary = serde_json::json!({
         "steps": prog.step,
         "episodes": prog.episode,

@@ -30,14 +30,23 @@ fn stem(r: &RunConfig) -> String {
 /// keep, so it is started over).
 enum Start {
     Done,
+    /// Finished under other settings: neither skipped nor overwritten (issue 13).
+    Conflict(String),
     Resume,
     Fresh,
     Overwrite,
 }
 
-fn plan(r: &RunConfig) -> Start {
+fn plan(reg: &goalspace_core::Registry, r: &RunConfig) -> Start {
     let d = r.run_dir();
     if d.join("done").exists() {
+        match crate::runner::finished_differences(reg, r) {
+            Ok(None) => {}
+            Ok(Some(diffs)) => return Start::Conflict(format!("finished with other settings: {diffs}")),
+            Err(e) => {
+                return Start::Conflict(format!("finished, but its config.toml cannot be compared: {e:#}"));
+            }
+        }
         // Same steps: finished. A raised train.steps continues from the checkpoint.
         let same = std::fs::read_to_string(d.join("config.toml"))
             .ok()
@@ -58,10 +67,16 @@ fn plan(r: &RunConfig) -> Start {
 }
 
 /// Print the plan without running anything.
-pub fn dry_run(runs: &[RunConfig]) {
+pub fn dry_run(reg: &goalspace_core::Registry, runs: &[RunConfig]) {
     for (i, r) in runs.iter().enumerate() {
-        let what = match plan(r) {
+        let conflict;
+        let what = match plan(reg, r) {
             Start::Done => "skip (done)",
+            Start::Conflict(why) => {
+                conflict =
+                    format!("CONFLICT, left as it is ({why}; --overwrite it or change output.variant)");
+                conflict.as_str()
+            }
             Start::Resume => "resume from its checkpoint",
             Start::Fresh => "start",
             Start::Overwrite => "start over (no checkpoint)",
@@ -148,7 +163,7 @@ pub fn single_threaded(r: &RunConfig) -> RunConfig {
 
 /// Run every run, `jobs` at a time (each on one thread when `jobs` > 1); one status per run, in
 /// manifest order.
-pub fn run(runs: &[RunConfig], jobs: usize) -> anyhow::Result<Vec<Status>> {
+pub fn run(reg: &goalspace_core::Registry, runs: &[RunConfig], jobs: usize) -> anyhow::Result<Vec<Status>> {
     let jobs = jobs.max(1);
     let owned: Vec<RunConfig>;
     let runs = if jobs > 1 {
@@ -170,7 +185,18 @@ pub fn run(runs: &[RunConfig], jobs: usize) -> anyhow::Result<Vec<Status>> {
         while running.len() < jobs {
             let Some(i) = pending.pop_front() else { break };
             let r = &runs[i];
-            let (resume, overwrite) = match plan(r) {
+            let (resume, overwrite) = match plan(reg, r) {
+                Start::Conflict(why) => {
+                    status[i] = Some(Status {
+                        dir: r.run_dir(),
+                        overrides: describe_overrides(&r.overrides),
+                        state: format!(
+                            "CONFLICT ({why}); left as it is: --overwrite it or change output.variant"
+                        ),
+                        seconds: 0.0,
+                    });
+                    continue;
+                }
                 Start::Done => {
                     status[i] = Some(Status {
                         dir: r.run_dir(),

@@ -46,6 +46,7 @@ pub fn describe(env: &dyn Env) -> Json {
         "train_goal_low": s.task.train_goals.low,
         "train_goal_high": s.task.train_goals.high,
         "eval_goals": s.task.eval_goals,
+        "headline_goal": s.task.headline(),
         "relative_goal": s.task.relative_goal,
         "success_rule": s.task.success_rule,
         "success_threshold": s.task.success_threshold,

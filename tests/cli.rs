@@ -206,6 +206,12 @@ fn run_small(dir: &Path, extra: &[&str]) -> Output {
     c.output().unwrap()
 }
 
+/// The commit label the tables write for a provenance segment.
+fn commit_label(seg: &serde_json::Value) -> String {
+    let c = seg["commit"].as_str().unwrap().to_string();
+    if seg["dirty"].as_bool().unwrap() { c + "+dirty" } else { c }
+}
+
 fn run_dir(dir: &Path) -> PathBuf {
     dir.join("runs/small/default/seed-3")
 }
@@ -229,11 +235,30 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
         "checkpoint/run.bin",
         "checkpoint/meta.json",
         "embedding.png",
+        "provenance.json",
         "done",
     ] {
         assert!(rd.join(f).exists(), "missing {f}");
     }
     assert!(out.contains("evaluation at step 1200"), "{out}");
+    // Provenance: one segment for one start, naming the code, the compiler and the machine.
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
+    let segs = prov["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), 1, "{prov}");
+    let seg = &segs[0];
+    assert_eq!((seg["first_step"].as_u64(), seg["last_step"].as_u64()), (Some(0), Some(1200)), "{seg}");
+    let commit = seg["commit"].as_str().unwrap();
+    assert!(commit.len() == 40 || commit.starts_with("unknown"), "{seg}");
+    assert!(seg["rustc"].as_str().unwrap().starts_with("rustc "), "{seg}");
+    assert!(!seg["cpu"].as_str().unwrap().is_empty() && !seg["host"].as_str().unwrap().is_empty(), "{seg}");
+    assert!(["avx512", "avx2", "scalar"].contains(&seg["kernel"].as_str().unwrap()), "{seg}");
+    assert!(seg["median_steps_per_s"].as_f64().unwrap() > 0.0, "{seg}");
+    assert!(seg["dirty"].is_boolean() && seg["started"].as_str().unwrap().ends_with('Z'), "{seg}");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("checkpoint/meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["format"].as_u64(), Some(2), "{meta}");
+    assert_eq!(meta["kernel"], seg["kernel"], "{meta}");
     assert!(out.contains("embedding.png"), "{out}");
     let png = std::fs::read(rd.join("embedding.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
@@ -244,8 +269,17 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
     // eval: 3 evaluations × 3 goals × 2 episodes.
     let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
     let mut lines = csv.lines();
-    assert_eq!(lines.next().unwrap(), "step,eval_goal,episode,success,final_distance,return");
-    assert_eq!(lines.count(), 18);
+    assert_eq!(
+        lines.next().unwrap(),
+        "step,eval_goal,episode,success,final_distance,return,env,representation,variant,repr_variant,seed,commit"
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 18);
+    // A table copied out of its run directory still says what it is and which code made it.
+    assert!(
+        rows.iter().all(|r| r.contains(",point_maze,xy,default,\"\",3,") && r.ends_with(&commit_label(seg))),
+        "{csv}"
+    );
     let m = std::fs::read_to_string(rd.join("metrics.csv")).unwrap();
     let header = m.lines().next().unwrap();
     for col in ["step", "low/critic_loss", "low/actor_loss", "meta/critic_loss", "low/reward", "steps_per_s"]
@@ -260,6 +294,18 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
     let o = run_small(&d, &[]);
     assert!(o.status.success());
     assert!(text(&o).0.contains("done already"));
+    // Asked again with another setting, a finished run is refused by name, with or without
+    // --resume, and its result stays as it was.
+    for extra in [&["--set", "agent.batch_size=64"][..], &["--set", "agent.batch_size=64", "--resume"]] {
+        let o = run_small(&d, extra);
+        let (so, se) = text(&o);
+        assert!(!o.status.success(), "{so}");
+        assert!(se.contains("agent.batch_size: saved 32 → now 64") && se.contains("--overwrite"), "{se}");
+    }
+    assert_eq!(csv, std::fs::read_to_string(rd.join("eval.csv")).unwrap());
+    let o = run_small(&d, &["--set", "train.steps=2400"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("--resume"), "{}", text(&o).1);
     // Starting over on an unfinished directory needs --resume or --overwrite.
     std::fs::remove_file(rd.join("done")).unwrap();
     let o = run_small(&d, &[]);
@@ -282,8 +328,13 @@ fn same_seed_gives_a_bitwise_identical_eval_table() {
     // And a different seed gives a different one.
     let c = tmp("det-c");
     assert!(run_small(&c, &["--set", "train.seed=4"]).status.success());
-    let ec = std::fs::read(c.join("runs/small/default/seed-4/eval.csv")).unwrap();
-    assert_ne!(std::fs::read(run_dir(&a).join("eval.csv")).unwrap(), ec);
+    // (The results only: the identity columns name the seed.)
+    let results = |p: PathBuf| -> Vec<String> {
+        let t = std::fs::read_to_string(p).unwrap();
+        t.lines().map(|l| l.split(',').take(6).collect::<Vec<_>>().join(",")).collect()
+    };
+    let ec = results(c.join("runs/small/default/seed-4/eval.csv"));
+    assert_ne!(results(run_dir(&a).join("eval.csv")), ec);
 }
 
 #[test]
@@ -301,6 +352,13 @@ fn crash_after_checkpoint_then_resume_matches_an_uninterrupted_run() {
         std::fs::read(run_dir(&full).join("eval.parquet")).unwrap(),
         std::fs::read(rd.join("eval.parquet")).unwrap()
     );
+    // Two starts, two provenance segments: the resume starts at the checkpoint's step.
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
+    let segs = prov["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), 2, "{prov}");
+    assert_eq!(segs[1]["first_step"].as_u64(), Some(600), "{prov}");
+    assert_eq!(segs[1]["last_step"].as_u64(), Some(1200), "{prov}");
     // Resuming under other settings is refused.
     std::fs::remove_file(rd.join("done")).unwrap();
     let o = run_small(&cut, &["--resume", "--set", "agent.batch_size=16"]);
@@ -396,7 +454,24 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
             _ => None,
         };
         if let Some(k) = key {
-            assert!(metrics.lines().next().unwrap().contains(k), "{repr}: no {k} in metrics.csv");
+            // The learner trains: its loss (or gradient) column has values, and they move.
+            let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+            let col = header
+                .iter()
+                .position(|h| *h == k)
+                .unwrap_or_else(|| panic!("{repr}: no {k} in metrics.csv"));
+            let vals: Vec<f64> =
+                metrics.lines().skip(1).filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
+            assert!(
+                vals.len() >= 2 && vals.iter().all(|v| v.is_finite()),
+                "{repr} (images {images}): {k} {vals:?}"
+            );
+            let (lo, hi) =
+                vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+            assert!(
+                hi - lo > 1e-4 * hi.abs().max(lo.abs()).max(1e-6),
+                "{repr} (images {images}): {k} does not move: {vals:?}"
+            );
         }
         // The run's own config.toml reads back (unset norl choices were once written as "").
         if !images && ["norl", "e2e", "cpc"].contains(repr) {
@@ -405,7 +480,7 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
             assert!(o.status.success() && text(&o).0.contains("affine_r2"), "{repr}: {}", text(&o).1);
         }
     }
-    // The paper's norl: batch partition, weighted horizons and eq. 13 from segments.
+    // The paper's norl: batch partition, weighted horizons and eq. 18 from segments.
     let d = tmp("norl-paper");
     let o = run_small(
         &d,
@@ -964,6 +1039,11 @@ fn perturb_measures_block_versus_ant_sensitivity() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("sensitivity ratio (block / ant)"), "{so}");
+    // f = the ant's x,y: moving the ant moves f, moving the block cannot, so the ratio is
+    // finite and on the ant's side of 1 (exactly 0).
+    let line = so.lines().find(|l| l.contains("sensitivity ratio (block / ant)")).unwrap();
+    let ratio: f64 = line.rsplit(' ').next().unwrap().trim().parse().unwrap_or_else(|_| panic!("{line}"));
+    assert!(ratio.is_finite() && ratio < 1.0 && ratio == 0.0, "{line}");
     let info = rrd_info(&run.join("perturb.rrd"));
     assert!(info.lines().any(|l| l.starts_with("/perturb/t0/ant\t") && l.contains("points 81")), "{info}");
     assert!(info.lines().any(|l| l.starts_with("/perturb/t0/block\t") && l.contains("points 81")), "{info}");
@@ -976,4 +1056,121 @@ fn perturb_measures_block_versus_ant_sensitivity() {
     let o = bin().arg("perturb").arg(run_dir(&d)).output().unwrap();
     assert!(!o.status.success());
     assert!(text(&o).1.contains("needs a Block task"), "{}", text(&o).1);
+    // An Images variant hides the x,y that perturb moves: refused with the reason.
+    let o = bin()
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("img").display()), "--set", "env.images=true"])
+        .args([
+            "--set",
+            "train.steps=200",
+            "--set",
+            "train.eval_every=200",
+            "--set",
+            "agent.warmup_steps=100",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let o = bin().arg("perturb").arg(d.join("img/blk/default/seed-3")).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("Images variant"), "{}", text(&o).1);
+}
+
+/// A sweep that varies one setting names its run directories `key=value`; `analyze` on its
+/// output must read them as runs, not as hive partitions (issue 13), report the headline goal
+/// and the commits; a re-run sweep with another setting lists the finished runs as conflicts
+/// and leaves them as they were.
+#[test]
+fn sweep_over_one_setting_then_analyze_reports_the_headline_goal() {
+    let d = tmp("sweep-analyze");
+    let body = SMALL.replace("steps = 1200", "steps = 400").replace("eval_every = 400", "eval_every = 200")
+        + "\n[sweep]\n\"representation.name\" = [\"xy\", \"whole_obs\"]\n";
+    let p = write(&d, "sa.toml", &body);
+    let out_dir = format!("output.dir={}", d.join("runs").display());
+    let o = bin().arg("sweep").arg(&p).args(["--set", &out_dir, "--jobs", "2"]).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(d.join("runs/sa/representation.name=xy/seed-3/done").exists(), "{so}");
+    let o = bin().arg("analyze").arg(d.join("runs")).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("2 runs aggregated, 0 left out"), "{so}");
+    assert!(so.contains("point_maze: headline goal (0,8)"), "{so}");
+    let table: Vec<&str> = so.lines().filter(|l| l.starts_with("point_maze ")).collect();
+    assert_eq!(table.len(), 4, "final and best for xy and whole_obs: {so}");
+    assert!(table.iter().all(|l| l.contains(" (0,8) ")), "the table reports the headline goal: {so}");
+    assert!(so.contains("commits per group:") && !so.contains("mixes"), "{so}");
+    let csv = std::fs::read_to_string(d.join("runs/summary.csv")).unwrap();
+    for g in [",all,", "\"(8,0)\"", "\"(0,8)\""] {
+        assert!(csv.contains(g), "summary.csv keeps every goal and all: {g}\n{csv}");
+    }
+    let before = std::fs::read(d.join("runs/sa/representation.name=xy/seed-3/eval.parquet")).unwrap();
+    let o = bin()
+        .arg("sweep")
+        .arg(&p)
+        .args(["--set", &out_dir, "--set", "agent.batch_size=16", "--jobs", "2"])
+        .output()
+        .unwrap();
+    let (so, _) = text(&o);
+    assert!(!o.status.success(), "{so}");
+    assert_eq!(so.matches("CONFLICT").count(), 2, "{so}");
+    assert!(so.contains("agent.batch_size: saved 32 → now 16"), "{so}");
+    assert_eq!(before, std::fs::read(d.join("runs/sa/representation.name=xy/seed-3/eval.parquet")).unwrap());
+}
+
+#[test]
+fn a_meta_period_longer_than_an_episode_is_refused_with_both_numbers() {
+    let d = tmp("metaperiod");
+    let o = run_small(&d, &["--set", "agent.meta_period=150"]);
+    let (_, se) = text(&o);
+    assert!(!o.status.success());
+    assert!(se.contains("agent.meta_period") && se.contains("150") && se.contains("100 steps"), "{se}");
+    assert!(!run_dir(&d).join("done").exists());
+}
+
+#[test]
+fn a_bad_auto_setting_names_what_is_allowed() {
+    let (code, err) = check_err(
+        "[env]\nname = \"point_maze\"\n[agent]\nname = \"hiro\"\nmeta_explore_std = \"fast\"\n",
+        &[],
+    );
+    assert_ne!(code, 0, "{err}");
+    assert!(err.contains("meta_explore_std") && err.contains("\"auto\"") && err.contains("fast"), "{err}");
+    let (code, err) = check_err(
+        "[env]\nname = \"point_maze\"\n[representation]\nname = \"norl\"\npartition = \"bach\"\n",
+        &[],
+    );
+    assert_ne!(code, 0, "{err}");
+    assert!(err.contains("partition") && err.contains("\"auto\"") && err.contains("batch"), "{err}");
+    assert!(!err.contains("untagged"), "{err}");
+}
+
+/// The campaign manifest: several `[[sweep]]` grids, run in their order; train.steps is not
+/// part of a run's directory (later stages raise it and resume the same runs).
+#[test]
+fn campaign_manifest_lists_its_grids_in_priority_order() {
+    let d = tmp("campaign");
+    let o = bin()
+        .args(["sweep", "experiments/campaign.toml", "--dry-run"])
+        .args(["--set", &format!("output.dir={}", d.display())])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let runs: Vec<&str> = so.lines().filter(|l| l.starts_with("run ")).collect();
+    assert_eq!(runs.len(), 3 + 3 + 6 + 1 + 4, "{so}");
+    assert!(runs[0].contains("env.name=ant_maze,representation.name=xy/seed-0"), "{so}");
+    assert!(runs[3].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[12].contains("representation.variant=paper/seed-0"), "{so}");
+    assert!(runs.iter().all(|l| l.contains(": start")), "{so}");
+    let dirs: Vec<&str> = runs.iter().map(|l| l.split(" -> ").nth(1).unwrap()).collect();
+    assert!(dirs.iter().all(|p| !p.contains("train.steps")), "{so}");
+    // A sweep that is neither a table nor an array of tables is refused with what is allowed.
+    let bad = write(&d, "bad.toml", "sweep = 3\n[env]\nname = \"point_maze\"\n");
+    let o = bin().args(["check"]).arg(&bad).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("[[sweep]]"), "{}", text(&o).1);
 }

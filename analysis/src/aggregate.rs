@@ -36,7 +36,10 @@ const SCHEMA: [(&str, DataType); 4] = [
 /// together). An unreadable file or a wrong schema is an error that says which.
 pub fn run_success(meta: &RunMeta) -> Result<DataFrame, String> {
     let path = meta.dir.join("eval.parquet");
-    let lf = LazyFrame::scan_parquet(PlRefPath::new(path.to_string_lossy().as_ref()), Default::default())
+    // Run directories are not hive partitions: a sweep's `representation.name=xy` folder must
+    // not be parsed as a column (issue 13: polars tried to infer its type and panicked).
+    let args = ScanArgsParquet { hive_options: HiveOptions::new_disabled(), ..Default::default() };
+    let lf = LazyFrame::scan_parquet(PlRefPath::new(path.to_string_lossy().as_ref()), args)
         .map_err(|e| format!("corrupt: {e}"))?;
     let mut lf = lf;
     let schema = lf.collect_schema().map_err(|e| format!("corrupt: {e}"))?;

@@ -30,11 +30,29 @@ pub trait MetricSink {
 
 /// A setting that is either `"auto"` (chosen by something else: the representation's hints, a
 /// variant) or a value.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 #[serde(untagged)]
 pub enum Auto<T> {
     Auto(AutoTag),
     Value(T),
+}
+
+/// By hand rather than `untagged`, whose error ("data did not match any variant of untagged
+/// enum Auto") names neither the value nor what is allowed: `"auto"`, or what `T` accepts (for
+/// an enum, serde's own list of its variants).
+impl<'de, T: serde::de::DeserializeOwned> serde::Deserialize<'de> for Auto<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let v = serde_json::Value::deserialize(d)?;
+        if let Some(s) = v.as_str()
+            && (s == "auto" || s.is_empty())
+        {
+            return Ok(Auto::Auto(AutoTag::Auto));
+        }
+        T::deserialize(v.clone())
+            .map(Auto::Value)
+            .map_err(|e| D::Error::custom(format!("expected \"auto\" or a value ({e}), got {v}")))
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -56,6 +74,7 @@ impl<T: Copy> Auto<T> {
 }
 
 pub use par::{both, flush_denormals};
+
 
 /// A sink that drops everything (benchmarks, tests).
 pub struct NoMetrics;
@@ -85,4 +104,36 @@ pub fn from_bytes<T: serde::de::DeserializeOwned>(b: &[u8], what: &str) -> Resul
 pub fn normal(rng: &mut Rng) -> f32 {
     use rand::Rng as _;
     rng.sample::<f32, _>(rand_distr::StandardNormal)
+}
+
+#[cfg(test)]
+mod auto_tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, serde::Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    enum Pick {
+        Batch,
+        Memory,
+    }
+
+    #[test]
+    fn auto_reads_auto_values_and_names_what_is_allowed() {
+        let f: Auto<f32> = serde_json::from_str("2.5").unwrap();
+        assert_eq!(f, Auto::Value(2.5));
+        let a: Auto<f32> = serde_json::from_str("\"auto\"").unwrap();
+        assert_eq!(a, Auto::AUTO);
+        let e: Auto<Pick> = serde_json::from_str("\"memory\"").unwrap();
+        assert_eq!(e, Auto::Value(Pick::Memory));
+        let err = serde_json::from_str::<Auto<Pick>>("\"bach\"").unwrap_err().to_string();
+        assert!(
+            err.contains("\"auto\"")
+                && err.contains("batch")
+                && err.contains("memory")
+                && err.contains("bach"),
+            "{err}"
+        );
+        let err = serde_json::from_str::<Auto<f32>>("\"fast\"").unwrap_err().to_string();
+        assert!(err.contains("\"auto\"") && err.contains("f32") && err.contains("fast"), "{err}");
+    }
 }

@@ -56,11 +56,11 @@ pub trait RepresentationLearner: Send {
         negative_distance_reward(self.goal_dim(), f_s, goal, f_next, rows, out)
     }
     /// Whether the low level learns from c-step segments with `segment_low_reward` (the paper's
-    /// eq. 13, which needs the segment's start and actions) instead of per-step transitions.
+    /// eq. 18, which needs the segment's start and actions) instead of per-step transitions.
     fn segment_rewards(&self) -> bool {
         false
     }
-    /// Eq. 13 rewards of the transitions into step `k[b]` ∈ 1..=c of segment b, into `out[b]`.
+    /// Eq. 18 rewards of the transitions into step `k[b]` ∈ 1..=c of segment b, into `out[b]`.
     /// Only called when `segment_rewards()`.
     fn segment_low_reward(&mut self, _segments: &SegmentBatch, _k: &[usize], _out: &mut [f32]) {}
     /// How the meta level sees the observation.

@@ -90,6 +90,11 @@ pub struct TaskSpec {
     pub train_goals: BoxSpace,
     /// Evaluation goals (reference §6).
     pub eval_goals: Vec<Vec<f32>>,
+    /// Index in `eval_goals` of the task's headline goal: the paper's "single difficult target
+    /// point, equal to that used in HIRO" (paper.md, Experimental Details), on which Figure 3
+    /// and `analyze`'s table report success.
+    #[serde(default)]
+    pub headline_goal: usize,
     pub success_rule: SuccessRule,
     pub success_threshold: f32,
     /// The Images tasks (reference §2, `_img` gins): the goal is handed to the agent relative to
@@ -100,6 +105,10 @@ pub struct TaskSpec {
 }
 
 impl TaskSpec {
+    /// The headline evaluation goal (see `headline_goal`).
+    pub fn headline(&self) -> Option<&[f32]> {
+        self.eval_goals.get(self.headline_goal).map(|g| g.as_slice())
+    }
     /// The absolute goal of an episode from its sampled/evaluation goal and first observation.
     pub fn absolute_goal(&self, goal: &[f32], first_obs: &[f32], out: &mut Vec<f32>) {
         out.clear();
@@ -225,6 +234,7 @@ impl EnvSpec {
                 goal_indices: vec![0, 1],
                 train_goals: BoxSpace::symmetric(2, 1.0),
                 eval_goals: vec![],
+                headline_goal: 0,
                 success_rule: SuccessRule::Final,
                 success_threshold: 1.0,
                 relative_goal: false,

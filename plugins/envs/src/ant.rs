@@ -511,6 +511,14 @@ fn spec_for(maze: &Maze, cfg: &AntConfig) -> EnvSpec {
             (vec![3, 4], b2(-4.0, 12.0, -4.0, 20.0), v2(&[[8.0, 0.0], [8.0, 16.0], [0.0, 16.0]]))
         }
     };
+    // The paper's single hard goal (Experimental Details; HIRO's): the far end of the corridor
+    // ((0,16), or (16,0) in the ∩ maze), the target region behind the block (Push (0,19)), across
+    // the chasm (Fall), diagonally opposite the ant (Block (16,16)), the corridor's end (BlockMaze).
+    let headline_goal = match layout {
+        MazeLayout::Maze | MazeLayout::MazeReflected | MazeLayout::BlockMaze => 2,
+        MazeLayout::Block => 1,
+        MazeLayout::Push | MazeLayout::Fall => 0,
+    };
     if cfg.images && layout == MazeLayout::Fall {
         // ant_fall_multi_img.gin: (0, 27, 0) relative to the start (reference §2).
         eval = vec![vec![0.0, 27.0 * k, 0.0]];
@@ -546,6 +554,7 @@ fn spec_for(maze: &Maze, cfg: &AntConfig) -> EnvSpec {
             goal_indices,
             train_goals: train,
             eval_goals: eval,
+            headline_goal,
             success_rule: cfg.success_rule,
             success_threshold: cfg.success_threshold,
             relative_goal: cfg.images,
@@ -1033,6 +1042,55 @@ mod tests {
         assert!(img.spec().task.relative_goal);
         assert_eq!(ant::<FallL>(false).spec().task.eval_goals, vec![vec![0.0, 27.0, 4.5]]);
         assert_eq!(ant::<FallL>(true).spec().task.eval_goals, vec![vec![0.0, 27.0, 0.0]]);
+    }
+
+    /// The paper's headline goal per task (Experimental Details), and the ∩ maze's evaluation
+    /// goals are the ⊃ maze's mirrored in x = y, its corridor running the other way.
+    #[test]
+    fn headline_goals_are_the_papers() {
+        let h = |e: &dyn Env| e.spec().task.headline().unwrap().to_vec();
+        assert_eq!(h(&ant::<MazeL>(false)), vec![0.0, 16.0]);
+        assert_eq!(h(&ant::<MazeL>(true)), vec![0.0, 16.0]);
+        assert_eq!(h(&ant::<MazeReflectedL>(false)), vec![16.0, 0.0]);
+        assert_eq!(h(&ant::<PushL>(false)), vec![0.0, 19.0]);
+        assert_eq!(h(&ant::<FallL>(false)), vec![0.0, 27.0, 4.5]);
+        assert_eq!(h(&ant::<BlockL>(false)), vec![16.0, 16.0]);
+        assert_eq!(h(&ant::<BlockMazeL>(false)), vec![0.0, 16.0]);
+        let (m, r) = (ant::<MazeL>(false), ant::<MazeReflectedL>(false));
+        let mirrored: Vec<Vec<f32>> = m.spec().task.eval_goals.iter().map(|g| vec![g[1], g[0]]).collect();
+        let mut want = r.spec().task.eval_goals.clone();
+        want.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let mut got = mirrored;
+        got.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        assert_eq!(got, want);
+        // The headline is where the corridor ends: the free cell farthest from the start.
+        let far = |e: &dyn Env| {
+            let map = e.spec().map.clone().unwrap();
+            let (start, goal) = (map.cell_of(0.0, 0.0).unwrap(), map.cell_of(h(e)[0], h(e)[1]).unwrap());
+            let mut dist = vec![usize::MAX; map.rows * map.cols];
+            let mut queue = std::collections::VecDeque::from([(start, 0)]);
+            while let Some(((r, c), d)) = queue.pop_front() {
+                if map.is_blocked(r, c) || dist[r * map.cols + c] != usize::MAX {
+                    continue;
+                }
+                dist[r * map.cols + c] = d;
+                for (dr, dc) in [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)] {
+                    let (nr, nc) = (r as i64 + dr, c as i64 + dc);
+                    if nr >= 0 && nc >= 0 && (nr as usize) < map.rows && (nc as usize) < map.cols {
+                        queue.push_back(((nr as usize, nc as usize), d + 1));
+                    }
+                }
+            }
+            let farthest = dist.iter().filter(|d| **d != usize::MAX).max().unwrap();
+            assert_eq!(
+                dist[goal.0 * map.cols + goal.1],
+                *farthest,
+                "{}: the headline ends the corridor",
+                e.spec().name
+            );
+        };
+        far(&m);
+        far(&r);
     }
 
     #[test]

@@ -136,6 +136,8 @@ impl PointMaze {
                 goal_indices: vec![0, 1],
                 train_goals: BoxSpace::new(vec![-2.0 * k; 2], vec![10.0 * k; 2]),
                 eval_goals: eval,
+                // (0,8), behind the inner wall; (8,0) in the ∩ maze: the corridor's far end.
+                headline_goal: 2,
                 success_rule: cfg.success_rule,
                 success_threshold: cfg.success_threshold,
                 relative_goal: cfg.images,
@@ -343,23 +345,43 @@ mod tests {
 
     #[test]
     fn same_seed_same_episode_and_state_round_trip() {
-        let run = |seed| {
+        let run = |seed, save_at: Option<usize>| {
             let mut e = env();
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let mut o = [0.0; 7];
             e.reset(&mut rng, &mut o);
+            let mut saved = None;
+            let mut after = Vec::new();
             for i in 0..50 {
+                if Some(i) == save_at {
+                    saved = Some(e.save_state());
+                }
                 e.step(&[(i as f32 * 0.3).sin(), 0.1], &mut o);
+                if save_at.is_some_and(|k| i >= k) {
+                    after.push(o);
+                }
             }
-            (o, e.save_state())
+            (o, e.save_state(), saved, after)
         };
-        let (a, s) = run(7);
-        let (b, _) = run(7);
+        let (a, s, _, _) = run(7, None);
+        let (b, s2, _, _) = run(7, None);
         assert_eq!(a, b);
+        assert_eq!(s, s2, "the same seed gives the same whole state");
+        // Another seed starts elsewhere (reset noise) and so ends elsewhere.
+        let (c, s3, _, _) = run(8, None);
+        assert_ne!(a, c);
+        assert_ne!(s, s3);
+        // Saved mid-episode and loaded into a fresh env, the state (positions, velocities and
+        // the step counter) continues exactly as the uninterrupted episode.
+        let (_, end, saved, after) = run(7, Some(20));
         let mut e = env();
-        e.load_state(&s).unwrap();
+        e.load_state(&saved.unwrap()).unwrap();
         let mut o = [0.0; 7];
-        e.step(&[0.0, 0.0], &mut o);
-        assert!((o[6] - 0.051).abs() < 1e-6);
+        for (j, i) in (20..50).enumerate() {
+            e.step(&[(i as f32 * 0.3).sin(), 0.1], &mut o);
+            assert_eq!(o, after[j], "step {i} after the round trip");
+        }
+        assert_eq!(e.save_state(), end, "the whole state matches at the end");
+        assert!((o[6] - 0.050).abs() < 1e-6, "time feature: {}", o[6]);
     }
 }

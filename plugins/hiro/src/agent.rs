@@ -3,7 +3,7 @@
 //! are relabelled off-policy.
 
 use crate::relabel::{Relabel, RelabelScratch, relabel_goals};
-use crate::td3::{DelayedActor, Prefix, Td3, Td3Settings};
+use crate::td3::{CriticAction, DelayedActor, Prefix, Td3, Td3Settings};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
 use goalspace_core::{
     Agent, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig, RepresentationLearner,
@@ -33,6 +33,10 @@ pub struct HiroConfig {
     pub target_update_period: u64,
     pub actor_update_period: u64,
     pub delayed_actor: DelayedActor,
+    /// Where both levels' critics see the action: `"input_and_hidden"` (the reference's TD3
+    /// critic, §3.2: at the input and again after the first layer) or `"hidden"` (after the
+    /// first layer only).
+    pub critic_action: CriticAction,
     pub target_noise: f32,
     pub target_noise_clip: f32,
     pub huber_delta: f32,
@@ -76,6 +80,7 @@ impl Default for HiroConfig {
             target_update_period: 2,
             actor_update_period: 2,
             delayed_actor: DelayedActor::ZeroGrad,
+            critic_action: CriticAction::InputAndHidden,
             target_noise: 0.2,
             target_noise_clip: 0.5,
             huber_delta: 1.0,
@@ -201,7 +206,7 @@ struct Scratch {
     meta_end: Vec<f32>,
     meta_grad: Vec<f32>,
     d_f: Vec<f32>,
-    /// Eq. 13: the segments the low level learns from, the step of each, f(s_t), continuation.
+    /// Eq. 18: the segments the low level learns from, the step of each, f(s_t), continuation.
     lb: SegmentBatch,
     ks: Vec<usize>,
     f_start: Vec<f32>,
@@ -250,6 +255,16 @@ impl Hiro {
                 format!("is {} but representation.meta_period is {c}; they must agree", cfg.meta_period),
             ));
         }
+        if cfg.meta_period > env.episode_len {
+            return Err(Error::config(
+                "agent.meta_period",
+                format!(
+                    "is {} but {}'s episodes last {} steps: no goal would be held for its meta period \
+                     (reference: 10 of 500)",
+                    cfg.meta_period, env.name, env.episode_len
+                ),
+            ));
+        }
         let hints = repr.hints();
         let mut low_mask = env.obs.mask.clone();
         if cfg.low_zero_xy.or(hints.low_zero_xy) {
@@ -269,6 +284,7 @@ impl Hiro {
             critic_lr,
             hidden: cfg.hidden.clone(),
             delayed_actor: cfg.delayed_actor,
+            critic_action: cfg.critic_action,
         };
         let mut low = Td3::new(
             od,
@@ -357,7 +373,7 @@ impl Hiro {
         }
     }
 
-    /// The low-level batch cut from c-step segments (the paper's eq. 13) into `sc.tb`, `sc.reward`
+    /// The low-level batch cut from c-step segments (the paper's eq. 18) into `sc.tb`, `sc.reward`
     /// and `sc.not_done`: step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the
     /// current f, the learner's reward, and the transition into k = c terminal (§4.2: one segment
     /// is the low level's episode).
@@ -903,6 +919,58 @@ mod tests {
             seen += usize::from(fd.abs() > 1e-2);
         }
         assert!(seen >= 4, "the check must see real gradients ({seen} of 8)");
+    }
+
+    /// The actor's gradient dQ1/da through the agent's own low-level critic (default settings:
+    /// the reference's critic, a at the input and after the first layer) equals finite
+    /// differences of Q1 in a; and it is not the gradient of one entry point alone.
+    #[test]
+    fn actor_gradient_dq_da_matches_finite_differences_through_the_agents_critic() {
+        let (od, ad, rows) = (6, 3, 4);
+        let mut rng = Rng::seed_from_u64(5);
+        let repr = Linear { w: vec![0.0; 2 * od], od, space: BoxSpace::symmetric(2, 2.0), got: vec![] };
+        let env = EnvSpec::synthetic(od, ad);
+        let mut h = Hiro::new(HiroConfig::default(), &env, &repr, &mut rng).unwrap();
+        let low = &mut h.p.low;
+        assert_eq!(low.critic1.input_dim(), od + 2 + ad, "[s, g, a] at the critic's input");
+        assert_eq!(low.critic1.spec.extra, ad, "a again after the first layer");
+        // The output layer's init (U(±0.003)) makes Q ≈ 0; larger weights give a real signal.
+        let n = low.critic1.params.len();
+        for p in &mut low.critic1.params[n - 301..] {
+            *p = rand::Rng::gen_range(&mut rng, -0.5..0.5);
+        }
+        let v = |k: usize, s: f32, rng: &mut Rng| -> Vec<f32> {
+            (0..k).map(|_| rand::Rng::gen_range(rng, -s..s)).collect()
+        };
+        let (obs, goal, act) =
+            (v(rows * od, 1.0, &mut rng), v(rows * 2, 2.0, &mut rng), v(rows * ad, 3.0, &mut rng));
+        let g = low.critic_action_gradient(&obs, &goal, &act, rows);
+        assert_eq!(g.len(), rows * ad);
+        let q_extra_only = {
+            let x: Vec<f32> = (0..rows)
+                .flat_map(|r| [&obs[r * od..(r + 1) * od], &goal[r * 2..r * 2 + 2]].concat())
+                .collect();
+            let xa: Vec<f32> = (0..rows)
+                .flat_map(|r| [&x[r * (od + 2)..(r + 1) * (od + 2)], &act[r * ad..(r + 1) * ad]].concat())
+                .collect();
+            low.critic1.forward(&xa, Some(&act), rows);
+            low.critic1.backward_extra_only(&vec![1.0; rows]);
+            low.critic1.dextra().to_vec()
+        };
+        let h_ = 1e-3f32;
+        let mut differs = 0;
+        for i in 0..act.len() {
+            let (mut a, mut b) = (act.clone(), act.clone());
+            a[i] += h_;
+            b[i] -= h_;
+            let r = i / ad;
+            let fd = (low.q1(&obs, &goal, &a, rows)[r] - low.q1(&obs, &goal, &b, rows)[r]) as f64
+                / (2.0 * h_ as f64);
+            assert!((fd - g[i] as f64).abs() < 1e-3 + 0.02 * fd.abs(), "a[{i}]: fd {fd} vs {}", g[i]);
+            assert!(fd.abs() > 1e-3, "a[{i}]: the check must see a real gradient ({fd})");
+            differs += usize::from((q_extra_only[i] - g[i]).abs() > 0.05 * fd.abs().max(1e-3) as f32);
+        }
+        assert!(differs > act.len() / 2, "the input entry point must contribute to dQ/da");
     }
 
     #[test]

@@ -16,6 +16,18 @@ pub enum DelayedActor {
     Skip,
 }
 
+/// Where the critic sees the action (reference §3.2, `agents/ddpg_networks.py`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CriticAction {
+    /// The reference's TD3 critic: [s, g, a] at the input, then a concatenated again after the
+    /// first layer.
+    #[default]
+    InputAndHidden,
+    /// a only after the first layer (DDPG's critic; goalspace's before issue 13).
+    Hidden,
+}
+
 /// Hyper-parameters of one TD3 level.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Td3Settings {
@@ -30,6 +42,7 @@ pub struct Td3Settings {
     pub critic_lr: f32,
     pub hidden: Vec<usize>,
     pub delayed_actor: DelayedActor,
+    pub critic_action: CriticAction,
 }
 
 /// Huber loss h(x) (δ = `d`) and its derivative.
@@ -67,11 +80,34 @@ struct Scratch {
     x: Vec<f32>,
     x2: Vec<f32>,
     a2: Vec<f32>,
+    /// The critic's input rows [s, g, a] (`CriticAction::InputAndHidden`).
+    xa: Vec<f32>,
+    xa2: Vec<f32>,
     y: Vec<f32>,
     dq: Vec<f32>,
     dq2: Vec<f32>,
     ones: Vec<f32>,
     da: Vec<f32>,
+}
+
+/// The critic's main input for rows `x` (width `xw`) and actions `a` (width `aw`): `x` itself,
+/// or `[x, a]` built in `buf`.
+fn critic_input<'a>(
+    mode: CriticAction,
+    x: &'a [f32],
+    xw: usize,
+    a: &[f32],
+    aw: usize,
+    rows: usize,
+    buf: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    match mode {
+        CriticAction::Hidden => x,
+        CriticAction::InputAndHidden => {
+            concat_rows(x, xw, a, aw, rows, buf);
+            buf
+        }
+    }
 }
 
 /// Row-wise `[a, b]` into `out`.
@@ -104,8 +140,15 @@ impl Td3 {
                 .with_tanh_bounds(&action.low, &action.high),
             rng,
         );
-        // Critic: FC → concat the raw action → FC → linear Q (reference §3.2).
-        let cspec = MlpSpec::new(inp, &s.hidden, 1).with_extra(a, 1).with_mask(Some(mask));
+        // Critic: [s, g, a] → FC → concat the raw action again → FC → linear Q (reference §3.2);
+        // `CriticAction::Hidden` leaves a out of the input. The mask touches only state dims.
+        let cin = match s.critic_action {
+            CriticAction::InputAndHidden => inp + a,
+            CriticAction::Hidden => inp,
+        };
+        let mut cmask = mask.clone();
+        cmask.resize(cin, 1.0);
+        let cspec = MlpSpec::new(cin, &s.hidden, 1).with_extra(a, 1).with_mask(Some(cmask));
         let critic1 = Mlp::new(cspec.clone(), rng);
         let critic2 = Mlp::new(cspec, rng);
         let n_a = actor.num_params();
@@ -165,7 +208,9 @@ impl Td3 {
             *v += (sd * goalspace_core::normal(rng)).clamp(-clip, clip);
         }
         let (c1, c2) = (&mut self.critic1_target, &mut self.critic2_target);
-        let (x2, a2) = (&sc.x2, &sc.a2);
+        let inp = self.obs_dim + self.cond_dim;
+        let a2 = &sc.a2;
+        let x2 = critic_input(self.s.critic_action, &sc.x2, inp, a2, ad, rows, &mut sc.xa2);
         let y = &mut sc.y;
         both(
             self.parallel,
@@ -209,7 +254,10 @@ impl Td3 {
         // Critic loss: Huber on both critics, averaged over 2·rows elements (reference §3.3).
         let norm = 1.0 / (2.0 * rows as f32);
         let delta = self.s.huber_delta;
-        let (x, y) = (&sc.x, &sc.y);
+        let ad = self.action.dim();
+        let inp = self.obs_dim + self.cond_dim;
+        let x = critic_input(self.s.critic_action, &sc.x, inp, action, ad, rows, &mut sc.xa);
+        let y = &sc.y;
         let want_dx = obs_grad.is_some();
         let step = |critic: &mut Mlp, opt: &mut Adam, dq: &mut Vec<f32>| -> (f64, f64) {
             let q = critic.forward(x, Some(action), rows);
@@ -234,7 +282,8 @@ impl Td3 {
             g.clear();
             g.resize(rows * self.obs_dim, 0.0);
         }
-        let (od, id) = (self.obs_dim, self.obs_dim + self.cond_dim);
+        // dx rows span the critic's whole input ([s, g] or [s, g, a]); s is the first od.
+        let (od, id) = (self.obs_dim, self.critic1.input_dim());
         let add_dx = |g: &mut Vec<f32>, dx: &[f32]| {
             for r in 0..rows {
                 for (a, b) in g[r * od..(r + 1) * od].iter_mut().zip(&dx[r * id..r * id + od]) {
@@ -252,17 +301,14 @@ impl Td3 {
         metrics.record(prefix.q, qmean * norm as f64);
         // Delayed actor: gradient −dQ1/da scaled as MSE(stopgrad(a + dQ/da), a) (reference §3.3).
         if self.critic_updates.is_multiple_of(self.s.actor_period) {
-            let ad = self.action.dim();
-            let a = self.actor.forward(&sc.x, None, rows).to_vec_into(&mut sc.da);
-            let q = self.critic1.forward(&sc.x, Some(a), rows);
-            let qm = q.iter().map(|v| *v as f64).sum::<f64>() / rows as f64;
+            let a = self.actor.forward(&sc.x, None, rows).to_vec_into(&mut sc.a2);
+            let (mode, c1) = (self.s.critic_action, &mut self.critic1);
+            let qm = dq1_da(c1, mode, &sc.x, inp, a, ad, rows, &mut sc.xa, &mut sc.ones, &mut sc.da);
             metrics.record(prefix.actor_loss, -qm);
-            sc.ones.clear();
-            sc.ones.resize(rows, 1.0);
-            self.critic1.backward_extra_only(&sc.ones);
             let scale = -2.0 / (rows * ad) as f32;
-            sc.da.clear();
-            sc.da.extend(self.critic1.dextra().iter().map(|g| g * scale));
+            for g in sc.da.iter_mut() {
+                *g *= scale;
+            }
             self.actor.backward(&sc.da, true, false);
             self.actor_opt.step(&mut self.actor);
         } else if self.s.delayed_actor == DelayedActor::ZeroGrad {
@@ -291,6 +337,73 @@ impl Td3 {
             );
         }
         self.train_calls += 1;
+    }
+}
+
+/// dQ1/da at rows (x, a) into `sc.da` (rows × ad), through every place the critic sees a: the
+/// input (`InputAndHidden`) and the layer after the first. Returns the mean Q1.
+#[allow(clippy::too_many_arguments)]
+fn dq1_da(
+    critic: &mut Mlp,
+    mode: CriticAction,
+    x: &[f32],
+    inp: usize,
+    a: &[f32],
+    ad: usize,
+    rows: usize,
+    xa: &mut Vec<f32>,
+    ones: &mut Vec<f32>,
+    da: &mut Vec<f32>,
+) -> f64 {
+    let xin = critic_input(mode, x, inp, a, ad, rows, xa);
+    let q = critic.forward(xin, Some(a), rows);
+    let qm = q.iter().map(|v| *v as f64).sum::<f64>() / rows as f64;
+    ones.clear();
+    ones.resize(rows, 1.0);
+    da.clear();
+    match mode {
+        CriticAction::Hidden => {
+            critic.backward_extra_only(ones);
+            da.extend_from_slice(critic.dextra());
+        }
+        CriticAction::InputAndHidden => {
+            critic.backward(ones, false, true);
+            let (dx, de) = (critic.dx(), critic.dextra());
+            let w = inp + ad;
+            for r in 0..rows {
+                for j in 0..ad {
+                    da.push(dx[r * w + inp + j] + de[r * ad + j]);
+                }
+            }
+        }
+    }
+    qm
+}
+
+impl Td3 {
+    /// dQ1/da at (obs, cond, action), rows × action dims: the actor's gradient (reference §3.3).
+    pub fn critic_action_gradient(
+        &mut self,
+        obs: &[f32],
+        cond: &[f32],
+        action: &[f32],
+        rows: usize,
+    ) -> Vec<f32> {
+        let sc = &mut self.scratch;
+        concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
+        let (inp, ad) = (self.obs_dim + self.cond_dim, self.action.dim());
+        let (mode, c1) = (self.s.critic_action, &mut self.critic1);
+        dq1_da(c1, mode, &sc.x, inp, action, ad, rows, &mut sc.xa, &mut sc.ones, &mut sc.da);
+        sc.da.clone()
+    }
+
+    /// Q1 at (obs, cond, action), one value per row.
+    pub fn q1(&mut self, obs: &[f32], cond: &[f32], action: &[f32], rows: usize) -> Vec<f32> {
+        let sc = &mut self.scratch;
+        concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
+        let (inp, ad) = (self.obs_dim + self.cond_dim, self.action.dim());
+        let x = critic_input(self.s.critic_action, &sc.x, inp, action, ad, rows, &mut sc.xa);
+        self.critic1.forward(x, Some(action), rows).to_vec()
     }
 }
 
@@ -333,13 +446,15 @@ mod tests {
             critic_lr: 1e-3,
             hidden: vec![8, 8],
             delayed_actor: DelayedActor::ZeroGrad,
+            critic_action: CriticAction::InputAndHidden,
         }
     }
 
     #[test]
     fn target_matches_hand_computation() {
         let mut rng = Rng::seed_from_u64(0);
-        let mut t = Td3::new(2, 1, BoxSpace::symmetric(1, 1.0), &[1.0, 1.0], settings(), &mut rng);
+        let s = Td3Settings { critic_action: CriticAction::Hidden, ..settings() };
+        let mut t = Td3::new(2, 1, BoxSpace::symmetric(1, 1.0), &[1.0, 1.0], s, &mut rng);
         // Make the target nets simple: actor′ ≡ 0.5 (tanh of a bias), Q1′ ≡ 3 + 2a, Q2′ ≡ 1 + 4a.
         fn set_linear(net: &mut Mlp, bias: f32, w_extra: f32) {
             net.params.fill(0.0);
@@ -446,6 +561,50 @@ mod tests {
             }
         }
         assert!(nonzero > 5, "the check must see real gradients");
+    }
+
+    /// Both critic forms: the shapes, and dQ1/da (the actor's gradient) against finite
+    /// differences of Q1 with random weights.
+    #[test]
+    fn dq_da_matches_finite_differences_in_both_critic_forms() {
+        for mode in [CriticAction::InputAndHidden, CriticAction::Hidden] {
+            let mut rng = Rng::seed_from_u64(11);
+            let mut s = settings();
+            s.critic_action = mode;
+            let mut t = Td3::new(3, 2, BoxSpace::symmetric(2, 1.0), &[0.0, 1.0, 1.0], s, &mut rng);
+            let want_in = if mode == CriticAction::InputAndHidden { 7 } else { 5 };
+            assert_eq!(t.critic1.input_dim(), want_in, "{mode:?}");
+            for p in t.critic1.params.iter_mut() {
+                *p = rand::Rng::gen_range(&mut rng, -0.7..0.7);
+            }
+            let rows = 4;
+            let r = |n: usize, rng: &mut Rng| -> Vec<f32> {
+                (0..n).map(|_| rand::Rng::gen_range(rng, -1.0..1.0)).collect()
+            };
+            let (obs, cond, act) = (r(rows * 3, &mut rng), r(rows * 2, &mut rng), r(rows * 2, &mut rng));
+            let g = t.critic_action_gradient(&obs, &cond, &act, rows);
+            let h = 1e-3f32;
+            let mut seen = 0;
+            for i in 0..act.len() {
+                let (mut a, mut b) = (act.clone(), act.clone());
+                a[i] += h;
+                b[i] -= h;
+                let row = i / 2;
+                let fd = (t.q1(&obs, &cond, &a, rows)[row] - t.q1(&obs, &cond, &b, rows)[row]) as f64
+                    / (2.0 * h as f64);
+                assert!(
+                    (fd - g[i] as f64).abs() < 2e-3 + 0.02 * fd.abs(),
+                    "{mode:?} a[{i}]: {fd} vs {}",
+                    g[i]
+                );
+                seen += usize::from(fd.abs() > 1e-2);
+            }
+            assert!(seen > 4, "{mode:?}: the check must see real gradients");
+            // The state dim the mask hides moves no Q.
+            let mut o2 = obs.clone();
+            o2[0] += 5.0;
+            assert_eq!(t.q1(&obs, &cond, &act, rows), t.q1(&o2, &cond, &act, rows));
+        }
     }
 
     #[test]

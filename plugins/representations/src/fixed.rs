@@ -81,6 +81,18 @@ pub fn xy(cfg: XyConfig, env: &EnvSpec) -> Result<Subset> {
     )
 }
 
+/// Which observation dims `hiro_orig` takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionDims {
+    /// The reference: s[0:15] with the qpos-order bounds laid on position by position. On the
+    /// Block tasks, whose observation inserts the block's x, y, z at 3..6, that takes the block
+    /// (under the z and quaternion bounds) and drops the last three joints.
+    Reference,
+    /// The robot's own qpos[0:15] wherever the observation puts it (the block left out).
+    Robot,
+}
+
 /// Settings of `hiro_orig`: HIRO's position subset with per-dim bounds (reference §2).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -88,10 +100,12 @@ pub struct HiroOrigConfig {
     pub meta_explore_std: f32,
     /// Reference §3.1: ZERO_OBS = True, the low level does not see x, y.
     pub low_zero_xy: bool,
+    /// `"reference"` (s[0:15], default) or `"robot"`; they differ only on the Block tasks.
+    pub dims: PositionDims,
 }
 impl Default for HiroOrigConfig {
     fn default() -> Self {
-        Self { meta_explore_std: 1.0, low_zero_xy: true }
+        Self { meta_explore_std: 1.0, low_zero_xy: true, dims: PositionDims::Reference }
     }
 }
 impl PluginConfig for HiroOrigConfig {
@@ -101,8 +115,13 @@ impl PluginConfig for HiroOrigConfig {
 }
 
 pub fn hiro_orig(cfg: HiroOrigConfig, env: &EnvSpec) -> Result<Subset> {
+    let n = env.obs.position_dims.len();
+    let dims = match cfg.dims {
+        PositionDims::Reference => (0..n).collect(),
+        PositionDims::Robot => env.obs.position_dims.clone(),
+    };
     Subset::new(
-        env.obs.position_dims.clone(),
+        dims,
         env.obs_dim(),
         BoxSpace::from_half_ranges(&env.obs.position_half_range),
         AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: cfg.low_zero_xy },
@@ -142,4 +161,30 @@ fn positive(vals: &[(&str, f32)]) -> Vec<(String, String)> {
         .filter(|(_, v)| v.is_nan() || *v <= 0.0)
         .map(|(k, v)| (k.to_string(), format!("must be > 0, got {v}")))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On a Block-like layout (block x, y, z inserted at 3..6), the reference's s[0:15] takes the
+    /// block and stops three joints early; `robot` takes the robot's own coordinates.
+    #[test]
+    fn hiro_orig_takes_the_references_first_15_dims_or_the_robots() {
+        let mut env = EnvSpec::synthetic(33, 8);
+        env.obs.position_dims = (0..3).chain(6..18).collect();
+        env.obs.position_half_range =
+            vec![10.0, 10.0, 0.5, 1.0, 1.0, 1.0, 1.0, 0.5, 0.3, 0.5, 0.3, 0.5, 0.3, 0.5, 0.3];
+        let obs: Vec<f32> = (0..33).map(|i| i as f32).collect();
+        let mut out = vec![0.0; 15];
+        let mut r = hiro_orig(HiroOrigConfig::default(), &env).unwrap();
+        r.encode(&obs, 1, &mut out);
+        assert_eq!(out, (0..15).map(|i| i as f32).collect::<Vec<_>>());
+        assert_eq!(r.goal_space().high[3], 1.0, "block x under the first quaternion bound, as the reference");
+        let mut r =
+            hiro_orig(HiroOrigConfig { dims: PositionDims::Robot, ..Default::default() }, &env).unwrap();
+        r.encode(&obs, 1, &mut out);
+        assert_eq!(&out[..4], &[0.0, 1.0, 2.0, 6.0]);
+        assert_eq!(out[14], 17.0);
+    }
 }

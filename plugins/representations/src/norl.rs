@@ -5,6 +5,12 @@
 //! 400 → 300 → 2, ψ = f(s_start) + φ, D(z) = τ·Σ_j h_κ(z_j) (Huber scaled by 1/κ), horizon k drawn
 //! with P(k) ∝ 0.99^(k−1) and a ×100 tail at k = c, a 1024-entry FIFO memory of f(s_{t+k}) for the
 //! log-partition, loss = attractive + repulsive with the previous element's target as negative.
+//!
+//! Names against the paper's (paper.md): the network `phi` here is the paper's φ_θ; the
+//! prediction ψ = f(s_start) + φ_θ(s_start, a) is the paper's inverse goal model φ(s, π); the
+//! paper's Ψ (a goal → a low-level policy) is the low-level TD3 actor. Equations are the
+//! published paper's: eqs. 11–13 the objective, eq. 15 the batch log-partition, eq. 18 the
+//! low-level reward.
 
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
@@ -32,7 +38,7 @@ pub enum Partition {
     /// The reference's FIFO memory of past targets (no gradient); the negative of element b is
     /// the previous element's target.
     Memory,
-    /// The paper's eq. 11: an independent batch of replay states S̃, here one state of every
+    /// The paper's eq. 15: an independent batch of replay states S̃, here one state of every
     /// other segment of the same uniformly drawn batch (so independent of element b); L_b =
     /// log mean_{s̃ ∈ S̃} exp(−D(f(s̃), ψ_b)), and b's negative is the next segment's state.
     /// Gradients flow through f(s̃).
@@ -56,7 +62,7 @@ pub enum Horizon {
 pub enum LowReward {
     /// −‖f(s) + g − f(s′)‖₂ per step (reference §3.1).
     Reference,
-    /// Eq. 13: w_k·[−D(f(s_{t+k}), f(s_t) + g) + D(f(s_{t+k}), ψ(s_t, a_{t:t+c−1})) + L], learned
+    /// Eq. 18: w_k·[−D(f(s_{t+k}), f(s_t) + g) + D(f(s_{t+k}), ψ(s_t, a_{t:t+c−1})) + L], learned
     /// from segments, with the transition into k = c terminal (the paper's §4.2 low-level
     /// return Σ_k γ^(k−1) w_k r_k over one segment; w_c = tail_weight stands for the tail).
     Paper,
@@ -74,7 +80,7 @@ pub struct NorlConfig {
     /// `reference` | `paper`; `auto`: the variant's.
     pub low_reward: Auto<LowReward>,
     /// The log-partition's states S̃ include this batch's targets, as the reference's memory does
-    /// (it takes them before it is read, §4 step 4). `false` leaves them out: eq. 11 literally
+    /// (it takes them before it is read, §4 step 4). `false` leaves them out: eq. 15 literally
     /// for the `batch` partition (S̃ only the other segments' states), and for the `memory` one
     /// the memory read before this batch enters. Without the targets the loss has no lower bound
     /// once f separates ψ_b's target from every s̃, and f spreads without limit online
@@ -198,7 +204,7 @@ pub fn distance(z: &[f32], tau: f32, kappa: f32, grad: &mut [f32]) -> f32 {
 }
 
 /// log mean_m exp(−D(ψ − n_m)) over the rows n_m of `neg` (ψ's width each), leaving out row
-/// `skip`: the log-partition L of eq. 11 / reference §4 step 5. `buf` is scratch.
+/// `skip`: the log-partition L of eq. 15 / reference §4 step 5. `buf` is scratch.
 pub fn log_mean_exp_neg_d(
     psi: &[f32],
     neg: &[f32],
@@ -512,7 +518,7 @@ impl Norl {
             self.s_tilde.extend_from_slice(&self.e2[tgt(i) * gd..(tgt(i) + 1) * gd]);
         }
         if batch_partition {
-            // L_b = log mean over S̃ of exp(−D(ψ_b − f(s̃))) (eq. 11), S̃ = the other segments'
+            // L_b = log mean over S̃ of exp(−D(ψ_b − f(s̃))) (eq. 15), S̃ = the other segments'
             // states (b's own left out) and, with `partition_targets`, the batch's targets.
             let off = if with_targets { b } else { 0 };
             if !with_targets {
@@ -570,7 +576,7 @@ impl Norl {
             }
         }
         close /= b as f32;
-        // Repulsive term: exp(−D(ψ_b − negative_b) − sg(L_b)), averaged (step 7 / eq. 11).
+        // Repulsive term: exp(−D(ψ_b − negative_b) − sg(L_b)), averaged (step 7 / eq. 15).
         let mut far = 0.0;
         let pairs = if batch_partition { b } else { b.saturating_sub(1) };
         let nf = pairs.max(1) as f32;
@@ -611,7 +617,7 @@ impl Norl {
         }
     }
 
-    /// Eq. 13 for the transition into step k[b] of segment b:
+    /// Eq. 18 for the transition into step k[b] of segment b:
     /// w_k·[−D(f(s_{t+k}) − f(s_t) − g) + D(f(s_{t+k}) − ψ_b) + L_b], L_b from the learner's
     /// partition (the memory as it stands, or the batch's other s_{t+k}), w_k = 1 for k < c and
     /// tail_weight at k = c.
@@ -897,7 +903,7 @@ mod tests {
     }
 
     /// The objective J = close + mean_b L_b when every prediction is exact (segments that stand
-    /// still, φ ≡ 0, so ψ_b = f(target_b)) and f is scaled by α. Eq. 11 literally (S̃ without the
+    /// still, φ ≡ 0, so ψ_b = f(target_b)) and f is scaled by α. Eq. 15 literally (S̃ without the
     /// batch's targets): J falls without bound as α grows, which is how f spreads online. With
     /// the targets in S̃ (the reference's memory does the same): J ≥ −ln|S̃| for every α.
     #[test]
@@ -1036,7 +1042,34 @@ mod tests {
         close / (neg / (held.len - 1) as f32)
     }
 
-    /// With φ ≡ 0 (ψ = f(s_t)), g = 0 and a memory whose rows all equal v, eq. 13 reduces to
+    /// The objective's scale-free form on held-out segments at k = c: the negative log-likelihood
+    /// of each target under K(s′ | s, π) ∝ exp(−D(f(s′), ψ)) normalised over the held-out
+    /// targets, mean_i [D(ψ_i, f(s′_i)) + log mean_j exp(−D(ψ_i, f(s′_j)))]. ≈ 0 when f tells
+    /// nothing apart, → −ln N when every prediction singles out its own target. (The training
+    /// loss itself is not scale-free: its log-partition moves with f, so it need not fall.)
+    fn held_out_nll(n: &mut Norl, held: &SegmentBatch) -> f64 {
+        predictive_ratio(n, held);
+        let mut g = vec![0.0; 2];
+        let mut z = vec![0.0; 2];
+        let rows = held.len;
+        let mut total = 0.0f64;
+        for i in 0..rows {
+            let d: Vec<f64> = (0..rows)
+                .map(|j| {
+                    for (k, zk) in z.iter_mut().enumerate() {
+                        *zk = n.psi[i * 2 + k] - n.e2[j * 2 + k];
+                    }
+                    distance(&z, n.cfg.tau, n.cfg.kappa, &mut g) as f64
+                })
+                .collect();
+            let m = d.iter().cloned().fold(f64::INFINITY, f64::min);
+            let lse = (d.iter().map(|v| (-(v - m)).exp()).sum::<f64>() / rows as f64).ln() - m;
+            total += d[i] + lse;
+        }
+        total / rows as f64
+    }
+
+    /// With φ ≡ 0 (ψ = f(s_t)), g = 0 and a memory whose rows all equal v, eq. 18 reduces to
     /// r = −w_k·D(f(s_t) − v): L = −D(ψ − v) and the goal and prediction terms cancel.
     #[test]
     fn eq13_reward_has_its_known_value() {
@@ -1084,7 +1117,7 @@ mod tests {
     }
 
     #[test]
-    fn learns_the_hidden_xy_and_its_loss_falls() {
+    fn learns_the_hidden_xy_and_its_held_out_loss_falls() {
         learns_the_hidden_xy(NorlVariant::Reference);
     }
 
@@ -1093,30 +1126,61 @@ mod tests {
         learns_the_hidden_xy(NorlVariant::Paper);
     }
 
+    /// Keeps every `repr/loss` value.
+    struct Losses(Vec<f64>);
+    impl MetricSink for Losses {
+        fn record(&mut self, name: &'static str, value: f64) {
+            if name == "repr/loss" {
+                self.0.push(value);
+            }
+        }
+    }
+
+    /// On the sheared test data (raw observations predict x,y with affine R² ≈ 0.78), f must
+    /// recover them clearly better than the raw observation does, and the loss must fall.
+    /// lr 1e-3, not the default 1e-4: at 1e-4 the same R² takes ≈ 10× the updates, more than a
+    /// test should spend; the learning rate is the optimiser's, not part of what is tested.
     fn learns_the_hidden_xy(variant: NorlVariant) {
         let mut rng = Rng::seed_from_u64(4);
-        let mut n = norl(&mut rng, 10, NorlConfig { lr: 1e-3, variant, ..Default::default() });
+        let (updates, lr) = (2000, 1e-3);
+        let mut n = norl(&mut rng, 10, NorlConfig { lr, variant, ..Default::default() });
         let (held, held_xy) = segments(500, 10, &mut rng);
+        let raw = affine_r2_raw(&held.start, &held_xy);
         let mut f = vec![0.0; 1000];
-        let mut m = goalspace_core::NoMetrics;
+        let mut m = Losses(Vec::new());
         let r0 = predictive_ratio(&mut n, &held);
+        let nll0 = held_out_nll(&mut n, &held);
         let mut ratios = Vec::new();
-        for it in 0..1000 {
+        for it in 0..updates {
             let (b, _) = segments(100, 10, &mut rng);
             n.update(&b, &mut rng, &mut m).unwrap();
-            if it % 250 == 249 {
+            if it % (updates / 4) == updates / 4 - 1 {
                 ratios.push(predictive_ratio(&mut n, &held));
             }
         }
         n.encode(&held.start, 500, &mut f);
         let r2 = affine_r2(&f, &held_xy);
-        println!("{variant:?}: affine R² {r2}");
-        assert!(r2 >= 0.9, "{variant:?}: affine R² {r2}");
-        // The raw loss is not scale-free (the memory's log-partition follows f as it spreads out
-        // of its collapsed start, where the loss is ≈ 1), so the test reads its attractive term
-        // relative to the negatives: it must fall from ≈ 1 to well below.
+        let nll = held_out_nll(&mut n, &held);
+        assert!(m.0.iter().all(|v| v.is_finite()) && !m.0.is_empty(), "training losses {:?}", &m.0[..5]);
+        println!(
+            "{variant:?}: affine R² {r2} (raw obs {raw}), held-out NLL {nll0} -> {nll}, ratios {r0} -> {ratios:?}"
+        );
+        assert!(raw < 0.8, "the data must hide x,y from an affine map: {raw}");
+        assert!(r2 >= 0.85 && r2 > raw + 0.05, "{variant:?}: affine R² {r2} (raw obs {raw})");
+        assert!(nll0.abs() < 0.5, "at init f tells nothing apart: {nll0}");
+        assert!(
+            nll < nll0 - 1.0,
+            "{variant:?}: the held-out loss must fall: {nll0} -> {nll} (floor −ln 500 = −6.2)"
+        );
+        // The attractive term relative to the negatives must fall from ≈ 1 to well below.
         assert!(r0 > 0.7, "at init ψ predicts nothing: {r0}");
         let last = *ratios.last().unwrap();
         assert!(last < 0.3 && last < r0, "{variant:?}: attractive/negative distance {r0} -> {ratios:?}");
+    }
+
+    fn affine_r2_raw(x: &[f32], xy: &[[f32; 2]]) -> f64 {
+        let t: Vec<f32> = xy.iter().flatten().copied().collect();
+        let all: Vec<usize> = (0..xy.len()).collect();
+        goalspace_core::fidelity::affine_r2(x, OBS_DIM, &t, 2, &all, &all)
     }
 }

@@ -1,5 +1,9 @@
 //! Synthetic data with a known 2-D latent for the learners' tests: a point walking in a box;
 //! observation = an invertible non-linear mix of its x,y, then high-variance distractors.
+//!
+//! The mix is two sinusoidal shears, y′ = y + 4·sin(x/2) then x′ = x + 4·sin(y′/2): each shear
+//! is invertible, so their composition is, and it is far enough from affine that the raw
+//! observation predicts x,y with affine R² < 0.8 (tested below): a learner has to unwarp it.
 
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{EnvSpec, Rng};
@@ -12,10 +16,15 @@ pub fn env_spec(obs_dim: usize) -> EnvSpec {
     EnvSpec::synthetic(obs_dim, 2)
 }
 
+/// Amplitude and length scale of the shears.
+pub const SHEAR: (f32, f32) = (3.5, 2.0);
+
 pub fn observe(x: f32, y: f32, rng: &mut Rng, out: &mut Vec<f32>) {
-    // (u, v) = (x + 0.3·tanh(y/4)·4, y + 0.05·x²/8) is invertible on the box.
-    out.push(0.25 * (x + 1.2 * (y / 4.0).tanh()));
-    out.push(0.25 * (y + 0.05 * x * x / 8.0));
+    let (a, b) = SHEAR;
+    let y2 = y + a * (x / b).sin();
+    let x2 = x + a * (y2 / b).sin();
+    out.push(0.25 * x2);
+    out.push(0.25 * y2);
     for _ in 0..DISTRACT {
         out.push(3.0 * goalspace_core::normal(rng));
     }
@@ -56,4 +65,28 @@ pub fn affine_r2(f: &[f32], xy: &[[f32; 2]]) -> f64 {
     let t: Vec<f32> = xy.iter().flatten().copied().collect();
     let all: Vec<usize> = (0..xy.len()).collect();
     goalspace_core::fidelity::affine_r2(f, 2, &t, 2, &all, &all)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// The raw observation is a poor affine predictor of the latent, so a learner's R² ≥ 0.9
+    /// means it learned the unwarping.
+    #[test]
+    fn raw_observations_predict_the_latent_poorly() {
+        let mut rng = Rng::seed_from_u64(0);
+        let (b, xy) = segments(2000, 3, &mut rng);
+        let r2 = affine_r2_of(&b.start, OBS_DIM, &xy);
+        println!("raw obs affine R² {r2}");
+        assert!(r2 < 0.8, "raw obs affine R² {r2}");
+        assert!(r2 > 0.3, "the latent is still in there: {r2}");
+    }
+
+    fn affine_r2_of(x: &[f32], d: usize, xy: &[[f32; 2]]) -> f64 {
+        let t: Vec<f32> = xy.iter().flatten().copied().collect();
+        let all: Vec<usize> = (0..xy.len()).collect();
+        goalspace_core::fidelity::affine_r2(x, d, &t, 2, &all, &all)
+    }
 }
