@@ -78,11 +78,17 @@ pub struct BenchArgs<'a> {
     pub repr: &'a str,
     pub env_name: &'a str,
     pub repr_sets: &'a [String],
+    pub agent_sets: &'a [String],
 }
 
 pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
-    let BenchArgs { steps, fill_replay, json, serial, repr, env_name, repr_sets } = args;
-    let hcfg = HiroConfig { parallel: !serial, ..HiroConfig::default() };
+    let BenchArgs { steps, fill_replay, json, serial, repr, env_name, repr_sets, agent_sets } = args;
+    let mut hv = serde_json::to_value(HiroConfig { parallel: !serial, ..HiroConfig::default() })?;
+    for raw in agent_sets {
+        let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--agent-set {raw}: {e}"))?;
+        hv[k.as_str()] = serde_json::to_value(v)?;
+    }
+    let hcfg: HiroConfig = serde_json::from_value(hv).map_err(|e| anyhow::anyhow!("--agent-set: {e}"))?;
     let mut rs = serde_json::Map::new();
     for raw in repr_sets {
         let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--repr-set {raw}: {e}"))?;
@@ -192,7 +198,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         println!(
             "{}",
             serde_json::json!({
-                "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": "hiro", "repr_update_us": repr_us, "threads": if serial { 1 } else { 2 },
+                "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": "hiro", "agent_settings": agent_sets, "repr_update_us": repr_us, "threads": if serial { 1 } else { 2 },
                 "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
                 "low_update_us": low_us, "meta_update_us": meta_us,
                 "sum_of_parts_steps_per_s": 1e6 / update_step_us,
@@ -201,7 +207,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "goalspace bench: {env_name} + hiro + {repr} {repr_sets:?}, batch 100, hidden 300-300, {} thread(s)",
+            "goalspace bench: {env_name} + hiro {agent_sets:?} + {repr} {repr_sets:?}, batch 100, hidden 300-300, {} thread(s)",
             if serial { 1 } else { 2 }
         );
         println!("full training step           {steps_per_s:>10.1} agent steps/s  ({steps} steps)");

@@ -165,6 +165,9 @@ enum Cmd {
         /// A representation setting, key=value (repeatable), e.g. `variant=paper`.
         #[arg(long = "repr-set", value_name = "KEY=VALUE")]
         repr_set: Vec<String>,
+        /// An agent setting, key=value (repeatable), e.g. `critic_action=hidden`.
+        #[arg(long = "agent-set", value_name = "KEY=VALUE")]
+        agent_set: Vec<String>,
         /// The representation (`xy`, or `norl` to include its update in every step).
         #[arg(long, default_value = "xy")]
         representation: String,
@@ -520,7 +523,7 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Cmd::Bench { steps, fill_replay, json, serial, representation, env, repr_set } => {
+        Cmd::Bench { steps, fill_replay, json, serial, representation, env, repr_set, agent_set } => {
             let args = bench::BenchArgs {
                 steps,
                 fill_replay,
@@ -529,6 +532,7 @@ fn main() -> ExitCode {
                 repr: &representation,
                 env_name: &env,
                 repr_sets: &repr_set,
+                agent_sets: &agent_set,
             };
             match bench::run(&reg, args) {
                 Ok(()) => ExitCode::SUCCESS,
