@@ -1183,72 +1183,58 @@ mod tests {
     }
 }
 #[cfg(test)]
-mod gait {
+mod noise_probe {
     use super::*;
-    /// How far Gaussian action noise moves the ant (compare with MuJoCo's: DIFFERENCES.md).
-    #[test]
-    #[ignore]
-    fn noise_probe() {
-        use rand::SeedableRng;
-        let mut rng = goalspace_core::Rng::seed_from_u64(0);
-        for sd in [1.0f32, 3.0, 10.0] {
-            let (mut d10, mut d100) = (0.0, 0.0);
-            for _ in 0..20 {
-                let mut e = AntMaze::new(AntConfig::<BlockL>::default()).unwrap();
-                let mut o = vec![0.0; 33];
-                e.observe(&mut o);
-                for _ in 0..10 {
-                    e.step(&[0.0; 8], &mut o);
-                }
-                let (x0, y0) = (o[0], o[1]);
-                for t in 0..100 {
-                    let a: Vec<f32> =
-                        (0..8).map(|_| (sd * goalspace_core::normal(&mut rng)).clamp(-30.0, 30.0)).collect();
-                    e.step(&a, &mut o);
-                    if t == 9 {
-                        d10 += ((o[0] - x0).powi(2) + (o[1] - y0).powi(2)).sqrt() / 20.0;
-                    }
-                }
-                d100 += ((o[0] - x0).powi(2) + (o[1] - y0).powi(2)).sqrt() / 20.0;
+
+    /// Mean ‖Δ(x, y)‖ of the ant from its settled init pose under clip(N(0, sd²), ±30) torques,
+    /// after 10 and 100 steps, over `trials` trials (benches/noise_probe_mujoco.py does the same
+    /// in MuJoCo).
+    fn probe(sd: f32, trials: usize, rng: &mut goalspace_core::Rng) -> (f64, f64) {
+        let (mut d10, mut d100) = (0.0, 0.0);
+        for _ in 0..trials {
+            let mut e = AntMaze::new(AntConfig::<MazeL>::default()).unwrap();
+            let mut o = vec![0.0; 30];
+            e.observe(&mut o);
+            for _ in 0..10 {
+                e.step(&[0.0; 8], &mut o);
             }
-            println!("rapier sd {sd:4.1}: mean |dxy| after 10 steps {d10:.4}, after 100 steps {d100:.3}");
-        }
-    }
-    #[test]
-    #[ignore]
-    fn gait_probe() {
-        for (amp, period) in [(30.0f32, 4.0f32), (30.0, 6.0), (30.0, 10.0), (15.0, 6.0)] {
-            for pattern in 0..2 {
-                let mut e = AntMaze::new(AntConfig::<BlockL>::default()).unwrap();
-                let mut o = vec![0.0; 33];
-                e.observe(&mut o);
-                let (x0, y0) = (o[0], o[1]);
-                for t in 0..100 {
-                    let ph = 2.0 * std::f32::consts::PI * t as f32 / period;
-                    // joint order: hip1 ankle1 hip2 ankle2 hip3 ankle3 hip4 ankle4
-                    let mut q = [0.0f32; 8];
-                    for l in 0..4 {
-                        let off = if pattern == 0 {
-                            if l % 2 == 0 { 0.0 } else { std::f32::consts::PI }
-                        } else {
-                            l as f32 * std::f32::consts::FRAC_PI_2
-                        };
-                        q[2 * l] = amp * (ph + off).sin();
-                        let s = if l == 0 || l == 3 { 1.0 } else { -1.0 };
-                        q[2 * l + 1] = s * amp * (ph + off).cos();
-                    }
-                    let mut a = [0.0f32; 8];
-                    for (ai, &j) in ACTION_TO_JOINT.iter().enumerate() {
-                        a[ai] = q[j];
-                    }
-                    e.step(&a, &mut o);
+            let (x0, y0) = (o[0], o[1]);
+            let dist = |o: &[f32]| (((o[0] - x0).powi(2) + (o[1] - y0).powi(2)) as f64).sqrt() / trials as f64;
+            for t in 0..100 {
+                let a: Vec<f32> = (0..8).map(|_| (sd * goalspace_core::normal(rng)).clamp(-30.0, 30.0)).collect();
+                e.step(&a, &mut o);
+                if t == 9 {
+                    d10 += dist(&o);
                 }
-                println!(
-                    "amp {amp} period {period} pattern {pattern}: displacement ({:.2}, {:.2}) z {:.2}",
-                    o[0] - x0,
-                    o[1] - y0,
-                    o[2]
-                );
+            }
+            d100 += dist(&o);
+        }
+        (d10, d100)
+    }
+
+    /// How far action noise moves the rapier ant against MuJoCo's on the same model
+    /// (benches/noise_probe_mujoco.json: MuJoCo 3.x, Ant Maze's contact settings, 5 × 20 trials).
+    /// Over one meta period (10 steps), the window the low level learns from, the two agree
+    /// within 35 % at every std; over 100 steps too for sd ≥ 3. At sd = 1 (the reference's
+    /// low-level exploration) rapier's ant drifts 2–4× further over 100 steps than MuJoCo's with
+    /// Ant Maze's solimp (0.8) — about as far as MuJoCo's with the block tasks' stiffer solimp
+    /// (0.995): DIFFERENCES.md. That difference is asserted too, so a change to it shows.
+    #[test]
+    fn noise_moves_the_ant_as_far_as_in_mujoco() {
+        use rand::SeedableRng;
+        // (sd, MuJoCo after 10, MuJoCo after 100): benches/noise_probe_mujoco.json.
+        const MUJOCO: [(f32, f64, f64); 3] = [(1.0, 0.0342, 0.075), (3.0, 0.1158, 0.250), (10.0, 0.1762, 0.589)];
+        let mut rng = goalspace_core::Rng::seed_from_u64(0);
+        let (z10, z100) = probe(0.0, 2, &mut rng);
+        assert!(z10 < 0.005 && z100 < 0.05, "without torques the settled ant stays put: {z10} {z100}");
+        for (sd, m10, m100) in MUJOCO {
+            let (r10, r100) = probe(sd, 40, &mut rng);
+            println!("sd {sd}: rapier {r10:.4} / {r100:.3}, MuJoCo {m10:.4} / {m100:.3}");
+            assert!((r10 - m10).abs() <= 0.35 * m10, "sd {sd}, 10 steps: rapier {r10} vs MuJoCo {m10}");
+            if sd >= 3.0 {
+                assert!((r100 - m100).abs() <= 0.35 * m100, "sd {sd}, 100 steps: rapier {r100} vs MuJoCo {m100}");
+            } else {
+                assert!((1.5 * m100..=5.0 * m100).contains(&r100), "sd {sd}, 100 steps: rapier {r100} vs MuJoCo {m100}");
             }
         }
     }
