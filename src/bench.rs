@@ -85,7 +85,8 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
     let BenchArgs { steps, fill_replay, json, serial, repr, env_name, repr_sets, agent_sets } = args;
     let mut hv = serde_json::to_value(HiroConfig { parallel: !serial, ..HiroConfig::default() })?;
     for raw in agent_sets {
-        let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--agent-set {raw}: {e}"))?;
+        let (k, v) =
+            crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--agent-set {raw}: {e}"))?;
         hv[k.as_str()] = serde_json::to_value(v)?;
     }
     let hcfg: HiroConfig = serde_json::from_value(hv).map_err(|e| anyhow::anyhow!("--agent-set: {e}"))?;

@@ -534,10 +534,41 @@ fn repr_score_reads_a_finished_run() {
             .and_then(|v| v.split_whitespace().next()?.parse().ok())
             .unwrap()
     };
-    // xy is the position itself: the affine fit is exact.
+    // xy is the position itself: the affine fit is exact, and its distances follow the maze's
+    // shortest paths (0.59 here, on the few cells two short episodes visit).
     assert!(get("affine_r2 ") > 0.999, "{out}");
     let rho = get("geodesic_spearman ");
-    assert!(rho > 0.3 && rho <= 1.0, "{out}");
+    assert!(rho > 0.45 && rho <= 1.0, "{out}");
+    // A random f (norl after 50 updates) fails both thresholds (R² −1.0, ρ 0.19 here).
+    let o = run_small(
+        &d,
+        &[
+            "--set",
+            "representation.name=norl",
+            "--set",
+            "output.variant=norl",
+            "--set",
+            "train.steps=300",
+            "--set",
+            "agent.warmup_steps=250",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o).1);
+    let o = bin()
+        .args(["repr", "score"])
+        .arg(d.join("runs/small/norl/seed-3"))
+        .args(["--episodes", "2", "--pairs", "300"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{err}");
+    let get = |k: &str| -> f64 {
+        out.lines()
+            .find_map(|l| l.strip_prefix(k))
+            .and_then(|v| v.split_whitespace().next()?.parse().ok())
+            .unwrap()
+    };
+    assert!(get("affine_r2 ") < 0.999 && get("geodesic_spearman ") < 0.45, "a random f passes: {out}");
     let o = bin().args(["repr", "score"]).arg(d.join("nowhere")).output().unwrap();
     assert!(!o.status.success());
     assert!(text(&o).1.contains("not a run directory"));

@@ -75,7 +75,6 @@ impl<T: Copy> Auto<T> {
 
 pub use par::{both, flush_denormals};
 
-
 /// A sink that drops everything (benchmarks, tests).
 pub struct NoMetrics;
 impl MetricSink for NoMetrics {

@@ -1199,9 +1199,11 @@ mod noise_probe {
                 e.step(&[0.0; 8], &mut o);
             }
             let (x0, y0) = (o[0], o[1]);
-            let dist = |o: &[f32]| (((o[0] - x0).powi(2) + (o[1] - y0).powi(2)) as f64).sqrt() / trials as f64;
+            let dist =
+                |o: &[f32]| (((o[0] - x0).powi(2) + (o[1] - y0).powi(2)) as f64).sqrt() / trials as f64;
             for t in 0..100 {
-                let a: Vec<f32> = (0..8).map(|_| (sd * goalspace_core::normal(rng)).clamp(-30.0, 30.0)).collect();
+                let a: Vec<f32> =
+                    (0..8).map(|_| (sd * goalspace_core::normal(rng)).clamp(-30.0, 30.0)).collect();
                 e.step(&a, &mut o);
                 if t == 9 {
                     d10 += dist(&o);
@@ -1213,7 +1215,7 @@ mod noise_probe {
     }
 
     /// How far action noise moves the rapier ant against MuJoCo's on the same model
-    /// (benches/noise_probe_mujoco.json: MuJoCo 3.x, Ant Maze's contact settings, 5 × 20 trials).
+    /// (benches/noise_probe_mujoco.json: MuJoCo 4.0.1, Ant Maze's contact settings, 5 × 20 trials).
     /// Over one meta period (10 steps), the window the low level learns from, the two agree
     /// within 35 % at every std; over 100 steps too for sd ≥ 3. At sd = 1 (the reference's
     /// low-level exploration) rapier's ant drifts 2–4× further over 100 steps than MuJoCo's with
@@ -1223,7 +1225,8 @@ mod noise_probe {
     fn noise_moves_the_ant_as_far_as_in_mujoco() {
         use rand::SeedableRng;
         // (sd, MuJoCo after 10, MuJoCo after 100): benches/noise_probe_mujoco.json.
-        const MUJOCO: [(f32, f64, f64); 3] = [(1.0, 0.0342, 0.075), (3.0, 0.1158, 0.250), (10.0, 0.1762, 0.589)];
+        const MUJOCO: [(f32, f64, f64); 3] =
+            [(1.0, 0.0342, 0.075), (3.0, 0.1158, 0.250), (10.0, 0.1762, 0.589)];
         let mut rng = goalspace_core::Rng::seed_from_u64(0);
         let (z10, z100) = probe(0.0, 2, &mut rng);
         assert!(z10 < 0.005 && z100 < 0.05, "without torques the settled ant stays put: {z10} {z100}");
@@ -1232,9 +1235,15 @@ mod noise_probe {
             println!("sd {sd}: rapier {r10:.4} / {r100:.3}, MuJoCo {m10:.4} / {m100:.3}");
             assert!((r10 - m10).abs() <= 0.35 * m10, "sd {sd}, 10 steps: rapier {r10} vs MuJoCo {m10}");
             if sd >= 3.0 {
-                assert!((r100 - m100).abs() <= 0.35 * m100, "sd {sd}, 100 steps: rapier {r100} vs MuJoCo {m100}");
+                assert!(
+                    (r100 - m100).abs() <= 0.35 * m100,
+                    "sd {sd}, 100 steps: rapier {r100} vs MuJoCo {m100}"
+                );
             } else {
-                assert!((1.5 * m100..=5.0 * m100).contains(&r100), "sd {sd}, 100 steps: rapier {r100} vs MuJoCo {m100}");
+                assert!(
+                    (1.5 * m100..=5.0 * m100).contains(&r100),
+                    "sd {sd}, 100 steps: rapier {r100} vs MuJoCo {m100}"
+                );
             }
         }
     }
