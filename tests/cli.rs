@@ -346,8 +346,14 @@ fn crash_after_checkpoint_then_resume_matches_an_uninterrupted_run() {
     let rd = run_dir(&cut);
     assert!(rd.join("checkpoint/run.bin").exists());
     assert!(!rd.join("done").exists());
+    // A checkpoint written on another matmul path resumes with a warning that says so.
+    let meta_path = rd.join("checkpoint/meta.json");
+    let meta = std::fs::read_to_string(&meta_path).unwrap();
+    let kernel = serde_json::from_str::<serde_json::Value>(&meta).unwrap()["kernel"].as_str().unwrap().to_string();
+    std::fs::write(&meta_path, meta.replace(&format!("\"{kernel}\""), "\"other-path\"")).unwrap();
     let o = run_small(&cut, &["--resume"]);
     assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).1.contains("written on the other-path matmul path"), "{}", text(&o).1);
     assert_eq!(
         std::fs::read(run_dir(&full).join("eval.parquet")).unwrap(),
         std::fs::read(rd.join("eval.parquet")).unwrap()
@@ -788,6 +794,15 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
         write_table(&runs.join("seed-7/eval"), vec![Column::new("reward", ColumnData::F64(vec![Some(1.0)]))])
             .unwrap();
     }
+    // Provenance: two runs name their commits, the rest have none; the group mixes three.
+    for (seed, commit) in [(0, "aaaa"), (1, "bbbb")] {
+        let seg = format!(
+            "{{\"segments\": [{{\"first_step\": 0, \"last_step\": 200, \"commit\": \"{commit}\", \"dirty\": false, \
+             \"version\": \"0\", \"rustc\": \"rustc\", \"cpu\": \"c\", \"cpu_flags\": [], \"kernel\": \"avx2\", \
+             \"threads\": 1, \"host\": \"h\", \"started\": \"t\", \"ended\": \"t\", \"median_steps_per_s\": null}}]}}"
+        );
+        std::fs::write(runs.join(format!("seed-{seed}/provenance.json")), seg).unwrap();
+    }
     let analyze = |seed: &str, out: &str| {
         let o =
             bin().arg("analyze").arg(d.join("runs")).args(["--out", out, "--seed", seed]).output().unwrap();
@@ -831,6 +846,8 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     assert_ne!(csv, std::fs::read_to_string(out_c.join("summary.csv")).unwrap());
     assert!(out_a.join("summary.parquet").exists() && out_a.join("figure3.png").exists());
     assert!(so.contains("final") && so.contains("best"), "{so}");
+    assert!(so.contains("point_maze: headline goal (0,8)"), "{so}");
+    assert!(so.contains("aaaa, bbbb, unknown (no provenance)") && so.contains("mixes 3 commits"), "{so}");
 }
 
 #[test]
