@@ -122,6 +122,7 @@ pub fn analyze(
     reps: usize,
     seed: u64,
     figure: bool,
+    partial: bool,
 ) -> anyhow::Result<Report> {
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
@@ -129,6 +130,7 @@ pub fn analyze(
     let mut frames = Vec::new();
     let mut scoring: BTreeMap<String, (Scoring, std::collections::BTreeSet<i64>)> = BTreeMap::new();
     let mut headline: BTreeMap<String, String> = BTreeMap::new();
+    let mut unfinished_envs = std::collections::BTreeSet::new();
     let mut commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>> = BTreeMap::new();
     for d in dirs {
         let (meta, sc) = match meta_of(&d) {
@@ -138,9 +140,16 @@ pub fn analyze(
                 continue;
             }
         };
-        if !d.join("done").exists() {
-            skipped.push(Skipped { dir: d, why: "incomplete (no `done` marker)".into() });
+        let unfinished = !d.join("done").exists();
+        if unfinished && !partial {
+            skipped.push(Skipped {
+                dir: d,
+                why: "incomplete (no `done` marker; --partial takes it as far as it got)".into(),
+            });
             continue;
+        }
+        if unfinished {
+            unfinished_envs.insert(meta.env.clone());
         }
         match aggregate::run_success(&meta) {
             Ok(f) => {
@@ -190,9 +199,17 @@ pub fn analyze(
             .iter()
             .map(|(env, (s, seeds))| {
                 let scale = s.scale.map(|v| format!(", maze scale {v}")).unwrap_or_default();
+                let reached = rows.iter().filter(|r| &r.env == env).map(|r| r.step).max().unwrap_or(0);
+                let part = if unfinished_envs.contains(env) { ", runs unfinished" } else { "" };
+                let n = seeds.len();
                 (
                     env.clone(),
-                    format!("success: {} distance < {}{scale}, {} seeds", s.rule, s.threshold, seeds.len()),
+                    format!(
+                        "success: {} distance < {}{scale}, {n} seed{}, steps reached {reached}{part}",
+                        s.rule,
+                        s.threshold,
+                        if n == 1 { " (no band)" } else { "s" }
+                    ),
                 )
             })
             .collect();
@@ -365,8 +382,11 @@ fn draw(
                 .map(|r| (r.step as f64, r.p70))
                 .chain(pts.iter().rev().map(|r| (r.step as f64, r.p30)))
                 .collect();
-            c.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))
-                .map_err(|e| err(e.to_string()))?;
+            // One seed has no spread to show: a band would pretend there is one.
+            if pts.iter().any(|r| r.n > 1) {
+                c.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))
+                    .map_err(|e| err(e.to_string()))?;
+            }
             let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
             let s = c
                 .draw_series(LineSeries::new(

@@ -95,6 +95,9 @@ enum Cmd {
         /// Skip the figure.
         #[arg(long)]
         no_figure: bool,
+        /// Take runs without a `done` marker too, as far as they got (a campaign in progress).
+        #[arg(long)]
+        partial: bool,
     },
     /// Write synthetic finished runs for benchmarking `analyze` (hidden).
     #[command(hide = true)]
@@ -392,9 +395,9 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::Analyze { dir, out, bootstrap, seed, no_figure } => {
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial } => {
             let out = out.unwrap_or_else(|| dir.clone());
-            match analyze::analyze(&reg, &dir, &out, bootstrap, seed, !no_figure) {
+            match analyze::analyze(&reg, &dir, &out, bootstrap, seed, !no_figure, partial) {
                 Ok(rep) => {
                     println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
                     for s in &rep.skipped {

@@ -349,7 +349,8 @@ fn crash_after_checkpoint_then_resume_matches_an_uninterrupted_run() {
     // A checkpoint written on another matmul path resumes with a warning that says so.
     let meta_path = rd.join("checkpoint/meta.json");
     let meta = std::fs::read_to_string(&meta_path).unwrap();
-    let kernel = serde_json::from_str::<serde_json::Value>(&meta).unwrap()["kernel"].as_str().unwrap().to_string();
+    let kernel =
+        serde_json::from_str::<serde_json::Value>(&meta).unwrap()["kernel"].as_str().unwrap().to_string();
     std::fs::write(&meta_path, meta.replace(&format!("\"{kernel}\""), "\"other-path\"")).unwrap();
     let o = run_small(&cut, &["--resume"]);
     assert!(o.status.success(), "{}", text(&o).1);
@@ -848,6 +849,16 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     assert!(so.contains("final") && so.contains("best"), "{so}");
     assert!(so.contains("point_maze: headline goal (0,8)"), "{so}");
     assert!(so.contains("aaaa, bbbb, unknown (no provenance)") && so.contains("mixes 3 commits"), "{so}");
+    // --partial takes the unfinished run as far as it got (a campaign in progress).
+    let o = bin()
+        .arg("analyze")
+        .arg(d.join("runs"))
+        .args(["--out", d.join("p").to_str().unwrap(), "--partial"])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("6 runs aggregated, 2 left out"), "{so}");
 }
 
 #[test]
