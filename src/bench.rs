@@ -107,6 +107,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         },
         agent: Section { name: "hiro".into(), settings: serde_json::to_value(&hcfg)? },
         representation: Section { name: repr.into(), settings: rsettings },
+        transfer: Default::default(),
         train: TrainConfig::default(),
         output: OutputConfig::default(),
         overrides: vec![],

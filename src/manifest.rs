@@ -110,10 +110,28 @@ pub struct RunConfig {
     pub env: Section,
     pub agent: Section,
     pub representation: Section,
+    /// `[representation] from_run`, `trainable`: f taken from another run (any learner).
+    pub transfer: Transfer,
     pub train: TrainConfig,
     pub output: OutputConfig,
     /// The sweep settings that made this run (key path → value), empty outside sweeps.
     pub overrides: Vec<(String, toml::Value)>,
+}
+
+/// Start f from another run's checkpoint (`from_run`, a run directory) and hold it fixed
+/// (`trainable = false`): the paper's transfer experiment (Appendix "Generalization Capability").
+/// Settings of the `[representation]` section that every learner takes; written to config.toml
+/// only when set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transfer {
+    pub from_run: String,
+    pub trainable: bool,
+}
+
+impl Default for Transfer {
+    fn default() -> Self {
+        Self { from_run: String::new(), trainable: true }
+    }
 }
 
 /// One problem: the key path, where its value came from, and what is wrong.
@@ -431,6 +449,7 @@ fn resolve(
         problems.push(Problem { path, source, message });
     };
     let mut sections = Vec::new();
+    let mut transfer = Transfer::default();
     for kind in [Kind::Env, Kind::Agent, Kind::Representation] {
         let s = kind.section();
         let mut table: serde_json::Map<String, Json> = match top.get(s) {
@@ -443,6 +462,23 @@ fn resolve(
                 }
             },
         };
+        if kind == Kind::Representation {
+            match table.remove("from_run") {
+                None => {}
+                Some(Json::String(d)) => transfer.from_run = d,
+                Some(other) => push(
+                    "representation.from_run".into(),
+                    format!("must be a run directory (a string), got {other}"),
+                ),
+            }
+            match table.remove("trainable") {
+                None => {}
+                Some(Json::Bool(b)) => transfer.trainable = b,
+                Some(other) => {
+                    push("representation.trainable".into(), format!("must be true or false, got {other}"))
+                }
+            }
+        }
         let name = match table.remove("name") {
             Some(Json::String(n)) => n,
             Some(other) => {
@@ -517,7 +553,7 @@ fn resolve(
             .collect();
         output.variant = if parts.is_empty() { "default".into() } else { sanitize(&parts.join(",")) };
     }
-    Ok(RunConfig { env, agent, representation, train: train.unwrap(), output, overrides })
+    Ok(RunConfig { env, agent, representation, transfer, train: train.unwrap(), output, overrides })
 }
 
 fn plain(v: &toml::Value) -> String {
@@ -565,6 +601,10 @@ impl RunConfig {
             tab.insert("name".into(), toml::Value::String(s.name.clone()));
             if let toml::Value::Table(rest) = json_to_toml(&s.settings) {
                 tab.extend(rest);
+            }
+            if k == "representation" && self.transfer != Transfer::default() {
+                tab.insert("from_run".into(), toml::Value::String(self.transfer.from_run.clone()));
+                tab.insert("trainable".into(), toml::Value::Boolean(self.transfer.trainable));
             }
             t.insert(k.into(), toml::Value::Table(tab));
         }

@@ -35,9 +35,132 @@ pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
         env.spec(),
         &mut init,
     )?;
+    let repr = if cfg.transfer.from_run.is_empty() { repr } else { transfer_in(reg, cfg, env.spec(), repr)? };
     let agent =
         reg.build_agent(&cfg.agent.name, cfg.agent.settings.clone(), env.spec(), repr.as_ref(), &mut init)?;
     Ok(Plugins { env, eval_env, repr, agent })
+}
+
+/// `[representation] from_run`: f from another run's last checkpoint, refused unless that run
+/// trained the same learner with the same settings on an observation of the same layout;
+/// `trainable = false` holds it fixed (the paper's transfer experiment).
+fn transfer_in(
+    reg: &Registry,
+    cfg: &RunConfig,
+    spec: &goalspace_core::EnvSpec,
+    mut repr: Box<dyn RepresentationLearner>,
+) -> anyhow::Result<Box<dyn RepresentationLearner>> {
+    let src = Path::new(&cfg.transfer.from_run);
+    let what = format!("representation.from_run = {:?}", cfg.transfer.from_run);
+    if !src.join("config.toml").is_file() {
+        bail!("{what} is not a run directory (no config.toml there)");
+    }
+    let m = crate::manifest::Manifest::load(&src.join("config.toml"), &[])
+        .map_err(|p| anyhow::anyhow!("{what}: its config.toml: {p}"))?;
+    let scfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{what}: its config.toml: {p}"))?.remove(0);
+    if scfg.representation.name != cfg.representation.name {
+        bail!(
+            "{what} trained the representation `{}`; this run names `{}`: they must be the same learner",
+            scfg.representation.name,
+            cfg.representation.name
+        );
+    }
+    let strip = |v: &serde_json::Value| {
+        let mut v = v.clone();
+        if let Some(o) = v.as_object_mut() {
+            o.remove("parallel");
+        }
+        v
+    };
+    let (a, b) = (strip(&scfg.representation.settings), strip(&cfg.representation.settings));
+    if a != b {
+        let diffs: Vec<String> = a
+            .as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(k, v)| b.get(k.as_str()) != Some(v))
+            .map(|(k, v)| {
+                format!(
+                    "representation.{k}: {v} there, {} here",
+                    b.get(k.as_str()).unwrap_or(&serde_json::Value::Null)
+                )
+            })
+            .collect();
+        bail!("{what} trained its representation with other settings: {}", diffs.join(", "));
+    }
+    let senv = reg.build_env(&scfg.env.name, scfg.env.settings.clone())?;
+    let (so, o) = (&senv.spec().obs, &spec.obs);
+    if so.dim != o.dim || so.names != o.names || so.mask != o.mask {
+        let show = |name: &str, s: &goalspace_core::ObsSpec| {
+            let hidden: Vec<&str> =
+                s.names.iter().zip(&s.mask).filter(|(_, m)| **m == 0.0).map(|(n, _)| n.as_str()).collect();
+            format!(
+                "{name} observes {} values ({}…; hidden: {:?})",
+                s.dim,
+                s.names.iter().take(6).cloned().collect::<Vec<_>>().join(", "),
+                hidden
+            )
+        };
+        bail!(
+            "{what}: the observation layouts differ, so its f cannot read this env's states: {} but {}",
+            show(&format!("its {}", senv.spec().name), so),
+            show(&format!("this run's {}", spec.name), o)
+        );
+    }
+    let mut ck = src.join("checkpoint").join("representation.bin");
+    if !ck.exists() {
+        ck = src.join("checkpoint.old").join("representation.bin");
+    }
+    let bytes =
+        std::fs::read(&ck).with_context(|| format!("{what}: reading its checkpoint {}", ck.display()))?;
+    repr.load(&bytes).with_context(|| format!("{what}: loading {}", ck.display()))?;
+    Ok(if cfg.transfer.trainable { repr } else { Box::new(goalspace_core::Frozen(repr)) })
+}
+
+/// FNV-1a of a learner's saved bytes: equal before and after a run ⇔ f did not change.
+fn repr_hash(repr: &dyn RepresentationLearner) -> String {
+    let mut h = 0xcbf29ce484222325u64;
+    for b in repr.save() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    format!("{h:016x}")
+}
+
+/// `transfer.json` of a run whose f came from another run: where from, whether it trained, the
+/// source's commits, f's hash as loaded and at every checkpoint since.
+fn write_transfer(
+    dir: &Path,
+    cfg: &RunConfig,
+    p: &Plugins,
+    step: u64,
+    loaded: Option<String>,
+) -> anyhow::Result<()> {
+    if cfg.transfer.from_run.is_empty() {
+        return Ok(());
+    }
+    let path = dir.join("transfer.json");
+    let mut t: serde_json::Value = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_else(|| serde_json::json!({}));
+    let src = Path::new(&cfg.transfer.from_run);
+    t["from_run"] =
+        serde_json::json!(std::fs::canonicalize(src).unwrap_or(src.to_path_buf()).display().to_string());
+    t["trainable"] = serde_json::json!(cfg.transfer.trainable);
+    t["source_commits"] = serde_json::json!(Provenance::read(src).map(|p| p.commits()).unwrap_or_default());
+    if let Some(h) = loaded {
+        t["hash_loaded"] = serde_json::json!(h);
+    }
+    let h = repr_hash(p.repr.as_ref());
+    match t.get_mut("hash_at").and_then(|v| v.as_array_mut()) {
+        Some(a) => a.push(serde_json::json!({ "step": step, "hash": h })),
+        None => t["hash_at"] = serde_json::json!([{ "step": step, "hash": h }]),
+    }
+    let tmp = dir.join("transfer.json.tmp");
+    std::fs::write(&tmp, serde_json::to_string_pretty(&t)?)?;
+    std::fs::rename(&tmp, &path)?;
+    Ok(())
 }
 
 /// Random streams of a run (see `rng_stream`).
@@ -585,6 +708,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         std::fs::write(&config_path, &resolved)?;
+        write_transfer(&dir, cfg, &p, 0, Some(repr_hash(p.repr.as_ref())))?;
         let seed = cfg.train.seed;
         Progress {
             step: 0,
@@ -757,6 +881,7 @@ fn train_loop(
             write_metrics(dir, &prog.metric_rows, &id, &prov)?;
             write_checkpoint(dir, p, &prog)?;
             prov.write(dir)?;
+            write_transfer(dir, cfg, p, prog.step, None)?;
             if opts.crash_after_checkpoint && prog.step < t.steps {
                 std::process::abort();
             }

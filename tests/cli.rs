@@ -1233,3 +1233,59 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     assert!(!o.status.success());
     assert!(text(&o).1.contains("[[sweep]]"), "{}", text(&o).1);
 }
+
+/// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains
+/// HIRO on the reflected maze; its parameters do not move (hash before and after) and the run
+/// writes its tables. A trainable transfer moves them; another observation layout or learner is
+/// refused with the reason.
+#[test]
+fn a_frozen_representation_from_another_run_trains_hiro_on_the_reflected_maze() {
+    let d = tmp("transfer");
+    let norl =
+        ["--set", "representation.name=norl", "--set", "train.steps=600", "--set", "train.eval_every=600"];
+    let o = run_small(&d, &norl);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let src = run_dir(&d);
+    let from = format!("representation.from_run={:?}", src.display().to_string());
+    let mut args = norl.to_vec();
+    args.extend([
+        "--set",
+        "env.maze=\"maze_reflected\"",
+        "--set",
+        &from,
+        "--set",
+        "representation.trainable=false",
+    ]);
+    args.extend(["--set", "output.variant=frozen"]);
+    let o = run_small(&d, &args);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let rd = d.join("runs/small/frozen/seed-3");
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("transfer.json")).unwrap()).unwrap();
+    let loaded = t["hash_loaded"].as_str().unwrap();
+    let at = t["hash_at"].as_array().unwrap();
+    assert!(at.len() >= 2 && at.iter().all(|h| h["hash"] == loaded), "f moved while frozen: {t}");
+    assert_eq!(t["trainable"], false);
+    assert!(rd.join("eval.csv").exists() && rd.join("done").exists());
+    let cfg = std::fs::read_to_string(rd.join("config.toml")).unwrap();
+    assert!(cfg.contains("trainable = false") && cfg.contains("from_run = "), "{cfg}");
+    // The same transfer, trainable: f moves on.
+    let mut args = norl.to_vec();
+    args.extend(["--set", "env.maze=\"maze_reflected\"", "--set", &from, "--set", "output.variant=tuned"]);
+    let o = run_small(&d, &args);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let t: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.join("runs/small/tuned/seed-3/transfer.json")).unwrap(),
+    )
+    .unwrap();
+    assert_ne!(t["hash_at"].as_array().unwrap().last().unwrap()["hash"], t["hash_loaded"], "{t}");
+    // Another observation layout (the ant) or another learner is refused, saying why.
+    let mut args = norl.to_vec();
+    args.extend(["--set", "env.name=\"ant_maze\"", "--set", &from, "--set", "output.variant=ant"]);
+    let o = run_small(&d, &args);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("observation layouts differ"), "{}", text(&o).1);
+    let o = run_small(&d, &["--set", &from, "--set", "output.variant=xy"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("must be the same learner"), "{}", text(&o).1);
+}

@@ -17,7 +17,7 @@ pub use agent::{Agent, Mode, StepRecord};
 pub use env::Env;
 pub use error::{Error, Result};
 pub use registry::{Kind, PluginConfig, Registry};
-pub use repr::{AgentHints, MetaInput, RepresentationLearner};
+pub use repr::{AgentHints, Frozen, MetaInput, RepresentationLearner};
 pub use spec::{BoxSpace, EnvSpec, GridMap, ObsSpec, Rect, Scene, SuccessRule, TaskSpec};
 
 pub use rand_chacha::ChaCha8Rng as Rng;

@@ -100,3 +100,50 @@ pub fn negative_distance_reward(
         out[r] = -s.sqrt();
     }
 }
+
+/// A learner whose f does not change: `update` and `apply_goal_gradient` do nothing, everything
+/// else is the inner learner's (a representation transferred from another run and held fixed,
+/// the paper's Appendix "Generalization Capability").
+pub struct Frozen(pub Box<dyn RepresentationLearner>);
+
+impl RepresentationLearner for Frozen {
+    fn goal_dim(&self) -> usize {
+        self.0.goal_dim()
+    }
+    fn goal_space(&self) -> &BoxSpace {
+        self.0.goal_space()
+    }
+    fn hints(&self) -> AgentHints {
+        self.0.hints()
+    }
+    fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+        self.0.encode(obs, rows, out)
+    }
+    fn meta_period(&self) -> Option<usize> {
+        self.0.meta_period()
+    }
+    fn trainable(&self) -> bool {
+        false
+    }
+    fn low_reward(&self, f_s: &[f32], goal: &[f32], f_next: &[f32], rows: usize, out: &mut [f32]) {
+        self.0.low_reward(f_s, goal, f_next, rows, out)
+    }
+    fn segment_rewards(&self) -> bool {
+        self.0.segment_rewards()
+    }
+    fn segment_low_reward(&mut self, segments: &SegmentBatch, k: &[usize], out: &mut [f32]) {
+        self.0.segment_low_reward(segments, k, out)
+    }
+    fn meta_input(&self) -> MetaInput {
+        self.0.meta_input()
+    }
+    fn apply_goal_gradient(&mut self, _: &[f32], _: usize, _: &[f32], _: &mut dyn MetricSink) -> Result<()> {
+        Ok(())
+    }
+    fn save(&self) -> Vec<u8> {
+        self.0.save()
+    }
+    fn load(&mut self, bytes: &[u8]) -> Result<()> {
+        self.0.load(bytes)
+    }
+}
