@@ -1,5 +1,7 @@
 //! Build provenance (issue 13): the git commit, whether tracked files differed from it, and the
 //! rustc that compiled this binary, as compile-time environment variables for `provenance.rs`.
+//! Their prefix is not `GOALSPACE_`: cargo also sets them for `cargo run` and `cargo test`, and
+//! `GOALSPACE_*` variables are manifest settings.
 
 use std::process::Command;
 
@@ -22,12 +24,9 @@ fn main() {
     };
     let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
     let rustc_version = run(&rustc, &["--version"]).unwrap_or_else(|| "unknown".into());
-    println!(
-        "cargo:rustc-env=GOALSPACE_COMMIT={}",
-        commit.as_deref().unwrap_or("unknown (built outside git)")
-    );
-    println!("cargo:rustc-env=GOALSPACE_DIRTY={dirty}");
-    println!("cargo:rustc-env=GOALSPACE_RUSTC={rustc_version}");
+    println!("cargo:rustc-env=GSBUILD_COMMIT={}", commit.as_deref().unwrap_or("unknown (built outside git)"));
+    println!("cargo:rustc-env=GSBUILD_DIRTY={dirty}");
+    println!("cargo:rustc-env=GSBUILD_RUSTC={rustc_version}");
     // Rerun when the commit or the sources change (a directory is scanned recursively).
     if let Some(gd) = git(&["rev-parse", "--git-dir"]) {
         for f in ["HEAD", "index", "refs", "packed-refs"] {

@@ -23,10 +23,10 @@ pub struct Build {
 
 pub fn build() -> Build {
     Build {
-        commit: env!("GOALSPACE_COMMIT"),
-        dirty: env!("GOALSPACE_DIRTY") == "true",
+        commit: env!("GSBUILD_COMMIT"),
+        dirty: env!("GSBUILD_DIRTY") == "true",
         version: env!("CARGO_PKG_VERSION"),
-        rustc: env!("GOALSPACE_RUSTC"),
+        rustc: env!("GSBUILD_RUSTC"),
     }
 }
 

@@ -1289,3 +1289,45 @@ fn a_frozen_representation_from_another_run_trains_hiro_on_the_reflected_maze() 
     assert!(!o.status.success());
     assert!(text(&o).1.contains("must be the same learner"), "{}", text(&o).1);
 }
+
+/// A researcher's own binary (examples/custom_learner.rs): goalspace as a library with one more
+/// learner registered; `list` names it and a manifest naming it trains and scores.
+#[test]
+fn a_custom_binary_with_one_more_plugin_runs_a_manifest_naming_it() {
+    // `cargo test` builds the examples beside the test binaries: target/<profile>/examples/.
+    let exe = std::env::current_exe().unwrap();
+    let example = exe.parent().unwrap().parent().unwrap().join("examples").join("custom_learner");
+    assert!(example.exists(), "{} not built", example.display());
+    let o = Command::new(&example).arg("list").output().unwrap();
+    assert!(text(&o).0.lines().any(|l| l.starts_with("representation\tscaled_xy\t")), "{}", text(&o).0);
+    let d = tmp("custom");
+    let p = write(&d, "custom.toml", &SMALL.replace("name = \"xy\"", "name = \"scaled_xy\"\nscale = 0.5"));
+    let o = Command::new(&example)
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let rd = d.join("runs/custom/default/seed-3");
+    assert!(rd.join("done").exists() && rd.join("eval.csv").exists());
+    assert!(std::fs::read_to_string(rd.join("config.toml")).unwrap().contains("name = \"scaled_xy\""));
+    // f = 0.5·(x, y) is affine in x, y: R² = 1.
+    let o =
+        Command::new(&example).args(["repr", "score"]).arg(&rd).args(["--episodes", "1"]).output().unwrap();
+    assert!(o.status.success() && text(&o).0.contains("affine_r2 1.0000"), "{}", text(&o).0);
+    // The stock binary does not know it, and says which learners it has.
+    let o = bin().arg("check").arg(&p).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("scaled_xy") && text(&o).1.contains("norl"), "{}", text(&o).1);
+    // A bad setting of the new plugin is named like a built-in's.
+    let o = Command::new(&example)
+        .arg("check")
+        .arg(&p)
+        .args(["--set", "representation.scale=0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("representation.scale"), "{}", text(&o).1);
+}

@@ -1,0 +1,470 @@
+//! The command line: every subcommand is a function that returns `Result<(), Failure>`, and
+//! [`main_with`] prints a failure in one place. A researcher's own binary calls
+//! `goalspace::main_with(registry)` with one more plugin registered (examples/custom_learner.rs).
+
+use crate::manifest::{Manifest, describe_overrides};
+use crate::{analyze, bench, fit, perturb, repr_cmd, runner, sweep, world_cmd};
+use clap::{Parser, Subcommand};
+use goalspace_core::Registry;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "goalspace",
+    version,
+    about = "Goal-conditioned hierarchical RL with learned goal representations"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// One line per registered plugin: kind, name, summary.
+    List,
+    /// Print the fully resolved manifest (and a sweep's runs), or every problem (exit 2).
+    Check {
+        manifest: PathBuf,
+        /// Override a setting: key.path=value (repeatable; wins over the file and GOALSPACE_*).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Train and evaluate every run of a manifest.
+    Run {
+        manifest: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Continue from the run directory's last checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Delete an existing run directory and start over.
+        #[arg(long)]
+        overwrite: bool,
+        /// No progress bar (for scripts).
+        #[arg(long)]
+        quiet: bool,
+        #[arg(long, hide = true)]
+        crash_after_checkpoint: bool,
+    },
+    /// Run a manifest's [sweep] grid, N runs at a time as separate processes; done runs are
+    /// skipped, interrupted ones resumed from their checkpoints, failures do not stop the rest.
+    Sweep {
+        manifest: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Runs at a time.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Print what each run would do and stop.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
+    /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
+    Analyze {
+        dir: PathBuf,
+        /// Where the summary and figure go (default: DIR).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Bootstrap resamples for the IQM interval.
+        #[arg(long, default_value_t = 2000)]
+        bootstrap: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Skip the figure.
+        #[arg(long)]
+        no_figure: bool,
+        /// Take runs without a `done` marker too, as far as they got (a campaign in progress).
+        #[arg(long)]
+        partial: bool,
+    },
+    /// Write synthetic finished runs for benchmarking `analyze` (hidden).
+    #[command(hide = true)]
+    SynthRuns {
+        dir: PathBuf,
+        #[arg(long, default_value_t = 700)]
+        runs: usize,
+        #[arg(long, default_value_t = 200)]
+        evals: usize,
+        #[arg(long, default_value_t = 3)]
+        goals: usize,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+    },
+    /// Figure 4 for Block tasks: f along a trajectory and with the ant's or the block's x,y moved
+    /// over a grid, at four time steps; perturb.rrd, perturb.{parquet,csv} and the sensitivity ratio.
+    Perturb {
+        run: PathBuf,
+        #[arg(long, default_value_t = 4)]
+        times: usize,
+        /// Offsets per axis.
+        #[arg(long, default_value_t = 9)]
+        grid: usize,
+        /// Largest offset (world units).
+        #[arg(long, default_value_t = 4.0)]
+        radius: f32,
+    },
+    /// Open a run's .rrd recordings in the Rerun viewer (or say how to install it).
+    View { run: PathBuf },
+    /// What an .rrd holds: per entity path, rows, timelines and 2-D points.
+    RrdInfo { file: PathBuf },
+    /// Representation tools.
+    #[command(subcommand)]
+    Repr(ReprCmd),
+    /// Print a plugin's description as JSON.
+    #[command(subcommand)]
+    Describe(DescribeCmd),
+    /// Draw a world top-down.
+    #[command(subcommand)]
+    Render(RenderCmd),
+    /// Env steps/s with random actions on one thread, per env (e.g. `ant_maze ant_push`).
+    BenchEnv {
+        /// Env names; `name:key=value,key=value` sets env settings (e.g. `ant_maze:images=true`).
+        #[arg(required = true)]
+        envs: Vec<String>,
+        #[arg(long, default_value_t = 20000)]
+        steps: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time the full training step and its parts (agent steps/s, µs per part; `--env`, default Point Maze).
+    Bench {
+        /// Timed training steps.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Also fill both replay buffers to capacity and report peak memory.
+        #[arg(long)]
+        fill_replay: bool,
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// One thread (agent.parallel = false, and the representation's `parallel` where it has one).
+        #[arg(long)]
+        serial: bool,
+        /// The env (`point_maze`, `ant_maze`, …).
+        #[arg(long, default_value = "point_maze")]
+        env: String,
+        /// A representation setting, key=value (repeatable), e.g. `variant=paper`.
+        #[arg(long = "repr-set", value_name = "KEY=VALUE")]
+        repr_set: Vec<String>,
+        /// An agent setting, key=value (repeatable), e.g. `critic_action=hidden`.
+        #[arg(long = "agent-set", value_name = "KEY=VALUE")]
+        agent_set: Vec<String>,
+        /// The representation (`xy`, or `norl` to include its update in every step).
+        #[arg(long, default_value = "xy")]
+        representation: String,
+    },
+}
+
+#[derive(Subcommand)]
+enum DescribeCmd {
+    /// obs/action dims and bounds, observation names, episode length, goals, success rule.
+    Env {
+        name: String,
+        /// An env setting, key=value (repeatable), e.g. `--set images=true`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum RenderCmd {
+    /// A top-down PNG of walls, chasms, blocks (start outline, end filled), a rolled-out
+    /// trajectory (blue → red in time) and the evaluation goals (green crosses).
+    Env {
+        name: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 500)]
+        steps: usize,
+        /// `random` (uniform actions) or `zero`; ignored with --from.
+        #[arg(long, default_value = "random")]
+        policy: String,
+        /// Draw a trained run's deterministic policy instead (one episode per evaluation goal,
+        /// joined in one path); NAME and --set are then taken from the run.
+        #[arg(long)]
+        from: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+#[derive(Subcommand)]
+enum ReprCmd {
+    /// Learn MANIFEST's representation offline on data from a behaviour; writes f
+    /// (representation.bin), embedding.{parquet,csv} (episode, t, x, y, e0, e1) of held-out
+    /// episodes, fit_metrics.{parquet,csv}, and prints the fidelity.
+    Fit(fit::FitArgs),
+    /// Fidelity of a run's representation: affine R² from f(s) to the true x,y on held-out states
+    /// of the trained policy, and Spearman's ρ between embedding and in-maze shortest-path distances.
+    Score {
+        run: PathBuf,
+        /// Deterministic episodes per evaluation goal.
+        #[arg(long, default_value_t = 4)]
+        episodes: usize,
+        /// Random state pairs for the geodesic correlation.
+        #[arg(long, default_value_t = 2000)]
+        pairs: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+/// Why a command failed, and the exit status that says so.
+pub enum Failure {
+    /// A manifest or a setting is wrong: its problems, printed as they are; exit 2.
+    Problems(String),
+    /// Bad input other than a manifest (an unknown env, a bad `--set`): exit 2.
+    Usage(anyhow::Error),
+    /// Anything else: exit 1.
+    Error(anyhow::Error),
+    /// The command printed its own report (a sweep with failed runs): exit 1.
+    Reported,
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(e: anyhow::Error) -> Self {
+        Failure::Error(e)
+    }
+}
+
+type Done = Result<(), Failure>;
+
+/// Parse the command line and run it with `reg`'s plugins.
+pub fn main_with(reg: Registry) -> ExitCode {
+    // `goalspace check big.toml | head` should stop quietly, not panic on a closed pipe.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    // Denormals flushed to zero, as in the reference's TensorFlow (DIFFERENCES.md): the numbers
+    // of every command are computed on this thread or in its mode.
+    goalspace_core::flush_denormals();
+    let cli = Cli::parse();
+    match dispatch(&reg, cli.cmd) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Problems(p)) => {
+            eprint!("{p}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Usage(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Error(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+        Err(Failure::Reported) => ExitCode::FAILURE,
+    }
+}
+
+/// The manifest's runs, or its problems as a failure.
+fn load_runs(
+    manifest: &std::path::Path,
+    set: &[String],
+    reg: &Registry,
+) -> Result<(bool, Vec<crate::manifest::RunConfig>), Failure> {
+    Manifest::load(manifest, set)
+        .and_then(|m| m.runs(reg).map(|r| (m.is_sweep(), r)))
+        .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))
+}
+
+fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
+    match cmd {
+        Cmd::List => {
+            for (k, n, s) in reg.list() {
+                println!("{}\t{n}\t{s}", k.section());
+            }
+            Ok(())
+        }
+        Cmd::Check { manifest, set } => check(reg, &manifest, &set),
+        Cmd::Run { manifest, set, resume, overwrite, quiet, crash_after_checkpoint } => {
+            let opts = runner::RunOptions { resume, overwrite, quiet, crash_after_checkpoint };
+            run(reg, &manifest, &set, opts)
+        }
+        Cmd::Repr(ReprCmd::Fit(args)) => repr_fit(reg, args),
+        Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed }) => {
+            let s = repr_cmd::score(reg, &run, episodes, pairs, seed)?;
+            println!("states {}", s.states);
+            println!("affine_r2 {:.4}", s.affine_r2);
+            match s.geodesic_spearman {
+                Some(r) => println!("geodesic_spearman {r:.4} ({} pairs)", s.pairs),
+                None => println!("geodesic_spearman - (the env has no maze map)"),
+            }
+            Ok(())
+        }
+        Cmd::Sweep { manifest, set, jobs, dry_run } => sweep_cmd(reg, &manifest, &set, jobs, dry_run),
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial } => {
+            let out = out.unwrap_or_else(|| dir.clone());
+            let rep = analyze::analyze(reg, &dir, &out, bootstrap, seed, !no_figure, partial)?;
+            println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
+            for s in &rep.skipped {
+                println!("left out: {}: {}", s.dir.display(), s.why);
+            }
+            for (env, g) in &rep.headline {
+                println!("{env}: headline goal {g}");
+            }
+            analyze::print_table(&rep.rows, &rep.headline);
+            analyze::print_commits(&rep.commits);
+            println!("wrote {} (and .csv)", rep.summary.display());
+            if let Some(m) = bench::peak_rss_mib() {
+                println!("peak resident memory {m:.0} MiB");
+            }
+            if let Some(f) = rep.figure {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
+        Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
+            Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
+        }
+        Cmd::Perturb { run, times, grid, radius } => {
+            let r = perturb::perturb(reg, &run, times, grid, radius)?;
+            println!("mean shift of f: ant x,y moved {:.4}, block x,y moved {:.4}", r.ant_mean, r.block_mean);
+            println!("sensitivity ratio (block / ant) {:.3}", r.ratio);
+            println!("wrote {} (and .csv), {}", r.table.display(), r.rrd.display());
+            Ok(())
+        }
+        Cmd::View { run } => Ok(perturb::view(&run)?),
+        Cmd::RrdInfo { file } => {
+            for (path, (rows, timelines, points)) in perturb::rrd_info(&file)? {
+                println!("{path}\trows {rows}\ttimelines {}\tpoints {points}", timelines.join(","));
+            }
+            Ok(())
+        }
+        Cmd::Describe(DescribeCmd::Env { name, set }) => {
+            let env = world_cmd::build(reg, &name, &set).map_err(Failure::Usage)?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&world_cmd::describe(env.as_ref())).unwrap_or_default()
+            );
+            Ok(())
+        }
+        Cmd::Render(RenderCmd::Env { name, out, steps, policy, seed, set, from }) => {
+            match &from {
+                Some(run) => world_cmd::render_run(reg, run, &out, seed)?,
+                None => world_cmd::build(reg, &name, &set)
+                    .and_then(|mut env| world_cmd::render(env.as_mut(), &out, steps, &policy, seed))?,
+            }
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        Cmd::BenchEnv { envs, steps, json } => bench_env(reg, &envs, steps, json),
+        Cmd::Bench { steps, fill_replay, json, serial, representation, env, repr_set, agent_set } => {
+            let args = bench::BenchArgs {
+                steps,
+                fill_replay,
+                json,
+                serial,
+                repr: &representation,
+                env_name: &env,
+                repr_sets: &repr_set,
+                agent_sets: &agent_set,
+            };
+            Ok(bench::run(reg, args)?)
+        }
+    }
+}
+
+/// The fully resolved manifest, or a sweep's runs and each one's resolved manifest.
+fn check(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
+    let (sweep, runs) = load_runs(manifest, set, reg)?;
+    if !sweep {
+        print!("{}", runs[0].to_toml_string());
+        return Ok(());
+    }
+    println!("# sweep: {} runs", runs.len());
+    for (i, r) in runs.iter().enumerate() {
+        println!("# run {i}: {} -> {}", describe_overrides(&r.overrides), r.run_dir().display());
+    }
+    for (i, r) in runs.iter().enumerate() {
+        println!("\n# ---- run {i}: {}\n{}", describe_overrides(&r.overrides), r.to_toml_string());
+    }
+    Ok(())
+}
+
+/// Every run of a manifest, one after another, each ending with its success table.
+fn run(reg: &Registry, manifest: &std::path::Path, set: &[String], opts: runner::RunOptions) -> Done {
+    let (_, runs) = load_runs(manifest, set, reg)?;
+    let n = runs.len();
+    for (i, cfg) in runs.iter().enumerate() {
+        if n > 1 {
+            println!("run {}/{n}: {}", i + 1, describe_overrides(&cfg.overrides));
+        }
+        let out = runner::run(reg, cfg, opts)?;
+        if out.skipped {
+            println!("{} is done already (use --overwrite to redo it)", out.dir.display());
+        }
+        println!("{}", out.dir.display());
+        print!("{}", runner::success_table(&out.eval_rows));
+        let png = out.dir.join("embedding.png");
+        if png.exists() {
+            println!("embedding plot (x,y over the maze | f(s), black → yellow in time): {}", png.display());
+        }
+    }
+    Ok(())
+}
+
+fn repr_fit(reg: &Registry, args: fit::FitArgs) -> Done {
+    let r = fit::fit(reg, args)?;
+    if r.segments > 0 {
+        println!("segments {}", r.segments);
+    }
+    if let (Some(a), Some(b)) = (r.first_loss, r.last_loss) {
+        println!("repr_loss {a:.4} -> {b:.4}");
+    }
+    println!("held-out states {}", r.states);
+    println!("affine_r2 {:.4}", r.affine_r2);
+    match r.geodesic {
+        Some((rho, n)) => println!("geodesic_spearman {rho:.4} ({n} pairs)"),
+        None => println!("geodesic_spearman - (the env has no maze map)"),
+    }
+    println!("wrote {}", r.out.display());
+    Ok(())
+}
+
+/// A sweep's runs, `jobs` at a time; one line per run at the end, exit 1 if any failed or
+/// conflicts with a finished run.
+fn sweep_cmd(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs: usize, dry_run: bool) -> Done {
+    let (_, runs) = load_runs(manifest, set, reg)?;
+    if dry_run {
+        sweep::dry_run(reg, &runs);
+        return Ok(());
+    }
+    let st = sweep::run(reg, &runs, jobs)?;
+    let failed =
+        st.iter().filter(|s| ["FAILED", "failed", "CONFLICT"].iter().any(|p| s.state.starts_with(p))).count();
+    for (i, s) in st.iter().enumerate() {
+        println!("run {i}: {} [{}] {} ({:.0} s)", s.dir.display(), s.overrides, s.state, s.seconds);
+    }
+    println!("{} runs, {} failed", st.len(), failed);
+    if failed > 0 { Err(Failure::Reported) } else { Ok(()) }
+}
+
+/// Env steps/s per env, `name:key=value,…` setting env settings.
+fn bench_env(reg: &Registry, envs: &[String], steps: usize, json: bool) -> Done {
+    let mut rows = Vec::new();
+    for spec in envs {
+        let (name, sets) = match spec.split_once(':') {
+            Some((n, s)) => (n, s.split(',').map(String::from).collect::<Vec<_>>()),
+            None => (spec.as_str(), vec![]),
+        };
+        let mut env =
+            world_cmd::build(reg, name, &sets).map_err(|e| Failure::Usage(e.context(spec.clone())))?;
+        let sps = world_cmd::bench_env(env.as_mut(), steps, 0);
+        if !json {
+            println!("{spec:<40} {sps:>9.0} env steps/s  (obs {}-D, {steps} steps)", env.spec().obs_dim());
+        }
+        rows.push(serde_json::json!({"env": spec, "env_steps_per_s": sps, "steps": steps}));
+    }
+    if json {
+        println!("{}", serde_json::Value::Array(rows));
+    }
+    Ok(())
+}
