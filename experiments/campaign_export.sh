@@ -21,4 +21,4 @@ for run in "$SRC"/*/seed-*; do
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"
-"$G" analyze "$DST" --partial --out "$DST" | tee "$DST/analyze.txt"
+"$G" analyze "$DST" --partial --pair xy,norl --out "$DST" | tee "$DST/analyze.txt"

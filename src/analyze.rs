@@ -27,6 +27,8 @@ pub struct Report {
     pub rows: Vec<Row>,
     /// Per env, the label of its headline evaluation goal (the paper's single hard goal).
     pub headline: BTreeMap<String, String>,
+    /// `--pair a,b`: the paired differences b − a per seed.
+    pub pairs: Option<Paired>,
     /// Per (env, representation, variant), the commits that trained its runs.
     pub commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
     pub summary: PathBuf,
@@ -123,6 +125,7 @@ pub fn analyze(
     seed: u64,
     figure: bool,
     partial: bool,
+    pair: Option<(&str, &str)>,
 ) -> anyhow::Result<Report> {
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
@@ -188,6 +191,10 @@ pub fn analyze(
         );
     }
     let per_run = aggregate::concat_runs(frames)?;
+    let pairs = match pair {
+        Some((a, b)) => Some(paired(&per_run, &headline, a, b, reps, seed, out)?),
+        None => None,
+    };
     let mut summary = aggregate::summarize(per_run, reps, seed)?;
     std::fs::create_dir_all(out)?;
     let stem = out.join("summary");
@@ -224,9 +231,95 @@ pub fn analyze(
         rows,
         headline,
         commits,
+        pairs,
         summary: stem.with_extension("parquet"),
         figure: fig,
     })
+}
+
+/// The paired test of the campaign's claim (issue 14): per env and step where both methods have
+/// a run of the same seed, success(b) − success(a) at the headline goal per seed, their mean and
+/// a 95 % percentile bootstrap interval of the mean over seeds. Written to `out/pairs.csv`.
+pub struct Paired {
+    pub a: String,
+    pub b: String,
+    /// (env, step, seed, success a, success b).
+    pub rows: Vec<(String, u64, i64, f64, f64)>,
+    /// (env, step) → (seeds, mean difference, low, high).
+    pub summary: BTreeMap<(String, u64), (usize, f64, f64, f64)>,
+    pub csv: PathBuf,
+}
+
+fn paired(
+    per_run: &goalspace_analysis::DataFrame,
+    headline: &BTreeMap<String, String>,
+    a: &str,
+    b: &str,
+    reps: usize,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<Paired> {
+    let s = |c: &str| -> anyhow::Result<Vec<String>> {
+        Ok(per_run.column(c)?.str()?.iter().map(|v| v.unwrap_or("").to_string()).collect())
+    };
+    let (env, rep, goal) = (s("env")?, s("representation")?, s("eval_goal")?);
+    let step: Vec<u64> = per_run.column("step")?.u64()?.iter().map(|v| v.unwrap_or(0)).collect();
+    let seeds: Vec<i64> = per_run.column("seed")?.i64()?.iter().map(|v| v.unwrap_or(-1)).collect();
+    let succ: Vec<f64> = per_run.column("success")?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect();
+    // (env, step, seed) → (success of a, success of b) at the env's headline goal.
+    let mut cell: BTreeMap<(String, u64, i64), (Option<f64>, Option<f64>)> = BTreeMap::new();
+    for i in 0..env.len() {
+        let Some(h) = headline.get(&env[i]) else { continue };
+        if &goal[i] != h {
+            continue;
+        }
+        let e = cell.entry((env[i].clone(), step[i], seeds[i])).or_default();
+        if rep[i] == a {
+            e.0 = Some(succ[i]);
+        } else if rep[i] == b {
+            e.1 = Some(succ[i]);
+        }
+    }
+    let rows: Vec<(String, u64, i64, f64, f64)> =
+        cell.into_iter().filter_map(|((e, st, sd), (x, y))| Some((e, st, sd, x?, y?))).collect();
+    let mut by: BTreeMap<(String, u64), Vec<f64>> = BTreeMap::new();
+    for (e, st, _, x, y) in &rows {
+        by.entry((e.clone(), *st)).or_default().push(y - x);
+    }
+    let summary = by
+        .into_iter()
+        .map(|(k, d)| {
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            let (lo, hi) = aggregate::mean_interval(&d, reps, seed);
+            (k, (d.len(), mean, lo, hi))
+        })
+        .collect();
+    let csv = out.join("pairs.csv");
+    let mut text = format!("env,step,seed,success_{a},success_{b},difference\n");
+    for (e, st, sd, x, y) in &rows {
+        text += &format!("{e},{st},{sd},{x},{y},{}\n", y - x);
+    }
+    std::fs::create_dir_all(out)?;
+    std::fs::write(&csv, text)?;
+    Ok(Paired { a: a.into(), b: b.into(), rows, summary, csv })
+}
+
+/// The paired differences, per env at every step both methods reached.
+pub fn print_pairs(p: &Paired) {
+    println!(
+        "paired difference {} − {} at the headline goal, per seed (mean, 95% bootstrap CI over seeds):",
+        p.b, p.a
+    );
+    for ((env, step), (n, mean, lo, hi)) in &p.summary {
+        let per: Vec<String> = p
+            .rows
+            .iter()
+            .filter(|r| &r.0 == env && r.1 == *step)
+            .map(|r| format!("seed {} {:+.2}", r.2, r.4 - r.3))
+            .collect();
+        println!("  {env} step {step}: {} | n {n}, mean {mean:+.3} [{lo:+.3}, {hi:+.3}]", per.join(", "));
+    }
+    println!("wrote {}", p.csv.display());
 }
 
 /// The goal an env's table row and panel report: its headline goal, or every goal pooled

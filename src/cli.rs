@@ -79,6 +79,10 @@ enum Cmd {
         /// Take runs without a `done` marker too, as far as they got (a campaign in progress).
         #[arg(long)]
         partial: bool,
+        /// `A,B`: per seed, success(B) − success(A) at the headline goal, its mean and a bootstrap
+        /// interval over seeds (e.g. `--pair xy,norl`); writes pairs.csv.
+        #[arg(long, value_name = "A,B")]
+        pair: Option<String>,
     },
     /// Write synthetic finished runs for benchmarking `analyze` (hidden).
     #[command(hide = true)]
@@ -300,9 +304,18 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::Sweep { manifest, set, jobs, dry_run } => sweep_cmd(reg, &manifest, &set, jobs, dry_run),
-        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial } => {
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair } => {
             let out = out.unwrap_or_else(|| dir.clone());
-            let rep = analyze::analyze(reg, &dir, &out, bootstrap, seed, !no_figure, partial)?;
+            let pair = match pair.as_deref().map(|p| p.split_once(',')) {
+                None => None,
+                Some(Some((a, b))) if !a.is_empty() && !b.is_empty() => Some((a.trim(), b.trim())),
+                Some(_) => {
+                    return Err(Failure::Usage(anyhow::anyhow!(
+                        "--pair takes two representation names, A,B (e.g. xy,norl)"
+                    )));
+                }
+            };
+            let rep = analyze::analyze(reg, &dir, &out, bootstrap, seed, !no_figure, partial, pair)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
             for s in &rep.skipped {
                 println!("left out: {}: {}", s.dir.display(), s.why);
@@ -312,6 +325,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             analyze::print_table(&rep.rows, &rep.headline);
             analyze::print_commits(&rep.commits);
+            if let Some(p) = &rep.pairs {
+                analyze::print_pairs(p);
+            }
             println!("wrote {} (and .csv)", rep.summary.display());
             if let Some(m) = bench::peak_rss_mib() {
                 println!("peak resident memory {m:.0} MiB");

@@ -1331,3 +1331,37 @@ fn a_custom_binary_with_one_more_plugin_runs_a_manifest_naming_it() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("representation.scale"), "{}", text(&o).1);
 }
+
+/// `analyze --pair xy,norl`: per seed, norl − xy at the headline goal, their mean and a
+/// bootstrap interval over seeds, from runs with known success.
+#[test]
+fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
+    let d = tmp("pairs");
+    // (0,8) is Point Maze's headline goal; (8,0) must not enter the difference.
+    for (rep, succ) in [("xy", [2usize, 4, 6]), ("norl", [5, 4, 9])] {
+        for (seed, k) in succ.iter().enumerate() {
+            let run = d.join(format!("runs/exp/{rep}/seed-{seed}"));
+            synth_run(&run, seed as i64, &[(100, "(0,8)", 10, *k), (100, "(8,0)", 10, 10 - *k)], true);
+            let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
+            std::fs::write(
+                run.join("config.toml"),
+                cfg.replace("name = \"xy\"", &format!("name = \"{rep}\"")),
+            )
+            .unwrap();
+        }
+    }
+    // A seed only one method has is not paired.
+    synth_run(&d.join("runs/exp/xy/seed-7"), 7, &[(100, "(0,8)", 10, 10)], true);
+    let o =
+        bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy,norl", "--no-figure"]).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let line = so.lines().find(|l| l.contains("point_maze step 100:")).unwrap_or_else(|| panic!("{so}"));
+    assert!(line.contains("seed 0 +0.30, seed 1 +0.00, seed 2 +0.30"), "{line}");
+    assert!(line.contains("n 3, mean +0.200"), "{line}");
+    let csv = std::fs::read_to_string(d.join("runs/pairs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
+    assert!(csv.starts_with("env,step,seed,success_xy,success_norl,difference"), "{csv}");
+    let o = bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+}

@@ -67,7 +67,7 @@ pub fn run_success(meta: &RunMeta) -> Result<DataFrame, String> {
             lit(meta.env.clone()).alias("env"),
             lit(meta.representation.clone()).alias("representation"),
             lit(meta.variant.clone()).alias("variant"),
-            lit(meta.seed).alias("seed"),
+            lit(meta.seed).cast(DataType::Int64).alias("seed"),
         ])
         .collect()
         .map_err(|e| format!("corrupt: {e}"))
@@ -110,6 +110,19 @@ pub fn iqm_interval(x: &[f64], reps: usize, seed: u64) -> (f64, f64) {
             }
             iqm_in_place(&mut s)
         })
+        .collect();
+    stats.sort_by(|a, b| a.total_cmp(b));
+    (quantile_sorted(&stats, 0.025), quantile_sorted(&stats, 0.975))
+}
+
+/// 95 % percentile-bootstrap interval of the mean over `reps` resamples (with replacement).
+pub fn mean_interval(x: &[f64], reps: usize, seed: u64) -> (f64, f64) {
+    if x.is_empty() || reps == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut stats: Vec<f64> = (0..reps)
+        .map(|_| (0..x.len()).map(|_| x[rng.gen_range(0..x.len())]).sum::<f64>() / x.len() as f64)
         .collect();
     stats.sort_by(|a, b| a.total_cmp(b));
     (quantile_sorted(&stats, 0.025), quantile_sorted(&stats, 0.975))

@@ -2,6 +2,9 @@
 
 pub mod aggregate;
 
+/// The table type of every function here.
+pub use polars::prelude::DataFrame;
+
 use polars::prelude::*;
 use std::fs::File;
 use std::path::{Path, PathBuf};
