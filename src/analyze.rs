@@ -117,16 +117,20 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
 }
 
 /// Analyse every run under `dir`; write `out/summary.{parquet,csv}` and `out/figure3.png`.
-pub fn analyze(
-    reg: &goalspace_core::Registry,
-    dir: &Path,
-    out: &Path,
-    reps: usize,
-    seed: u64,
-    figure: bool,
-    partial: bool,
-    pair: Option<(&str, &str)>,
-) -> anyhow::Result<Report> {
+/// What `analyze` does besides the summary.
+pub struct Options<'a> {
+    /// Bootstrap resamples and their seed.
+    pub reps: usize,
+    pub seed: u64,
+    pub figure: bool,
+    /// Take unfinished runs as far as they got.
+    pub partial: bool,
+    /// The paired comparison b − a (representation names).
+    pub pair: Option<(&'a str, &'a str)>,
+}
+
+pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Options) -> anyhow::Result<Report> {
+    let Options { reps, seed, figure, partial, pair } = o;
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
     let mut skipped = Vec::new();
@@ -267,7 +271,8 @@ fn paired(
     let seeds: Vec<i64> = per_run.column("seed")?.i64()?.iter().map(|v| v.unwrap_or(-1)).collect();
     let succ: Vec<f64> = per_run.column("success")?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect();
     // (env, step, seed) → (success of a, success of b) at the env's headline goal.
-    let mut cell: BTreeMap<(String, u64, i64), (Option<f64>, Option<f64>)> = BTreeMap::new();
+    type Cell = (Option<f64>, Option<f64>);
+    let mut cell: BTreeMap<(String, u64, i64), Cell> = BTreeMap::new();
     for i in 0..env.len() {
         let Some(h) = headline.get(&env[i]) else { continue };
         if &goal[i] != h {

@@ -315,7 +315,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     )));
                 }
             };
-            let rep = analyze::analyze(reg, &dir, &out, bootstrap, seed, !no_figure, partial, pair)?;
+            let opts = analyze::Options { reps: bootstrap, seed, figure: !no_figure, partial, pair };
+            let rep = analyze::analyze(reg, &dir, &out, opts)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
             for s in &rep.skipped {
                 println!("left out: {}: {}", s.dir.display(), s.why);
