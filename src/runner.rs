@@ -35,7 +35,9 @@ pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
         env.spec(),
         &mut init,
     )?;
-    let repr = if cfg.transfer.from_run.is_empty() { repr } else { transfer_in(reg, cfg, env.spec(), repr)? };
+    // A transferred f held fixed; its parameters come from the source run on a fresh start
+    // (`transfer_in`) and from the run's own checkpoint after that.
+    let repr = if cfg.transfer.trainable { repr } else { Box::new(goalspace_core::Frozen(repr)) as Box<_> };
     let agent =
         reg.build_agent(&cfg.agent.name, cfg.agent.settings.clone(), env.spec(), repr.as_ref(), &mut init)?;
     Ok(Plugins { env, eval_env, repr, agent })
@@ -44,12 +46,8 @@ pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
 /// `[representation] from_run`: f from another run's last checkpoint, refused unless that run
 /// trained the same learner with the same settings on an observation of the same layout;
 /// `trainable = false` holds it fixed (the paper's transfer experiment).
-fn transfer_in(
-    reg: &Registry,
-    cfg: &RunConfig,
-    spec: &goalspace_core::EnvSpec,
-    mut repr: Box<dyn RepresentationLearner>,
-) -> anyhow::Result<Box<dyn RepresentationLearner>> {
+fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Result<()> {
+    let spec = p.env.spec().clone();
     let src = Path::new(&cfg.transfer.from_run);
     let what = format!("representation.from_run = {:?}", cfg.transfer.from_run);
     if !src.join("config.toml").is_file() {
@@ -113,8 +111,8 @@ fn transfer_in(
     }
     let bytes =
         std::fs::read(&ck).with_context(|| format!("{what}: reading its checkpoint {}", ck.display()))?;
-    repr.load(&bytes).with_context(|| format!("{what}: loading {}", ck.display()))?;
-    Ok(if cfg.transfer.trainable { repr } else { Box::new(goalspace_core::Frozen(repr)) })
+    p.repr.load(&bytes).with_context(|| format!("{what}: loading {}", ck.display()))?;
+    Ok(())
 }
 
 /// FNV-1a of a learner's saved bytes: equal before and after a run ⇔ f did not change.
@@ -697,6 +695,10 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         std::fs::write(&config_path, &resolved)?;
         prog
     } else {
+        // The source's f first: a refused transfer leaves the run directory as it was.
+        if !cfg.transfer.from_run.is_empty() {
+            transfer_in(reg, cfg, &mut p)?;
+        }
         if dir.exists() {
             if !opts.overwrite && std::fs::read_dir(&dir)?.next().is_some() {
                 bail!(

@@ -1269,6 +1269,11 @@ fn a_frozen_representation_from_another_run_trains_hiro_on_the_reflected_maze() 
     assert!(rd.join("eval.csv").exists() && rd.join("done").exists());
     let cfg = std::fs::read_to_string(rd.join("config.toml")).unwrap();
     assert!(cfg.contains("trainable = false") && cfg.contains("from_run = "), "{cfg}");
+    // After the start, f lives in the run's own checkpoint: the run opens without its source.
+    std::fs::rename(&src, d.join("moved")).unwrap();
+    let o = bin().args(["repr", "score"]).arg(&rd).args(["--episodes", "1"]).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    std::fs::rename(d.join("moved"), &src).unwrap();
     // The same transfer, trainable: f moves on.
     let mut args = norl.to_vec();
     args.extend(["--set", "env.maze=\"maze_reflected\"", "--set", &from, "--set", "output.variant=tuned"]);
