@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 pub struct TrainConfig {
     /// Env steps to train for.
     pub steps: u64,
+    /// Seed of every random stream of the run (init, env, agent, goals, evaluation).
     pub seed: u64,
     /// Evaluate every this many env steps (and at the end).
     pub eval_every: u64,

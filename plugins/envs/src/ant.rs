@@ -67,9 +67,11 @@ pub struct AntConfig<L: AntLayout = MazeL> {
     pub scale: f32,
     /// MAZE_HEIGHT h: walls are h·S tall.
     pub height: f32,
+    /// Steps per episode (reference: 500).
     pub episode_len: usize,
     /// `final` (reference) or `any`.
     pub success_rule: SuccessRule,
+    /// An episode succeeds when the distance to the goal is below this (reference: 5).
     pub success_threshold: f32,
     /// Push and Fall: train on the evaluation goal only (`*_single.gin`) instead of the whole box.
     pub single_goal: bool,
@@ -84,6 +86,7 @@ pub struct AntConfig<L: AntLayout = MazeL> {
     pub reset_pose: ResetPose,
     /// qpos noise U(±reset_pos_noise), qvel noise reset_vel_noise·N(0,1) (reference §1.1).
     pub reset_pos_noise: f32,
+    /// Std of the Gaussian noise on every velocity at reset (reference: 0.1).
     pub reset_vel_noise: f32,
     /// Physics timestep (reference 0.02; MuJoCo integrates it with RK4).
     pub physics_dt: f32,
@@ -96,6 +99,7 @@ pub struct AntConfig<L: AntLayout = MazeL> {
     pub pgs_iterations: usize,
     /// Per hinge: reflected rotor inertia (reference armature 1) and viscous damping (1).
     pub armature: f32,
+    /// Viscous damping of every hinge (reference: 1).
     pub joint_damping: f32,
     /// Sliding friction of every geom (reference 1).
     pub friction: f32,

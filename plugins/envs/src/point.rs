@@ -20,17 +20,22 @@ pub struct PointMazeConfig {
     pub maze: MazeLayout,
     /// Cell size S (reference: 4 for the point).
     pub scale: f32,
+    /// Steps per episode (reference: 500).
     pub episode_len: usize,
     /// `final`: distance < threshold at the last step (reference); `any`: at any step.
     pub success_rule: SuccessRule,
+    /// An episode succeeds when the distance to the goal is below this (reference: 5).
     pub success_threshold: f32,
     /// Reset noise: qpos U(±reset_pos_noise), qvel reset_vel_noise·N(0,1) (reference §1.1).
     pub reset_pos_noise: f32,
+    /// Std of the Gaussian noise on every velocity at reset (reference: 0.1).
     pub reset_vel_noise: f32,
     /// The Images variant: the 5×5×3 top-down view appended (82-D), x,y masked out of the
     /// networks, goals relative to the point (reference §1.4).
     pub images: bool,
+    /// Images variant: `reference` (the reference's truncating view, §1.4) or `exact` (area overlap).
     pub view: ViewMode,
+    /// Images variant: `reference` (walls, chasms, blocks) or `paper` (walls, blocks, chasms).
     pub channels: ChannelOrder,
 }
 

@@ -27,25 +27,41 @@ pub enum RelabelMode {
 pub struct HiroConfig {
     /// c: steps each goal is held (reference: 10).
     pub meta_period: usize,
+    /// Discount of the low level (reference: 0.99).
     pub gamma: f32,
+    /// Discount of the meta level, per meta transition (reference: 0.99).
     pub meta_gamma: f32,
+    /// Polyak rate of the target networks (reference: 0.005).
     pub tau: f32,
+    /// Soft target updates every this many train calls, the first call included (reference: 2).
     pub target_update_period: u64,
+    /// The actor learns on every this-many-th critic update (TD3's delay; reference: 2).
     pub actor_update_period: u64,
+    /// `zero_grad` (the reference: Adam still steps on skipped updates) or `skip` (Fujimoto's TD3).
     pub delayed_actor: DelayedActor,
     /// Where both levels' critics see the action: `"input_and_hidden"` (the reference's TD3
     /// critic, §3.2: at the input and again after the first layer) or `"hidden"` (after the
     /// first layer only).
     pub critic_action: CriticAction,
+    /// Std of the target policy smoothing noise, in action units (reference: 0.2, whatever the scale).
     pub target_noise: f32,
+    /// That noise is clipped to ±this (reference: 0.5); a′ itself is not clipped to the bounds.
     pub target_noise_clip: f32,
+    /// δ of the critics' Huber loss (reference: 1).
     pub huber_delta: f32,
+    /// Adam learning rate of the low-level actor (reference: 1e-4).
     pub actor_lr: f32,
+    /// Adam learning rate of the low-level critics (reference: 1e-3).
     pub critic_lr: f32,
+    /// Adam learning rate of the meta actor (reference: 1e-4).
     pub meta_actor_lr: f32,
+    /// Adam learning rate of the meta critics (reference: 1e-3).
     pub meta_critic_lr: f32,
+    /// Hidden widths of every actor and critic, both levels (reference: [300, 300]).
     pub hidden: Vec<usize>,
+    /// Transitions per low-level update and segments per meta update (reference: 100).
     pub batch_size: usize,
+    /// Rows of each replay buffer, low and meta (reference: 200 000).
     pub buffer_size: usize,
     /// Env steps collected with the noisy untrained policies before any update (reference: 2 500).
     pub warmup_steps: u64,
@@ -59,8 +75,11 @@ pub struct HiroConfig {
     pub meta_reward_scale: f32,
     /// One meta update every this many env steps (reference: 10).
     pub meta_update_every: u64,
+    /// Off-policy correction of stored goals: `hiro` (10 candidates, the argmax of the low level's log-likelihood, reference §3.5) or `none`.
     pub relabel: RelabelMode,
+    /// Candidates per segment: the original goal, Δ = f(s_c) − f(s_0), and this minus 2 draws around Δ (reference: 10).
     pub relabel_candidates: usize,
+    /// Std of those draws, as a fraction of the goal space's half-range (reference: 0.5).
     pub relabel_sigma_scale: f32,
     /// Segments per representation update (reference: 100).
     pub repr_batch_size: usize,

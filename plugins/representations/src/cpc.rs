@@ -35,16 +35,25 @@ pub struct CpcConfig {
     pub energy: Energy,
     /// c: must equal the agent's meta period.
     pub meta_period: usize,
+    /// Dimension of f(s) and of the goals (the paper: 2).
     pub goal_dim: usize,
+    /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
     pub goal_range: f32,
+    /// Suggested meta exploration std in goal units (the agent's `meta_explore_std = "auto"` takes it).
     pub meta_explore_std: f32,
     /// D's τ and κ for the distance energy.
     pub tau: f32,
+    /// κ of D's Huber (reference: 0.1).
     pub kappa: f32,
+    /// P(k) ∝ horizon_discount^(k−1) (reference: 0.99).
     pub horizon_discount: f32,
+    /// … times tail_weight at k = c (w_c = 1/(1−γ) = 100).
     pub tail_weight: f32,
+    /// Adam learning rate (reference: 1e-4).
     pub lr: f32,
+    /// Hidden widths of f (reference: [100, 100]).
     pub f_hidden: Vec<usize>,
+    /// Hidden widths of φ_θ, the inverse goal model (reference: [400, 300]).
     pub phi_hidden: Vec<usize>,
     /// f's and φ's passes and Adam steps on two threads (`goalspace_core::both`; same numbers).
     pub parallel: bool,

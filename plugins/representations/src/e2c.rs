@@ -26,16 +26,21 @@ use serde::{Deserialize, Serialize};
 pub struct E2cConfig {
     /// c: the transition spans one segment of c actions (must equal the agent's meta period).
     pub meta_period: usize,
+    /// Dimension of f(s) and of the goals (the paper: 2).
     pub goal_dim: usize,
     /// Goals g ∈ [−goal_range, goal_range]^goal_dim (the latent is ≈ N(0, 1)).
     pub goal_range: f32,
+    /// Suggested meta exploration std in goal units (the agent's `meta_explore_std = "auto"` takes it).
     pub meta_explore_std: f32,
     /// Encoder and decoder hidden layers.
     pub hidden: Vec<usize>,
     /// Transition net h hidden layers.
     pub transition_hidden: Vec<usize>,
+    /// Adam learning rate (reference: 1e-4).
     pub lr: f32,
+    /// Weight of the two reconstruction terms.
     pub reconstruction_weight: f32,
+    /// Weight of the KL of q(z | x_t) to the N(0, I) prior.
     pub prior_weight: f32,
     /// λ of E2C eq. 12 (the transition-consistency KL weight).
     pub transition_weight: f32,

@@ -18,12 +18,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct E2eConfig {
+    /// Dimension of f(s) and of the goals (the paper: 2).
     pub goal_dim: usize,
+    /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
     pub goal_range: f32,
+    /// Suggested meta exploration std in goal units (the agent's `meta_explore_std = "auto"` takes it).
     pub meta_explore_std: f32,
     /// Whether the meta networks also see the raw observation beside f(s).
     pub with_obs: bool,
+    /// Hidden widths of f.
     pub hidden: Vec<usize>,
+    /// Adam learning rate of f (its gradient is the meta critic's).
     pub lr: f32,
 }
 

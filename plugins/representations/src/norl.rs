@@ -72,6 +72,7 @@ pub enum LowReward {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NorlConfig {
+    /// `reference` (the public code, spec §4) or `paper` (Algorithm 1): the defaults of `partition`, `horizon` and `low_reward`.
     pub variant: NorlVariant,
     /// `memory` | `batch`; `auto`: the variant's (reference: memory, paper: batch).
     pub partition: Auto<Partition>,
@@ -88,6 +89,7 @@ pub struct NorlConfig {
     pub partition_targets: bool,
     /// c: must equal the agent's meta period (the segments hold c actions).
     pub meta_period: usize,
+    /// Dimension of f(s) and of the goals (the paper: 2).
     pub goal_dim: usize,
     /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
     pub goal_range: f32,
@@ -95,14 +97,19 @@ pub struct NorlConfig {
     pub meta_explore_std: f32,
     /// D's scale τ and the Huber κ (reference: 2 and 0.1).
     pub tau: f32,
+    /// κ of D's Huber (reference: 0.1).
     pub kappa: f32,
     /// P(k) ∝ horizon_discount^(k−1), times tail_weight at k = c (reference: 0.99, 100).
     pub horizon_discount: f32,
+    /// … times tail_weight at k = c (w_c = 1/(1−γ) = 100).
     pub tail_weight: f32,
     /// Rows of the FIFO memory of past f(s_{t+k}) (reference: 1024).
     pub memory_size: usize,
+    /// Adam learning rate (reference: 1e-4).
     pub lr: f32,
+    /// Hidden widths of f (reference: [100, 100]).
     pub f_hidden: Vec<usize>,
+    /// Hidden widths of φ_θ, the inverse goal model (reference: [400, 300]).
     pub phi_hidden: Vec<usize>,
     /// Run f's and φ's forward and backward passes and Adam steps on two threads (f on the
     /// caller's, φ on a rayon worker). Same numbers either way.

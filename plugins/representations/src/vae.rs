@@ -37,12 +37,15 @@ impl BetaDefault for BetaVae {
 pub struct VaeConfig<B: BetaDefault = PlainVae> {
     /// Weight of the KL term (1: VAE; > 1: β-VAE).
     pub beta: f32,
+    /// Dimension of f(s) and of the goals (the paper: 2).
     pub goal_dim: usize,
     /// Goals g ∈ [−goal_range, goal_range]^goal_dim: the latent is ≈ N(0, 1), so ±3 spans it.
     pub goal_range: f32,
     /// Suggested meta exploration std in latent units.
     pub meta_explore_std: f32,
+    /// Hidden widths of the encoder and the decoder.
     pub hidden: Vec<usize>,
+    /// Adam learning rate (reference: 1e-4).
     pub lr: f32,
     /// States per update: the start states of the agent's segment batch, or with `all_states`
     /// every state of every segment.
