@@ -11,7 +11,7 @@ use goalspace_core::{AgentHints, BoxSpace, EnvSpec, PluginConfig, Representation
 use serde::{Deserialize, Serialize};
 
 /// Settings of `scaled_xy`, each with a default (what `goalspace check` prints).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 struct ScaledXyConfig {
     /// f(s) = scale · (x, y).

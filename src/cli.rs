@@ -164,13 +164,21 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum DescribeCmd {
-    /// obs/action dims and bounds, observation names, episode length, goals, success rule.
+    /// obs/action dims and bounds, observation names, episode length, goals, success rule;
+    /// `--settings`: every setting with its default and doc instead.
     Env {
         name: String,
         /// An env setting, key=value (repeatable), e.g. `--set images=true`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        #[arg(long)]
+        settings: bool,
     },
+    /// Every setting of an agent with its default, its doc and the values a choice allows.
+    Agent { name: String },
+    /// Every setting of a representation learner with its default, its doc and the values a
+    /// choice allows.
+    Representation { name: String },
 }
 
 #[derive(Subcommand)]
@@ -355,7 +363,28 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
-        Cmd::Describe(DescribeCmd::Env { name, set }) => {
+        Cmd::Describe(DescribeCmd::Env { name, settings: true, .. }) => {
+            print!(
+                "{}",
+                crate::describe::settings(reg, goalspace_core::registry::Kind::Env, &name)
+                    .map_err(Failure::Usage)?
+            );
+            Ok(())
+        }
+        Cmd::Describe(DescribeCmd::Agent { name }) => {
+            print!(
+                "{}",
+                crate::describe::settings(reg, goalspace_core::registry::Kind::Agent, &name)
+                    .map_err(Failure::Usage)?
+            );
+            Ok(())
+        }
+        Cmd::Describe(DescribeCmd::Representation { name }) => {
+            let kind = goalspace_core::registry::Kind::Representation;
+            print!("{}", crate::describe::settings(reg, kind, &name).map_err(Failure::Usage)?);
+            Ok(())
+        }
+        Cmd::Describe(DescribeCmd::Env { name, set, .. }) => {
             let env = world_cmd::build(reg, &name, &set).map_err(Failure::Usage)?;
             println!(
                 "{}",

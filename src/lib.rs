@@ -6,6 +6,7 @@
 pub mod analyze;
 pub mod bench;
 pub mod cli;
+pub mod describe;
 mod figure;
 pub mod fit;
 pub mod manifest;

@@ -13,7 +13,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// `[train]`: the schedule of a run.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     /// Env steps to train for.
@@ -75,9 +75,10 @@ impl Default for TrainConfig {
 }
 
 /// `[output]`: where results go: `dir/experiment/variant/seed-<seed>/`.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputConfig {
+    /// Results go to dir/experiment/variant/seed-<seed>/ (`~/` is the home directory).
     pub dir: String,
     /// Empty = the manifest's file stem.
     pub experiment: String,
@@ -569,7 +570,7 @@ fn sanitize(s: &str) -> String {
 }
 
 /// JSON → TOML as the resolved manifest prints it, f32 settings at their shortest (0.1, not 0.10000000149011612).
-fn json_to_toml(v: &Json) -> toml::Value {
+pub fn json_to_toml(v: &Json) -> toml::Value {
     match v {
         Json::Null => toml::Value::String(String::new()),
         Json::Bool(b) => toml::Value::Boolean(*b),

@@ -1370,3 +1370,70 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
 }
+
+/// `describe agent|representation NAME` and `describe env NAME --settings`: every setting of
+/// every registered plugin, with its default (the section reads back as the plugin's defaults)
+/// and a doc comment; choices list their allowed values.
+#[test]
+fn describe_prints_every_setting_of_every_plugin_with_its_default_and_doc() {
+    let o = bin().arg("list").output().unwrap();
+    let list = text(&o).0;
+    let mut seen = 0;
+    for line in list.lines() {
+        let mut it = line.split('\t');
+        let (kind, name) = (it.next().unwrap(), it.next().unwrap());
+        let mut c = bin();
+        c.args(["describe", kind, name]);
+        if kind == "env" {
+            c.arg("--settings");
+        }
+        let o = c.output().unwrap();
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{kind} {name}: {err}");
+        assert!(!out.contains("(undocumented)"), "{kind} {name} has a setting without a doc comment:\n{out}");
+        let t: toml::Table =
+            toml::from_str(&out).unwrap_or_else(|e| panic!("{kind} {name}: not TOML: {e}\n{out}"));
+        let section = t[kind].as_table().unwrap();
+        assert_eq!(section["name"].as_str(), Some(name));
+        // Each setting line follows its comment block.
+        let lines: Vec<&str> = out.lines().collect();
+        for (i, l) in lines.iter().enumerate().skip(4) {
+            if l.contains(" = ") && !l.starts_with('#') {
+                assert!(lines[i - 1].starts_with('#'), "{kind} {name}: `{l}` has no doc");
+            }
+        }
+        // The printed section is the plugin's defaults: a manifest made of it resolves unchanged.
+        let d = tmp(&format!("describe-{name}"));
+        let mut manifest = out.clone();
+        if kind != "env" {
+            manifest = format!("[env]\nname = \"point_maze\"\n{out}");
+        }
+        if kind != "agent" {
+            manifest += "\n[agent]\nname = \"hiro\"\n";
+        }
+        let p = write(&d, "m.toml", &manifest);
+        let o = bin().arg("check").arg(&p).output().unwrap();
+        assert!(o.status.success(), "{kind} {name}: {}", text(&o).1);
+        let resolved: toml::Table = toml::from_str(&text(&o).0).unwrap();
+        for (k, v) in section {
+            assert_eq!(resolved[kind].get(k), Some(v), "{kind} {name}: {k}");
+        }
+        seen += 1;
+    }
+    assert!(seen >= 17, "{list}");
+    let o = bin().args(["describe", "agent", "hiro"]).output().unwrap();
+    let out = text(&o).0;
+    assert!(
+        out.contains("# allowed: \"input_and_hidden\", \"hidden\"\ncritic_action = \"input_and_hidden\""),
+        "{out}"
+    );
+    let o = bin().args(["describe", "representation", "norl"]).output().unwrap();
+    assert!(
+        text(&o).0.contains("# allowed: \"auto\", \"memory\", \"batch\"\npartition = \"auto\""),
+        "{}",
+        text(&o).0
+    );
+    let o = bin().args(["describe", "agent", "nope"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("hiro"), "{}", text(&o).1);
+}

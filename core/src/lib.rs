@@ -37,6 +37,16 @@ pub enum Auto<T> {
     Value(T),
 }
 
+/// `"auto"` or a value of `T`.
+impl<T: schemars::JsonSchema> schemars::JsonSchema for Auto<T> {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        format!("Auto_{}", T::schema_name()).into()
+    }
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({ "anyOf": [{ "const": "auto" }, generator.subschema_for::<T>()] })
+    }
+}
+
 /// By hand rather than `untagged`, whose error ("data did not match any variant of untagged
 /// enum Auto") names neither the value nor what is allowed: `"auto"`, or what `T` accepts (for
 /// an enum, serde's own list of its variants).

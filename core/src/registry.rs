@@ -11,7 +11,7 @@ use serde::de::DeserializeOwned;
 use serde_json::Value;
 
 /// A plugin's settings: every field has a default; `validate` names impossible values.
-pub trait PluginConfig: Serialize + DeserializeOwned + Default + 'static {
+pub trait PluginConfig: Serialize + DeserializeOwned + Default + schemars::JsonSchema + 'static {
     /// Problems as (key relative to the section, message).
     fn validate(&self) -> Vec<(String, String)> {
         Vec::new()
@@ -50,7 +50,13 @@ pub struct Plugin<B> {
     pub name: &'static str,
     pub summary: &'static str,
     resolve: Resolve,
+    /// The settings' JSON Schema: each one's type, default and doc comment.
+    schema: fn() -> Value,
     build: B,
+}
+
+fn schema_of<C: PluginConfig>() -> Value {
+    serde_json::to_value(schemars::schema_for!(C)).expect("a schema serializes")
 }
 
 /// Every plugin the binary knows, by kind.
@@ -101,6 +107,7 @@ impl Registry {
             name,
             summary,
             resolve: resolve::<C>,
+            schema: schema_of::<C>,
             build: Box::new(move |v| build(parse_config::<C>("env", v).map_err(first)?)),
         });
     }
@@ -118,6 +125,7 @@ impl Registry {
             name,
             summary,
             resolve: resolve::<C>,
+            schema: schema_of::<C>,
             build: Box::new(move |v, e, r| {
                 build(parse_config::<C>("representation", v).map_err(first)?, e, r)
             }),
@@ -137,6 +145,7 @@ impl Registry {
             name,
             summary,
             resolve: resolve::<C>,
+            schema: schema_of::<C>,
             build: Box::new(move |v, e, l, r| build(parse_config::<C>("agent", v).map_err(first)?, e, l, r)),
         });
     }
@@ -169,6 +178,16 @@ impl Registry {
     }
 
     /// The plugin's settings with every default filled in, or every problem found.
+    /// A plugin's summary and its settings' JSON Schema (type, default and doc of each).
+    pub fn settings_schema(&self, kind: Kind, name: &str) -> Result<(&'static str, Value)> {
+        let found = match kind {
+            Kind::Env => self.envs.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
+            Kind::Agent => self.agents.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
+            Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
+        };
+        found.map(|(s, f)| (s, f())).ok_or_else(|| self.unknown(kind, name))
+    }
+
     pub fn resolve(&self, kind: Kind, name: &str, settings: Value) -> std::result::Result<Value, Vec<Error>> {
         let s = kind.section();
         let r = match kind {

@@ -72,7 +72,7 @@ impl ObsSpec {
 }
 
 /// When an episode counts as a success (spine issue, item 4).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SuccessRule {
     /// Reference: distance < threshold at the last step (`utils/eval_utils.py`).

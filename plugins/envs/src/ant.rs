@@ -34,7 +34,7 @@ macro_rules! layouts {
 layouts!(MazeL => Maze, MazeReflectedL => MazeReflected, PushL => Push, FallL => Fall, BlockL => Block, BlockMazeL => BlockMaze);
 
 /// The pose a reset perturbs (reference §1.1).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ResetPose {
     /// The XML's `init_qpos`: torso at 0.55, ankles at ±1 rad (57°), the standing pose. MuJoCo
@@ -60,8 +60,9 @@ impl ResetPose {
 }
 
 /// Settings of the ant envs; the layout comes from the env's name (`ant_maze`, `ant_push`, …).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default, bound = "")]
+#[schemars(bound = "")]
 pub struct AntConfig<L: AntLayout = MazeL> {
     /// MAZE_SIZE_SCALING S (reference: 8 for the ant).
     pub scale: f32,

@@ -24,7 +24,7 @@ pub enum Cell {
 }
 
 /// The named layouts of the paper and the reference.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MazeLayout {
     /// ⊃-shaped corridor (AntMaze / PointMaze).

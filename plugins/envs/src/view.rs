@@ -8,7 +8,7 @@ pub const SIDE: usize = 5;
 pub const LEN: usize = SIDE * SIDE * 3;
 
 /// How an object's square is spread over the pixels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ViewMode {
     /// The reference's arithmetic: integer part by truncation toward zero, fraction by floor, so
@@ -20,7 +20,7 @@ pub enum ViewMode {
 }
 
 /// Which channel each object class goes to.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ChannelOrder {
     /// walls, chasms, movable blocks (the reference code).

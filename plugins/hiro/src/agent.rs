@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 pub use goalspace_core::{Auto, AutoTag};
 
 /// `relabel = "hiro" | "none"` (reference §3.5; the FuN variant is not offered).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RelabelMode {
     Hiro,
@@ -22,7 +22,7 @@ pub enum RelabelMode {
 }
 
 /// Settings of the `hiro` agent. Defaults are the reference's (§3, §6).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct HiroConfig {
     /// c: steps each goal is held (reference: 10).

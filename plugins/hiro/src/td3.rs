@@ -6,7 +6,7 @@ use goalspace_core::{BoxSpace, MetricSink, Rng};
 use serde::{Deserialize, Serialize};
 
 /// What the delayed actor does on the updates it skips (reference §3.3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum DelayedActor {
     /// The reference multiplies the actor loss by 0 but still runs Adam, so momentum moves the
@@ -17,7 +17,7 @@ pub enum DelayedActor {
 }
 
 /// Where the critic sees the action (reference §3.2, `agents/ddpg_networks.py`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum CriticAction {
     /// The reference's TD3 critic: [s, g, a] at the input, then a concatenated again after the

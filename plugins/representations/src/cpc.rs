@@ -20,7 +20,7 @@ use goalspace_core::{
 use serde::{Deserialize, Serialize};
 
 /// The energy whose exp scores a (prediction, target) pair.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Energy {
     Distance,
@@ -28,7 +28,7 @@ pub enum Energy {
 }
 
 /// Settings of `cpc` (network and horizon defaults: norl's, reference §4).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CpcConfig {
     /// `distance` | `dot`.

@@ -21,7 +21,7 @@ use goalspace_core::{
 use serde::{Deserialize, Serialize};
 
 /// Settings of `e2c`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct E2cConfig {
     /// c: the transition spans one segment of c actions (must equal the agent's meta period).

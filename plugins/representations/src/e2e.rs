@@ -15,7 +15,7 @@ use goalspace_core::{
 use serde::{Deserialize, Serialize};
 
 /// Settings of `e2e`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct E2eConfig {
     /// Dimension of f(s) and of the goals (the paper: 2).

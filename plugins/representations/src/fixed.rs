@@ -53,7 +53,7 @@ impl RepresentationLearner for Subset {
 }
 
 /// Settings of `xy`: the oracle goal space, the agent's x, y.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct XyConfig {
     /// Goals g ∈ [−goal_range, goal_range]² (reference: CONTEXT_RANGE ±10).
@@ -82,7 +82,7 @@ pub fn xy(cfg: XyConfig, env: &EnvSpec) -> Result<Subset> {
 }
 
 /// Which observation dims `hiro_orig` takes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PositionDims {
     /// The reference: s[0:15] with the qpos-order bounds laid on position by position. On the
@@ -94,9 +94,10 @@ pub enum PositionDims {
 }
 
 /// Settings of `hiro_orig`: HIRO's position subset with per-dim bounds (reference §2).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct HiroOrigConfig {
+    /// Suggested meta exploration std (reference §3.1: 1.0 for hiro_orig).
     pub meta_explore_std: f32,
     /// Reference §3.1: ZERO_OBS = True, the low level does not see x, y.
     pub low_zero_xy: bool,
@@ -129,9 +130,10 @@ pub fn hiro_orig(cfg: HiroOrigConfig, env: &EnvSpec) -> Result<Subset> {
 }
 
 /// Settings of `whole_obs`: the raw observation (less the time feature) as the goal space.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct WholeObsConfig {
+    /// Suggested meta exploration std in observation units.
     pub meta_explore_std: f32,
 }
 impl Default for WholeObsConfig {

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 /// log-partition from an independent batch of replay states and every horizon weighted by
 /// w_k γ^(k−1) instead of one sampled). `partition` and `horizon`, when set, override the
 /// variant's choice one at a time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum NorlVariant {
     Reference,
@@ -32,7 +32,7 @@ pub enum NorlVariant {
 }
 
 /// Where the log-partition's states come from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Partition {
     /// The reference's FIFO memory of past targets (no gradient); the negative of element b is
@@ -46,7 +46,7 @@ pub enum Partition {
 }
 
 /// How the horizons k = 1..c enter the loss.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Horizon {
     /// One k per element drawn with P(k) ∝ w_k γ^(k−1) (the reference).
@@ -57,7 +57,7 @@ pub enum Horizon {
 }
 
 /// The low level's reward.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LowReward {
     /// −‖f(s) + g − f(s′)‖₂ per step (reference §3.1).
@@ -69,7 +69,7 @@ pub enum LowReward {
 }
 
 /// Settings of `norl` (defaults: reference §4, §6).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct NorlConfig {
     /// `reference` (the public code, spec §4) or `paper` (Algorithm 1): the defaults of `partition`, `horizon` and `low_reward`.

@@ -32,8 +32,9 @@ impl BetaDefault for BetaVae {
 }
 
 /// Settings of `vae` / `beta_vae`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default, bound = "")]
+#[schemars(bound = "")]
 pub struct VaeConfig<B: BetaDefault = PlainVae> {
     /// Weight of the KL term (1: VAE; > 1: β-VAE).
     pub beta: f32,
