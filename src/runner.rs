@@ -651,6 +651,20 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
             resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
         let saved_steps = prev.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer());
         if saved_steps == Some(cfg.train.steps as i64) {
+            // Settings added to goalspace since the run finished compare as their defaults,
+            // which the run's binary may not have had: say so (provenance.json names it).
+            let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
+            let mut added = Vec::new();
+            missing_keys("", &raw, &comparable(&cfg.to_toml()), &mut added);
+            if !added.is_empty() {
+                eprintln!(
+                    "warning: {} was made by a goalspace without {} (its config.toml does not name {}); \
+                     the result shown is that run's — see its provenance.json, or --overwrite to redo it",
+                    dir.display(),
+                    if added.len() == 1 { "this setting" } else { "these settings" },
+                    added.join(", ")
+                );
+            }
             let rows = read_eval_rows(&dir).unwrap_or_default();
             return Ok(Outcome { dir, eval_rows: rows, skipped: true });
         }

@@ -306,6 +306,16 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
     let o = run_small(&d, &["--set", "train.steps=2400"]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("--resume"), "{}", text(&o).1);
+    // A run finished by a goalspace that lacked a setting (its config.toml does not name it)
+    // is still shown, with a warning naming the setting.
+    let cfg_path = rd.join("config.toml");
+    let saved = std::fs::read_to_string(&cfg_path).unwrap();
+    let older: String = saved.lines().filter(|l| !l.starts_with("critic_action")).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&cfg_path, older).unwrap();
+    let o = run_small(&d, &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("done already") && text(&o).1.contains("critic_action"), "{}", text(&o).1);
+    std::fs::write(&cfg_path, saved).unwrap();
     // Starting over on an unfinished directory needs --resume or --overwrite.
     std::fs::remove_file(rd.join("done")).unwrap();
     let o = run_small(&d, &[]);
