@@ -5,7 +5,7 @@
 use crate::manifest::{Manifest, describe_overrides};
 use crate::{analyze, bench, fit, perturb, repr_cmd, runner, sweep, world_cmd};
 use clap::{Parser, Subcommand};
-use goalspace_core::Registry;
+use goalspace_core::{Kind, Registry};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -364,25 +364,11 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::Describe(DescribeCmd::Env { name, settings: true, .. }) => {
-            print!(
-                "{}",
-                crate::describe::settings(reg, goalspace_core::registry::Kind::Env, &name)
-                    .map_err(Failure::Usage)?
-            );
-            Ok(())
+            describe_settings(reg, Kind::Env, &name)
         }
-        Cmd::Describe(DescribeCmd::Agent { name }) => {
-            print!(
-                "{}",
-                crate::describe::settings(reg, goalspace_core::registry::Kind::Agent, &name)
-                    .map_err(Failure::Usage)?
-            );
-            Ok(())
-        }
+        Cmd::Describe(DescribeCmd::Agent { name }) => describe_settings(reg, Kind::Agent, &name),
         Cmd::Describe(DescribeCmd::Representation { name }) => {
-            let kind = goalspace_core::registry::Kind::Representation;
-            print!("{}", crate::describe::settings(reg, kind, &name).map_err(Failure::Usage)?);
-            Ok(())
+            describe_settings(reg, Kind::Representation, &name)
         }
         Cmd::Describe(DescribeCmd::Env { name, set, .. }) => {
             let env = world_cmd::build(reg, &name, &set).map_err(Failure::Usage)?;
@@ -416,6 +402,12 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(bench::run(reg, args)?)
         }
     }
+}
+
+/// Every setting of a plugin with its default and doc.
+fn describe_settings(reg: &Registry, kind: Kind, name: &str) -> Done {
+    print!("{}", crate::describe::settings(reg, kind, name).map_err(Failure::Usage)?);
+    Ok(())
 }
 
 /// The fully resolved manifest, or a sweep's runs and each one's resolved manifest.

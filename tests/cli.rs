@@ -310,7 +310,8 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
     // is still shown, with a warning naming the setting.
     let cfg_path = rd.join("config.toml");
     let saved = std::fs::read_to_string(&cfg_path).unwrap();
-    let older: String = saved.lines().filter(|l| !l.starts_with("critic_action")).map(|l| format!("{l}\n")).collect();
+    let older: String =
+        saved.lines().filter(|l| !l.starts_with("critic_action")).map(|l| format!("{l}\n")).collect();
     std::fs::write(&cfg_path, older).unwrap();
     let o = run_small(&d, &[]);
     assert!(o.status.success(), "{}", text(&o).1);
@@ -533,6 +534,14 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
     assert!(!run_dir(&d).join("done").exists());
 }
 
+/// The number after `key` in `repr score`'s output.
+fn score_value(out: &str, key: &str) -> f64 {
+    out.lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no {key} in {out}"))
+}
+
 #[test]
 fn repr_score_reads_a_finished_run() {
     let d = tmp("score");
@@ -545,12 +554,7 @@ fn repr_score_reads_a_finished_run() {
         .unwrap();
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
-    let get = |k: &str| -> f64 {
-        out.lines()
-            .find_map(|l| l.strip_prefix(k))
-            .and_then(|v| v.split_whitespace().next()?.parse().ok())
-            .unwrap()
-    };
+    let get = |k: &str| score_value(&out, k);
     // xy is the position itself: the affine fit is exact, and its distances follow the maze's
     // shortest paths (0.59 here, on the few cells two short episodes visit).
     assert!(get("affine_r2 ") > 0.999, "{out}");
@@ -579,12 +583,7 @@ fn repr_score_reads_a_finished_run() {
         .unwrap();
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
-    let get = |k: &str| -> f64 {
-        out.lines()
-            .find_map(|l| l.strip_prefix(k))
-            .and_then(|v| v.split_whitespace().next()?.parse().ok())
-            .unwrap()
-    };
+    let get = |k: &str| score_value(&out, k);
     assert!(get("affine_r2 ") < 0.999 && get("geodesic_spearman ") < 0.45, "a random f passes: {out}");
     let o = bin().args(["repr", "score"]).arg(d.join("nowhere")).output().unwrap();
     assert!(!o.status.success());
