@@ -216,10 +216,10 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                 (
                     env.clone(),
                     format!(
-                        "success: {} distance < {}{scale}, {n} seed{}, steps reached {reached}{part}",
+                        "{n} seed{}, {reached} steps{part}\nsuccess: {} distance < {}{scale}",
+                        if n == 1 { " (no band)" } else { "s" },
                         s.rule,
-                        s.threshold,
-                        if n == 1 { " (no band)" } else { "s" }
+                        s.threshold
                     ),
                 )
             })
@@ -440,25 +440,26 @@ fn draw(
     };
     let cols = envs.len().clamp(1, 3);
     let nrows = envs.len().div_ceil(cols);
-    let root = BitMapBackend::new(path, (420 * cols as u32, 340 * nrows as u32)).into_drawing_area();
+    let root = BitMapBackend::new(path, (520 * cols as u32, 360 * nrows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let panels = root.split_evenly((nrows, cols));
     let mut captions = Vec::new();
     for (env, panel) in envs.iter().zip(panels.iter()) {
         let goal = shown_goal(headline, env);
+        let (seeds, rule) = labels[env].split_once('\n').unwrap_or((labels[env].as_str(), ""));
         let rs: Vec<&Row> = rows.iter().filter(|r| &r.env == env && r.eval_goal == goal).collect();
         let xmax = rs.iter().map(|r| r.step).max().unwrap_or(1).max(1) as f64;
         let mut b = ChartBuilder::on(panel);
         b.margin(8);
         if text {
-            b.caption(format!("{env}, goal {goal}  ({})", labels[env]), ("sans-serif", 13))
+            b.caption(format!("{env}, goal {goal}: {seeds}"), ("sans-serif", 13))
                 .x_label_area_size(28)
                 .y_label_area_size(34);
         }
         let mut c = b.build_cartesian_2d(0.0..xmax, 0.0..1.0).map_err(|e| err(e.to_string()))?;
         if text {
             c.configure_mesh()
-                .x_desc("environment steps")
+                .x_desc(format!("environment steps ({rule})"))
                 .y_desc("success")
                 .label_style(("sans-serif", 11))
                 .x_labels(5)
@@ -466,7 +467,7 @@ fn draw(
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
         }
-        captions.push(format!("{env}, goal {goal}: {}", labels[env]));
+        captions.push(format!("{env}, goal {goal}: {seeds}; {rule}"));
         for (k, m) in methods.iter().enumerate() {
             let mut pts: Vec<&&Row> =
                 rs.iter().filter(|r| (&r.representation, &r.variant) == (&m.0, &m.1)).collect();
