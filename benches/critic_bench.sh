@@ -2,7 +2,7 @@
 # The critic A/B timings of BENCHMARKS.md (issue 13): goalspace and the PyTorch peer, both critic
 # forms, two rounds, with the campaign paused (SIGSTOP) and resumed after. Needs /tmp/torchvenv with torch.
 # Pause the campaign's runs for the timings, resume them after.
-cd /work/main
+cd "$(dirname "$0")/.."
 PIDS=$(pgrep -f "goalspace-campaign-v1 run" | tr "\n" " ")
 kill -STOP $PIDS
 trap "kill -CONT $PIDS" EXIT
