@@ -94,7 +94,7 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     // Images variants are their own envs (their own Figure 3 panels); the sweep keys that name
     // the env and the method are already in those columns, so the variant keeps the rest.
     let images = get("env", "images").and_then(|v| v.as_bool()).unwrap_or(false);
-    let env = s("env", "name")? + if images { " (images)" } else { "" };
+    let env = crate::runner::env_label(&s("env", "name")?, images);
     let variant = s("output", "variant").unwrap_or_else(|_| "default".into());
     let rest: Vec<&str> = variant
         .split(',')

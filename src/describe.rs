@@ -72,11 +72,7 @@ pub fn settings(reg: &Registry, kind: Kind, name: &str) -> anyhow::Result<String
         if values.len() > 1 {
             out.push_str(&format!("# allowed: {}\n", values.join(", ")));
         }
-        let value = match crate::manifest::json_to_toml(v) {
-            toml::Value::String(s) if v.is_null() => format!("\"{s}\""),
-            t => t.to_string(),
-        };
-        out.push_str(&format!("{k} = {value}\n"));
+        out.push_str(&format!("{k} = {}\n", crate::manifest::json_to_toml(v)));
     }
     Ok(out)
 }

@@ -33,7 +33,11 @@ pub fn build() -> Build {
 /// The commit as the tables write it: `<sha>` or `<sha>+dirty`.
 pub fn commit_label() -> String {
     let b = build();
-    if b.dirty { format!("{}+dirty", b.commit) } else { b.commit.to_string() }
+    label(b.commit, b.dirty)
+}
+
+fn label(commit: &str, dirty: bool) -> String {
+    if dirty { format!("{commit}+dirty") } else { commit.to_string() }
 }
 
 /// The matmul path the numbers come from: gemm's AVX-512 kernels (`x86-v4`) where the CPU has
@@ -164,14 +168,13 @@ impl Provenance {
     }
 
     /// The commit label (`sha[+dirty]`) of the segment that produced step `step`: the last one
-    /// whose range holds it (a resume from an older checkpoint redoes steps).
+    /// that started before it (a resume from a checkpoint redoes every step after its start).
     pub fn commit_at(&self, step: u64) -> String {
         self.segments
             .iter()
             .rev()
-            .find(|s| s.first_step < step && step <= s.last_step.max(s.first_step + 1))
-            .or_else(|| self.segments.iter().rev().find(|s| s.first_step < step))
-            .map(|s| if s.dirty { format!("{}+dirty", s.commit) } else { s.commit.clone() })
+            .find(|s| s.first_step < step)
+            .map(|s| label(&s.commit, s.dirty))
             .unwrap_or_else(|| "unknown (before provenance)".into())
     }
 
@@ -179,7 +182,7 @@ impl Provenance {
     pub fn commits(&self) -> Vec<String> {
         let mut out: Vec<String> = Vec::new();
         for s in &self.segments {
-            let c = if s.dirty { format!("{}+dirty", s.commit) } else { s.commit.clone() };
+            let c = label(&s.commit, s.dirty);
             if !out.contains(&c) {
                 out.push(c);
             }

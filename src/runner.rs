@@ -72,19 +72,16 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
     };
     let (a, b) = (strip(&scfg.representation.settings), strip(&cfg.representation.settings));
     if a != b {
-        let diffs: Vec<String> = a
-            .as_object()
-            .into_iter()
-            .flatten()
-            .filter(|(k, v)| b.get(k.as_str()) != Some(v))
-            .map(|(k, v)| {
-                format!(
-                    "representation.{k}: {v} there, {} here",
-                    b.get(k.as_str()).unwrap_or(&serde_json::Value::Null)
-                )
-            })
-            .collect();
-        bail!("{what} trained its representation with other settings: {}", diffs.join(", "));
+        let table = |v: &serde_json::Value| match crate::manifest::json_to_toml(v) {
+            toml::Value::Table(t) => t,
+            _ => toml::Table::new(),
+        };
+        let mut diffs = Vec::new();
+        table_diffs("representation", &table(&a), &table(&b), &mut diffs);
+        bail!(
+            "{what} trained its representation with other settings (saved = that run's): {}",
+            diffs.join(", ")
+        );
     }
     let senv = reg.build_env(&scfg.env.name, scfg.env.settings.clone())?;
     let (so, o) = (&senv.spec().obs, &spec.obs);
@@ -366,6 +363,11 @@ pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<Pa
     Ok(path)
 }
 
+/// An env as tables and figures name it: Images variants are their own env (`ant_maze (images)`).
+pub fn env_label(name: &str, images: bool) -> String {
+    if images { format!("{name} (images)") } else { name.to_string() }
+}
+
 /// What a table is, written into it as columns so that a copy out of its run directory still
 /// says so: env, representation, the run's variant, the representation's own `variant`
 /// setting where it has one, seed, and per row the commit of the binary that produced it.
@@ -381,7 +383,7 @@ impl Identity {
     pub fn of(cfg: &RunConfig) -> Self {
         let images = cfg.env.settings.get("images").and_then(|v| v.as_bool()).unwrap_or(false);
         Self {
-            env: format!("{}{}", cfg.env.name, if images { " (images)" } else { "" }),
+            env: env_label(&cfg.env.name, images),
             representation: cfg.representation.name.clone(),
             variant: cfg.output.variant.clone(),
             repr_variant: cfg
@@ -605,19 +607,30 @@ fn comparable(t: &toml::Table) -> toml::Table {
     t
 }
 
-/// For a run directory holding a run: every setting (but train.steps, output.dir and the
-/// thread switches) where its saved config.toml differs from `cfg`, or None when they agree.
-pub fn finished_differences(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Option<String>> {
-    let config_path = cfg.run_dir().join("config.toml");
-    let prev =
-        resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
-    let (was, now) = (comparable(&prev), comparable(&cfg.to_toml()));
-    if was == now {
-        return Ok(None);
-    }
-    let mut diffs = Vec::new();
-    table_diffs("", &was, &now, &mut diffs);
-    Ok(Some(diffs.join(", ")))
+/// A run directory's saved config.toml against the configuration asked for now.
+pub struct Saved {
+    /// The saved config resolved again through the registry.
+    pub resolved: toml::Table,
+    /// `key: saved → now` for every setting that differs (but train.steps, output.dir and the
+    /// thread switches), or None when they agree.
+    pub differences: Option<String>,
+    /// `key = value` for every setting the saved file does not name (added to goalspace since).
+    pub added: Vec<String>,
+}
+
+pub fn compare_saved(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Saved> {
+    let path = cfg.run_dir().join("config.toml");
+    let resolved = resolve_saved(reg, &path).with_context(|| format!("reading {}", path.display()))?;
+    let (was, now) = (comparable(&resolved), comparable(&cfg.to_toml()));
+    let differences = (was != now).then(|| {
+        let mut diffs = Vec::new();
+        table_diffs("", &was, &now, &mut diffs);
+        diffs.join(", ")
+    });
+    let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&path)?)?;
+    let mut added = Vec::new();
+    missing_keys("", &raw, &now, &mut added);
+    Ok(Saved { resolved, differences, added })
 }
 
 /// Run (or resume) one configuration to completion.
@@ -640,29 +653,26 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
     if dir.join("done").exists() && !opts.overwrite {
         // A finished run is the answer only to the settings that made it (issue 13): any other
         // setting is refused by name, and more steps need --resume.
-        if let Some(diffs) = finished_differences(reg, cfg)? {
+        let saved = compare_saved(reg, cfg)?;
+        if let Some(diffs) = &saved.differences {
             bail!(
                 "{} is a finished run made by other settings than this manifest resolves to: {diffs}; \
                  its result is kept: give this run another output.variant, or use --overwrite to replace it",
                 dir.display()
             );
         }
-        let prev =
-            resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
-        let saved_steps = prev.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer());
+        let saved_steps =
+            saved.resolved.get("train").and_then(|t| t.get("steps")).and_then(|s| s.as_integer());
         if saved_steps == Some(cfg.train.steps as i64) {
             // Settings added to goalspace since the run finished compare as their defaults,
             // which the run's binary may not have had: say so (provenance.json names it).
-            let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
-            let mut added = Vec::new();
-            missing_keys("", &raw, &comparable(&cfg.to_toml()), &mut added);
-            if !added.is_empty() {
+            if !saved.added.is_empty() {
                 eprintln!(
                     "warning: {} was made by a goalspace without {} (its config.toml does not name {}); \
                      the result shown is that run's — see its provenance.json, or --overwrite to redo it",
                     dir.display(),
-                    if added.len() == 1 { "this setting" } else { "these settings" },
-                    added.join(", ")
+                    if saved.added.len() == 1 { "this setting" } else { "these settings" },
+                    saved.added.join(", ")
                 );
             }
             let rows = read_eval_rows(&dir).unwrap_or_default();
@@ -679,28 +689,20 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         }
     }
     let prog = if opts.resume && config_path.exists() {
-        let prev =
-            resolve_saved(reg, &config_path).with_context(|| format!("reading {}", config_path.display()))?;
-        let (was, now) = (comparable(&prev), comparable(&cfg.to_toml()));
-        if was != now {
-            let mut diffs = Vec::new();
-            table_diffs("", &was, &now, &mut diffs);
+        let saved = compare_saved(reg, cfg)?;
+        if let Some(diffs) = &saved.differences {
             bail!(
-                "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume): {}; \
+                "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume): {diffs}; \
                  compare it with `goalspace check`, or use --overwrite to start over",
-                config_path.display(),
-                diffs.join(", ")
+                config_path.display()
             );
         }
-        let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&config_path)?)?;
-        let mut added = Vec::new();
-        missing_keys("", &raw, &now, &mut added);
-        if !added.is_empty() {
+        if !saved.added.is_empty() {
             eprintln!(
                 "warning: {} does not name {} (settings added since the run started); resuming with {}",
                 config_path.display(),
-                if added.len() == 1 { "this setting" } else { "these settings" },
-                added.join(", ")
+                if saved.added.len() == 1 { "this setting" } else { "these settings" },
+                saved.added.join(", ")
             );
         }
         let prog = load_checkpoint(&dir, &mut p)

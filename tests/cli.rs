@@ -195,15 +195,15 @@ fn sweep_expands_to_the_cartesian_product() {
     assert!(text(&o).1.contains("agent.relabel"));
 }
 
+/// `exe run MANIFEST --quiet --set output.dir=OUT` plus `extra`.
+fn run_manifest(mut exe: Command, manifest: &Path, out: &Path, extra: &[&str]) -> Output {
+    exe.arg("run").arg(manifest).arg("--quiet").args(["--set", &format!("output.dir={}", out.display())]);
+    exe.args(extra).output().unwrap()
+}
+
 fn run_small(dir: &Path, extra: &[&str]) -> Output {
     let p = write(dir, "small.toml", SMALL);
-    let mut c = bin();
-    c.arg("run")
-        .arg(&p)
-        .arg("--quiet")
-        .args(["--set", &format!("output.dir={}", dir.join("runs").display())]);
-    c.args(extra);
-    c.output().unwrap()
+    run_manifest(bin(), &p, &dir.join("runs"), extra)
 }
 
 /// The commit label the tables write for a provenance segment.
@@ -1094,13 +1094,7 @@ fn perturb_measures_block_versus_ant_sensitivity() {
     let body =
         SMALL.replace("name = \"point_maze\"", "name = \"ant_block\"").replace("steps = 1200", "steps = 400");
     let p = write(&d, "blk.toml", &body);
-    let o = bin()
-        .arg("run")
-        .arg(&p)
-        .arg("--quiet")
-        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.eval_every=400"])
-        .output()
-        .unwrap();
+    let o = run_manifest(bin(), &p, &d.join("runs"), &["--set", "train.eval_every=400"]);
     assert!(o.status.success(), "{}", text(&o).1);
     let run = d.join("runs/blk/default/seed-3");
     let o = bin().arg("perturb").arg(&run).output().unwrap();
@@ -1125,21 +1119,17 @@ fn perturb_measures_block_versus_ant_sensitivity() {
     assert!(!o.status.success());
     assert!(text(&o).1.contains("needs a Block task"), "{}", text(&o).1);
     // An Images variant hides the x,y that perturb moves: refused with the reason.
-    let o = bin()
-        .arg("run")
-        .arg(&p)
-        .arg("--quiet")
-        .args(["--set", &format!("output.dir={}", d.join("img").display()), "--set", "env.images=true"])
-        .args([
-            "--set",
-            "train.steps=200",
-            "--set",
-            "train.eval_every=200",
-            "--set",
-            "agent.warmup_steps=100",
-        ])
-        .output()
-        .unwrap();
+    let img = [
+        "--set",
+        "env.images=true",
+        "--set",
+        "train.steps=200",
+        "--set",
+        "train.eval_every=200",
+        "--set",
+        "agent.warmup_steps=100",
+    ];
+    let o = run_manifest(bin(), &p, &d.join("img"), &img);
     assert!(o.status.success(), "{}", text(&o).1);
     let o = bin().arg("perturb").arg(d.join("img/blk/default/seed-3")).output().unwrap();
     assert!(!o.status.success());
@@ -1316,13 +1306,7 @@ fn a_custom_binary_with_one_more_plugin_runs_a_manifest_naming_it() {
     assert!(text(&o).0.lines().any(|l| l.starts_with("representation\tscaled_xy\t")), "{}", text(&o).0);
     let d = tmp("custom");
     let p = write(&d, "custom.toml", &SMALL.replace("name = \"xy\"", "name = \"scaled_xy\"\nscale = 0.5"));
-    let o = Command::new(&example)
-        .arg("run")
-        .arg(&p)
-        .arg("--quiet")
-        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
-        .output()
-        .unwrap();
+    let o = run_manifest(Command::new(&example), &p, &d.join("runs"), &["--set", "train.steps=400"]);
     assert!(o.status.success(), "{}", text(&o).1);
     let rd = d.join("runs/custom/default/seed-3");
     assert!(rd.join("done").exists() && rd.join("eval.csv").exists());

@@ -814,6 +814,7 @@ impl Agent for Hiro {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::td3::uniform;
     use rand::SeedableRng;
 
     /// f(s) = W s, fed to the meta level (E2E-style); keeps the gradient the agent hands back.
@@ -884,17 +885,14 @@ mod tests {
         let env = EnvSpec::synthetic(od, 2);
         let mut h = Hiro::new(cfg, &env, &repr, &mut rng).unwrap();
         assert_eq!(h.p.meta.obs_dim, 2, "the meta level sees f(s), not s");
-        let v = |n: usize, rng: &mut Rng| -> Vec<f32> {
-            (0..n).map(|_| rand::Rng::gen_range(rng, -1.0..1.0)).collect()
-        };
         for _ in 0..20 {
             let (s0, g, s1, st, a, tg) = (
-                v(od, &mut rng),
-                v(2, &mut rng),
-                v(od, &mut rng),
-                v(c * od, &mut rng),
-                v(c * 2, &mut rng),
-                v(2, &mut rng),
+                uniform(od, 1.0, &mut rng),
+                uniform(2, 1.0, &mut rng),
+                uniform(od, 1.0, &mut rng),
+                uniform(c * od, 1.0, &mut rng),
+                uniform(c * 2, 1.0, &mut rng),
+                uniform(2, 1.0, &mut rng),
             );
             let reward = 3.0 * rand::Rng::gen_range(&mut rng, -1.0..1.0f32);
             h.p.meta_replay.push(&Segment {
@@ -958,11 +956,11 @@ mod tests {
         for p in &mut low.critic1.params[n - 301..] {
             *p = rand::Rng::gen_range(&mut rng, -0.5..0.5);
         }
-        let v = |k: usize, s: f32, rng: &mut Rng| -> Vec<f32> {
-            (0..k).map(|_| rand::Rng::gen_range(rng, -s..s)).collect()
-        };
-        let (obs, goal, act) =
-            (v(rows * od, 1.0, &mut rng), v(rows * 2, 2.0, &mut rng), v(rows * ad, 3.0, &mut rng));
+        let (obs, goal, act) = (
+            uniform(rows * od, 1.0, &mut rng),
+            uniform(rows * 2, 2.0, &mut rng),
+            uniform(rows * ad, 3.0, &mut rng),
+        );
         let g = low.critic_action_gradient(&obs, &goal, &act, rows);
         assert_eq!(g.len(), rows * ad);
         let q_extra_only = {

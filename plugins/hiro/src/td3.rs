@@ -409,6 +409,12 @@ impl Td3 {
 
 pub use goalspace_core::both;
 
+/// `n` draws from U(−s, s) (the tests' random inputs and weights).
+#[cfg(test)]
+pub(crate) fn uniform(n: usize, s: f32, rng: &mut Rng) -> Vec<f32> {
+    (0..n).map(|_| rand::Rng::gen_range(rng, -s..s)).collect()
+}
+
 /// Metric names of one level.
 #[derive(Clone, Copy)]
 pub struct Prefix {
@@ -515,16 +521,13 @@ mod tests {
             }
         }
         let rows = 5;
-        let r = |n: usize, rng: &mut Rng| -> Vec<f32> {
-            (0..n).map(|_| rand::Rng::gen_range(rng, -1.0..1.0)).collect()
-        };
         let (obs, cond, act, rew, obs2, cond2) = (
-            r(rows * 3, &mut rng),
-            r(rows * 2, &mut rng),
-            r(rows * 2, &mut rng),
-            r(rows, &mut rng),
-            r(rows * 3, &mut rng),
-            r(rows * 2, &mut rng),
+            uniform(rows * 3, 1.0, &mut rng),
+            uniform(rows * 2, 1.0, &mut rng),
+            uniform(rows * 2, 1.0, &mut rng),
+            uniform(rows, 1.0, &mut rng),
+            uniform(rows * 3, 1.0, &mut rng),
+            uniform(rows * 2, 1.0, &mut rng),
         );
         let loss_at = |o: &[f32], grad: Option<&mut Vec<f32>>| {
             let mut t = t.clone();
@@ -578,10 +581,11 @@ mod tests {
                 *p = rand::Rng::gen_range(&mut rng, -0.7..0.7);
             }
             let rows = 4;
-            let r = |n: usize, rng: &mut Rng| -> Vec<f32> {
-                (0..n).map(|_| rand::Rng::gen_range(rng, -1.0..1.0)).collect()
-            };
-            let (obs, cond, act) = (r(rows * 3, &mut rng), r(rows * 2, &mut rng), r(rows * 2, &mut rng));
+            let (obs, cond, act) = (
+                uniform(rows * 3, 1.0, &mut rng),
+                uniform(rows * 2, 1.0, &mut rng),
+                uniform(rows * 2, 1.0, &mut rng),
+            );
             let g = t.critic_action_gradient(&obs, &cond, &act, rows);
             let h = 1e-3f32;
             let mut seen = 0;
