@@ -35,31 +35,9 @@ fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
     p
 }
 
-/// A small but complete training run: short episodes, small nets, a short warm-up.
-const SMALL: &str = r#"
-[env]
-name = "point_maze"
-episode_len = 100
-
-[agent]
-name = "hiro"
-hidden = [32, 32]
-batch_size = 32
-buffer_size = 5000
-warmup_steps = 200
-low_explore_std = 0.3
-
-[representation]
-name = "xy"
-
-[train]
-steps = 1200
-seed = 3
-eval_every = 400
-eval_episodes = 2
-checkpoint_every = 600
-log_every = 100
-"#;
+/// A small but complete training run: short episodes, small nets, a short warm-up. The golden
+/// runs (tests/golden) were made from it.
+const SMALL: &str = include_str!("golden/small.toml");
 
 #[test]
 fn list_prints_kind_name_summary() {
@@ -976,14 +954,7 @@ fn resume_accepts_a_run_from_before_a_new_setting_at_its_default() {
     assert!(csv.contains("\n1800,"), "{csv}");
     // A norl run whose config.toml has the old "" for its unset choices resumes as "auto".
     let d = tmp("oldauto");
-    let norl = [
-        "--set",
-        "representation.name=norl",
-        "--set",
-        "representation.f_hidden=[16]",
-        "--set",
-        "representation.phi_hidden=[16]",
-    ];
+    let norl = GOLDEN_NORL;
     let o = run_small(&d, &norl);
     assert!(o.status.success(), "{}", text(&o).1);
     let cfg = run_dir(&d).join("config.toml");
@@ -1429,4 +1400,132 @@ fn describe_prints_every_setting_of_every_plugin_with_its_default_and_doc() {
     let o = bin().args(["describe", "agent", "nope"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("hiro"), "{}", text(&o).1);
+}
+
+/// One CSV table as rows of (column, cell), without the columns that may differ between
+/// binaries and machines (throughput, the commit that wrote a row).
+fn csv_rows(path: &Path) -> Vec<Vec<(String, String)>> {
+    let split = |line: &str| {
+        let (mut cells, mut cell, mut quoted) = (Vec::new(), String::new(), false);
+        for ch in line.chars() {
+            match ch {
+                '"' => quoted = !quoted,
+                ',' if !quoted => cells.push(std::mem::take(&mut cell)),
+                c => cell.push(c),
+            }
+        }
+        cells.push(cell);
+        cells
+    };
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = split(lines.next().unwrap());
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(split(l))
+                .filter(|(k, _)| k != "steps_per_s" && k != "commit")
+                .collect()
+        })
+        .collect()
+}
+
+fn assert_same_table(got: &Path, want: &Path) {
+    let (g, w) = (csv_rows(got), csv_rows(want));
+    assert_eq!(
+        g.len(),
+        w.len(),
+        "{} has {} rows, {} has {}",
+        got.display(),
+        g.len(),
+        want.display(),
+        w.len()
+    );
+    for (i, (a, b)) in g.iter().zip(&w).enumerate() {
+        assert_eq!(a, b, "row {} of {} differs from {}", i + 1, got.display(), want.display());
+    }
+}
+
+const GOLDEN_NORL: [&str; 6] = [
+    "--set",
+    "representation.name=norl",
+    "--set",
+    "representation.f_hidden=[16]",
+    "--set",
+    "representation.phi_hidden=[16]",
+];
+
+/// The matmul path the golden runs were made on; another path gives other bits by design.
+fn golden_kernel(v: &str) -> String {
+    let meta =
+        std::fs::read_to_string(root().join(format!("tests/golden/{v}/run/checkpoint/meta.json"))).unwrap();
+    serde_json::from_str::<serde_json::Value>(&meta).unwrap()["kernel"].as_str().unwrap().to_string()
+}
+
+fn run_kernel(run: &Path) -> String {
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("provenance.json")).unwrap()).unwrap();
+    prov["segments"].as_array().unwrap().last().unwrap()["kernel"].as_str().unwrap().to_string()
+}
+
+/// A checkpoint written by an earlier goalspace (tests/golden/*/run, cut at step 600 by the
+/// binary of its provenance.json) resumes with this one and finishes with the numbers that
+/// binary gave uninterrupted: refactors keep long runs resumable, bit for bit.
+#[test]
+fn a_committed_checkpoint_continues_bit_identically() {
+    for v in ["xy", "norl"] {
+        let d = tmp(&format!("golden-resume-{v}"));
+        let rd = run_dir(&d);
+        std::fs::create_dir_all(&rd).unwrap();
+        let src = root().join(format!("tests/golden/{v}/run"));
+        for e in std::fs::read_dir(&src).unwrap() {
+            let e = e.unwrap().path();
+            let to = rd.join(e.file_name().unwrap());
+            if e.is_dir() {
+                std::fs::create_dir_all(&to).unwrap();
+                for f in std::fs::read_dir(&e).unwrap() {
+                    let f = f.unwrap().path();
+                    std::fs::copy(&f, to.join(f.file_name().unwrap())).unwrap();
+                }
+            } else {
+                std::fs::copy(&e, &to).unwrap();
+            }
+        }
+        let extra: Vec<&str> = if v == "norl" { GOLDEN_NORL.to_vec() } else { vec![] };
+        let o = run_small(&d, &[&extra[..], &["--resume"]].concat());
+        assert!(o.status.success(), "{v}: {}", text(&o).1);
+        let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
+        assert!(csv.contains("\n1200,"), "{v}: {csv}");
+        if run_kernel(&rd) != golden_kernel(v) {
+            eprintln!(
+                "{v}: this machine's matmul path is {}, the golden run's {}: bits not compared",
+                run_kernel(&rd),
+                golden_kernel(v)
+            );
+            continue;
+        }
+        let want = root().join(format!("tests/golden/{v}/expected"));
+        assert_same_table(&rd.join("eval.csv"), &want.join("eval.csv"));
+        assert_same_table(&rd.join("metrics.csv"), &want.join("metrics.csv"));
+    }
+}
+
+/// A fresh run gives the numbers the golden runs' binary gave: no refactor changes a number.
+#[test]
+fn fresh_small_runs_give_the_committed_numbers() {
+    for v in ["xy", "norl"] {
+        let d = tmp(&format!("golden-fresh-{v}"));
+        let extra: Vec<&str> = if v == "norl" { GOLDEN_NORL.to_vec() } else { vec![] };
+        let o = run_small(&d, &extra);
+        assert!(o.status.success(), "{v}: {}", text(&o).1);
+        if run_kernel(&run_dir(&d)) != golden_kernel(v) {
+            eprintln!("{v}: another matmul path than the golden run's: bits not compared");
+            continue;
+        }
+        let want = root().join(format!("tests/golden/{v}/expected"));
+        assert_same_table(&run_dir(&d).join("eval.csv"), &want.join("eval.csv"));
+        assert_same_table(&run_dir(&d).join("metrics.csv"), &want.join("metrics.csv"));
+    }
 }
