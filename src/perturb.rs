@@ -49,7 +49,7 @@ pub fn perturb(
     let mut rng = rng_stream(cfg.train.seed, 91);
     let mut states = Vec::new();
     let goal = spec.task.eval_goals[0].clone();
-    eval_episode(&mut p, &goal, &mut rng, &mut |o| states.extend_from_slice(o));
+    eval_episode(&mut p, &goal, &mut rng, &mut |o| states.extend_from_slice(o))?;
     let n = states.len() / od;
     let mut traj = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut traj);

@@ -29,7 +29,7 @@ pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u6
             eval_episode(&mut p, goal, &mut rng, &mut |obs| {
                 states.extend_from_slice(obs);
                 episode_of.push(e);
-            });
+            })?;
             e += 1;
         }
     }

@@ -4,17 +4,16 @@
 //! `eval.parquet|csv`, `provenance.json`, `checkpoint/`, and `done`, written last.
 
 use crate::manifest::RunConfig;
+use crate::observers;
 use crate::provenance::{self, Provenance};
+use crate::rollout::{Actors, Episode, Goal, Rollout, TrainStreams};
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::{
-    Agent, Env, MetricSink, Mode, Registry, RepresentationLearner, Rng, StepRecord, SuccessRule, rng_stream,
+    Agent, Env, MetricSink, Mode, Registry, RepresentationLearner, Rng, SuccessRule, rng_stream,
 };
-use indicatif::{ProgressBar, ProgressStyle};
-use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// The plugins of one run, built from the registry.
 pub struct Plugins {
@@ -188,7 +187,7 @@ impl MetricSink for Window {
 }
 
 impl Window {
-    fn drain_means(&mut self) -> Vec<(String, f64)> {
+    pub fn drain_means(&mut self) -> Vec<(String, f64)> {
         let out = self.entries.iter().filter(|e| e.2 > 0).map(|e| (e.0.clone(), e.1 / e.2 as f64)).collect();
         for e in &mut self.entries {
             e.1 = 0.0;
@@ -218,19 +217,18 @@ pub struct EvalRow {
 /// Counters, random streams, the current episode and the result rows: the runner's part of a
 /// checkpoint.
 #[derive(Clone, Serialize, Deserialize)]
+/// (Its serialized form is the checkpoint's `run.bin`: fields keep their order.)
 pub struct Progress {
-    step: u64,
-    episode: u64,
-    ep_step: usize,
-    obs: Vec<f32>,
-    task_goal: Vec<f32>,
-    env_rng: Rng,
-    agent_rng: Rng,
-    goal_rng: Rng,
-    ep_return: f64,
-    window: Window,
-    metric_rows: Vec<MetricRow>,
-    eval_rows: Vec<EvalRow>,
+    pub step: u64,
+    pub episode: u64,
+    pub ep: Episode,
+    pub env_rng: Rng,
+    pub agent_rng: Rng,
+    pub goal_rng: Rng,
+    pub ep_return: f64,
+    pub window: Window,
+    pub metric_rows: Vec<MetricRow>,
+    pub eval_rows: Vec<EvalRow>,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -262,51 +260,31 @@ pub fn eval_episode(
     goal: &[f32],
     rng: &mut Rng,
     visit: &mut dyn FnMut(&[f32]),
-) -> (f64, f32, f32) {
+) -> anyhow::Result<(f64, f32, f32)> {
     let spec = p.eval_env.spec().clone();
-    let (od, ad) = (spec.obs_dim(), spec.action_dim());
-    let (mut obs, mut next, mut action) = (vec![0.0; od], vec![0.0; od], vec![0.0; ad]);
-    p.eval_env.reset(rng, &mut obs);
-    // Images tasks hand the agent goals relative to its position (reference §2).
-    let task = &spec.task;
-    let mut abs = Vec::new();
-    task.absolute_goal(goal, &obs, &mut abs);
-    let (mut g, mut g_next) = (abs.clone(), abs.clone());
-    task.agent_goal(&abs, &obs, &mut g);
-    p.agent.reset(Mode::Eval, &obs, &g, p.repr.as_mut());
-    let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, task.distance(&obs, &abs));
+    let mut rollout = Rollout::new(&spec, Mode::Eval);
+    let mut ep = Episode::new(&spec);
+    let mut a = Actors { env: p.eval_env.as_mut(), agent: p.agent.as_mut(), repr: p.repr.as_mut() };
+    rollout.begin(&mut a, Goal::Given(goal), rng, &mut ep);
+    let (mut ret, mut min_d, mut d) = (0.0f64, f32::INFINITY, spec.task.distance(&ep.obs, &ep.task_goal));
     for _ in 0..spec.episode_len {
-        visit(&obs);
-        p.agent.act(Mode::Eval, &obs, &g, p.repr.as_mut(), rng, &mut action);
-        p.eval_env.step(&action, &mut next);
-        let r = task.reward(&next, &abs);
+        visit(&ep.obs);
+        let r = rollout.step(&mut a, rng, &mut ep).context("in an evaluation episode")?.reward;
         ret += r as f64;
         d = -r;
         min_d = min_d.min(d);
-        task.agent_goal(&abs, &next, &mut g_next);
-        let rec = StepRecord {
-            obs: &obs,
-            action: &action,
-            next_obs: &next,
-            task_reward: r,
-            task_goal: &g,
-            next_task_goal: &g_next,
-        };
-        p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), rng);
-        std::mem::swap(&mut obs, &mut next);
-        std::mem::swap(&mut g, &mut g_next);
     }
-    (ret, d, min_d)
+    Ok((ret, d, min_d))
 }
 
 /// Evaluate deterministic policies: `episodes` per evaluation goal, starting from fresh resets.
-pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<EvalRow> {
+pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> anyhow::Result<Vec<EvalRow>> {
     let task = p.eval_env.spec().task.clone();
     let mut rng = rng_stream(seed, streams::EVAL + step);
     let mut rows = Vec::new();
     for goal in &task.eval_goals {
         for e in 0..episodes {
-            let (ret, d, min_d) = eval_episode(p, goal, &mut rng, &mut |_| {});
+            let (ret, d, min_d) = eval_episode(p, goal, &mut rng, &mut |_| {})?;
             let success = match task.success_rule {
                 SuccessRule::Final => d < task.success_threshold,
                 SuccessRule::Any => min_d < task.success_threshold,
@@ -321,21 +299,25 @@ pub fn evaluate(p: &mut Plugins, episodes: usize, step: u64, seed: u64) -> Vec<E
             });
         }
     }
-    rows
+    Ok(rows)
 }
 
 /// `embedding.png`: one deterministic trajectory per evaluation goal, its x,y over the maze
 /// beside its f(s) (the first two dims of f), coloured by time (the paper's Figure 2).
 /// One deterministic trajectory per evaluation goal with its embedding (Figure 2's data), from
 /// the random stream `stream` (so drawing never touches training's streams).
-pub fn figure_trajectories(p: &mut Plugins, seed: u64, stream: u64) -> Vec<crate::rr::Trajectory> {
+pub fn figure_trajectories(
+    p: &mut Plugins,
+    seed: u64,
+    stream: u64,
+) -> anyhow::Result<Vec<crate::rr::Trajectory>> {
     let spec = p.eval_env.spec().clone();
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(seed, stream);
     let mut trajs = Vec::new();
     for goal in &spec.task.eval_goals {
         let mut states = Vec::new();
-        eval_episode(p, goal, &mut rng, &mut |o| states.extend_from_slice(o));
+        eval_episode(p, goal, &mut rng, &mut |o| states.extend_from_slice(o))?;
         let n = states.len() / od;
         let mut emb = vec![0.0; n * gd];
         p.repr.encode(&states, n, &mut emb);
@@ -346,12 +328,12 @@ pub fn figure_trajectories(p: &mut Plugins, seed: u64, stream: u64) -> Vec<crate
             emb: (0..n).map(|i| emb[i * gd..(i + 1) * gd].to_vec()).collect(),
         });
     }
-    trajs
+    Ok(trajs)
 }
 
 pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<PathBuf> {
     let spec = p.eval_env.spec().clone();
-    let trajs: Vec<crate::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)
+    let trajs: Vec<crate::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)?
         .into_iter()
         .map(|t| crate::figure::Trajectory {
             xy: t.xy,
@@ -731,9 +713,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         Progress {
             step: 0,
             episode: 0,
-            ep_step: 0,
-            obs: vec![0.0; p.env.spec().obs_dim()],
-            task_goal: vec![0.0; p.env.spec().task.goal_dim()],
+            ep: Episode::new(p.env.spec()),
             env_rng: rng_stream(seed, streams::ENV),
             agent_rng: rng_stream(seed, streams::AGENT),
             goal_rng: rng_stream(seed, streams::GOALS),
@@ -746,180 +726,119 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
     train_loop(&mut p, cfg, &dir, prog, opts)
 }
 
+/// Algorithm 1: each step the agent acts with exploration noise, the world steps, the agent
+/// stores the transition and both levels update; the observers (metrics, evaluation, Rerun,
+/// checkpoints, the progress bar) see every step after that.
 fn train_loop(
     p: &mut Plugins,
     cfg: &RunConfig,
     dir: &Path,
-    mut prog: Progress,
+    prog: Progress,
     opts: RunOptions,
 ) -> anyhow::Result<Outcome> {
-    let t = &cfg.train;
     let spec = p.env.spec().clone();
-    let (od, ad) = (spec.obs_dim(), spec.action_dim());
-    let mut next = vec![0.0; od];
-    let mut action = vec![0.0; ad];
-    // The goal as the agent sees it before and after the step (relative for Images tasks);
-    // `prog.task_goal` is the episode's absolute goal.
-    let gd = spec.task.goal_dim();
-    let (mut g, mut g_next, mut sampled) = (vec![0.0; gd], vec![0.0; gd], vec![0.0; gd]);
-    let bar = if opts.quiet { ProgressBar::hidden() } else { ProgressBar::new(t.steps) };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_position(prog.step);
-    let mut last_log = Instant::now();
-    let mut last_log_step = prog.step;
-    let mut last_success = last_success_rate(&prog.eval_rows);
-    let mut sps_shown = 0.0;
-    let msg = |sps: f64, succ: Option<f64>| {
-        format!("{sps:.0} steps/s · success {}", succ.map(|s| format!("{s:.2}")).unwrap_or("-".into()))
-    };
-    bar.set_message(msg(sps_shown, last_success));
-    let id = Identity::of(cfg);
-    let mut prov = Provenance::read(dir)?;
-    let parallel =
-        |s: &crate::manifest::Section| s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false);
-    let threads = if parallel(&cfg.agent) || parallel(&cfg.representation) { 2 } else { 1 };
-    prov.start_segment(prog.step, threads);
-    prov.write(dir)?;
-    let rr = crate::rr::Recorder::open(&cfg.output.rerun, dir, &dir.display().to_string(), prog.step)?;
-    if let Some(map) = &spec.map {
-        rr.log_map(map);
-    }
-    while prog.step < t.steps {
-        if prog.ep_step == 0 {
-            p.env.reset(&mut prog.env_rng, &mut prog.obs);
-            let b = &spec.task.train_goals;
-            for (i, g) in sampled.iter_mut().enumerate() {
-                *g = if b.low[i] < b.high[i] {
-                    prog.goal_rng.gen_range(b.low[i]..b.high[i])
-                } else {
-                    b.low[i]
-                };
-            }
-            spec.task.absolute_goal(&sampled, &prog.obs, &mut prog.task_goal);
-            spec.task.agent_goal(&prog.task_goal, &prog.obs, &mut g);
-            p.agent.reset(Mode::Train, &prog.obs, &g, p.repr.as_mut());
-            prog.ep_return = 0.0;
-        }
-        spec.task.agent_goal(&prog.task_goal, &prog.obs, &mut g);
-        p.agent.act(Mode::Train, &prog.obs, &g, p.repr.as_mut(), &mut prog.agent_rng, &mut action);
-        if action.iter().any(|v| !v.is_finite()) {
-            bail!(
-                "the agent produced a non-finite action {action:?} at training step {} of {}: its networks \
-                 diverged (check the learning rates); the last checkpoint and tables are kept",
+    let mut run = Training::start(cfg, dir, p, prog)?;
+    let mut observers = observers::standard(&mut run, &spec, opts)?;
+    let mut rollout = Rollout::new(&spec, Mode::Train);
+    while run.prog.step < cfg.train.steps {
+        let (p, prog) = (&mut *run.plugins, &mut run.prog);
+        let mut a = Actors { env: p.env.as_mut(), agent: p.agent.as_mut(), repr: p.repr.as_mut() };
+        let mut rng =
+            TrainStreams { env: &mut prog.env_rng, goals: &mut prog.goal_rng, agent: &mut prog.agent_rng };
+        let began = prog.ep.t == 0;
+        let step = rollout.train_step(&mut a, &mut rng, &mut prog.ep).with_context(|| {
+            format!(
+                "training step {} of {} (the last checkpoint and tables are kept)",
                 prog.step + 1,
                 dir.display()
-            );
-        }
-        p.env.step(&action, &mut next);
-        if next.iter().any(|v| !v.is_finite()) {
-            bail!(
-                "the environment returned a non-finite observation at step {}; action was {action:?}",
-                prog.step + 1
-            );
-        }
-        let r = spec.task.reward(&next, &prog.task_goal);
-        prog.ep_return += r as f64;
-        spec.task.agent_goal(&prog.task_goal, &next, &mut g_next);
-        let rec = StepRecord {
-            obs: &prog.obs,
-            action: &action,
-            next_obs: &next,
-            task_reward: r,
-            task_goal: &g,
-            next_task_goal: &g_next,
-        };
-        p.agent.observe(Mode::Train, &rec, p.repr.as_mut(), &mut prog.agent_rng);
+            )
+        })?;
         prog.step += 1;
-        prog.ep_step += 1;
-        std::mem::swap(&mut prog.obs, &mut next);
         p.agent
             .update(prog.step, p.repr.as_mut(), &mut prog.agent_rng, &mut prog.window)
             .with_context(|| format!("training step {} of {}", prog.step, dir.display()))?;
-        if prog.ep_step == spec.episode_len {
-            prog.window.record("train/episode_return", prog.ep_return);
-            prog.window.record("train/final_distance", spec.task.distance(&prog.obs, &prog.task_goal) as f64);
-            prog.ep_step = 0;
+        if began {
+            prog.ep_return = 0.0;
+        }
+        prog.ep_return += step.reward as f64;
+        if step.ended {
             prog.episode += 1;
         }
-        if prog.step.is_multiple_of(t.log_every) {
-            let dt = last_log.elapsed().as_secs_f64();
-            let sps = (prog.step - last_log_step) as f64 / dt.max(1e-9);
-            let mut values = prog.window.drain_means();
-            values.push(("steps_per_s".into(), sps));
-            prov.advance(prog.step, Some(sps));
-            sps_shown = sps;
-            bar.set_message(msg(sps_shown, last_success));
-            let named: Vec<(String, f64)> = values
-                .iter()
-                .map(|(k, v)| (if k.contains('/') { k.clone() } else { format!("train/{k}") }, *v))
-                .collect();
-            rr.log_scalars(prog.step, &named);
-            prog.metric_rows.push(MetricRow { step: prog.step, episode: prog.episode, values });
-            last_log = Instant::now();
-            last_log_step = prog.step;
-        }
-        if prog.step.is_multiple_of(100) {
-            bar.set_position(prog.step);
-        }
-        let eval_now = prog.step.is_multiple_of(t.eval_every) || prog.step == t.steps;
-        if eval_now {
-            let rows = evaluate(p, t.eval_episodes, prog.step, t.seed);
-            if rr.enabled() {
-                let mut per_goal: Vec<(String, f64)> = Vec::new();
-                for r in &rows {
-                    let k = format!("eval/success/{}", crate::rr::goal_entity(&r.eval_goal));
-                    match per_goal.iter_mut().find(|(n, _)| *n == k) {
-                        Some((_, v)) => *v += r.success as u8 as f64,
-                        None => per_goal.push((k, r.success as u8 as f64)),
-                    }
-                }
-                for (_, v) in per_goal.iter_mut() {
-                    *v /= t.eval_episodes.max(1) as f64;
-                }
-                rr.log_scalars(prog.step, &per_goal);
-                let trajs = figure_trajectories(p, t.seed, streams::FIGURE + 1 + prog.step);
-                rr.log_eval(prog.step, &trajs);
-            }
-            prog.eval_rows.extend(rows);
-            last_success = last_success_rate(&prog.eval_rows);
-            bar.set_message(msg(sps_shown, last_success));
-            prov.advance(prog.step, None);
-            write_eval(dir, &prog.eval_rows, &id, &prov)?;
-            write_metrics(dir, &prog.metric_rows, &id, &prov)?;
-            prov.write(dir)?;
-        }
-        let ck_now =
-            (t.checkpoint_every > 0 && prog.step.is_multiple_of(t.checkpoint_every)) || prog.step == t.steps;
-        if ck_now {
-            prov.advance(prog.step, None);
-            write_eval(dir, &prog.eval_rows, &id, &prov)?;
-            write_metrics(dir, &prog.metric_rows, &id, &prov)?;
-            write_checkpoint(dir, p, &prog)?;
-            prov.write(dir)?;
-            write_transfer(dir, cfg, p, prog.step, None)?;
-            if opts.crash_after_checkpoint && prog.step < t.steps {
-                std::process::abort();
-            }
+        for o in observers.iter_mut() {
+            o.on_step(&mut run, &step)?;
         }
     }
-    bar.finish_and_clear();
-    rr.flush();
-    write_figure(p, dir, t.seed).context("drawing embedding.png")?;
-    prov.advance(prog.step, None);
-    prov.write(dir)?;
+    for o in observers.iter_mut() {
+        o.on_end(&mut run)?;
+    }
+    write_figure(run.plugins, dir, cfg.train.seed).context("drawing embedding.png")?;
+    run.prov.advance(run.prog.step, None);
+    run.prov.write(dir)?;
     let summary = serde_json::json!({
-        "steps": prog.step,
-        "episodes": prog.episode,
-        "last_success": last_success,
+        "steps": run.prog.step,
+        "episodes": run.prog.episode,
+        "last_success": run.last_success,
     });
     std::fs::write(dir.join("done"), serde_json::to_string_pretty(&summary)?)?;
-    Ok(Outcome { dir: dir.to_path_buf(), eval_rows: prog.eval_rows, skipped: false })
+    Ok(Outcome { dir: dir.to_path_buf(), eval_rows: std::mem::take(&mut run.prog.eval_rows), skipped: false })
 }
 
-fn last_success_rate(rows: &[EvalRow]) -> Option<f64> {
+/// A run in training, as the observers see it.
+pub struct Training<'a> {
+    pub cfg: &'a RunConfig,
+    pub dir: &'a Path,
+    pub plugins: &'a mut Plugins,
+    pub prog: Progress,
+    pub prov: Provenance,
+    pub id: Identity,
+    /// Agent steps per second over the last logging window.
+    pub steps_per_s: f64,
+    /// Success over every goal at the last evaluation.
+    pub last_success: Option<f64>,
+}
+
+impl<'a> Training<'a> {
+    /// A provenance segment opens at the step the run starts (or resumes) from.
+    fn start(
+        cfg: &'a RunConfig,
+        dir: &'a Path,
+        plugins: &'a mut Plugins,
+        prog: Progress,
+    ) -> anyhow::Result<Self> {
+        let mut prov = Provenance::read(dir)?;
+        let parallel = |s: &crate::manifest::Section| {
+            s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false)
+        };
+        let threads = if parallel(&cfg.agent) || parallel(&cfg.representation) { 2 } else { 1 };
+        prov.start_segment(prog.step, threads);
+        prov.write(dir)?;
+        let last_success = last_success_rate(&prog.eval_rows);
+        Ok(Self { cfg, dir, plugins, prog, prov, id: Identity::of(cfg), steps_per_s: 0.0, last_success })
+    }
+
+    /// Whether the step just taken is followed by an evaluation.
+    pub fn eval_now(&self) -> bool {
+        let t = &self.cfg.train;
+        self.prog.step.is_multiple_of(t.eval_every) || self.prog.step == t.steps
+    }
+
+    /// eval and metrics tables, each row with the commit of the binary that produced it.
+    pub fn write_tables(&mut self) -> anyhow::Result<()> {
+        self.prov.advance(self.prog.step, None);
+        write_eval(self.dir, &self.prog.eval_rows, &self.id, &self.prov)?;
+        write_metrics(self.dir, &self.prog.metric_rows, &self.id, &self.prov)
+    }
+
+    pub fn write_checkpoint(&self) -> anyhow::Result<()> {
+        write_checkpoint(self.dir, self.plugins, &self.prog)
+    }
+
+    pub fn write_transfer(&self) -> anyhow::Result<()> {
+        write_transfer(self.dir, self.cfg, self.plugins, self.prog.step, None)
+    }
+}
+
+pub fn last_success_rate(rows: &[EvalRow]) -> Option<f64> {
     let last = rows.last()?.step;
     let r: Vec<_> = rows.iter().filter(|r| r.step == last).collect();
     Some(r.iter().filter(|r| r.success).count() as f64 / r.len() as f64)

@@ -97,7 +97,7 @@ pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::
     let mut traj = Vec::new();
     let goals = spec.task.eval_goals.clone();
     for g in &goals {
-        crate::runner::eval_episode(&mut p, g, &mut rng, &mut |o| traj.push((o[ix], o[iy])));
+        crate::runner::eval_episode(&mut p, g, &mut rng, &mut |o| traj.push((o[ix], o[iy])))?;
         if first.is_none() {
             first = p.eval_env.scene();
         }

@@ -36,6 +36,18 @@ impl BoxSpace {
             *v = v.clamp(self.low[i], self.high[i]);
         }
     }
+    /// A point drawn uniformly from the box into `out` (a dim with low = high is that value): how
+    /// training goals are drawn (reference §2, `context_range`).
+    pub fn sample(&self, rng: &mut rand_chacha::ChaCha8Rng, out: &mut [f32]) {
+        use rand::Rng as _;
+        for (i, v) in out.iter_mut().enumerate() {
+            *v = if self.low[i] < self.high[i] {
+                rng.gen_range(self.low[i]..self.high[i])
+            } else {
+                self.low[i]
+            };
+        }
+    }
     pub fn contains(&self, x: &[f32]) -> bool {
         x.iter().enumerate().all(|(i, v)| *v >= self.low[i] && *v <= self.high[i])
     }
