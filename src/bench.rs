@@ -1,11 +1,11 @@
-//! `goalspace bench`: agent steps/s of the full training step on Point Maze (env step + low-level
-//! update + 1/10 meta update with relabelling) and µs for each part, single-threaded.
+//! `goalspace bench`: agent steps/s of the full training step (env step, act, observe and the
+//! agent's update, through the rollout engine as in training) and µs for each part, for any
+//! agent and representation in the registry.
 
-use crate::manifest::{OutputConfig, RunConfig, Section, TrainConfig};
+use crate::manifest::{OutputConfig, RunConfig, Section, TrainConfig, parse_set};
+use crate::rollout::{Actors, Episode, Rollout};
 use crate::runner::{Plugins, build};
-use goalspace_core::{Mode, NoMetrics, Registry, StepRecord, rng_stream};
-use goalspace_hiro::{Hiro, HiroConfig};
-use rand::Rng as _;
+use goalspace_core::{Kind, Mode, NoMetrics, Registry, rng_stream};
 use std::time::Instant;
 
 pub fn peak_rss_mib() -> Option<f64> {
@@ -15,132 +15,102 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-/// Collect `n` env steps into the agent's replay (no updates), as in training.
-/// The training episode being collected, with its buffers (reused: the timed loop collects one
-/// step per call and must not allocate).
-struct Rollout {
-    spec: goalspace_core::EnvSpec,
-    obs: Vec<f32>,
-    next: Vec<f32>,
-    a: Vec<f32>,
-    goal: Vec<f32>,
-    t: usize,
-}
-
-impl Rollout {
-    fn new(spec: &goalspace_core::EnvSpec) -> Self {
-        Self {
-            spec: spec.clone(),
-            obs: vec![0.0; spec.obs_dim()],
-            next: vec![0.0; spec.obs_dim()],
-            a: vec![0.0; spec.action_dim()],
-            goal: vec![0.0; spec.task.goal_dim()],
-            t: 0,
-        }
-    }
-}
-
-fn collect(p: &mut Plugins, hiro: &mut Hiro, n: u64, rng: &mut goalspace_core::Rng, ro: &mut Rollout) {
-    use goalspace_core::Agent;
-    let Rollout { spec, obs, next, a, goal, t } = ro;
-    for _ in 0..n {
-        if *t == 0 {
-            p.env.reset(rng, obs);
-            let b = &spec.task.train_goals;
-            for (i, g) in goal.iter_mut().enumerate() {
-                *g = rng.gen_range(b.low[i]..b.high[i]);
-            }
-            hiro.reset(Mode::Train, obs, goal, p.repr.as_mut());
-        }
-        hiro.act(Mode::Train, obs, goal, p.repr.as_mut(), rng, a);
-        p.env.step(a, next);
-        let r = spec.task.reward(next, goal);
-        let rec = StepRecord {
-            obs,
-            action: a,
-            next_obs: next,
-            task_reward: r,
-            task_goal: goal,
-            next_task_goal: goal,
-        };
-        hiro.observe(Mode::Train, &rec, p.repr.as_mut(), rng);
-        std::mem::swap(obs, next);
-        *t = (*t + 1) % spec.episode_len;
-    }
-}
-
 /// What `goalspace bench` measures.
 pub struct BenchArgs<'a> {
     pub steps: u64,
     pub fill_replay: bool,
     pub json: bool,
     pub serial: bool,
+    pub agent: &'a str,
     pub repr: &'a str,
     pub env_name: &'a str,
     pub repr_sets: &'a [String],
     pub agent_sets: &'a [String],
 }
 
+/// A plugin's settings from `key=value` flags, resolved through the registry (defaults filled,
+/// unknown keys refused by name).
+fn settings(
+    reg: &Registry,
+    kind: Kind,
+    name: &str,
+    flag: &str,
+    sets: &[String],
+) -> anyhow::Result<serde_json::Value> {
+    let mut table = serde_json::Map::new();
+    for raw in sets {
+        let (k, v) = parse_set(raw).map_err(|e| anyhow::anyhow!("{flag} {raw}: {e}"))?;
+        table.insert(k, serde_json::to_value(v)?);
+    }
+    reg.resolve(kind, name, serde_json::Value::Object(table)).map_err(|e| {
+        anyhow::anyhow!("{flag}: {}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; "))
+    })
+}
+
+/// The training episode bench steps through (one rng for everything: no stream is checkpointed).
+struct Collect {
+    rollout: Rollout,
+    ep: Episode,
+    rng: goalspace_core::Rng,
+}
+
+impl Collect {
+    /// `n` training steps: act with exploration, step, observe; new episodes as they end.
+    fn steps(&mut self, p: &mut Plugins, n: u64) -> anyhow::Result<()> {
+        let mut a = Actors { env: p.env.as_mut(), agent: p.agent.as_mut(), repr: p.repr.as_mut() };
+        for _ in 0..n {
+            self.rollout.train_step(&mut a, &mut self.rng, &mut self.ep)?;
+        }
+        Ok(())
+    }
+}
+
 pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
-    let BenchArgs { steps, fill_replay, json, serial, repr, env_name, repr_sets, agent_sets } = args;
-    let mut hv = serde_json::to_value(HiroConfig { parallel: !serial, ..HiroConfig::default() })?;
-    for raw in agent_sets {
-        let (k, v) =
-            crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--agent-set {raw}: {e}"))?;
-        hv[k.as_str()] = serde_json::to_value(v)?;
+    let BenchArgs { steps, fill_replay, json, serial, agent, repr, env_name, repr_sets, agent_sets } = args;
+    let mut agent_settings = settings(reg, Kind::Agent, agent, "--agent-set", agent_sets)?;
+    // Two threads unless --serial (or the flags) say otherwise.
+    let named_parallel = agent_sets.iter().any(|s| s.trim_start().starts_with("parallel"));
+    if let Some(p) = agent_settings.get_mut("parallel").filter(|p| p.is_boolean() && !named_parallel) {
+        *p = serde_json::Value::Bool(!serial);
     }
-    let hcfg: HiroConfig = serde_json::from_value(hv).map_err(|e| anyhow::anyhow!("--agent-set: {e}"))?;
-    let mut rs = serde_json::Map::new();
-    for raw in repr_sets {
-        let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--repr-set {raw}: {e}"))?;
-        rs.insert(k, serde_json::to_value(v)?);
-    }
-    let rsettings = reg
-        .resolve(goalspace_core::Kind::Representation, repr, serde_json::Value::Object(rs))
-        .map_err(|e| anyhow::anyhow!("{}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; ")))?;
     let cfg = RunConfig {
-        env: Section {
-            name: env_name.into(),
-            settings: reg.resolve(goalspace_core::Kind::Env, env_name, serde_json::json!({})).map_err(
-                |e| anyhow::anyhow!("{}", e.iter().map(|x| x.to_string()).collect::<Vec<_>>().join("; ")),
-            )?,
+        env: Section { name: env_name.into(), settings: settings(reg, Kind::Env, env_name, "--env", &[])? },
+        agent: Section { name: agent.into(), settings: agent_settings },
+        representation: Section {
+            name: repr.into(),
+            settings: settings(reg, Kind::Representation, repr, "--repr-set", repr_sets)?,
         },
-        agent: Section { name: "hiro".into(), settings: serde_json::to_value(&hcfg)? },
-        representation: Section { name: repr.into(), settings: rsettings },
         transfer: Default::default(),
         train: TrainConfig::default(),
         output: OutputConfig::default(),
         overrides: vec![],
     };
-    // --serial: the representation's threads off too (the agent's come from `hcfg`).
     let cfg = if serial { crate::sweep::single_threaded(&cfg) } else { cfg };
+    let threads = if crate::sweep::single_threaded(&cfg).to_toml() == cfg.to_toml() { 1 } else { 2 };
     let mut p = build(reg, &cfg)?;
     let spec = p.env.spec().clone();
-    let mut init = rng_stream(0, 99);
-    let mut hiro = Hiro::new(hcfg.clone(), &spec, p.repr.as_ref(), &mut init)?;
-    let mut rng = rng_stream(0, 7);
-    let mut ro = Rollout::new(&spec);
-    // Warm-up as in training (2 500 steps), then a few hundred updates to settle caches.
-    collect(&mut p, &mut hiro, 2_500, &mut rng, &mut ro);
+    let mut c =
+        Collect { rollout: Rollout::new(&spec, Mode::Train), ep: Episode::new(&spec), rng: rng_stream(0, 7) };
     let mut m = NoMetrics;
-    use goalspace_core::Agent;
+    // Warm-up as in training, then a few hundred updates to settle caches.
+    let warmup = p.agent.warmup_steps();
+    c.steps(&mut p, warmup)?;
     for s in 0..300u64 {
-        collect(&mut p, &mut hiro, 1, &mut rng, &mut ro);
-        hiro.update(2_501 + s, p.repr.as_mut(), &mut rng, &mut m)?;
+        c.steps(&mut p, 1)?;
+        p.agent.update(warmup + 1 + s, p.repr.as_mut(), &mut c.rng, &mut m)?;
     }
-    // Full training step: act + env step + observe + update (low every step, meta every 10th).
+    // The full training step.
     let t0 = Instant::now();
     for s in 0..steps {
-        collect(&mut p, &mut hiro, 1, &mut rng, &mut ro);
-        hiro.update(2_801 + s, p.repr.as_mut(), &mut rng, &mut m)?;
+        c.steps(&mut p, 1)?;
+        p.agent.update(warmup + 301 + s, p.repr.as_mut(), &mut c.rng, &mut m)?;
     }
-    let full = t0.elapsed().as_secs_f64();
-    let steps_per_s = steps as f64 / full;
-    // Parts.
+    let steps_per_s = steps as f64 / t0.elapsed().as_secs_f64();
+    // Its parts: the env step alone, the policy's action, then each part of the update.
     let n_env = if spec.obs_dim() > 10 { 2_000 } else { 20_000 };
     let mut next = vec![0.0; spec.obs_dim()];
-    let t0 = Instant::now();
     let mut a = vec![0.0; spec.action_dim()];
+    let t0 = Instant::now();
     for i in 0..n_env {
         for (d, v) in a.iter_mut().enumerate() {
             *v = spec.action.mid(d) + spec.action.half_range(d) * ((i as f32) * 0.37 + d as f32).sin();
@@ -149,82 +119,81 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
     }
     let env_us = t0.elapsed().as_secs_f64() / n_env as f64 * 1e6;
     let n_act = 5_000;
-    let mut a = vec![0.0; spec.action_dim()];
+    let goal = c.ep.task_goal.clone();
     let t0 = Instant::now();
     for _ in 0..n_act {
-        hiro.act(Mode::Train, &ro.obs, &ro.goal, p.repr.as_mut(), &mut rng, &mut a);
+        p.agent.act(Mode::Train, &c.ep.obs, &goal, p.repr.as_mut(), &mut c.rng, &mut a);
     }
     let act_us = t0.elapsed().as_secs_f64() / n_act as f64 * 1e6;
-    let n_low = 500;
-    let t0 = Instant::now();
-    for _ in 0..n_low {
-        hiro.update_low(p.repr.as_mut(), &mut rng, &mut m);
-    }
-    let low_us = t0.elapsed().as_secs_f64() / n_low as f64 * 1e6;
-    let n_meta = 100;
-    let t0 = Instant::now();
-    for _ in 0..n_meta {
-        hiro.update_meta(p.repr.as_mut(), &mut rng, &mut m)?;
-    }
-    let meta_us = t0.elapsed().as_secs_f64() / n_meta as f64 * 1e6;
-    let mut repr_us = 0.0;
-    if p.repr.trainable() {
-        let mut sb = goalspace_core::replay::SegmentBatch::default();
-        let n_repr = 300;
-        let mut total = 0.0;
-        for _ in 0..n_repr {
-            hiro.sample_segments(hcfg.repr_batch_size, &mut rng, &mut sb);
-            let t0 = Instant::now();
-            p.repr.update(&sb, &mut rng, &mut m)?;
-            total += t0.elapsed().as_secs_f64();
+    let mut parts: Vec<(&'static str, f64, f64)> = Vec::new();
+    let repr_ref = p.repr.as_ref();
+    let names = p.agent.update_parts().map(|u| u.parts(repr_ref)).unwrap_or_default();
+    for (i, (name, per_step)) in names.into_iter().enumerate() {
+        let n = if per_step >= 1.0 { 500 } else { 100 };
+        let up = p.agent.update_parts().expect("listed parts");
+        let t0 = Instant::now();
+        for _ in 0..n {
+            up.run_part(i, p.repr.as_mut(), &mut c.rng, &mut m)?;
         }
-        repr_us = total / n_repr as f64 * 1e6;
+        parts.push((name, t0.elapsed().as_secs_f64() / n as f64 * 1e6, per_step));
     }
     let mut peak = peak_rss_mib();
     let mut filled = None;
     if fill_replay {
-        let cap = HiroConfig::default().buffer_size as u64;
-        // One meta row per 10 env steps: filling the meta buffer fills the low one ten times over.
-        let need = (cap * 10).saturating_sub(hiro.meta_replay_len() as u64 * 10);
-        collect(&mut p, &mut hiro, need, &mut rng, &mut ro);
-        for s in 0..200u64 {
-            hiro.update(10 + s, p.repr.as_mut(), &mut rng, &mut m)?;
+        // Until every replay buffer holds its capacity, then a checkpoint (it serializes
+        // everything at once: include it in the peak).
+        let full = |p: &mut Plugins| {
+            p.agent.update_parts().map(|u| u.replay().iter().all(|(_, n, cap)| n >= cap)).unwrap_or(true)
+        };
+        while !full(&mut p) {
+            c.steps(&mut p, 10_000)?;
         }
-        // A checkpoint serializes everything at once: include it in the peak.
-        let bytes = hiro.save().len();
-        filled = Some((hiro.low_replay_len(), hiro.meta_replay_len(), bytes));
+        for s in 0..200u64 {
+            p.agent.update(warmup + 10 + s, p.repr.as_mut(), &mut c.rng, &mut m)?;
+        }
+        let bytes = p.agent.save().len();
+        let rows = p.agent.update_parts().map(|u| u.replay()).unwrap_or_default();
+        filled = Some((rows, bytes));
         peak = peak_rss_mib();
     }
-    let update_step_us = env_us + act_us + low_us + repr_us + meta_us / 10.0;
+    let step_us = env_us + act_us + parts.iter().map(|(_, us, per)| us * per).sum::<f64>();
     if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": "hiro", "agent_settings": agent_sets, "repr_update_us": repr_us, "threads": if serial { 1 } else { 2 },
-                "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
-                "low_update_us": low_us, "meta_update_us": meta_us,
-                "sum_of_parts_steps_per_s": 1e6 / update_step_us,
-                "peak_rss_mib": peak, "replay_rows": filled,
-            })
-        );
+        let mut o = serde_json::json!({
+            "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": agent,
+            "agent_settings": agent_sets, "threads": threads,
+            "agent_steps_per_s": steps_per_s, "env_step_us": env_us, "act_us": act_us,
+            "parts_us": parts.iter().map(|(n, us, per)| serde_json::json!({"part": n, "us": us, "per_step": per})).collect::<Vec<_>>(),
+            "sum_of_parts_steps_per_s": 1e6 / step_us,
+            "peak_rss_mib": peak,
+            "replay_rows": filled.as_ref().map(|(r, _)| r.iter().map(|(n, l, _)| serde_json::json!({"buffer": n, "rows": l})).collect::<Vec<_>>()),
+        });
+        // The names earlier BENCHMARKS.md rows read (benches/*.sh).
+        for (name, key) in [
+            ("low-level TD3 update", "low_update_us"),
+            ("representation update", "repr_update_us"),
+            ("meta update + relabelling", "meta_update_us"),
+        ] {
+            o[key] = serde_json::json!(parts.iter().find(|p| p.0 == name).map_or(0.0, |p| p.1));
+        }
+        println!("{o}");
     } else {
         println!(
-            "goalspace bench: {env_name} + hiro {agent_sets:?} + {repr} {repr_sets:?}, batch 100, hidden 300-300, {} thread(s)",
-            if serial { 1 } else { 2 }
+            "goalspace bench: {env_name} + {agent} {agent_sets:?} + {repr} {repr_sets:?}, {threads} thread(s)"
         );
         println!("full training step           {steps_per_s:>10.1} agent steps/s  ({steps} steps)");
         println!("  env step                   {env_us:>10.2} µs");
-        println!("  act (low-level actor)      {act_us:>10.2} µs");
-        println!("  low-level TD3 update       {low_us:>10.1} µs");
-        if repr_us > 0.0 {
-            println!("  representation update      {repr_us:>10.1} µs");
+        println!("  act                        {act_us:>10.2} µs");
+        for (name, us, per) in &parts {
+            let every = if *per < 1.0 { format!("  (1 per {:.0} steps)", 1.0 / per) } else { String::new() };
+            println!("  {name:<26} {us:>10.1} µs{every}");
         }
-        println!("  meta update + relabelling  {meta_us:>10.1} µs  (1 per 10 steps)");
-        println!("  sum of parts               {:>10.1} agent steps/s", 1e6 / update_step_us);
-        if let Some((l, mrows, bytes)) = filled {
+        println!("  sum of parts               {:>10.1} agent steps/s", 1e6 / step_us);
+        if let Some((rows, bytes)) = &filled {
+            let list: Vec<String> = rows.iter().map(|(n, l, _)| format!("{l} {n}")).collect();
             println!(
-                "replay filled: {l} low rows, {mrows} meta rows; checkpoint of the agent {:.1} MiB",
-                bytes as f64 / 1048576.0
+                "replay filled: {}; checkpoint of the agent {:.1} MiB",
+                list.join(", "),
+                *bytes as f64 / 1048576.0
             );
         }
         if let Some(pk) = peak {

@@ -156,6 +156,9 @@ enum Cmd {
         /// An agent setting, key=value (repeatable), e.g. `critic_action=hidden`.
         #[arg(long = "agent-set", value_name = "KEY=VALUE")]
         agent_set: Vec<String>,
+        /// The agent (any registered one; `hiro` is built in).
+        #[arg(long, default_value = "hiro")]
+        agent: String,
         /// The representation (`xy`, or `norl` to include its update in every step).
         #[arg(long, default_value = "xy")]
         representation: String,
@@ -388,12 +391,13 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::BenchEnv { envs, steps, json } => bench_env(reg, &envs, steps, json),
-        Cmd::Bench { steps, fill_replay, json, serial, representation, env, repr_set, agent_set } => {
+        Cmd::Bench { steps, fill_replay, json, serial, agent, representation, env, repr_set, agent_set } => {
             let args = bench::BenchArgs {
                 steps,
                 fill_replay,
                 json,
                 serial,
+                agent: &agent,
                 repr: &representation,
                 env_name: &env,
                 repr_sets: &repr_set,

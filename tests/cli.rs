@@ -1529,3 +1529,34 @@ fn fresh_small_runs_give_the_committed_numbers() {
         assert_same_table(&run_dir(&d).join("metrics.csv"), &want.join("metrics.csv"));
     }
 }
+
+/// `bench` builds its plugins through the registry: every part of the agent's update is timed,
+/// the representation's only when it learns, and an unknown agent is refused by name.
+#[test]
+fn bench_times_each_part_of_the_registered_agents_update() {
+    let parts = |repr: &str| -> Vec<String> {
+        let o = bin()
+            .args(["bench", "--steps", "20", "--serial", "--json", "--representation", repr])
+            .args(["--agent-set", "warmup_steps=300", "--agent-set", "hidden=[16,16]"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", text(&o).1);
+        let v: serde_json::Value = serde_json::from_str(text(&o).0.trim()).unwrap();
+        assert!(v["agent_steps_per_s"].as_f64().unwrap() > 0.0, "{v}");
+        assert_eq!(v["threads"].as_u64(), Some(1), "{v}");
+        v["parts_us"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| {
+                assert!(p["us"].as_f64().unwrap() > 0.0, "{v}");
+                p["part"].as_str().unwrap().to_string()
+            })
+            .collect()
+    };
+    assert_eq!(parts("xy"), ["low-level TD3 update", "meta update + relabelling"]);
+    assert_eq!(parts("norl"), ["low-level TD3 update", "representation update", "meta update + relabelling"]);
+    let o = bin().args(["bench", "--steps", "5", "--agent", "nope"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("hiro"), "{}", text(&o).1);
+}

@@ -65,9 +65,30 @@ pub trait Agent: Send {
     fn act_toward(&mut self, _obs: &[f32], _goal: &[f32], _action: &mut [f32]) -> bool {
         false
     }
+    /// The update split into named parts, for `goalspace bench`'s breakdown; `None`: this agent
+    /// reports its update as a whole.
+    fn update_parts(&mut self) -> Option<&mut dyn UpdateParts> {
+        None
+    }
     /// Draw `n` c-step segments from the agent's own replay (offline fitting on a saved replay).
     /// `false`: the agent keeps no segments.
     fn sample_segments(&self, _n: usize, _rng: &mut ChaCha8Rng, _out: &mut SegmentBatch) -> bool {
         false
     }
+}
+
+/// An agent's training update in named parts, each runnable alone (`goalspace bench`).
+pub trait UpdateParts {
+    /// Each part's name and how many times it runs per env step (1/10 for an update every 10th).
+    fn parts(&self, repr: &dyn RepresentationLearner) -> Vec<(&'static str, f64)>;
+    /// Run part `i` of `parts` once.
+    fn run_part(
+        &mut self,
+        i: usize,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut ChaCha8Rng,
+        metrics: &mut dyn MetricSink,
+    ) -> Result<()>;
+    /// Each replay buffer: name, rows held, capacity.
+    fn replay(&self) -> Vec<(&'static str, usize, usize)>;
 }

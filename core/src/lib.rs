@@ -13,7 +13,7 @@ pub mod repr;
 pub mod simd;
 pub mod spec;
 
-pub use agent::{Agent, Mode, StepRecord};
+pub use agent::{Agent, Mode, StepRecord, UpdateParts};
 pub use env::Env;
 pub use error::{Error, Result};
 pub use registry::{Kind, PluginConfig, Registry};

@@ -7,7 +7,7 @@ use crate::td3::{CriticAction, DelayedActor, Prefix, Td3, Td3Settings};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
 use goalspace_core::{
     Agent, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig, RepresentationLearner,
-    Result, Rng, StepRecord,
+    Result, Rng, StepRecord, UpdateParts,
 };
 use serde::{Deserialize, Serialize};
 
@@ -609,6 +609,48 @@ impl MetricSink for Tap<'_> {
     }
 }
 
+/// `update`'s three parts, as `goalspace bench` times them.
+impl UpdateParts for Hiro {
+    fn parts(&self, repr: &dyn RepresentationLearner) -> Vec<(&'static str, f64)> {
+        let mut parts = vec![("low-level TD3 update", 1.0)];
+        if repr.trainable() {
+            parts.push(("representation update", 1.0));
+        }
+        parts.push(("meta update + relabelling", 1.0 / self.cfg.meta_update_every as f64));
+        parts
+    }
+
+    fn run_part(
+        &mut self,
+        i: usize,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        m: &mut dyn MetricSink,
+    ) -> Result<()> {
+        match self.parts(repr).get(i).map(|p| p.0) {
+            Some("low-level TD3 update") => {
+                self.update_low(repr, rng, m);
+            }
+            Some("representation update") => {
+                self.p.meta_replay.sample(self.cfg.repr_batch_size, rng, &mut self.sc.rb);
+                repr.update(&self.sc.rb, rng, m)?;
+            }
+            Some(_) => {
+                self.update_meta(repr, rng, m)?;
+            }
+            None => return Err(Error::config("bench", format!("HIRO's update has no part {i}"))),
+        }
+        Ok(())
+    }
+
+    fn replay(&self) -> Vec<(&'static str, usize, usize)> {
+        vec![
+            ("low-level transitions", self.p.low_replay.len(), self.cfg.buffer_size),
+            ("meta segments", self.p.meta_replay.len(), self.cfg.buffer_size),
+        ]
+    }
+}
+
 impl Agent for Hiro {
     fn reset(&mut self, mode: Mode, _obs: &[f32], _task_goal: &[f32], _repr: &mut dyn RepresentationLearner) {
         let gd = self.goal_dim;
@@ -783,6 +825,10 @@ impl Agent for Hiro {
     fn act_toward(&mut self, obs: &[f32], goal: &[f32], action: &mut [f32]) -> bool {
         self.p.low.act_into(obs, goal, 1, action);
         true
+    }
+
+    fn update_parts(&mut self) -> Option<&mut dyn UpdateParts> {
+        Some(self)
     }
 
     fn sample_segments(&self, n: usize, rng: &mut Rng, out: &mut SegmentBatch) -> bool {
