@@ -5,9 +5,12 @@
 //!     cargo run --release --example custom_learner -- run my_manifest.toml
 //!
 //! with `[representation] name = "scaled_xy"` in the manifest. The learner here is deliberately
-//! small: f(s) = scale · (x, y), a fixed representation; a trained one implements `update`.
+//! small: f(s) = scale · (x, y), a fixed representation, so it implements only the four methods
+//! every learner must (goal space, encode, save, load). A trained one adds `trainable` and
+//! `update`; the optional capabilities (agent hints, the paper's segment reward, E2E's goal
+//! gradient) are opted into one method each.
 
-use goalspace_core::{AgentHints, BoxSpace, EnvSpec, PluginConfig, RepresentationLearner, Result};
+use goalspace_core::{BoxSpace, PluginConfig, ReprContext, RepresentationLearner, Result};
 use serde::{Deserialize, Serialize};
 
 /// Settings of `scaled_xy`, each with a default (what `goalspace check` prints).
@@ -47,14 +50,8 @@ struct ScaledXy {
 }
 
 impl RepresentationLearner for ScaledXy {
-    fn goal_dim(&self) -> usize {
-        2
-    }
     fn goal_space(&self) -> &BoxSpace {
         &self.space
-    }
-    fn hints(&self) -> AgentHints {
-        AgentHints { meta_explore_std: 1.0, low_zero_xy: false }
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         for r in 0..rows {
@@ -76,10 +73,10 @@ fn main() -> std::process::ExitCode {
     reg.add_representation::<ScaledXyConfig>(
         "scaled_xy",
         "Example plugin: f(s) = scale · (x, y) (examples/custom_learner.rs)",
-        |c: ScaledXyConfig, env: &EnvSpec, _| {
+        |c: ScaledXyConfig, ctx: &mut ReprContext| {
             Ok(Box::new(ScaledXy {
-                xy: env.obs.xy,
-                obs_dim: env.obs_dim(),
+                xy: ctx.env.obs.xy,
+                obs_dim: ctx.env.obs_dim(),
                 scale: c.scale,
                 space: BoxSpace::symmetric(2, c.goal_range),
             }))

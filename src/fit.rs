@@ -3,6 +3,7 @@
 //! episodes and its fidelity.
 
 use crate::manifest::Manifest;
+use crate::rollout::{Actors, Episode, Goal, Rollout};
 use crate::runner::Plugins;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
@@ -90,10 +91,48 @@ fn behaviour_plugins(reg: &Registry, run: &Path) -> anyhow::Result<Plugins> {
     crate::runner::open_run(reg, run).map(|(_, p)| p).with_context(|| format!("--from {}", run.display()))
 }
 
+/// The learner's env as the behaviour sees it: the observation of the behaviour's own env, its
+/// dims picked by name (so a policy trained without images drives the Images variant of its
+/// env), while every full observation is kept for the learner.
+struct Projected<'a> {
+    inner: &'a mut dyn Env,
+    spec: EnvSpec,
+    proj: &'a [usize],
+    full: Vec<f32>,
+    /// The full observations of the episode so far.
+    states: Vec<f32>,
+}
+
+impl Projected<'_> {
+    fn project(&mut self, obs: &mut [f32]) {
+        self.states.extend_from_slice(&self.full);
+        for (o, &i) in obs.iter_mut().zip(self.proj) {
+            *o = self.full[i];
+        }
+    }
+}
+
+impl Env for Projected<'_> {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    fn reset(&mut self, rng: &mut goalspace_core::Rng, obs: &mut [f32]) {
+        self.inner.reset(rng, &mut self.full);
+        self.project(obs);
+    }
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) {
+        self.inner.step(action, &mut self.full);
+        self.project(obs);
+    }
+    fn save_state(&self) -> Vec<u8> {
+        self.inner.save_state()
+    }
+    fn load_state(&mut self, bytes: &[u8]) -> goalspace_core::Result<()> {
+        self.inner.load_state(bytes)
+    }
+}
+
 /// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states).
-/// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states). The
-/// behaviour sees `proj` of each observation: the dims of its own env, picked by name (so a
-/// policy trained without images can drive the Images variant of its env).
 fn episode(
     b: Behaviour,
     bp: Option<&mut Plugins>,
@@ -102,96 +141,67 @@ fn episode(
     c: usize,
     len: usize,
     rng: &mut goalspace_core::Rng,
-) -> (Vec<f32>, Vec<f32>) {
-    let spec = env.spec().clone();
-    let (od, ad) = (spec.obs_dim(), spec.action_dim());
-    let project = |o: &[f32], out: &mut Vec<f32>| {
-        out.clear();
-        out.extend(proj.iter().map(|&i| o[i]));
-    };
-    let (mut bo, mut bn) = (Vec::new(), Vec::new());
+) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
+    let aspace = env.spec().action.clone();
     // The behaviour's own task (its goals are in its own observation's terms).
-    let bspec = bp.as_ref().map(|p| p.env.spec().clone()).unwrap_or_else(|| spec.clone());
-    let mut obs = vec![0.0; od];
-    let mut next = vec![0.0; od];
-    let mut action = vec![0.0; ad];
-    env.reset(rng, &mut obs);
-    project(&obs, &mut bo);
-    let (mut states, mut actions) = (obs.clone(), Vec::with_capacity(len * ad));
-    let mut bp = bp;
-    // Episode state of the behaviours that need it.
-    let (mut goal, mut fpair, mut pair) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut abs, mut g_agent, mut g_next) = (Vec::new(), Vec::new(), Vec::new());
-    if let (Behaviour::Policy | Behaviour::Replay, Some(p)) = (b, bp.as_deref_mut()) {
-        let box_ = &spec.task.train_goals;
-        let sampled: Vec<f32> = (0..box_.dim())
-            .map(|i| {
-                if box_.low[i] < box_.high[i] {
-                    rng.gen_range(box_.low[i]..box_.high[i])
-                } else {
-                    box_.low[i]
-                }
-            })
-            .collect();
-        spec.task.absolute_goal(&sampled, &obs, &mut abs);
-        g_agent = abs.clone();
-        g_next = abs.clone();
-        spec.task.agent_goal(&abs, &obs, &mut g_agent);
-        p.agent.reset(Mode::Eval, &obs, &g_agent, p.repr.as_mut());
-    }
-    for t in 0..len {
-        match (b, bp.as_deref_mut()) {
-            (Behaviour::RandomActions, _) | (_, None) => {
-                for (i, a) in action.iter_mut().enumerate() {
-                    *a = rng.gen_range(spec.action.low[i]..=spec.action.high[i]);
-                }
+    let bspec = bp.as_ref().map(|p| p.env.spec().clone()).unwrap_or_else(|| env.spec().clone());
+    let full = vec![0.0; env.spec().obs_dim()];
+    let mut world = Projected { inner: env, spec: bspec.clone(), proj, full, states: Vec::new() };
+    let mut actions = Vec::with_capacity(len * aspace.dim());
+    match (b, bp) {
+        (Behaviour::Policy | Behaviour::Replay, Some(p)) => {
+            // Its trained policies, deterministic, through the rollout engine as in evaluation.
+            let mut rollout = Rollout::new(&bspec, Mode::Eval);
+            let mut ep = Episode::new(&bspec);
+            let mut a = Actors { env: &mut world, agent: p.agent.as_mut(), repr: p.repr.as_mut() };
+            rollout.begin(&mut a, Goal::Train, rng, &mut ep);
+            for _ in 0..len {
+                rollout.step(&mut a, rng, &mut ep)?;
+                actions.extend_from_slice(rollout.action());
             }
-            (Behaviour::RandomHigh, Some(p)) => {
+        }
+        (Behaviour::RandomHigh, Some(p)) => {
+            // A goal drawn from the run's goal space every c steps, held between by the goal
+            // transition, reached for by the trained low level.
+            let (mut obs, mut next) = (vec![0.0; bspec.obs_dim()], vec![0.0; bspec.obs_dim()]);
+            let mut action = vec![0.0; aspace.dim()];
+            let gs = p.repr.goal_space().clone();
+            let (mut goal, mut held) = (vec![0.0; gs.dim()], vec![0.0; gs.dim()]);
+            let (mut pair, mut f_pair) = (Vec::new(), vec![0.0; 2 * gs.dim()]);
+            world.reset(rng, &mut obs);
+            for t in 0..len {
                 if t % c == 0 {
-                    let gs = p.repr.goal_space();
-                    goal = (0..gs.dim()).map(|i| rng.gen_range(gs.low[i]..=gs.high[i])).collect();
+                    for (i, g) in goal.iter_mut().enumerate() {
+                        *g = rng.gen_range(gs.low[i]..=gs.high[i]);
+                    }
                 }
-                p.agent.act_toward(&bo, &goal, &mut action);
-                spec.action.clip(&mut action);
-            }
-            (Behaviour::Policy | Behaviour::Replay, Some(p)) => {
-                p.agent.act(Mode::Eval, &bo, &g_agent, p.repr.as_mut(), rng, &mut action);
-            }
-        }
-        env.step(&action, &mut next);
-        project(&next, &mut bn);
-        if let (Behaviour::RandomHigh, Some(p)) = (b, bp.as_deref_mut()) {
-            // Hold the goal's absolute target: g ← g + f(s) − f(s′) (reference §2).
-            let gd = goal.len();
-            pair.clear();
-            pair.extend_from_slice(&bo);
-            pair.extend_from_slice(&bn);
-            fpair.resize(2 * gd, 0.0);
-            p.repr.encode(&pair, 2, &mut fpair);
-            for k in 0..gd {
-                goal[k] += fpair[k] - fpair[gd + k];
+                p.agent.act_toward(&obs, &goal, &mut action);
+                aspace.clip(&mut action);
+                world.step(&action, &mut next);
+                pair.clear();
+                pair.extend_from_slice(&obs);
+                pair.extend_from_slice(&next);
+                p.repr.encode(&pair, 2, &mut f_pair);
+                let gd = goal.len();
+                goalspace_core::goal_transition(&goal, &f_pair[..gd], &f_pair[gd..], &mut held);
+                std::mem::swap(&mut goal, &mut held);
+                actions.extend_from_slice(&action);
+                std::mem::swap(&mut obs, &mut next);
             }
         }
-        if let (Behaviour::Policy | Behaviour::Replay, Some(p)) = (b, bp.as_deref_mut()) {
-            bspec.task.agent_goal(&abs, &bn, &mut g_next);
-            let r = bspec.task.reward(&bn, &abs);
-            let rec = goalspace_core::StepRecord {
-                obs: &bo,
-                action: &action,
-                next_obs: &bn,
-                task_reward: r,
-                task_goal: &g_agent,
-                next_task_goal: &g_next,
-            };
-            p.agent.observe(Mode::Eval, &rec, p.repr.as_mut(), rng);
-            std::mem::swap(&mut g_agent, &mut g_next);
+        _ => {
+            let (mut obs, mut action) = (vec![0.0; bspec.obs_dim()], vec![0.0; aspace.dim()]);
+            world.reset(rng, &mut obs);
+            for _ in 0..len {
+                for (i, a) in action.iter_mut().enumerate() {
+                    *a = rng.gen_range(aspace.low[i]..=aspace.high[i]);
+                }
+                world.step(&action, &mut obs);
+                actions.extend_from_slice(&action);
+            }
         }
-        actions.extend_from_slice(&action);
-        states.extend_from_slice(&next);
-        std::mem::swap(&mut obs, &mut next);
-        std::mem::swap(&mut bo, &mut bn);
     }
-    (states, actions)
+    Ok((world.states, actions))
 }
 
 /// Cut an episode into consecutive c-step segments (s_t, s_t..s_{t+c−1}, a_t..a_{t+c−1}, s_{t+c}).
@@ -262,6 +272,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         &cfg.representation.name,
         cfg.representation.settings.clone(),
         &spec,
+        &cfg.agent.settings,
         &mut init,
     )?;
     if let Some(run) = &a.representation_from {
@@ -276,7 +287,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
             );
         }
         learner = p.repr;
-    } else if learner.meta_input() != goalspace_core::MetaInput::Observation {
+    } else if learner.end_to_end().is_some() {
         bail!(
             "`{}` learns only from the agent's meta critic, so it cannot be fitted offline: train it with \
              `goalspace run` and score it here with --representation-from RUN",
@@ -284,7 +295,8 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         );
     }
     let fit_updates = if a.representation_from.is_some() { 0 } else { a.updates };
-    let c = learner.meta_period().unwrap_or(10);
+    // Segments as long as the manifest's agent holds a goal (its meta period).
+    let c = goalspace_core::registry::meta_period(&cfg.agent.settings).unwrap_or(10);
     let needs_run = a.behaviour != Behaviour::RandomActions;
     let mut proj: Vec<usize> = (0..spec.obs_dim()).collect();
     let mut bp = match (&a.from, needs_run) {
@@ -316,7 +328,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     );
     if a.behaviour != Behaviour::Replay {
         for _ in 0..a.episodes {
-            let (s, act) = episode(a.behaviour, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng);
+            let (s, act) = episode(a.behaviour, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng)?;
             push_segments(&mut replay, &s, &act, od, ad, c);
         }
     }
@@ -379,7 +391,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     let held_b = if a.behaviour == Behaviour::Replay { Behaviour::Policy } else { a.behaviour };
     let (mut states, mut ep_of, mut t_of) = (Vec::new(), Vec::new(), Vec::new());
     for e in 0..a.eval_episodes.max(2) {
-        let (s, _) = episode(held_b, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng);
+        let (s, _) = episode(held_b, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng)?;
         let n = s.len() / od;
         states.extend_from_slice(&s);
         ep_of.extend(std::iter::repeat_n(e, n));

@@ -422,6 +422,7 @@ fn figment_problems(e: figment::Error, file: &str) -> Problems {
 fn refine_path(path: String, message: &str) -> String {
     if let Some(rest) = message.strip_prefix("unknown field `")
         && let Some(end) = rest.find('`')
+        && !path.ends_with(&format!(".{}", &rest[..end]))
     {
         return format!("{path}.{}", &rest[..end]);
     }
@@ -452,6 +453,7 @@ fn resolve(
     };
     let mut sections = Vec::new();
     let mut transfer = Transfer::default();
+    let mut agent_settings: Option<Json> = None;
     for kind in [Kind::Env, Kind::Agent, Kind::Representation] {
         let s = kind.section();
         let mut table: serde_json::Map<String, Json> = match top.get(s) {
@@ -465,6 +467,22 @@ fn resolve(
             },
         };
         if kind == Kind::Representation {
+            // The meta period is declared once, by the agent; a learner's own `meta_period` (as
+            // config.toml files of norl, cpc and e2c runs once held it) is read only to check
+            // that it agrees.
+            if let Some(v) = table.remove("meta_period") {
+                let agent_c = agent_settings.as_ref().and_then(goalspace_core::registry::meta_period);
+                if agent_c.is_some() && v.as_u64().map(|c| c as usize) != agent_c {
+                    push(
+                        "representation.meta_period".into(),
+                        format!(
+                            "is {v} but agent.meta_period is {}: the meta period is the agent's alone (the \
+                             learner takes it from there); remove it from [representation]",
+                            agent_c.unwrap_or(0)
+                        ),
+                    );
+                }
+            }
             match table.remove("from_run") {
                 None => {}
                 Some(Json::String(d)) => transfer.from_run = d,
@@ -499,7 +517,12 @@ fn resolve(
             },
         };
         match registry.resolve(kind, &name, Json::Object(table)) {
-            Ok(settings) => sections.push(Section { name, settings }),
+            Ok(settings) => {
+                if kind == Kind::Agent {
+                    agent_settings = Some(settings.clone());
+                }
+                sections.push(Section { name, settings })
+            }
             Err(errs) => {
                 for e in errs {
                     match e {

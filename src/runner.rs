@@ -32,13 +32,15 @@ pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
         &cfg.representation.name,
         cfg.representation.settings.clone(),
         env.spec(),
+        &cfg.agent.settings,
         &mut init,
     )?;
     // A transferred f held fixed; its parameters come from the source run on a fresh start
     // (`transfer_in`) and from the run's own checkpoint after that.
-    let repr = if cfg.transfer.trainable { repr } else { Box::new(goalspace_core::Frozen(repr)) as Box<_> };
+    let mut repr =
+        if cfg.transfer.trainable { repr } else { Box::new(goalspace_core::Frozen::new(repr)) as Box<_> };
     let agent =
-        reg.build_agent(&cfg.agent.name, cfg.agent.settings.clone(), env.spec(), repr.as_ref(), &mut init)?;
+        reg.build_agent(&cfg.agent.name, cfg.agent.settings.clone(), env.spec(), repr.as_mut(), &mut init)?;
     Ok(Plugins { env, eval_env, repr, agent })
 }
 
@@ -80,6 +82,19 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
         bail!(
             "{what} trained its representation with other settings (saved = that run's): {}",
             diffs.join(", ")
+        );
+    }
+    // The meta period is the agent's, and f's φ was shaped by it (c actions per segment).
+    let (sc, c) = (
+        goalspace_core::registry::meta_period(&scfg.agent.settings),
+        goalspace_core::registry::meta_period(&cfg.agent.settings),
+    );
+    if sc != c {
+        let show = |c: Option<usize>| c.map_or("none".to_string(), |c| c.to_string());
+        bail!(
+            "{what} trained its representation with agent.meta_period = {}; this run's is {}",
+            show(sc),
+            show(c)
         );
     }
     let senv = reg.build_env(&scfg.env.name, scfg.env.settings.clone())?;

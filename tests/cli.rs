@@ -498,11 +498,26 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
         bin().args(["repr", "fit"]).arg(&p).args(["--updates", "10", "--episodes", "2"]).output().unwrap();
     assert!(!o.status.success());
     assert!(text(&o).1.contains("--representation-from"), "{}", text(&o).1);
-    // norl's segments must have the agent's length.
-    let d = tmp("c-mismatch");
-    let o = run_small(&d, &["--set", "representation.name=norl", "--set", "agent.meta_period=5"]);
+    // The meta period is the agent's alone: norl's segments take its length, and a learner's own
+    // `meta_period` (as older config.toml files hold it) must agree with it.
+    let p = write(&tmp("c-once"), "c.toml", &SMALL.replace("name = \"xy\"", "name = \"norl\""));
+    let o = bin().arg("check").arg(&p).args(["--set", "agent.meta_period=5"]).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let t: toml::Table = toml::from_str(&text(&o).0).unwrap();
+    assert_eq!(t["agent"]["meta_period"].as_integer(), Some(5));
+    assert!(t["representation"].get("meta_period").is_none(), "{t}");
+    let o = bin()
+        .arg("check")
+        .arg(&p)
+        .args(["--set", "agent.meta_period=5", "--set", "representation.meta_period=10"])
+        .output()
+        .unwrap();
     assert!(!o.status.success());
-    assert!(text(&o).1.contains("representation.meta_period"), "{}", text(&o).1);
+    assert!(
+        text(&o).1.contains("representation.meta_period: is 10 but agent.meta_period is 5"),
+        "{}",
+        text(&o).1
+    );
     // An absurd learning rate blows the critic up; the run stops and says where.
     let d = tmp("nan");
     let o = run_small(&d, &["--set", "agent.critic_lr=1e30", "--set", "agent.actor_lr=1e30"]);

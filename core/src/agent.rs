@@ -5,6 +5,14 @@ use crate::repr::RepresentationLearner;
 use crate::{MetricSink, Result};
 use rand_chacha::ChaCha8Rng;
 
+/// What the build of an agent knows: the env, the learner whose goal space it acts in, and the
+/// stream its initial parameters come from.
+pub struct AgentContext<'a> {
+    pub env: &'a crate::EnvSpec,
+    pub repr: &'a mut dyn RepresentationLearner,
+    pub rng: &'a mut ChaCha8Rng,
+}
+
 /// Training episodes explore and fill the replay buffers; evaluation episodes are deterministic
 /// and leave no trace. The agent keeps one episode state per mode, so an evaluation in the middle
 /// of a training episode does not disturb it.

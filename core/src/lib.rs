@@ -13,11 +13,14 @@ pub mod repr;
 pub mod simd;
 pub mod spec;
 
-pub use agent::{Agent, Mode, StepRecord, UpdateParts};
+pub use agent::{Agent, AgentContext, Mode, StepRecord, UpdateParts};
 pub use env::Env;
 pub use error::{Error, Result};
 pub use registry::{Kind, PluginConfig, Registry};
-pub use repr::{AgentHints, Frozen, MetaInput, RepresentationLearner};
+pub use repr::{
+    AgentHints, EndToEnd, Frozen, MetaInput, ReprContext, RepresentationLearner, SegmentReward,
+    goal_transition, meta_input, negative_distance_reward,
+};
 pub use spec::{BoxSpace, EnvSpec, GridMap, ObsSpec, Rect, Scene, SuccessRule, TaskSpec};
 
 pub use rand_chacha::ChaCha8Rng as Rng;

@@ -1,8 +1,8 @@
 //! The plugin registry: named constructors, each with a serde config that has defaults.
 
-use crate::agent::Agent;
+use crate::agent::{Agent, AgentContext};
 use crate::env::Env;
-use crate::repr::RepresentationLearner;
+use crate::repr::{ReprContext, RepresentationLearner};
 use crate::spec::EnvSpec;
 use crate::{Error, Result};
 use rand_chacha::ChaCha8Rng;
@@ -36,13 +36,8 @@ impl Kind {
 }
 
 type EnvBuild = Box<dyn Fn(Value) -> Result<Box<dyn Env>> + Send + Sync>;
-type ReprBuild =
-    Box<dyn Fn(Value, &EnvSpec, &mut ChaCha8Rng) -> Result<Box<dyn RepresentationLearner>> + Send + Sync>;
-type AgentBuild = Box<
-    dyn Fn(Value, &EnvSpec, &dyn RepresentationLearner, &mut ChaCha8Rng) -> Result<Box<dyn Agent>>
-        + Send
-        + Sync,
->;
+type ReprBuild = Box<dyn Fn(Value, &mut ReprContext) -> Result<Box<dyn RepresentationLearner>> + Send + Sync>;
+type AgentBuild = Box<dyn Fn(Value, &mut AgentContext) -> Result<Box<dyn Agent>> + Send + Sync>;
 type Resolve = fn(&str, Value) -> std::result::Result<Value, Vec<Error>>;
 
 /// One registered plugin.
@@ -69,7 +64,34 @@ pub struct Registry {
 
 /// Deserialize a section's table (without `name`) into `C`, collecting every problem with its key
 /// path (`section.key`).
+/// Keys of `value` that `C` has no setting for, named with what is allowed. From the settings'
+/// schema rather than serde's `deny_unknown_fields`, which a config with a flattened part (norl
+/// and cpc share one) cannot use.
+fn unknown_keys<C: PluginConfig>(section: &str, value: &Value) -> Vec<Error> {
+    let (Some(given), schema) = (value.as_object(), schema_of::<C>()) else {
+        return Vec::new();
+    };
+    let Some(known) = schema.get("properties").and_then(|p| p.as_object()) else {
+        return Vec::new();
+    };
+    let allowed: Vec<String> = known.keys().map(|k| format!("`{k}`")).collect();
+    given
+        .keys()
+        .filter(|k| !known.contains_key(*k))
+        .map(|k| {
+            Error::config(
+                format!("{section}.{k}"),
+                format!("unknown field `{k}`, expected one of {}", allowed.join(", ")),
+            )
+        })
+        .collect()
+}
+
 pub fn parse_config<C: PluginConfig>(section: &str, value: Value) -> std::result::Result<C, Vec<Error>> {
+    let unknown = unknown_keys::<C>(section, &value);
+    if !unknown.is_empty() {
+        return Err(unknown);
+    }
     let cfg: C = serde_path_to_error::deserialize(value).map_err(|e| {
         let p = e.path().to_string();
         let path = if p == "." || p.is_empty() { section.to_string() } else { format!("{section}.{p}") };
@@ -116,19 +138,14 @@ impl Registry {
         &mut self,
         name: &'static str,
         summary: &'static str,
-        build: impl Fn(C, &EnvSpec, &mut ChaCha8Rng) -> Result<Box<dyn RepresentationLearner>>
-        + Send
-        + Sync
-        + 'static,
+        build: impl Fn(C, &mut ReprContext) -> Result<Box<dyn RepresentationLearner>> + Send + Sync + 'static,
     ) {
         self.reprs.push(Plugin {
             name,
             summary,
             resolve: resolve::<C>,
             schema: schema_of::<C>,
-            build: Box::new(move |v, e, r| {
-                build(parse_config::<C>("representation", v).map_err(first)?, e, r)
-            }),
+            build: Box::new(move |v, ctx| build(parse_config::<C>("representation", v).map_err(first)?, ctx)),
         });
     }
 
@@ -136,17 +153,14 @@ impl Registry {
         &mut self,
         name: &'static str,
         summary: &'static str,
-        build: impl Fn(C, &EnvSpec, &dyn RepresentationLearner, &mut ChaCha8Rng) -> Result<Box<dyn Agent>>
-        + Send
-        + Sync
-        + 'static,
+        build: impl Fn(C, &mut AgentContext) -> Result<Box<dyn Agent>> + Send + Sync + 'static,
     ) {
         self.agents.push(Plugin {
             name,
             summary,
             resolve: resolve::<C>,
             schema: schema_of::<C>,
-            build: Box::new(move |v, e, l, r| build(parse_config::<C>("agent", v).map_err(first)?, e, l, r)),
+            build: Box::new(move |v, ctx| build(parse_config::<C>("agent", v).map_err(first)?, ctx)),
         });
     }
 
@@ -206,11 +220,14 @@ impl Registry {
         (p.build)(settings)
     }
 
+    /// A learner, built knowing the env and the agent's meta period (`agent_settings`'
+    /// `meta_period`, the one place c is declared).
     pub fn build_representation(
         &self,
         name: &str,
         settings: Value,
         env: &EnvSpec,
+        agent_settings: &Value,
         rng: &mut ChaCha8Rng,
     ) -> Result<Box<dyn RepresentationLearner>> {
         let p = self
@@ -218,7 +235,8 @@ impl Registry {
             .iter()
             .find(|p| p.name == name)
             .ok_or_else(|| self.unknown(Kind::Representation, name))?;
-        (p.build)(settings, env, rng)
+        let meta_period = meta_period(agent_settings);
+        (p.build)(settings, &mut ReprContext { env, meta_period, rng })
     }
 
     pub fn build_agent(
@@ -226,10 +244,15 @@ impl Registry {
         name: &str,
         settings: Value,
         env: &EnvSpec,
-        repr: &dyn RepresentationLearner,
+        repr: &mut dyn RepresentationLearner,
         rng: &mut ChaCha8Rng,
     ) -> Result<Box<dyn Agent>> {
         let p = self.agents.iter().find(|p| p.name == name).ok_or_else(|| self.unknown(Kind::Agent, name))?;
-        (p.build)(settings, env, repr, rng)
+        (p.build)(settings, &mut AgentContext { env, repr, rng })
     }
+}
+
+/// The meta period c an agent's settings declare (`meta_period`), if any.
+pub fn meta_period(agent_settings: &Value) -> Option<usize> {
+    agent_settings.get("meta_period").and_then(|v| v.as_u64()).map(|c| c as usize)
 }

@@ -6,8 +6,8 @@ use crate::relabel::{Relabel, RelabelScratch, relabel_goals};
 use crate::td3::{CriticAction, DelayedActor, Prefix, Td3, Td3Settings};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
 use goalspace_core::{
-    Agent, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig, RepresentationLearner,
-    Result, Rng, StepRecord, UpdateParts,
+    Agent, AgentHints, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig,
+    RepresentationLearner, Result, Rng, StepRecord, UpdateParts,
 };
 use serde::{Deserialize, Serialize};
 
@@ -254,7 +254,7 @@ impl Hiro {
     pub fn new(
         cfg: HiroConfig,
         env: &EnvSpec,
-        repr: &dyn RepresentationLearner,
+        repr: &mut dyn RepresentationLearner,
         rng: &mut Rng,
     ) -> Result<Self> {
         let (od, ad, gd, td) = (env.obs_dim(), env.action_dim(), repr.goal_dim(), env.task.goal_dim());
@@ -266,14 +266,6 @@ impl Hiro {
                 expected: gd,
             });
         }
-        if let Some(c) = repr.meta_period()
-            && c != cfg.meta_period
-        {
-            return Err(Error::config(
-                "agent.meta_period",
-                format!("is {} but representation.meta_period is {c}; they must agree", cfg.meta_period),
-            ));
-        }
         if cfg.meta_period > env.episode_len {
             return Err(Error::config(
                 "agent.meta_period",
@@ -284,7 +276,8 @@ impl Hiro {
                 ),
             ));
         }
-        let hints = repr.hints();
+        // Without the learner's suggestions: the reference's HIRO (META_EXPLORE_NOISE 1.0, §3.1).
+        let hints = repr.agent_hints().unwrap_or(AgentHints { meta_explore_std: 1.0, low_zero_xy: false });
         let mut low_mask = env.obs.mask.clone();
         if cfg.low_zero_xy.or(hints.low_zero_xy) {
             for &i in &env.obs.xy {
@@ -314,7 +307,7 @@ impl Hiro {
             rng,
         );
         // The meta level's observation: s, or [f(s)] / [f(s), s] for E2E (f is always visible).
-        let meta_input = repr.meta_input();
+        let meta_input = goalspace_core::meta_input(repr);
         let meta_mask: Vec<f32> = match meta_input {
             MetaInput::Observation => env.obs.mask.clone(),
             MetaInput::Representation { with_obs } => {
@@ -385,13 +378,6 @@ impl Hiro {
         }
     }
 
-    /// g′ = g + f(s) − f(s′) on the goal dims (reference §2, relative_context_transition_fn).
-    pub fn goal_transition(goal: &[f32], f_s: &[f32], f_next: &[f32], out: &mut [f32]) {
-        for d in 0..goal.len() {
-            out[d] = goal[d] + f_s[d] - f_next[d];
-        }
-    }
-
     /// The low-level batch cut from c-step segments (the paper's eq. 18) into `sc.tb`, `sc.reward`
     /// and `sc.not_done`: step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the
     /// current f, the learner's reward, and the transition into k = c terminal (§4.2: one segment
@@ -427,7 +413,9 @@ impl Hiro {
             tb.next_goal.push(target - sc.f_s2[i]);
         }
         sc.reward.resize(n, 0.0);
-        repr.segment_low_reward(lb, &sc.ks, &mut sc.reward);
+        if let Some(r) = repr.segment_reward() {
+            r.segment_low_reward(lb, &sc.ks, &mut sc.reward);
+        }
     }
 
     /// One low-level TD3 update; returns the critic loss.
@@ -438,7 +426,7 @@ impl Hiro {
         m: &mut dyn MetricSink,
     ) -> f64 {
         let (n, gd) = (self.cfg.batch_size, self.goal_dim);
-        let segments = repr.segment_rewards();
+        let segments = repr.segment_reward().is_some();
         if segments {
             if self.p.meta_replay.is_empty() {
                 return 0.0;
@@ -453,7 +441,7 @@ impl Hiro {
             repr.encode(&sc.tb.next_obs, n, &mut sc.f_s2);
             sc.reward.resize(n, 0.0);
             // The low-level reward is recomputed at training time with the current f (reference §3.4).
-            repr.low_reward(&sc.f_s, &sc.tb.goal, &sc.f_s2, n, &mut sc.reward);
+            goalspace_core::negative_distance_reward(gd, &sc.f_s, &sc.tb.goal, &sc.f_s2, n, &mut sc.reward);
         }
         let sc = &self.sc;
         m.record("low/reward", sc.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
@@ -561,7 +549,9 @@ impl Hiro {
             for r in 0..n {
                 sc.d_f.extend_from_slice(&sc.meta_grad[r * w..r * w + gd]);
             }
-            repr.apply_goal_gradient(&sb.start, n, &sc.d_f, m)?;
+            if let Some(e) = repr.end_to_end() {
+                e.apply_goal_gradient(&sb.start, n, &sc.d_f, m)?;
+            }
         }
         Ok(loss)
     }
@@ -766,7 +756,7 @@ impl Agent for Hiro {
                 Mode::Train => &self.p.train.goal,
                 Mode::Eval => &self.eval.goal,
             };
-            Self::goal_transition(goal, &sc.f_pair[..gd], &sc.f_pair[gd..], &mut new_goal);
+            goalspace_core::goal_transition(goal, &sc.f_pair[..gd], &sc.f_pair[gd..], &mut new_goal);
         }
         if train {
             let ep = &self.p.train;
@@ -870,26 +860,9 @@ mod tests {
         space: BoxSpace,
         got: Vec<f32>,
     }
-    impl RepresentationLearner for Linear {
-        fn goal_dim(&self) -> usize {
-            2
-        }
-        fn goal_space(&self) -> &BoxSpace {
-            &self.space
-        }
-        fn hints(&self) -> goalspace_core::AgentHints {
-            goalspace_core::AgentHints { meta_explore_std: 1.0, low_zero_xy: false }
-        }
-        fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
-            for r in 0..rows {
-                for i in 0..2 {
-                    out[r * 2 + i] =
-                        (0..self.od).map(|j| self.w[i * self.od + j] * obs[r * self.od + j]).sum();
-                }
-            }
-        }
-        fn meta_input(&self) -> MetaInput {
-            MetaInput::Representation { with_obs: false }
+    impl goalspace_core::EndToEnd for Linear {
+        fn with_obs(&self) -> bool {
+            false
         }
         fn apply_goal_gradient(
             &mut self,
@@ -900,6 +873,22 @@ mod tests {
         ) -> Result<()> {
             self.got = d_f.to_vec();
             Ok(())
+        }
+    }
+    impl RepresentationLearner for Linear {
+        fn goal_space(&self) -> &BoxSpace {
+            &self.space
+        }
+        fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+            for r in 0..rows {
+                for i in 0..2 {
+                    out[r * 2 + i] =
+                        (0..self.od).map(|j| self.w[i * self.od + j] * obs[r * self.od + j]).sum();
+                }
+            }
+        }
+        fn end_to_end(&mut self) -> Option<&mut dyn goalspace_core::EndToEnd> {
+            Some(self)
         }
         fn save(&self) -> Vec<u8> {
             Vec::new()
@@ -929,7 +918,7 @@ mod tests {
             ..Default::default()
         };
         let env = EnvSpec::synthetic(od, 2);
-        let mut h = Hiro::new(cfg, &env, &repr, &mut rng).unwrap();
+        let mut h = Hiro::new(cfg, &env, &mut repr, &mut rng).unwrap();
         assert_eq!(h.p.meta.obs_dim, 2, "the meta level sees f(s), not s");
         for _ in 0..20 {
             let (s0, g, s1, st, a, tg) = (
@@ -991,9 +980,9 @@ mod tests {
     fn actor_gradient_dq_da_matches_finite_differences_through_the_agents_critic() {
         let (od, ad, rows) = (6, 3, 4);
         let mut rng = Rng::seed_from_u64(5);
-        let repr = Linear { w: vec![0.0; 2 * od], od, space: BoxSpace::symmetric(2, 2.0), got: vec![] };
+        let mut repr = Linear { w: vec![0.0; 2 * od], od, space: BoxSpace::symmetric(2, 2.0), got: vec![] };
         let env = EnvSpec::synthetic(od, ad);
-        let mut h = Hiro::new(HiroConfig::default(), &env, &repr, &mut rng).unwrap();
+        let mut h = Hiro::new(HiroConfig::default(), &env, &mut repr, &mut rng).unwrap();
         let low = &mut h.p.low;
         assert_eq!(low.critic1.input_dim(), od + 2 + ad, "[s, g, a] at the critic's input");
         assert_eq!(low.critic1.spec.extra, ad, "a again after the first layer");
@@ -1042,7 +1031,7 @@ mod tests {
         let g = [3.0, -1.0];
         let (fs, fn_) = ([1.0, 2.0], [1.5, 1.0]);
         let mut out = [0.0; 2];
-        Hiro::goal_transition(&g, &fs, &fn_, &mut out);
+        goalspace_core::goal_transition(&g, &fs, &fn_, &mut out);
         assert_eq!(out, [2.5, 0.0]);
         assert_eq!([fs[0] + g[0], fs[1] + g[1]], [fn_[0] + out[0], fn_[1] + out[1]]);
     }

@@ -14,6 +14,6 @@ pub fn register(r: &mut Registry) {
     r.add_agent::<HiroConfig>(
         "hiro",
         "Two-level TD3 with relative goals in representation space and off-policy relabelling",
-        |cfg, env, repr, rng| Ok(Box::new(Hiro::new(cfg, env, repr, rng)?)),
+        |cfg, ctx| Ok(Box::new(Hiro::new(cfg, ctx.env, ctx.repr, ctx.rng)?)),
     );
 }

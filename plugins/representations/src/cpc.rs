@@ -9,8 +9,8 @@
 //!   started at the identity; the paper: "worse").
 
 use crate::norl::{
-    Predictor, backward_pair, distance, draw_horizon, forward_pair, horizon_cdf, horizon_probs,
-    predictor_nets, step_pair, validate_predictor,
+    PredictorConfig, backward_pair, distance, draw_horizon, forward_pair, horizon_cdf, horizon_probs,
+    predictor_nets, step_pair,
 };
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
@@ -29,73 +29,27 @@ pub enum Energy {
 
 /// Settings of `cpc` (network and horizon defaults: norl's, reference §4).
 #[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct CpcConfig {
     /// `distance` | `dot`.
     pub energy: Energy,
-    /// c: must equal the agent's meta period.
+    #[serde(flatten)]
+    pub predictor: PredictorConfig,
+    /// c, the segments' length: the agent's meta period, given at build (not a setting).
+    #[serde(skip)]
+    #[schemars(skip)]
     pub meta_period: usize,
-    /// Dimension of f(s) and of the goals (the paper: 2).
-    pub goal_dim: usize,
-    /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
-    pub goal_range: f32,
-    /// Suggested meta exploration std in goal units (the agent's `meta_explore_std = "auto"` takes it).
-    pub meta_explore_std: f32,
-    /// D's τ and κ for the distance energy.
-    pub tau: f32,
-    /// κ of D's Huber (reference: 0.1).
-    pub kappa: f32,
-    /// P(k) ∝ horizon_discount^(k−1) (reference: 0.99).
-    pub horizon_discount: f32,
-    /// … times tail_weight at k = c (w_c = 1/(1−γ) = 100).
-    pub tail_weight: f32,
-    /// Adam learning rate (reference: 1e-4).
-    pub lr: f32,
-    /// Hidden widths of f (reference: [100, 100]).
-    pub f_hidden: Vec<usize>,
-    /// Hidden widths of φ_θ, the inverse goal model (reference: [400, 300]).
-    pub phi_hidden: Vec<usize>,
-    /// f's and φ's passes and Adam steps on two threads (`goalspace_core::both`; same numbers).
-    pub parallel: bool,
 }
 
 impl Default for CpcConfig {
     fn default() -> Self {
-        Self {
-            energy: Energy::Distance,
-            meta_period: 10,
-            goal_dim: 2,
-            goal_range: 10.0,
-            meta_explore_std: 5.0,
-            tau: 2.0,
-            kappa: 0.1,
-            horizon_discount: 0.99,
-            tail_weight: 100.0,
-            lr: 1e-4,
-            f_hidden: vec![100, 100],
-            phi_hidden: vec![400, 300],
-            parallel: true,
-        }
+        Self { energy: Energy::Distance, predictor: PredictorConfig::default(), meta_period: 10 }
     }
 }
 
 impl PluginConfig for CpcConfig {
     fn validate(&self) -> Vec<(String, String)> {
-        validate_predictor(&Predictor {
-            meta_period: self.meta_period,
-            goal_dim: self.goal_dim,
-            positive: [
-                ("goal_range", self.goal_range),
-                ("tau", self.tau),
-                ("kappa", self.kappa),
-                ("lr", self.lr),
-                ("tail_weight", self.tail_weight),
-                ("meta_explore_std", self.meta_explore_std),
-            ],
-            horizon_discount: self.horizon_discount,
-            f_hidden: &self.f_hidden,
-            phi_hidden: &self.phi_hidden,
-        })
+        self.predictor.validate()
     }
 }
 
@@ -143,8 +97,8 @@ pub struct Cpc {
 
 impl Cpc {
     pub fn new(cfg: CpcConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
-        let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.goal_dim, cfg.meta_period);
-        let (f, phi) = predictor_nets(env, gd, c, &cfg.f_hidden, &cfg.phi_hidden, rng);
+        let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.predictor.goal_dim, cfg.meta_period);
+        let (f, phi) = predictor_nets(env, gd, c, &cfg.predictor.f_hidden, &cfg.predictor.phi_hidden, rng);
         let mut w = Mlp::new(MlpSpec::new(gd, &[], c * gd), rng);
         // W_k = I, c_k = 0 (weights row-major in × out).
         w.params.fill(0.0);
@@ -153,18 +107,18 @@ impl Cpc {
                 w.params[q * c * gd + k * gd + q] = 1.0;
             }
         }
-        let cdf = horizon_cdf(&horizon_probs(c, cfg.horizon_discount, cfg.tail_weight));
+        let cdf = horizon_cdf(&horizon_probs(c, cfg.predictor.horizon_discount, cfg.predictor.tail_weight));
         let st = State {
-            f_opt: Adam::new(f.num_params(), cfg.lr),
-            phi_opt: Adam::new(phi.num_params(), cfg.lr),
-            w_opt: Adam::new(w.num_params(), cfg.lr),
+            f_opt: Adam::new(f.num_params(), cfg.predictor.lr),
+            phi_opt: Adam::new(phi.num_params(), cfg.predictor.lr),
+            w_opt: Adam::new(w.num_params(), cfg.predictor.lr),
             f,
             phi,
             w,
             updates: 0,
         };
         Ok(Self {
-            space: BoxSpace::symmetric(gd, cfg.goal_range),
+            space: BoxSpace::symmetric(gd, cfg.predictor.goal_range),
             cfg,
             od,
             ad,
@@ -196,8 +150,9 @@ impl Cpc {
     /// `grads` (zeroed first).
     #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, targets and scores
     fn loss_and_grads(&mut self, batch: &SegmentBatch) -> CpcLoss {
-        let (b, od, ad, gd, c) = (batch.len, self.od, self.ad, self.cfg.goal_dim, self.cfg.meta_period);
-        let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
+        let (b, od, ad, gd, c) =
+            (batch.len, self.od, self.ad, self.cfg.predictor.goal_dim, self.cfg.meta_period);
+        let (tau, kappa) = (self.cfg.predictor.tau, self.cfg.predictor.kappa);
         let dot = self.cfg.energy == Energy::Dot;
         // f on [starts; targets].
         self.f_in.clear();
@@ -211,7 +166,7 @@ impl Cpc {
             self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
         }
         forward_pair(
-            self.cfg.parallel,
+            self.cfg.predictor.parallel,
             (&mut self.st.f, &mut self.st.phi),
             (&self.f_in, 2 * b),
             (&self.phi_in, b),
@@ -304,7 +259,12 @@ impl Cpc {
             self.d_f[i] += self.d_psi[i];
         }
         // f's cache still holds [starts; targets].
-        backward_pair(self.cfg.parallel, (&mut self.st.f, &mut self.st.phi), &self.d_f, &self.d_psi);
+        backward_pair(
+            self.cfg.predictor.parallel,
+            (&mut self.st.f, &mut self.st.phi),
+            &self.d_f,
+            &self.d_psi,
+        );
         CpcLoss { loss: loss / n, accuracy: hits as f32 / n }
     }
 
@@ -321,16 +281,13 @@ impl Cpc {
 
 impl RepresentationLearner for Cpc {
     fn goal_dim(&self) -> usize {
-        self.cfg.goal_dim
+        self.cfg.predictor.goal_dim
     }
     fn goal_space(&self) -> &BoxSpace {
         &self.space
     }
-    fn hints(&self) -> AgentHints {
-        AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false }
-    }
-    fn meta_period(&self) -> Option<usize> {
-        Some(self.cfg.meta_period)
+    fn agent_hints(&self) -> Option<AgentHints> {
+        Some(AgentHints { meta_explore_std: self.cfg.predictor.meta_explore_std, low_zero_xy: false })
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         let y = self.st.f.forward(obs, None, rows);
@@ -353,7 +310,7 @@ impl RepresentationLearner for Cpc {
             return Err(Error::NonFinite { what: "cpc representation loss".into(), step: self.st.updates });
         }
         let st = &mut self.st;
-        step_pair(self.cfg.parallel, (&mut st.f, &mut st.phi), (&mut st.f_opt, &mut st.phi_opt));
+        step_pair(self.cfg.predictor.parallel, (&mut st.f, &mut st.phi), (&mut st.f_opt, &mut st.phi_opt));
         if self.cfg.energy == Energy::Dot {
             self.st.w_opt.step(&mut self.st.w);
         }
@@ -392,7 +349,10 @@ mod tests {
         let mut m = cpc(
             energy,
             4,
-            CpcConfig { f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() },
+            CpcConfig {
+                predictor: PredictorConfig { f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() },
+                ..Default::default()
+            },
             &mut rng,
         );
         for net in m.nets_mut() {
@@ -440,7 +400,12 @@ mod tests {
     #[test]
     fn distance_energy_learns_the_hidden_xy() {
         let mut rng = Rng::seed_from_u64(4);
-        let mut m = cpc(Energy::Distance, 10, CpcConfig { lr: 1e-3, ..Default::default() }, &mut rng);
+        let mut m = cpc(
+            Energy::Distance,
+            10,
+            CpcConfig { predictor: PredictorConfig { lr: 1e-3, ..Default::default() }, ..Default::default() },
+            &mut rng,
+        );
         let (held, held_xy) = segments(100, 10, &mut rng);
         let hz = vec![10; 100];
         let before = m.evaluate(&held, &hz);
@@ -463,7 +428,12 @@ mod tests {
     #[test]
     fn dot_energy_loss_falls() {
         let mut rng = Rng::seed_from_u64(5);
-        let mut m = cpc(Energy::Dot, 10, CpcConfig { lr: 1e-3, ..Default::default() }, &mut rng);
+        let mut m = cpc(
+            Energy::Dot,
+            10,
+            CpcConfig { predictor: PredictorConfig { lr: 1e-3, ..Default::default() }, ..Default::default() },
+            &mut rng,
+        );
         let (held, _) = segments(100, 10, &mut rng);
         let hz = vec![10; 100];
         let before = m.evaluate(&held, &hz);

@@ -24,8 +24,6 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct E2cConfig {
-    /// c: the transition spans one segment of c actions (must equal the agent's meta period).
-    pub meta_period: usize,
     /// Dimension of f(s) and of the goals (the paper: 2).
     pub goal_dim: usize,
     /// Goals g ∈ [−goal_range, goal_range]^goal_dim (the latent is ≈ N(0, 1)).
@@ -44,6 +42,11 @@ pub struct E2cConfig {
     pub prior_weight: f32,
     /// λ of E2C eq. 12 (the transition-consistency KL weight).
     pub transition_weight: f32,
+    /// c: the transition spans one segment of c actions; the agent's meta period, given at
+    /// build (not a setting).
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub meta_period: usize,
 }
 
 impl Default for E2cConfig {
@@ -84,9 +87,6 @@ impl PluginConfig for E2cConfig {
         }
         if self.goal_dim == 0 {
             p.push(("goal_dim".into(), "must be ≥ 1".into()));
-        }
-        if self.meta_period == 0 {
-            p.push(("meta_period".into(), "must be ≥ 1".into()));
         }
         if self.hidden.contains(&0) || self.transition_hidden.contains(&0) {
             p.push(("hidden".into(), "layer widths must be ≥ 1".into()));
@@ -460,11 +460,8 @@ impl RepresentationLearner for E2c {
     fn goal_space(&self) -> &BoxSpace {
         &self.space
     }
-    fn hints(&self) -> AgentHints {
-        AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false }
-    }
-    fn meta_period(&self) -> Option<usize> {
-        Some(self.cfg.meta_period)
+    fn agent_hints(&self) -> Option<AgentHints> {
+        Some(AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false })
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         encode_mean(&self.st.stats, &mut self.st.enc, &mut self.x, obs, rows, out);

@@ -9,7 +9,7 @@
 
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::{
-    AgentHints, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, PluginConfig, RepresentationLearner, Result,
+    AgentHints, BoxSpace, EndToEnd, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result,
     Rng,
 };
 use serde::{Deserialize, Serialize};
@@ -112,15 +112,35 @@ impl RepresentationLearner for E2e {
     fn goal_space(&self) -> &BoxSpace {
         &self.space
     }
-    fn hints(&self) -> AgentHints {
-        AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false }
+    fn agent_hints(&self) -> Option<AgentHints> {
+        Some(AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false })
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         let y = self.st.f.forward(obs, None, rows);
         out[..y.len()].copy_from_slice(y);
     }
-    fn meta_input(&self) -> MetaInput {
-        MetaInput::Representation { with_obs: self.cfg.with_obs }
+    fn end_to_end(&mut self) -> Option<&mut dyn EndToEnd> {
+        Some(self)
+    }
+    fn save(&self) -> Vec<u8> {
+        goalspace_core::to_bytes(&self.st)
+    }
+    fn load(&mut self, bytes: &[u8]) -> Result<()> {
+        let st: State = goalspace_core::from_bytes(bytes, "e2e representation")?;
+        if st.f.spec != self.st.f.spec {
+            return Err(Error::Checkpoint(
+                "the saved e2e network has another shape than this manifest builds".into(),
+            ));
+        }
+        self.st = st;
+        Ok(())
+    }
+}
+
+/// f learns only from the meta critic's gradient.
+impl EndToEnd for E2e {
+    fn with_obs(&self) -> bool {
+        self.cfg.with_obs
     }
     fn apply_goal_gradient(
         &mut self,
@@ -147,19 +167,6 @@ impl RepresentationLearner for E2e {
         self.st.opt.step(&mut self.st.f);
         self.st.updates += 1;
         metrics.record("repr/grad_norm", norm);
-        Ok(())
-    }
-    fn save(&self) -> Vec<u8> {
-        goalspace_core::to_bytes(&self.st)
-    }
-    fn load(&mut self, bytes: &[u8]) -> Result<()> {
-        let st: State = goalspace_core::from_bytes(bytes, "e2e representation")?;
-        if st.f.spec != self.st.f.spec {
-            return Err(Error::Checkpoint(
-                "the saved e2e network has another shape than this manifest builds".into(),
-            ));
-        }
-        self.st = st;
         Ok(())
     }
 }

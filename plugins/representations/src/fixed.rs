@@ -32,8 +32,8 @@ impl RepresentationLearner for Subset {
     fn goal_space(&self) -> &BoxSpace {
         &self.space
     }
-    fn hints(&self) -> AgentHints {
-        self.hints
+    fn agent_hints(&self) -> Option<AgentHints> {
+        Some(self.hints)
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         let (d, k) = (self.obs_dim, self.dims.len());

@@ -16,6 +16,7 @@ use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
     AgentHints, Auto, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
+    SegmentReward,
 };
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -68,9 +69,88 @@ pub enum LowReward {
     Paper,
 }
 
+/// The settings norl and cpc share: f, φ, the distance D, the horizon sampler P(k) and the
+/// optimiser (defaults: reference §4), flattened into each learner's section.
+#[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(default)]
+pub struct PredictorConfig {
+    /// Dimension of f(s) and of the goals (the paper: 2).
+    pub goal_dim: usize,
+    /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
+    pub goal_range: f32,
+    /// Suggested meta exploration std in goal units (reference hiro_repr: 5; the agent's
+    /// `meta_explore_std = "auto"` takes it).
+    pub meta_explore_std: f32,
+    /// D's scale τ (reference: 2).
+    pub tau: f32,
+    /// κ of D's Huber (reference: 0.1).
+    pub kappa: f32,
+    /// P(k) ∝ horizon_discount^(k−1), times tail_weight at k = c (reference: 0.99).
+    pub horizon_discount: f32,
+    /// … times tail_weight at k = c (w_c = 1/(1−γ) = 100).
+    pub tail_weight: f32,
+    /// Adam learning rate (reference: 1e-4).
+    pub lr: f32,
+    /// Hidden widths of f (reference: [100, 100]).
+    pub f_hidden: Vec<usize>,
+    /// Hidden widths of φ_θ, the inverse goal model (reference: [400, 300]).
+    pub phi_hidden: Vec<usize>,
+    /// Run f's and φ's forward and backward passes and Adam steps on two threads (f on the
+    /// caller's, φ on a rayon worker). Same numbers either way.
+    pub parallel: bool,
+}
+
+impl Default for PredictorConfig {
+    fn default() -> Self {
+        Self {
+            goal_dim: 2,
+            goal_range: 10.0,
+            meta_explore_std: 5.0,
+            tau: 2.0,
+            kappa: 0.1,
+            horizon_discount: 0.99,
+            tail_weight: 100.0,
+            lr: 1e-4,
+            f_hidden: vec![100, 100],
+            phi_hidden: vec![400, 300],
+            parallel: true,
+        }
+    }
+}
+
+impl PredictorConfig {
+    pub(crate) fn validate(&self) -> Vec<(String, String)> {
+        let mut p = Vec::new();
+        let mut need = |ok: bool, k: &str, m: &str| {
+            if !ok {
+                p.push((k.to_string(), m.to_string()));
+            }
+        };
+        need(self.goal_dim >= 1, "goal_dim", "must be ≥ 1");
+        for (k, v) in [
+            ("goal_range", self.goal_range),
+            ("tau", self.tau),
+            ("kappa", self.kappa),
+            ("lr", self.lr),
+            ("tail_weight", self.tail_weight),
+            ("meta_explore_std", self.meta_explore_std),
+        ] {
+            need(v > 0.0 && v.is_finite(), k, "must be > 0");
+        }
+        need(
+            self.horizon_discount > 0.0 && self.horizon_discount <= 1.0,
+            "horizon_discount",
+            "must lie in (0, 1]",
+        );
+        need(self.f_hidden.iter().all(|&h| h > 0), "f_hidden", "layer widths must be ≥ 1");
+        need(self.phi_hidden.iter().all(|&h| h > 0), "phi_hidden", "layer widths must be ≥ 1");
+        p
+    }
+}
+
 /// Settings of `norl` (defaults: reference §4, §6).
 #[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct NorlConfig {
     /// `reference` (the public code, spec §4) or `paper` (Algorithm 1): the defaults of `partition`, `horizon` and `low_reward`.
     pub variant: NorlVariant,
@@ -87,33 +167,14 @@ pub struct NorlConfig {
     /// once f separates ψ_b's target from every s̃, and f spreads without limit online
     /// (DIFFERENCES.md); with them L_b ≥ −D(ψ_b, target_b) − log|S̃| bounds it.
     pub partition_targets: bool,
-    /// c: must equal the agent's meta period (the segments hold c actions).
-    pub meta_period: usize,
-    /// Dimension of f(s) and of the goals (the paper: 2).
-    pub goal_dim: usize,
-    /// Goals g ∈ [−goal_range, goal_range]^goal_dim (reference: ±10).
-    pub goal_range: f32,
-    /// Suggested meta exploration std (reference hiro_repr: 5).
-    pub meta_explore_std: f32,
-    /// D's scale τ and the Huber κ (reference: 2 and 0.1).
-    pub tau: f32,
-    /// κ of D's Huber (reference: 0.1).
-    pub kappa: f32,
-    /// P(k) ∝ horizon_discount^(k−1), times tail_weight at k = c (reference: 0.99, 100).
-    pub horizon_discount: f32,
-    /// … times tail_weight at k = c (w_c = 1/(1−γ) = 100).
-    pub tail_weight: f32,
     /// Rows of the FIFO memory of past f(s_{t+k}) (reference: 1024).
     pub memory_size: usize,
-    /// Adam learning rate (reference: 1e-4).
-    pub lr: f32,
-    /// Hidden widths of f (reference: [100, 100]).
-    pub f_hidden: Vec<usize>,
-    /// Hidden widths of φ_θ, the inverse goal model (reference: [400, 300]).
-    pub phi_hidden: Vec<usize>,
-    /// Run f's and φ's forward and backward passes and Adam steps on two threads (f on the
-    /// caller's, φ on a rayon worker). Same numbers either way.
-    pub parallel: bool,
+    #[serde(flatten)]
+    pub predictor: PredictorConfig,
+    /// c, the segments' length: the agent's meta period, given at build (not a setting).
+    #[serde(skip)]
+    #[schemars(skip)]
+    pub meta_period: usize,
 }
 
 impl Default for NorlConfig {
@@ -124,74 +185,21 @@ impl Default for NorlConfig {
             horizon: Auto::AUTO,
             low_reward: Auto::AUTO,
             partition_targets: true,
-            meta_period: 10,
-            goal_dim: 2,
-            goal_range: 10.0,
-            meta_explore_std: 5.0,
-            tau: 2.0,
-            kappa: 0.1,
-            horizon_discount: 0.99,
-            tail_weight: 100.0,
             memory_size: 1024,
-            lr: 1e-4,
-            f_hidden: vec![100, 100],
-            phi_hidden: vec![400, 300],
-            parallel: true,
+            predictor: PredictorConfig::default(),
+            meta_period: 10,
         }
     }
 }
 
 impl PluginConfig for NorlConfig {
     fn validate(&self) -> Vec<(String, String)> {
-        let mut p = validate_predictor(&Predictor {
-            meta_period: self.meta_period,
-            goal_dim: self.goal_dim,
-            positive: [
-                ("goal_range", self.goal_range),
-                ("tau", self.tau),
-                ("kappa", self.kappa),
-                ("lr", self.lr),
-                ("tail_weight", self.tail_weight),
-                ("meta_explore_std", self.meta_explore_std),
-            ],
-            horizon_discount: self.horizon_discount,
-            f_hidden: &self.f_hidden,
-            phi_hidden: &self.phi_hidden,
-        });
+        let mut p = self.predictor.validate();
         if self.memory_size == 0 {
             p.push(("memory_size".into(), "must be ≥ 1".into()));
         }
         p
     }
-}
-
-/// The settings norl and cpc share (f, φ, D and the horizon sampler), for one validation.
-pub(crate) struct Predictor<'a> {
-    pub meta_period: usize,
-    pub goal_dim: usize,
-    /// (key, value) pairs that must be finite and > 0.
-    pub positive: [(&'static str, f32); 6],
-    pub horizon_discount: f32,
-    pub f_hidden: &'a [usize],
-    pub phi_hidden: &'a [usize],
-}
-
-pub(crate) fn validate_predictor(c: &Predictor) -> Vec<(String, String)> {
-    let mut p = Vec::new();
-    let mut need = |ok: bool, k: &str, m: &str| {
-        if !ok {
-            p.push((k.to_string(), m.to_string()));
-        }
-    };
-    need(c.meta_period >= 1, "meta_period", "must be ≥ 1");
-    need(c.goal_dim >= 1, "goal_dim", "must be ≥ 1");
-    for (k, v) in c.positive {
-        need(v > 0.0 && v.is_finite(), k, "must be > 0");
-    }
-    need(c.horizon_discount > 0.0 && c.horizon_discount <= 1.0, "horizon_discount", "must lie in (0, 1]");
-    need(c.f_hidden.iter().all(|&h| h > 0), "f_hidden", "layer widths must be ≥ 1");
-    need(c.phi_hidden.iter().all(|&h| h > 0), "phi_hidden", "layer widths must be ≥ 1");
-    p
 }
 
 /// The Huber-based distance of reference §4: D(z) = τ·Σ_j h(z_j), h(x) = x²/(2κ) for |x| ≤ κ,
@@ -378,13 +386,13 @@ pub struct Norl {
 
 impl Norl {
     pub fn new(cfg: NorlConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
-        let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.goal_dim, cfg.meta_period);
-        let (f, phi) = predictor_nets(env, gd, c, &cfg.f_hidden, &cfg.phi_hidden, rng);
-        let p = horizon_probs(c, cfg.horizon_discount, cfg.tail_weight);
+        let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.predictor.goal_dim, cfg.meta_period);
+        let (f, phi) = predictor_nets(env, gd, c, &cfg.predictor.f_hidden, &cfg.predictor.phi_hidden, rng);
+        let p = horizon_probs(c, cfg.predictor.horizon_discount, cfg.predictor.tail_weight);
         let cdf = horizon_cdf(&p);
         let st = State {
-            f_opt: Adam::new(f.num_params(), cfg.lr),
-            phi_opt: Adam::new(phi.num_params(), cfg.lr),
+            f_opt: Adam::new(f.num_params(), cfg.predictor.lr),
+            phi_opt: Adam::new(phi.num_params(), cfg.predictor.lr),
             f,
             phi,
             memory: vec![0.0; cfg.memory_size * gd],
@@ -407,7 +415,7 @@ impl Norl {
             weighted,
             low_reward,
             probs: p.iter().map(|v| *v as f32).collect(),
-            space: BoxSpace::symmetric(gd, cfg.goal_range),
+            space: BoxSpace::symmetric(gd, cfg.predictor.goal_range),
             obs_dim: od,
             action_dim: ad,
             cdf,
@@ -459,8 +467,8 @@ impl Norl {
     #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, targets and negatives
     fn loss(&mut self, batch: &SegmentBatch) -> (f32, f32, f32) {
         let (b, od, ad, gd, c) =
-            (batch.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
-        let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
+            (batch.len, self.obs_dim, self.action_dim, self.cfg.predictor.goal_dim, self.cfg.meta_period);
+        let (tau, kappa) = (self.cfg.predictor.tau, self.cfg.predictor.kappa);
         let t = if self.weighted { c } else { 1 };
         // f rows: starts 0..B, element i's k-th target (k = 0..T) at B + i·T + k.
         let target_row = |i: usize, k: usize| b + i * t + k;
@@ -500,7 +508,7 @@ impl Norl {
             self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
         }
         forward_pair(
-            self.cfg.parallel,
+            self.cfg.predictor.parallel,
             (&mut self.st.f, &mut self.st.phi),
             (&self.f_in, rows),
             (&self.phi_in, b),
@@ -628,10 +636,10 @@ impl Norl {
     /// w_k·[−D(f(s_{t+k}) − f(s_t) − g) + D(f(s_{t+k}) − ψ_b) + L_b], L_b from the learner's
     /// partition (the memory as it stands, or the batch's other s_{t+k}), w_k = 1 for k < c and
     /// tail_weight at k = c.
-    pub fn eq13_rewards(&mut self, seg: &SegmentBatch, k: &[usize], out: &mut [f32]) {
+    pub fn eq18_rewards(&mut self, seg: &SegmentBatch, k: &[usize], out: &mut [f32]) {
         let (b, od, ad, gd, c) =
-            (seg.len, self.obs_dim, self.action_dim, self.cfg.goal_dim, self.cfg.meta_period);
-        let (tau, kappa) = (self.cfg.tau, self.cfg.kappa);
+            (seg.len, self.obs_dim, self.action_dim, self.cfg.predictor.goal_dim, self.cfg.meta_period);
+        let (tau, kappa) = (self.cfg.predictor.tau, self.cfg.predictor.kappa);
         self.f_in.clear();
         self.f_in.extend_from_slice(&seg.start[..b * od]);
         for (i, &ki) in k.iter().enumerate().take(b) {
@@ -644,7 +652,7 @@ impl Norl {
             self.phi_in.extend_from_slice(&seg.start[i * od..(i + 1) * od]);
         }
         forward_pair(
-            self.cfg.parallel,
+            self.cfg.predictor.parallel,
             (&mut self.st.f, &mut self.st.phi),
             (&self.f_in, 2 * b),
             (&self.phi_in, b),
@@ -679,7 +687,7 @@ impl Norl {
                     log_mean_exp_neg_d(ps, f_k, skip, tau, kappa, &mut self.dbuf)
                 }
             };
-            let w = if k[i] == c { self.cfg.tail_weight } else { 1.0 };
+            let w = if k[i] == c { self.cfg.predictor.tail_weight } else { 1.0 };
             out[i] = w * (-to_goal + to_pred + l);
         }
     }
@@ -710,7 +718,12 @@ impl Norl {
     fn backprop(&mut self, batch: &SegmentBatch) -> f32 {
         let (loss, _, _) = self.loss(batch);
         // φ's cache holds this batch; f's cache holds [starts; targets (; negatives)].
-        backward_pair(self.cfg.parallel, (&mut self.st.f, &mut self.st.phi), &self.d_f, &self.d_phi);
+        backward_pair(
+            self.cfg.predictor.parallel,
+            (&mut self.st.f, &mut self.st.phi),
+            &self.d_f,
+            &self.d_phi,
+        );
         loss
     }
 
@@ -724,18 +737,19 @@ impl Norl {
     }
 }
 
-impl RepresentationLearner for Norl {
-    fn goal_dim(&self) -> usize {
-        self.cfg.goal_dim
+/// `low_reward = "paper"`: eq. 18 from whole segments.
+impl SegmentReward for Norl {
+    fn segment_low_reward(&mut self, segments: &SegmentBatch, k: &[usize], out: &mut [f32]) {
+        self.eq18_rewards(segments, k, out)
     }
+}
+
+impl RepresentationLearner for Norl {
     fn goal_space(&self) -> &BoxSpace {
         &self.space
     }
-    fn hints(&self) -> AgentHints {
-        AgentHints { meta_explore_std: self.cfg.meta_explore_std, low_zero_xy: false }
-    }
-    fn meta_period(&self) -> Option<usize> {
-        Some(self.cfg.meta_period)
+    fn agent_hints(&self) -> Option<AgentHints> {
+        Some(AgentHints { meta_explore_std: self.cfg.predictor.meta_explore_std, low_zero_xy: false })
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         let y = self.st.f.forward(obs, None, rows);
@@ -744,11 +758,8 @@ impl RepresentationLearner for Norl {
     fn trainable(&self) -> bool {
         true
     }
-    fn segment_rewards(&self) -> bool {
-        self.low_reward == LowReward::Paper
-    }
-    fn segment_low_reward(&mut self, segments: &SegmentBatch, k: &[usize], out: &mut [f32]) {
-        self.eq13_rewards(segments, k, out)
+    fn segment_reward(&mut self) -> Option<&mut dyn SegmentReward> {
+        if self.low_reward == LowReward::Paper { Some(self) } else { None }
     }
     fn update(&mut self, segments: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
         if segments.meta_period != self.cfg.meta_period || segments.action_dim != self.action_dim {
@@ -764,7 +775,7 @@ impl RepresentationLearner for Norl {
             return Err(Error::NonFinite { what: "norl representation loss".into(), step: self.st.updates });
         }
         let st = &mut self.st;
-        step_pair(self.cfg.parallel, (&mut st.f, &mut st.phi), (&mut st.f_opt, &mut st.phi_opt));
+        step_pair(self.cfg.predictor.parallel, (&mut st.f, &mut st.phi), (&mut st.f_opt, &mut st.phi_opt));
         self.st.updates += 1;
         metrics.record("repr/loss", loss as f64);
         Ok(())
@@ -894,9 +905,12 @@ mod tests {
                 4,
                 NorlConfig {
                     variant: NorlVariant::Paper,
-                    parallel,
-                    f_hidden: vec![32],
-                    phi_hidden: vec![32],
+                    predictor: PredictorConfig {
+                        parallel,
+                        f_hidden: vec![32],
+                        phi_hidden: vec![32],
+                        ..Default::default()
+                    },
                     ..Default::default()
                 },
             );
@@ -936,8 +950,11 @@ mod tests {
                     partition: Auto::Value(Partition::Batch),
                     horizon: Auto::Value(Horizon::Sampled),
                     partition_targets: targets,
-                    f_hidden: vec![16],
-                    phi_hidden: vec![16],
+                    predictor: PredictorConfig {
+                        f_hidden: vec![16],
+                        phi_hidden: vec![16],
+                        ..Default::default()
+                    },
                     ..Default::default()
                 },
             );
@@ -977,8 +994,7 @@ mod tests {
                 partition: partition.map_or(Auto::AUTO, Auto::Value),
                 horizon: horizon.map_or(Auto::AUTO, Auto::Value),
                 memory_size: 16,
-                f_hidden: vec![16],
-                phi_hidden: vec![16],
+                predictor: PredictorConfig { f_hidden: vec![16], phi_hidden: vec![16], ..Default::default() },
                 ..Default::default()
             },
         );
@@ -1044,7 +1060,7 @@ mod tests {
             for j in 0..2 {
                 z[j] = n.psi[i * 2 + j] - n.e2[(i - 1) * 2 + j];
             }
-            neg += distance(&z, n.cfg.tau, n.cfg.kappa, &mut g);
+            neg += distance(&z, n.cfg.predictor.tau, n.cfg.predictor.kappa, &mut g);
         }
         close / (neg / (held.len - 1) as f32)
     }
@@ -1066,7 +1082,7 @@ mod tests {
                     for (k, zk) in z.iter_mut().enumerate() {
                         *zk = n.psi[i * 2 + k] - n.e2[j * 2 + k];
                     }
-                    distance(&z, n.cfg.tau, n.cfg.kappa, &mut g) as f64
+                    distance(&z, n.cfg.predictor.tau, n.cfg.predictor.kappa, &mut g) as f64
                 })
                 .collect();
             let m = d.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -1079,7 +1095,7 @@ mod tests {
     /// With φ ≡ 0 (ψ = f(s_t)), g = 0 and a memory whose rows all equal v, eq. 18 reduces to
     /// r = −w_k·D(f(s_t) − v): L = −D(ψ − v) and the goal and prediction terms cancel.
     #[test]
-    fn eq13_reward_has_its_known_value() {
+    fn eq18_reward_has_its_known_value() {
         let mut rng = Rng::seed_from_u64(8);
         let mut n = norl(
             &mut rng,
@@ -1091,7 +1107,7 @@ mod tests {
                 ..Default::default()
             },
         );
-        assert!(n.segment_rewards());
+        assert!(n.segment_reward().is_some());
         n.st.phi.params.fill(0.0);
         for p in n.st.f.params.iter_mut() {
             *p = rng.gen_range(-0.5..0.5);
@@ -1120,7 +1136,7 @@ mod tests {
         n.segment_low_reward(&b, &k, &mut r2);
         assert!(r2[0] >= r[0], "{} < {}", r2[0], r[0]);
         // The reference variant keeps the per-step reward.
-        assert!(!norl(&mut rng, 3, NorlConfig::default()).segment_rewards());
+        assert!(norl(&mut rng, 3, NorlConfig::default()).segment_reward().is_none());
     }
 
     #[test]
@@ -1150,7 +1166,15 @@ mod tests {
     fn learns_the_hidden_xy(variant: NorlVariant) {
         let mut rng = Rng::seed_from_u64(4);
         let (updates, lr) = (2000, 1e-3);
-        let mut n = norl(&mut rng, 10, NorlConfig { lr, variant, ..Default::default() });
+        let mut n = norl(
+            &mut rng,
+            10,
+            NorlConfig {
+                variant,
+                predictor: PredictorConfig { lr, ..Default::default() },
+                ..Default::default()
+            },
+        );
         let (held, held_xy) = segments(500, 10, &mut rng);
         let raw = affine_r2_raw(&held.start, &held_xy);
         let mut f = vec![0.0; 1000];

@@ -330,8 +330,8 @@ impl RepresentationLearner for Vae {
     fn goal_space(&self) -> &BoxSpace {
         &self.space
     }
-    fn hints(&self) -> AgentHints {
-        self.hints
+    fn agent_hints(&self) -> Option<AgentHints> {
+        Some(self.hints)
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         encode_mean(&self.st.stats, &mut self.st.enc, &mut self.x, obs, rows, out);
