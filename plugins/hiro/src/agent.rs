@@ -3,7 +3,7 @@
 //! are relabelled off-policy.
 
 use crate::relabel::{Relabel, RelabelScratch, relabel_goals};
-use crate::td3::{CriticAction, DelayedActor, Prefix, Td3, Td3Settings};
+use crate::td3::{CriticAction, DelayedActor, Prefix, Td3, Td3Batch, Td3Settings};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
 use goalspace_core::{
     Agent, AgentHints, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig,
@@ -199,7 +199,7 @@ struct Episode {
 
 /// Everything a checkpoint must hold.
 #[derive(Clone, Serialize, Deserialize)]
-struct Persist {
+struct Saved {
     low: Td3,
     meta: Td3,
     low_replay: TransitionReplay,
@@ -209,11 +209,11 @@ struct Persist {
 
 #[derive(Default)]
 struct Scratch {
-    tb: TransitionBatch,
-    sb: SegmentBatch,
-    rb: SegmentBatch,
-    f_s: Vec<f32>,
-    f_s2: Vec<f32>,
+    low_batch: TransitionBatch,
+    meta_batch: SegmentBatch,
+    repr_batch: SegmentBatch,
+    f_obs: Vec<f32>,
+    f_next: Vec<f32>,
     reward: Vec<f32>,
     goals: Vec<f32>,
     relabel: RelabelScratch,
@@ -226,8 +226,8 @@ struct Scratch {
     meta_grad: Vec<f32>,
     d_f: Vec<f32>,
     /// Eq. 18: the segments the low level learns from, the step of each, f(s_t), continuation.
-    lb: SegmentBatch,
-    ks: Vec<usize>,
+    low_segments: SegmentBatch,
+    low_steps: Vec<usize>,
     f_start: Vec<f32>,
     not_done: Vec<f32>,
     workspaces: [goalspace_core::nn::Workspace; 2],
@@ -242,9 +242,9 @@ pub struct Hiro {
     meta_explore_std: f32,
     /// What the meta networks see: the observation, or f(s) (E2E).
     meta_input: MetaInput,
-    p: Persist,
+    saved: Saved,
     eval: Episode,
-    sc: Scratch,
+    scratch: Scratch,
     /// Training segments finished since the last update: Σ‖g₀‖, Σ‖f(s₀) + g₀ − f(s_c)‖, count
     /// (how close the low level gets to its subgoals; reported as `low/subgoal_*`).
     subgoal_acc: (f64, f64, u32),
@@ -327,7 +327,7 @@ impl Hiro {
             rng,
         );
         (low.parallel, meta.parallel) = (cfg.parallel, cfg.parallel);
-        let p = Persist {
+        let saved = Saved {
             low,
             meta,
             low_replay: TransitionReplay::new(od, ad, gd, cfg.buffer_size),
@@ -342,9 +342,9 @@ impl Hiro {
             goal_dim: gd,
             goal_space,
             action_space: env.action.clone(),
-            p,
+            saved,
             eval: Episode::default(),
-            sc: Scratch::default(),
+            scratch: Scratch::default(),
             subgoal_acc: (0.0, 0.0, 0),
         })
     }
@@ -356,65 +356,188 @@ impl Hiro {
         self.meta_explore_std
     }
     pub fn low_replay_len(&self) -> usize {
-        self.p.low_replay.len()
+        self.saved.low_replay.len()
     }
     pub fn meta_replay_len(&self) -> usize {
-        self.p.meta_replay.len()
+        self.saved.meta_replay.len()
     }
     /// Draw `n` segments from the meta replay (benchmarks, offline fitting).
     pub fn sample_segments(&self, n: usize, rng: &mut Rng, out: &mut SegmentBatch) {
-        self.p.meta_replay.sample(n, rng, out);
+        self.saved.meta_replay.sample(n, rng, out);
     }
 
     /// Number of c-step segments the meta replay holds.
     pub fn segments_len(&self) -> usize {
-        self.p.meta_replay.len()
+        self.saved.meta_replay.len()
     }
 
     fn episode(&mut self, mode: Mode) -> &mut Episode {
         match mode {
-            Mode::Train => &mut self.p.train,
+            Mode::Train => &mut self.saved.train,
             Mode::Eval => &mut self.eval,
         }
     }
 
-    /// The low-level batch cut from c-step segments (the paper's eq. 18) into `sc.tb`, `sc.reward`
-    /// and `sc.not_done`: step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the
+    /// The step joins the training segment in progress (its states, actions and scaled reward).
+    fn record(&mut self, st: &StepRecord) {
+        let ep = &mut self.saved.train;
+        if ep.seg_active {
+            ep.seg_states.extend_from_slice(st.obs);
+            ep.seg_actions.extend_from_slice(st.action);
+            ep.seg_reward += self.cfg.meta_reward_scale * st.task_reward;
+            ep.seg_len += 1;
+        }
+    }
+
+    /// g = π_meta(s′, G), with exploration noise in training, clipped to the goal space
+    /// (reference §2, §5).
+    fn choose_goal(
+        &mut self,
+        mode: Mode,
+        st: &StepRecord,
+        repr: &mut dyn RepresentationLearner,
+        rng: &mut Rng,
+        goal: &mut [f32],
+    ) {
+        let (obs_dim, goal_dim) = (self.obs_dim, self.goal_dim);
+        let scratch = &mut self.scratch;
+        let meta_in = meta_obs(
+            self.meta_input,
+            repr,
+            st.next_obs,
+            1,
+            obs_dim,
+            goal_dim,
+            &mut scratch.meta_f,
+            &mut scratch.meta_start,
+        );
+        self.saved.meta.act_into(meta_in, st.next_task_goal, 1, goal);
+        if mode == Mode::Train {
+            for g in goal.iter_mut() {
+                *g += self.meta_explore_std * goalspace_core::normal(rng);
+            }
+        }
+        self.goal_space.clip(goal);
+    }
+
+    /// A training segment of c steps ends where a new goal is chosen: it goes to the meta replay
+    /// (with how close its low level came to the goal), and the next one starts at s′ with `goal`.
+    fn finish_segment(&mut self, st: &StepRecord, repr: &mut dyn RepresentationLearner, goal: &[f32]) {
+        let (obs_dim, goal_dim) = (self.obs_dim, self.goal_dim);
+        let ep = &mut self.saved.train;
+        if ep.seg_active && ep.seg_len == self.cfg.meta_period {
+            let scratch = &mut self.scratch;
+            scratch.pair.clear();
+            scratch.pair.extend_from_slice(&ep.seg_start[..obs_dim]);
+            scratch.pair.extend_from_slice(&st.next_obs[..obs_dim]);
+            scratch.f_pair.resize(2 * goal_dim, 0.0);
+            repr.encode(&scratch.pair, 2, &mut scratch.f_pair);
+            let (mut initial, mut last) = (0.0f64, 0.0f64);
+            for k in 0..goal_dim {
+                let g = ep.seg_goal[k] as f64;
+                initial += g * g;
+                let r = g + (scratch.f_pair[k] - scratch.f_pair[goal_dim + k]) as f64;
+                last += r * r;
+            }
+            self.subgoal_acc.0 += initial.sqrt();
+            self.subgoal_acc.1 += last.sqrt();
+            self.subgoal_acc.2 += 1;
+            self.saved.meta_replay.push(&Segment {
+                start: &ep.seg_start,
+                goal: &ep.seg_goal,
+                reward: ep.seg_reward,
+                end: st.next_obs,
+                states: &ep.seg_states,
+                actions: &ep.seg_actions,
+                task_goal: &ep.seg_task_goal,
+                next_task_goal: st.next_task_goal,
+            });
+        }
+        ep.seg_active = true;
+        ep.seg_len = 0;
+        ep.seg_reward = 0.0;
+        ep.seg_start.clear();
+        ep.seg_start.extend_from_slice(st.next_obs);
+        ep.seg_goal.clear();
+        ep.seg_goal.extend_from_slice(goal);
+        ep.seg_task_goal.clear();
+        ep.seg_task_goal.extend_from_slice(st.next_task_goal);
+        ep.seg_states.clear();
+        ep.seg_actions.clear();
+    }
+
+    /// Between choices the goal keeps its target: g′ = g + f(s) − f(s′) (reference §2).
+    fn transition_goal(
+        &mut self,
+        mode: Mode,
+        st: &StepRecord,
+        repr: &mut dyn RepresentationLearner,
+        next_goal: &mut [f32],
+    ) {
+        let (obs_dim, goal_dim) = (self.obs_dim, self.goal_dim);
+        let scratch = &mut self.scratch;
+        scratch.pair.clear();
+        scratch.pair.extend_from_slice(&st.obs[..obs_dim]);
+        scratch.pair.extend_from_slice(&st.next_obs[..obs_dim]);
+        scratch.f_pair.resize(2 * goal_dim, 0.0);
+        repr.encode(&scratch.pair, 2, &mut scratch.f_pair);
+        let goal = match mode {
+            Mode::Train => &self.saved.train.goal,
+            Mode::Eval => &self.eval.goal,
+        };
+        goalspace_core::goal_transition(
+            goal,
+            &scratch.f_pair[..goal_dim],
+            &scratch.f_pair[goal_dim..],
+            next_goal,
+        );
+    }
+
+    /// The low-level batch cut from c-step segments (the paper's eq. 18) into `scratch.low_batch`, `scratch.reward`
+    /// and `scratch.not_done`: step k uniform in 1..=c, goals g_k = g + f(s_t) − f(s_{t+k}) with the
     /// current f, the learner's reward, and the transition into k = c terminal (§4.2: one segment
     /// is the low level's episode).
     fn low_batch_from_segments(&mut self, repr: &mut dyn RepresentationLearner, rng: &mut Rng) {
-        let (n, gd, c) = (self.cfg.batch_size, self.goal_dim, self.cfg.meta_period);
-        let sc = &mut self.sc;
-        self.p.meta_replay.sample(n, rng, &mut sc.lb);
-        let (lb, tb) = (&sc.lb, &mut sc.tb);
-        let ad = lb.action_dim;
-        sc.ks.clear();
-        sc.ks.extend((0..n).map(|_| rand::Rng::gen_range(rng, 1..=c)));
-        for v in [&mut tb.obs, &mut tb.next_obs, &mut tb.action, &mut tb.goal, &mut tb.next_goal] {
+        let (rows, goal_dim, period) = (self.cfg.batch_size, self.goal_dim, self.cfg.meta_period);
+        let scratch = &mut self.scratch;
+        self.saved.meta_replay.sample(rows, rng, &mut scratch.low_segments);
+        let (low_segments, low_batch) = (&scratch.low_segments, &mut scratch.low_batch);
+        let action_dim = low_segments.action_dim;
+        scratch.low_steps.clear();
+        scratch.low_steps.extend((0..rows).map(|_| rand::Rng::gen_range(rng, 1..=period)));
+        for v in [
+            &mut low_batch.obs,
+            &mut low_batch.next_obs,
+            &mut low_batch.action,
+            &mut low_batch.goal,
+            &mut low_batch.next_goal,
+        ] {
             v.clear();
         }
-        sc.not_done.clear();
-        for (b, &k) in sc.ks.iter().enumerate() {
-            tb.obs.extend_from_slice(lb.state_at(b, k - 1));
-            tb.next_obs.extend_from_slice(lb.state_at(b, k));
-            tb.action.extend_from_slice(&lb.actions[(b * c + k - 1) * ad..(b * c + k) * ad]);
-            sc.not_done.push(if k == c { 0.0 } else { 1.0 });
+        scratch.not_done.clear();
+        for (seg, &k) in scratch.low_steps.iter().enumerate() {
+            low_batch.obs.extend_from_slice(low_segments.state_at(seg, k - 1));
+            low_batch.next_obs.extend_from_slice(low_segments.state_at(seg, k));
+            low_batch.action.extend_from_slice(
+                &low_segments.actions[(seg * period + k - 1) * action_dim..(seg * period + k) * action_dim],
+            );
+            scratch.not_done.push(if k == period { 0.0 } else { 1.0 });
         }
-        tb.len = n;
-        for v in [&mut sc.f_start, &mut sc.f_s, &mut sc.f_s2] {
-            v.resize(n * gd, 0.0);
+        low_batch.len = rows;
+        for v in [&mut scratch.f_start, &mut scratch.f_obs, &mut scratch.f_next] {
+            v.resize(rows * goal_dim, 0.0);
         }
-        repr.encode(&lb.start, n, &mut sc.f_start);
-        repr.encode(&tb.obs, n, &mut sc.f_s);
-        repr.encode(&tb.next_obs, n, &mut sc.f_s2);
-        for i in 0..n * gd {
-            let target = lb.goal[i] + sc.f_start[i];
-            tb.goal.push(target - sc.f_s[i]);
-            tb.next_goal.push(target - sc.f_s2[i]);
+        repr.encode(&low_segments.start, rows, &mut scratch.f_start);
+        repr.encode(&low_batch.obs, rows, &mut scratch.f_obs);
+        repr.encode(&low_batch.next_obs, rows, &mut scratch.f_next);
+        for i in 0..rows * goal_dim {
+            let target = low_segments.goal[i] + scratch.f_start[i];
+            low_batch.goal.push(target - scratch.f_obs[i]);
+            low_batch.next_goal.push(target - scratch.f_next[i]);
         }
-        sc.reward.resize(n, 0.0);
+        scratch.reward.resize(rows, 0.0);
         if let Some(r) = repr.segment_reward() {
-            r.segment_low_reward(lb, &sc.ks, &mut sc.reward);
+            r.segment_low_reward(low_segments, &scratch.low_steps, &mut scratch.reward);
         }
     }
 
@@ -423,39 +546,49 @@ impl Hiro {
         &mut self,
         repr: &mut dyn RepresentationLearner,
         rng: &mut Rng,
-        m: &mut dyn MetricSink,
+        metrics: &mut dyn MetricSink,
     ) -> f64 {
-        let (n, gd) = (self.cfg.batch_size, self.goal_dim);
+        let (rows, goal_dim) = (self.cfg.batch_size, self.goal_dim);
         let segments = repr.segment_reward().is_some();
         if segments {
-            if self.p.meta_replay.is_empty() {
+            if self.saved.meta_replay.is_empty() {
                 return 0.0;
             }
             self.low_batch_from_segments(repr, rng);
         } else {
-            let sc = &mut self.sc;
-            self.p.low_replay.sample(n, rng, &mut sc.tb);
-            sc.f_s.resize(n * gd, 0.0);
-            sc.f_s2.resize(n * gd, 0.0);
-            repr.encode(&sc.tb.obs, n, &mut sc.f_s);
-            repr.encode(&sc.tb.next_obs, n, &mut sc.f_s2);
-            sc.reward.resize(n, 0.0);
+            let scratch = &mut self.scratch;
+            self.saved.low_replay.sample(rows, rng, &mut scratch.low_batch);
+            scratch.f_obs.resize(rows * goal_dim, 0.0);
+            scratch.f_next.resize(rows * goal_dim, 0.0);
+            repr.encode(&scratch.low_batch.obs, rows, &mut scratch.f_obs);
+            repr.encode(&scratch.low_batch.next_obs, rows, &mut scratch.f_next);
+            scratch.reward.resize(rows, 0.0);
             // The low-level reward is recomputed at training time with the current f (reference §3.4).
-            goalspace_core::negative_distance_reward(gd, &sc.f_s, &sc.tb.goal, &sc.f_s2, n, &mut sc.reward);
+            goalspace_core::negative_distance_reward(
+                goal_dim,
+                &scratch.f_obs,
+                &scratch.low_batch.goal,
+                &scratch.f_next,
+                rows,
+                &mut scratch.reward,
+            );
         }
-        let sc = &self.sc;
-        m.record("low/reward", sc.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
-        let tb = &sc.tb;
-        let mut sink = Tap { inner: m, last: 0.0, key: "low/critic_loss" };
-        self.p.low.update(
-            &tb.obs,
-            &tb.goal,
-            &tb.action,
-            &sc.reward,
-            &tb.next_obs,
-            &tb.next_goal,
-            segments.then_some(&sc.not_done[..]),
-            n,
+        let scratch = &self.scratch;
+        metrics.record("low/reward", scratch.reward.iter().map(|v| *v as f64).sum::<f64>() / rows as f64);
+        let low_batch = &scratch.low_batch;
+        let mut sink = Tap { inner: metrics, last: 0.0, key: "low/critic_loss" };
+        let batch = Td3Batch {
+            obs: &low_batch.obs,
+            cond: &low_batch.goal,
+            action: &low_batch.action,
+            reward: &scratch.reward,
+            next_obs: &low_batch.next_obs,
+            next_cond: &low_batch.next_goal,
+            not_done: segments.then_some(&scratch.not_done[..]),
+            rows,
+        };
+        self.saved.low.update(
+            &batch,
             rng,
             &mut sink,
             Prefix { critic_loss: "low/critic_loss", actor_loss: "low/actor_loss", q: "low/q" },
@@ -471,15 +604,15 @@ impl Hiro {
         &mut self,
         repr: &mut dyn RepresentationLearner,
         rng: &mut Rng,
-        m: &mut dyn MetricSink,
+        metrics: &mut dyn MetricSink,
     ) -> Result<f64> {
-        let n = self.cfg.batch_size;
-        let (gd, od) = (self.goal_dim, self.obs_dim);
-        let Self { p, sc, cfg, goal_space, action_space, meta_input, .. } = self;
-        p.meta_replay.sample(n, rng, &mut sc.sb);
-        sc.goals.resize(n * gd, 0.0);
+        let rows = self.cfg.batch_size;
+        let (goal_dim, obs_dim) = (self.goal_dim, self.obs_dim);
+        let Self { saved, scratch, cfg, goal_space, action_space, meta_input, .. } = self;
+        saved.meta_replay.sample(rows, rng, &mut scratch.meta_batch);
+        scratch.goals.resize(rows * goal_dim, 0.0);
         match cfg.relabel {
-            RelabelMode::None => sc.goals.copy_from_slice(&sc.sb.goal),
+            RelabelMode::None => scratch.goals.copy_from_slice(&scratch.meta_batch.goal),
             RelabelMode::Hiro => {
                 let r = Relabel {
                     candidates: cfg.relabel_candidates,
@@ -487,70 +620,98 @@ impl Hiro {
                     goal_space,
                     action_space,
                 };
-                let actor = &p.low.actor;
-                let (ws, parallel) = (&mut sc.workspaces, cfg.parallel);
+                let actor = &saved.low.actor;
+                let (ws, parallel) = (&mut scratch.workspaces, cfg.parallel);
                 let kept = relabel_goals(
                     &r,
-                    &sc.sb,
+                    &scratch.meta_batch,
                     &mut |o, rows, out| repr.encode(o, rows, out),
                     &mut |x, rows, out| {
                         // The candidates' forward pass dominates a meta update: split its rows
                         // over two threads, in chunks whose activations stay in L2.
                         let (w1, w2) = ws.split_at_mut(1);
-                        let h = if parallel { rows / 2 } else { rows };
+                        let half = if parallel { rows / 2 } else { rows };
                         let (ad, id) = (actor.output_dim(), actor.input_dim());
-                        let (o1, o2) = out.split_at_mut(h * ad);
-                        let (x1, x2) = x.split_at(h * id);
-                        let chunked =
-                            |w: &mut goalspace_core::nn::Workspace, x: &[f32], o: &mut [f32], n: usize| {
-                                for start in (0..n).step_by(RELABEL_CHUNK) {
-                                    let m = RELABEL_CHUNK.min(n - start);
-                                    let y = actor.forward_with(w, &x[start * id..(start + m) * id], None, m);
-                                    o[start * ad..(start + m) * ad].copy_from_slice(y);
-                                }
-                            };
+                        let (o1, o2) = out.split_at_mut(half * ad);
+                        let (x1, x2) = x.split_at(half * id);
+                        let chunked = |workspace: &mut goalspace_core::nn::Workspace,
+                                       x: &[f32],
+                                       o: &mut [f32],
+                                       rows: usize| {
+                            for start in (0..rows).step_by(RELABEL_CHUNK) {
+                                let chunk = RELABEL_CHUNK.min(rows - start);
+                                let y = actor.forward_with(
+                                    workspace,
+                                    &x[start * id..(start + chunk) * id],
+                                    None,
+                                    chunk,
+                                );
+                                o[start * ad..(start + chunk) * ad].copy_from_slice(y);
+                            }
+                        };
                         crate::td3::both(
                             parallel,
-                            || chunked(&mut w1[0], x1, o1, h),
-                            || chunked(&mut w2[0], x2, o2, rows - h),
+                            || chunked(&mut w1[0], x1, o1, half),
+                            || chunked(&mut w2[0], x2, o2, rows - half),
                         );
                     },
                     rng,
-                    &mut sc.relabel,
-                    &mut sc.goals,
+                    &mut scratch.relabel,
+                    &mut scratch.goals,
                 );
-                m.record("meta/relabel_kept_original", kept as f64 / n as f64);
+                metrics.record("meta/relabel_kept_original", kept as f64 / rows as f64);
             }
         }
-        let sb = &sc.sb;
-        m.record("meta/reward", sb.reward.iter().map(|v| *v as f64).sum::<f64>() / n as f64);
+        let meta_batch = &scratch.meta_batch;
+        metrics.record("meta/reward", meta_batch.reward.iter().map(|v| *v as f64).sum::<f64>() / rows as f64);
         let e2e = *meta_input != MetaInput::Observation;
-        let start = meta_obs(*meta_input, repr, &sb.start, n, od, gd, &mut sc.meta_f, &mut sc.meta_start);
-        let end = meta_obs(*meta_input, repr, &sb.end, n, od, gd, &mut sc.meta_f, &mut sc.meta_end);
-        let mut sink = Tap { inner: m, last: 0.0, key: "meta/critic_loss" };
-        p.meta.update(
-            start,
-            &sb.task_goal,
-            &sc.goals,
-            &sb.reward,
-            end,
-            &sb.next_task_goal,
-            None,
-            n,
+        let start = meta_obs(
+            *meta_input,
+            repr,
+            &meta_batch.start,
+            rows,
+            obs_dim,
+            goal_dim,
+            &mut scratch.meta_f,
+            &mut scratch.meta_start,
+        );
+        let end = meta_obs(
+            *meta_input,
+            repr,
+            &meta_batch.end,
+            rows,
+            obs_dim,
+            goal_dim,
+            &mut scratch.meta_f,
+            &mut scratch.meta_end,
+        );
+        let mut sink = Tap { inner: metrics, last: 0.0, key: "meta/critic_loss" };
+        let batch = Td3Batch {
+            obs: start,
+            cond: &meta_batch.task_goal,
+            action: &scratch.goals,
+            reward: &meta_batch.reward,
+            next_obs: end,
+            next_cond: &meta_batch.next_task_goal,
+            not_done: None,
+            rows,
+        };
+        saved.meta.update(
+            &batch,
             rng,
             &mut sink,
             Prefix { critic_loss: "meta/critic_loss", actor_loss: "meta/actor_loss", q: "meta/q" },
-            if e2e { Some(&mut sc.meta_grad) } else { None },
+            if e2e { Some(&mut scratch.meta_grad) } else { None },
         );
         let loss = sink.last;
         if e2e && loss.is_finite() {
-            let w = p.meta.obs_dim;
-            sc.d_f.clear();
-            for r in 0..n {
-                sc.d_f.extend_from_slice(&sc.meta_grad[r * w..r * w + gd]);
+            let width = saved.meta.obs_dim;
+            scratch.d_f.clear();
+            for r in 0..rows {
+                scratch.d_f.extend_from_slice(&scratch.meta_grad[r * width..r * width + goal_dim]);
             }
             if let Some(e) = repr.end_to_end() {
-                e.apply_goal_gradient(&sb.start, n, &sc.d_f, m)?;
+                e.apply_goal_gradient(&meta_batch.start, rows, &scratch.d_f, metrics)?;
             }
         }
         Ok(loss)
@@ -622,8 +783,8 @@ impl UpdateParts for Hiro {
                 self.update_low(repr, rng, m);
             }
             Some("representation update") => {
-                self.p.meta_replay.sample(self.cfg.repr_batch_size, rng, &mut self.sc.rb);
-                repr.update(&self.sc.rb, rng, m)?;
+                self.saved.meta_replay.sample(self.cfg.repr_batch_size, rng, &mut self.scratch.repr_batch);
+                repr.update(&self.scratch.repr_batch, rng, m)?;
             }
             Some(_) => {
                 self.update_meta(repr, rng, m)?;
@@ -635,8 +796,8 @@ impl UpdateParts for Hiro {
 
     fn replay(&self) -> Vec<(&'static str, usize, usize)> {
         vec![
-            ("low-level transitions", self.p.low_replay.len(), self.cfg.buffer_size),
-            ("meta segments", self.p.meta_replay.len(), self.cfg.buffer_size),
+            ("low-level transitions", self.saved.low_replay.len(), self.cfg.buffer_size),
+            ("meta segments", self.saved.meta_replay.len(), self.cfg.buffer_size),
         ]
     }
 }
@@ -663,10 +824,10 @@ impl Agent for Hiro {
         action: &mut [f32],
     ) {
         let goal = match mode {
-            Mode::Train => &self.p.train.goal,
+            Mode::Train => &self.saved.train.goal,
             Mode::Eval => &self.eval.goal,
         };
-        self.p.low.act_into(obs, goal, 1, action);
+        self.saved.low.act_into(obs, goal, 1, action);
         if mode == Mode::Train {
             for a in action.iter_mut() {
                 *a += self.cfg.low_explore_std * goalspace_core::normal(rng);
@@ -675,97 +836,34 @@ impl Agent for Hiro {
         }
     }
 
+    /// Algorithm 1's bookkeeping after one env step: the training segment records it; every c
+    /// steps the high level chooses a new goal (and a finished segment goes to the meta
+    /// replay), otherwise the goal follows the state; the low-level transition goes to its
+    /// replay with both goals.
     fn observe(&mut self, mode: Mode, st: &StepRecord, repr: &mut dyn RepresentationLearner, rng: &mut Rng) {
-        let (c, gd, od) = (self.cfg.meta_period as u64, self.goal_dim, self.obs_dim);
-        let scale = self.cfg.meta_reward_scale;
         let train = mode == Mode::Train;
-        let mut new_goal = std::mem::take(&mut self.sc.goals);
-        new_goal.resize(gd, 0.0);
-        let t = self.episode(mode).t;
+        let mut next_goal = std::mem::take(&mut self.scratch.goals);
+        next_goal.resize(self.goal_dim, 0.0);
         if train {
-            let ep = &mut self.p.train;
-            if ep.seg_active {
-                ep.seg_states.extend_from_slice(st.obs);
-                ep.seg_actions.extend_from_slice(st.action);
-                ep.seg_reward += scale * st.task_reward;
-                ep.seg_len += 1;
-            }
+            self.record(st);
         }
-        if t.is_multiple_of(c) {
+        if self.episode(mode).t.is_multiple_of(self.cfg.meta_period as u64) {
             // A new subgoal from the state reached after this step (reference §2 timeline).
-            let sc = &mut self.sc;
-            let mi =
-                meta_obs(self.meta_input, repr, st.next_obs, 1, od, gd, &mut sc.meta_f, &mut sc.meta_start);
-            self.p.meta.act_into(mi, st.next_task_goal, 1, &mut new_goal);
+            self.choose_goal(mode, st, repr, rng, &mut next_goal);
             if train {
-                for g in new_goal.iter_mut() {
-                    *g += self.meta_explore_std * goalspace_core::normal(rng);
-                }
-            }
-            self.goal_space.clip(&mut new_goal);
-            if train {
-                let ep = &mut self.p.train;
-                if ep.seg_active && ep.seg_len == c as usize {
-                    let sc = &mut self.sc;
-                    sc.pair.clear();
-                    sc.pair.extend_from_slice(&ep.seg_start[..od]);
-                    sc.pair.extend_from_slice(&st.next_obs[..od]);
-                    sc.f_pair.resize(2 * gd, 0.0);
-                    repr.encode(&sc.pair, 2, &mut sc.f_pair);
-                    let (mut d0, mut d1) = (0.0f64, 0.0f64);
-                    for k in 0..gd {
-                        let g = ep.seg_goal[k] as f64;
-                        d0 += g * g;
-                        let r = g + (sc.f_pair[k] - sc.f_pair[gd + k]) as f64;
-                        d1 += r * r;
-                    }
-                    self.subgoal_acc.0 += d0.sqrt();
-                    self.subgoal_acc.1 += d1.sqrt();
-                    self.subgoal_acc.2 += 1;
-                    self.p.meta_replay.push(&Segment {
-                        start: &ep.seg_start,
-                        goal: &ep.seg_goal,
-                        reward: ep.seg_reward,
-                        end: st.next_obs,
-                        states: &ep.seg_states,
-                        actions: &ep.seg_actions,
-                        task_goal: &ep.seg_task_goal,
-                        next_task_goal: st.next_task_goal,
-                    });
-                }
-                ep.seg_active = true;
-                ep.seg_len = 0;
-                ep.seg_reward = 0.0;
-                ep.seg_start.clear();
-                ep.seg_start.extend_from_slice(st.next_obs);
-                ep.seg_goal.clear();
-                ep.seg_goal.extend_from_slice(&new_goal);
-                ep.seg_task_goal.clear();
-                ep.seg_task_goal.extend_from_slice(st.next_task_goal);
-                ep.seg_states.clear();
-                ep.seg_actions.clear();
+                self.finish_segment(st, repr, &next_goal);
             }
         } else {
-            let sc = &mut self.sc;
-            sc.pair.clear();
-            sc.pair.extend_from_slice(&st.obs[..od]);
-            sc.pair.extend_from_slice(&st.next_obs[..od]);
-            sc.f_pair.resize(2 * gd, 0.0);
-            repr.encode(&sc.pair, 2, &mut sc.f_pair);
-            let goal = match mode {
-                Mode::Train => &self.p.train.goal,
-                Mode::Eval => &self.eval.goal,
-            };
-            goalspace_core::goal_transition(goal, &sc.f_pair[..gd], &sc.f_pair[gd..], &mut new_goal);
+            self.transition_goal(mode, st, repr, &mut next_goal);
         }
         if train {
-            let ep = &self.p.train;
-            self.p.low_replay.push(st.obs, st.action, st.next_obs, &ep.goal, &new_goal);
+            let ep = &self.saved.train;
+            self.saved.low_replay.push(st.obs, st.action, st.next_obs, &ep.goal, &next_goal);
         }
         let ep = self.episode(mode);
-        std::mem::swap(&mut ep.goal, &mut new_goal);
+        std::mem::swap(&mut ep.goal, &mut next_goal);
         ep.t += 1;
-        self.sc.goals = new_goal;
+        self.scratch.goals = next_goal;
     }
 
     fn update(
@@ -773,27 +871,27 @@ impl Agent for Hiro {
         env_steps: u64,
         repr: &mut dyn RepresentationLearner,
         rng: &mut Rng,
-        m: &mut dyn MetricSink,
+        metrics: &mut dyn MetricSink,
     ) -> Result<()> {
         if self.subgoal_acc.2 > 0 {
-            let (d0, d1, n) = std::mem::take(&mut self.subgoal_acc);
-            m.record("low/subgoal_initial_distance", d0 / n as f64);
-            m.record("low/subgoal_final_distance", d1 / n as f64);
+            let (initial, last, segments) = std::mem::take(&mut self.subgoal_acc);
+            metrics.record("low/subgoal_initial_distance", initial / segments as f64);
+            metrics.record("low/subgoal_final_distance", last / segments as f64);
         }
-        if env_steps <= self.cfg.warmup_steps || self.p.low_replay.is_empty() {
+        if env_steps <= self.cfg.warmup_steps || self.saved.low_replay.is_empty() {
             return Ok(());
         }
-        let loss = self.update_low(repr, rng, m);
+        let loss = self.update_low(repr, rng, metrics);
         if !loss.is_finite() {
             return Err(Error::NonFinite { what: "low-level critic loss".into(), step: env_steps });
         }
-        if repr.trainable() && !self.p.meta_replay.is_empty() {
-            let n = self.cfg.repr_batch_size;
-            self.p.meta_replay.sample(n, rng, &mut self.sc.rb);
-            repr.update(&self.sc.rb, rng, m)?;
+        if repr.trainable() && !self.saved.meta_replay.is_empty() {
+            let rows = self.cfg.repr_batch_size;
+            self.saved.meta_replay.sample(rows, rng, &mut self.scratch.repr_batch);
+            repr.update(&self.scratch.repr_batch, rng, metrics)?;
         }
-        if env_steps.is_multiple_of(self.cfg.meta_update_every) && !self.p.meta_replay.is_empty() {
-            let loss = self.update_meta(repr, rng, m)?;
+        if env_steps.is_multiple_of(self.cfg.meta_update_every) && !self.saved.meta_replay.is_empty() {
+            let loss = self.update_meta(repr, rng, metrics)?;
             if !loss.is_finite() {
                 return Err(Error::NonFinite { what: "meta critic loss".into(), step: env_steps });
             }
@@ -803,7 +901,7 @@ impl Agent for Hiro {
 
     fn low_goal(&self, mode: Mode) -> &[f32] {
         match mode {
-            Mode::Train => &self.p.train.goal,
+            Mode::Train => &self.saved.train.goal,
             Mode::Eval => &self.eval.goal,
         }
     }
@@ -813,7 +911,7 @@ impl Agent for Hiro {
     }
 
     fn act_toward(&mut self, obs: &[f32], goal: &[f32], action: &mut [f32]) -> bool {
-        self.p.low.act_into(obs, goal, 1, action);
+        self.saved.low.act_into(obs, goal, 1, action);
         true
     }
 
@@ -822,27 +920,27 @@ impl Agent for Hiro {
     }
 
     fn sample_segments(&self, n: usize, rng: &mut Rng, out: &mut SegmentBatch) -> bool {
-        if self.p.meta_replay.is_empty() {
+        if self.saved.meta_replay.is_empty() {
             return false;
         }
-        self.p.meta_replay.sample(n, rng, out);
+        self.saved.meta_replay.sample(n, rng, out);
         true
     }
 
     fn save(&self) -> Vec<u8> {
-        goalspace_core::to_bytes(&self.p)
+        goalspace_core::to_bytes(&self.saved)
     }
 
     fn load(&mut self, bytes: &[u8]) -> Result<()> {
-        let p: Persist = goalspace_core::from_bytes(bytes, "hiro agent")?;
+        let p: Saved = goalspace_core::from_bytes(bytes, "hiro agent")?;
         let same = |a: &Td3, b: &Td3| a.actor.spec == b.actor.spec && a.critic1.spec == b.critic1.spec;
-        if !same(&p.low, &self.p.low) || !same(&p.meta, &self.p.meta) {
+        if !same(&p.low, &self.saved.low) || !same(&p.meta, &self.saved.meta) {
             return Err(Error::Checkpoint(
                 "the saved hiro networks have other shapes than this manifest builds (changed env, representation or hidden sizes?)".into(),
             ));
         }
-        self.p = p;
-        (self.p.low.parallel, self.p.meta.parallel) = (self.cfg.parallel, self.cfg.parallel);
+        self.saved = p;
+        (self.saved.low.parallel, self.saved.meta.parallel) = (self.cfg.parallel, self.cfg.parallel);
         Ok(())
     }
 }
@@ -919,7 +1017,7 @@ mod tests {
         };
         let env = EnvSpec::synthetic(od, 2);
         let mut h = Hiro::new(cfg, &env, &mut repr, &mut rng).unwrap();
-        assert_eq!(h.p.meta.obs_dim, 2, "the meta level sees f(s), not s");
+        assert_eq!(h.saved.meta.obs_dim, 2, "the meta level sees f(s), not s");
         for _ in 0..20 {
             let (s0, g, s1, st, a, tg) = (
                 uniform(od, 1.0, &mut rng),
@@ -930,7 +1028,7 @@ mod tests {
                 uniform(2, 1.0, &mut rng),
             );
             let reward = 3.0 * rand::Rng::gen_range(&mut rng, -1.0..1.0f32);
-            h.p.meta_replay.push(&Segment {
+            h.saved.meta_replay.push(&Segment {
                 start: &s0,
                 goal: &g,
                 reward,
@@ -942,18 +1040,18 @@ mod tests {
             });
         }
         // Weights larger than the init (output layer U(±0.003)), so dQ/df is not ≈ 0.
-        for net in [&mut h.p.meta.critic1, &mut h.p.meta.critic2] {
+        for net in [&mut h.saved.meta.critic1, &mut h.saved.meta.critic2] {
             for p in net.params.iter_mut() {
                 *p = rand::Rng::gen_range(&mut rng, -0.5..0.5);
             }
         }
-        let saved = h.p.clone();
+        let saved = h.saved.clone();
         let loss_at = |h: &mut Hiro, repr: &mut Linear| {
-            h.p = saved.clone();
+            h.saved = saved.clone();
             h.update_meta(repr, &mut Rng::seed_from_u64(9), &mut goalspace_core::NoMetrics).unwrap()
         };
         loss_at(&mut h, &mut repr);
-        let (d_f, starts) = (repr.got.clone(), h.sc.sb.start.clone());
+        let (d_f, starts) = (repr.got.clone(), h.scratch.meta_batch.start.clone());
         assert_eq!(d_f.len(), 8 * 2);
         let eps = 1e-3;
         let mut seen = 0;
@@ -983,7 +1081,7 @@ mod tests {
         let mut repr = Linear { w: vec![0.0; 2 * od], od, space: BoxSpace::symmetric(2, 2.0), got: vec![] };
         let env = EnvSpec::synthetic(od, ad);
         let mut h = Hiro::new(HiroConfig::default(), &env, &mut repr, &mut rng).unwrap();
-        let low = &mut h.p.low;
+        let low = &mut h.saved.low;
         assert_eq!(low.critic1.input_dim(), od + 2 + ad, "[s, g, a] at the critic's input");
         assert_eq!(low.critic1.spec.extra, ad, "a again after the first layer");
         // The output layer's init (U(±0.003)) makes Q ≈ 0; larger weights give a real signal.

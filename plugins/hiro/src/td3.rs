@@ -232,22 +232,15 @@ impl Td3 {
 
     /// One TD3 training call on a batch. With `obs_grad`, also ∂(critic loss)/∂obs (rows ×
     /// obs_dim, both critics, before their step) for a representation trained end to end.
-    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
-        obs: &[f32],
-        cond: &[f32],
-        action: &[f32],
-        reward: &[f32],
-        next_obs: &[f32],
-        next_cond: &[f32],
-        not_done: Option<&[f32]>,
-        rows: usize,
+        batch: &Td3Batch,
         rng: &mut Rng,
         metrics: &mut dyn MetricSink,
         prefix: Prefix,
         mut obs_grad: Option<&mut Vec<f32>>,
     ) {
+        let Td3Batch { obs, cond, action, reward, next_obs, next_cond, not_done, rows } = *batch;
         self.target(reward, next_obs, next_cond, not_done, rows, rng);
         let sc = &mut self.scratch;
         concat_rows(obs, self.obs_dim, cond, self.cond_dim, rows, &mut sc.x);
@@ -415,6 +408,22 @@ pub(crate) fn uniform(n: usize, s: f32, rng: &mut Rng) -> Vec<f32> {
     (0..n).map(|_| rand::Rng::gen_range(rng, -s..s)).collect()
 }
 
+/// One batch of transitions (s, c, a, r, s′, c′), row-major, where c is what the policy is
+/// conditioned on (the low level's goal, the meta level's task goal).
+#[derive(Clone, Copy)]
+pub struct Td3Batch<'a> {
+    pub obs: &'a [f32],
+    pub cond: &'a [f32],
+    pub action: &'a [f32],
+    pub reward: &'a [f32],
+    pub next_obs: &'a [f32],
+    pub next_cond: &'a [f32],
+    /// 0 where the transition ends the level's episode (no bootstrap), 1 elsewhere; `None`: never
+    /// ends (reference §3.3).
+    pub not_done: Option<&'a [f32]>,
+    pub rows: usize,
+}
+
 /// Metric names of one level.
 #[derive(Clone, Copy)]
 pub struct Prefix {
@@ -532,15 +541,18 @@ mod tests {
         let loss_at = |o: &[f32], grad: Option<&mut Vec<f32>>| {
             let mut t = t.clone();
             let mut sink = Last(0.0);
-            t.update(
-                o,
-                &cond,
-                &act,
-                &rew,
-                &obs2,
-                &cond2,
-                None,
+            let batch = Td3Batch {
+                obs: o,
+                cond: &cond,
+                action: &act,
+                reward: &rew,
+                next_obs: &obs2,
+                next_cond: &cond2,
+                not_done: None,
                 rows,
+            };
+            t.update(
+                &batch,
                 &mut Rng::seed_from_u64(1),
                 &mut sink,
                 Prefix { critic_loss: "c", actor_loss: "a", q: "q" },
@@ -635,15 +647,18 @@ mod tests {
                 a[i] = rand::Rng::gen_range(&mut rng, -1.0..1.0);
                 r[i] = -(a[i] - 0.3) * (a[i] - 0.3);
             }
-            t.update(
-                &obs,
-                &obs,
-                &a,
-                &r,
-                &obs,
-                &obs,
-                None,
+            let batch = Td3Batch {
+                obs: &obs,
+                cond: &obs,
+                action: &a,
+                reward: &r,
+                next_obs: &obs,
+                next_cond: &obs,
+                not_done: None,
                 rows,
+            };
+            t.update(
+                &batch,
                 &mut rng,
                 &mut goalspace_core::NoMetrics,
                 Prefix { critic_loss: "c", actor_loss: "a", q: "q" },
