@@ -1,5 +1,5 @@
 #!/bin/bash
-# The critic A/B timings of BENCHMARKS.md (issue 13): goalspace and the PyTorch peer, both critic
+# The critic A/B timings of BENCHMARKS.md: goalspace and the PyTorch peer, both critic
 # forms, two rounds, with the campaign paused (SIGSTOP) and resumed after. Needs /tmp/torchvenv with torch.
 # Pause the campaign's runs for the timings, resume them after.
 cd "$(dirname "$0")/.."

@@ -1,4 +1,4 @@
-"""Env steps/s of the MuJoCo peers (issue 3): gymnasium-robotics' AntMaze_UMaze-v5 and
+"""Env steps/s of the MuJoCo peers: gymnasium-robotics' AntMaze_UMaze-v5 and
 gymnasium's Ant-v5, random actions, one thread, resets when an episode ends, as
 `goalspace bench-env` does. Not part of CI (needs `pip install gymnasium gymnasium-robotics mujoco`).
 

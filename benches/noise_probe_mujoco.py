@@ -1,4 +1,4 @@
-"""The MuJoCo half of the ant noise probe (issue 13): how far clipped Gaussian torques move the
+"""The MuJoCo half of the ant noise probe: how far clipped Gaussian torques move the
 reference's ant, to compare with rapier's (`plugins/envs/src/ant.rs`, test
 `noise_moves_the_ant_as_far_as_in_mujoco`, which holds this script's numbers).
 

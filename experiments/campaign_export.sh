@@ -1,5 +1,5 @@
 #!/bin/bash
-# The campaign's progress into the repository (issue 14), run before a session ends: each run's
+# The campaign's progress into the repository, run before a session ends: each run's
 # config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, then
 # `goalspace analyze --partial` over them (summary.{csv,parquet}, figure3.png and the printed
 # table in analyze.txt). Tables are replaced atomically by the runs, so copying while they train

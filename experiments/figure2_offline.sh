@@ -1,5 +1,5 @@
 #!/bin/bash
-# The offline Figure-2 fidelity table (issues 4 and 7): every learner fitted on the same fixed data
+# The offline Figure-2 fidelity table: every learner fitted on the same fixed data
 # with `goalspace repr fit`, scored by affine R² (f(s) → x,y) and the geodesic Spearman ρ.
 #
 #   experiments/figure2_offline.sh POINT_RUN [E2E_RUN] [E2E_IMAGES_RUN]

@@ -1,4 +1,4 @@
-//! `goalspace analyze DIR`: success across seeds for every run under DIR (issue 6), the summary
+//! `goalspace analyze DIR`: success across seeds for every run under DIR, the summary
 //! table, a printed table at the final and best step, and Figure-3-style panels.
 
 use anyhow::Context;
@@ -241,7 +241,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     })
 }
 
-/// The paired test of the campaign's claim (issue 14): per env and step where both methods have
+/// The paired test of the campaign's claim (norl against xy): per env and step where both methods have
 /// a run of the same seed, success(b) − success(a) at the headline goal per seed, their mean and
 /// a 95 % percentile bootstrap interval of the mean over seeds. Written to `out/pairs.csv`.
 pub struct Paired {

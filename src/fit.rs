@@ -429,6 +429,29 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         crate::figure::embedding_png(&out.join("embedding.png"), spec.map.as_ref(), &trajs)?;
     }
     let (r2, geo) = crate::repr_cmd::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
+    // What made this f: the schedule, the data's source, the resolved learner and the binary.
+    let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or(p.to_path_buf()).display().to_string();
+    let schedule = serde_json::json!({
+        "manifest": canonical(&a.manifest),
+        "sets": a.set,
+        "behaviour": format!("{:?}", a.behaviour),
+        "from": a.from.as_deref().map(canonical),
+        "representation_from": a.representation_from.as_deref().map(canonical),
+        "episodes": a.episodes,
+        "updates": fit_updates,
+        "batch": a.batch,
+        "meta_period": c,
+        "eval_episodes": a.eval_episodes.max(2),
+        "pairs": a.pairs,
+        "seed": a.seed,
+        "segments": segments,
+        "env": cfg.env.name,
+        "representation": cfg.representation.name,
+        "representation_settings": cfg.representation.settings,
+        "commit": crate::provenance::commit_label(),
+        "kernel": crate::provenance::kernel(),
+    });
+    std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&schedule)?)?;
     Ok(FitReport {
         out,
         segments,

@@ -84,7 +84,7 @@ pub struct OutputConfig {
     pub experiment: String,
     /// Empty = `default`, or the sweep's settings for a sweep run.
     pub variant: String,
-    /// `[output.rerun]`: the live Figure 2 (issue 5).
+    /// `[output.rerun]`: the live Figure 2.
     pub rerun: crate::rr::RerunConfig,
 }
 

@@ -1,4 +1,4 @@
-//! Provenance (issue 13): which code, settings and machine made a result.
+//! Provenance: which code, settings and machine made a result.
 //!
 //! Each run directory holds `provenance.json`, one segment per start or resume of the run (first
 //! and last step, the binary's commit and dirty flag, rustc, CPU and its SIMD/AMX flags, the
@@ -10,7 +10,8 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Checkpoint format: 2 since the reference critic (issue 13) changed the hiro networks.
+/// Checkpoint format: 2 since the reference critic (reference §3.3: a at the input and after
+/// the first layer) changed the hiro networks.
 pub const CHECKPOINT_FORMAT: u64 = 2;
 
 /// The binary's build: commit, dirty flag, crate version, rustc.

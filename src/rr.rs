@@ -1,4 +1,4 @@
-//! Rerun: a run's learned goal space as the paper's Figure 2, live (issue 5). At each evaluation
+//! Rerun: a run's learned goal space as the paper's Figure 2, live. At each evaluation
 //! the embedding f(s) of one trajectory per evaluation goal (points coloured by time, black to
 //! yellow) beside its x,y path over the maze's walls; training curves as scalars. Timelines:
 //! `step` (training step) and `episode_step`.

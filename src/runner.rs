@@ -499,7 +499,7 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
     let read = |n: &str| {
         std::fs::read(ck.join(n)).with_context(|| format!("reading checkpoint file {}", ck.join(n).display()))
     };
-    // Format and kernel path (issue 13): another format does not load; another matmul path
+    // Format and kernel path: another format does not load; another matmul path
     // loads, but the run's bits then differ from what the old path would have given.
     let meta: serde_json::Value = serde_json::from_slice(&read("meta.json")?)
         .with_context(|| format!("{} does not parse", ck.join("meta.json").display()))?;
@@ -507,7 +507,7 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
     if format != provenance::CHECKPOINT_FORMAT {
         bail!(
             "the checkpoint in {} has format {format}; this goalspace ({}) reads format {} (format 1 predates the \
-             reference TD3 critic of issue 13). Finish that run with the binary that wrote it (provenance.json \
+             reference TD3 critic). Finish that run with the binary that wrote it (provenance.json \
              names its commit), or start over with --overwrite",
             ck.display(),
             provenance::commit_label(),
@@ -648,7 +648,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         bail!("{} is in use by another goalspace process (lock {})", dir.display(), lock_path.display());
     }
     if dir.join("done").exists() && !opts.overwrite {
-        // A finished run is the answer only to the settings that made it (issue 13): any other
+        // A finished run is the answer only to the settings that made it: any other
         // setting is refused by name, and more steps need --resume.
         let saved = compare_saved(reg, cfg)?;
         if let Some(diffs) = &saved.differences {

@@ -1,5 +1,5 @@
 //! `goalspace sweep`: a manifest's grid run N at a time, each run a separate `goalspace run`
-//! process (issue 6). A run that is done is skipped, one with a checkpoint is resumed, a failed
+//! process. A run that is done is skipped, one with a checkpoint is resumed, a failed
 //! run keeps its log and does not stop the others. If the sweep itself is killed its children die
 //! with it (Linux: parent-death signal), so a restarted sweep never races an orphan.
 
@@ -30,7 +30,7 @@ fn stem(r: &RunConfig) -> String {
 /// keep, so it is started over).
 enum Start {
     Done,
-    /// Finished under other settings: neither skipped nor overwritten (issue 13).
+    /// Finished under other settings: neither skipped nor overwritten.
     Conflict(String),
     Resume,
     Fresh,

@@ -28,7 +28,7 @@ pub fn build(reg: &Registry, name: &str, sets: &[String]) -> anyhow::Result<Box<
     Ok(reg.build_env(name, settings)?)
 }
 
-/// The env's spec as JSON (issue 3, item 5).
+/// The env's spec as JSON.
 pub fn describe(env: &dyn Env) -> Json {
     let s = env.spec();
     json!({

@@ -902,6 +902,17 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
     {
         assert!(out.join(f).exists(), "{f} missing");
     }
+    // The schedule that made f is saved beside it.
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["behaviour"], "RandomHigh", "{fit}");
+    assert_eq!(
+        (fit["episodes"].as_u64(), fit["updates"].as_u64(), fit["batch"].as_u64()),
+        (Some(6), Some(300), Some(100))
+    );
+    assert_eq!((fit["seed"].as_u64(), fit["meta_period"].as_u64()), (Some(0), Some(10)), "{fit}");
+    assert_eq!(fit["representation_settings"]["f_hidden"], serde_json::json!([32, 32]), "{fit}");
+    assert!(fit["from"].as_str().unwrap().ends_with("seed-3"), "{fit}");
     let emb = std::fs::read_to_string(out.join("embedding.csv")).unwrap();
     assert_eq!(emb.lines().next().unwrap(), "episode,t,x,y,e0,e1");
     // 4 held-out episodes of 101 states (100 steps).
@@ -1123,7 +1134,7 @@ fn perturb_measures_block_versus_ant_sensitivity() {
 }
 
 /// A sweep that varies one setting names its run directories `key=value`; `analyze` on its
-/// output must read them as runs, not as hive partitions (issue 13), report the headline goal
+/// output must read them as runs, not as hive partitions, report the headline goal
 /// and the commits; a re-run sweep with another setting lists the finished runs as conflicts
 /// and leaves them as they were.
 #[test]

@@ -1,4 +1,4 @@
-//! Success across seeds (issue 6): per run, a lazy scan of its eval.parquet reduced to success
+//! Success across seeds: per run, a lazy scan of its eval.parquet reduced to success
 //! per (step, eval goal); across runs, n, median, p30, p70, mean and the interquartile mean with
 //! a seeded bootstrap interval per (env, representation, variant, eval goal, step).
 //!
@@ -37,7 +37,7 @@ const SCHEMA: [(&str, DataType); 4] = [
 pub fn run_success(meta: &RunMeta) -> Result<DataFrame, String> {
     let path = meta.dir.join("eval.parquet");
     // Run directories are not hive partitions: a sweep's `representation.name=xy` folder must
-    // not be parsed as a column (issue 13: polars tried to infer its type and panicked).
+    // not be parsed as a column (polars would try to infer its type and panic).
     let args = ScanArgsParquet { hive_options: HiveOptions::new_disabled(), ..Default::default() };
     let lf = LazyFrame::scan_parquet(PlRefPath::new(path.to_string_lossy().as_ref()), args)
         .map_err(|e| format!("corrupt: {e}"))?;

@@ -71,7 +71,7 @@ impl<'de, T: serde::de::DeserializeOwned> serde::Deserialize<'de> for Auto<T> {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AutoTag {
-    /// `""` too: config.toml files written before 2026-12-13 held unset settings as "".
+    /// `""` too: older config.toml files held unset settings as "".
     #[serde(alias = "")]
     Auto,
 }

@@ -24,7 +24,7 @@ pub enum CriticAction {
     /// first layer.
     #[default]
     InputAndHidden,
-    /// a only after the first layer (DDPG's critic; goalspace's before issue 13).
+    /// a only after the first layer (DDPG's critic; goalspace's first form).
     Hidden,
 }
 

@@ -860,8 +860,8 @@ mod tests {
         fd_check(NorlVariant::Reference, None, Some(Horizon::Weighted));
     }
 
-    /// "auto" round-trips through the resolved manifest; "" (config.toml files before
-    /// 2026-12-13) reads as "auto".
+    /// "auto" round-trips through the resolved manifest; "" (as older config.toml files hold
+    /// unset choices) reads as "auto".
     #[test]
     fn unset_choices_read_back_as_auto() {
         let v = serde_json::to_value(NorlConfig::default()).unwrap();
