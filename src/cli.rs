@@ -3,7 +3,7 @@
 //! `goalspace::main_with(registry)` with one more plugin registered (examples/custom_learner.rs).
 
 use crate::manifest::{Manifest, describe_overrides};
-use crate::{analyze, bench, fit, perturb, repr_cmd, runner, sweep, world_cmd};
+use crate::{analyze, bench, fit, perturb, repr_cmd, runner, slurm, sweep, world_cmd};
 use clap::{Parser, Subcommand};
 use goalspace_core::{Kind, Registry};
 use std::path::PathBuf;
@@ -47,19 +47,34 @@ enum Cmd {
         quiet: bool,
         #[arg(long, hide = true)]
         crash_after_checkpoint: bool,
+        /// As a Slurm array task: skip a done run, resume one with a checkpoint, start the rest;
+        /// record a failure in the run directory; requeue on the time-limit warning.
+        #[arg(long, hide = true)]
+        slurm_task: bool,
     },
     /// Run a manifest's [sweep] grid, N runs at a time as separate processes; done runs are
     /// skipped, interrupted ones resumed from their checkpoints, failures do not stop the rest.
+    ///
+    /// `sweep status DIR` and `sweep cancel DIR` follow and stop a Slurm sweep.
+    #[command(args_conflicts_with_subcommands = true)]
     Sweep {
-        manifest: PathBuf,
+        #[command(subcommand)]
+        action: Option<SweepCmd>,
+        manifest: Option<PathBuf>,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Runs at a time.
+        /// Runs at a time (local backend).
         #[arg(long, default_value_t = 1)]
         jobs: usize,
         /// Print what each run would do and stop.
         #[arg(long)]
         dry_run: bool,
+        /// `local`: child processes on this machine; `slurm`: one job array, the `[slurm]`
+        /// section's settings (or the flags below).
+        #[arg(long, value_enum, default_value = "local")]
+        backend: Backend,
+        #[command(flatten)]
+        slurm: SlurmFlags,
     },
     /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
     /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
@@ -163,6 +178,82 @@ enum Cmd {
         #[arg(long, default_value = "xy")]
         representation: String,
     },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    Local,
+    Slurm,
+}
+
+/// The `[slurm]` settings as flags (they win over the manifest's).
+#[derive(clap::Args, Default)]
+struct SlurmFlags {
+    /// Slurm partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Time limit per task ("HH:MM:SS", "D-HH:MM", …).
+    #[arg(long)]
+    time: Option<String>,
+    /// CPUs per task (1: each run on one thread).
+    #[arg(long)]
+    cpus_per_task: Option<u32>,
+    /// Memory per task ("4G").
+    #[arg(long)]
+    mem: Option<String>,
+    #[arg(long)]
+    account: Option<String>,
+    #[arg(long)]
+    qos: Option<String>,
+    /// Array tasks running at once.
+    #[arg(long)]
+    max_running: Option<u32>,
+    /// Seconds before the time limit at which a run checkpoints and requeues.
+    #[arg(long)]
+    signal_lead_s: Option<u32>,
+    /// A further sbatch option, `--name=value` (repeatable).
+    #[arg(long = "sbatch-option", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch_option: Vec<String>,
+}
+
+impl SlurmFlags {
+    /// The flags as `--set slurm.KEY=VALUE` overrides (one validation path with the manifest's).
+    fn sets(&self) -> Vec<String> {
+        let s = |k: &str, v: &Option<String>| {
+            v.as_ref().map(|v| format!("slurm.{k}={}", toml::Value::String(v.clone())))
+        };
+        let n = |k: &str, v: Option<u32>| v.map(|v| format!("slurm.{k}={v}"));
+        let mut out: Vec<String> = [
+            s("partition", &self.partition),
+            s("time", &self.time),
+            n("cpus_per_task", self.cpus_per_task),
+            s("mem", &self.mem),
+            s("account", &self.account),
+            s("qos", &self.qos),
+            n("max_running", self.max_running),
+            n("signal_lead_s", self.signal_lead_s),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        if !self.sbatch_option.is_empty() {
+            let list =
+                toml::Value::Array(self.sbatch_option.iter().cloned().map(toml::Value::String).collect());
+            out.push(format!("slurm.extra={list}"));
+        }
+        out
+    }
+}
+
+#[derive(Subcommand)]
+enum SweepCmd {
+    /// Per run of a Slurm sweep: done, running, pending, failed (with its log), preempted.
+    Status {
+        /// The sweep's experiment directory (output.dir/experiment) or its .slurm/.
+        dir: PathBuf,
+    },
+    /// Cancel every job array of a Slurm sweep (finished runs stay).
+    Cancel { dir: PathBuf },
 }
 
 #[derive(Subcommand)]
@@ -271,10 +362,17 @@ pub fn main_with(reg: Registry) -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
-        Err(Failure::Error(e)) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
+        Err(Failure::Error(e)) => match e.downcast_ref::<crate::preempt::Preempted>() {
+            // Stopped on a signal, cleanly: the conventional 128 + signal.
+            Some(p) => {
+                eprintln!("{p}");
+                ExitCode::from(128 + p.signal as u8)
+            }
+            None => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Err(Failure::Reported) => ExitCode::FAILURE,
     }
 }
@@ -299,9 +397,14 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::Check { manifest, set } => check(reg, &manifest, &set),
-        Cmd::Run { manifest, set, resume, overwrite, quiet, crash_after_checkpoint } => {
-            let opts = runner::RunOptions { resume, overwrite, quiet, crash_after_checkpoint };
-            run(reg, &manifest, &set, opts)
+        Cmd::Run { manifest, set, resume, overwrite, quiet, crash_after_checkpoint, slurm_task } => {
+            let opts = runner::RunOptions { resume, overwrite, quiet, crash_after_checkpoint, slurm_task };
+            crate::preempt::install();
+            if slurm_task {
+                slurm_task_run(reg, &manifest, &set, opts)
+            } else {
+                run(reg, &manifest, &set, opts)
+            }
         }
         Cmd::Repr(ReprCmd::Fit(args)) => repr_fit(reg, args),
         Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed }) => {
@@ -314,7 +417,28 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
-        Cmd::Sweep { manifest, set, jobs, dry_run } => sweep_cmd(reg, &manifest, &set, jobs, dry_run),
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir }), .. } => slurm_status(&dir),
+        Cmd::Sweep { action: Some(SweepCmd::Cancel { dir }), .. } => {
+            let jobs = slurm::cancel(&dir).map_err(Failure::Usage)?;
+            println!("cancelled job array(s) {}", jobs.join(", "));
+            Ok(())
+        }
+        Cmd::Sweep { action: None, manifest, set, jobs, dry_run, backend, slurm } => {
+            let Some(manifest) = manifest else {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "sweep needs a MANIFEST (or `sweep status DIR`, `sweep cancel DIR`)"
+                )));
+            };
+            let flags = slurm.sets();
+            match backend {
+                Backend::Local if !flags.is_empty() => Err(Failure::Usage(anyhow::anyhow!(
+                    "the Slurm flags ({}) need --backend slurm",
+                    flags.join(", ")
+                ))),
+                Backend::Local => sweep_cmd(reg, &manifest, &set, jobs, dry_run),
+                Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
+            }
+        }
         Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair } => {
             let out = out.unwrap_or_else(|| dir.clone());
             let pair = match pair.as_deref().map(|p| p.split_once(',')) {
@@ -487,6 +611,99 @@ fn sweep_cmd(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs: u
     }
     println!("{} runs, {} failed", st.len(), failed);
     if failed > 0 { Err(Failure::Reported) } else { Ok(()) }
+}
+
+/// `sweep --backend slurm`: validate everything, then submit the runs that are not done.
+fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_run: bool) -> Done {
+    let m = Manifest::load(manifest, set)
+        .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
+    let cfg = m.slurm().map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
+    let runs = m.runs(reg).map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
+    if dry_run {
+        sweep::dry_run(reg, &runs);
+        return Ok(());
+    }
+    let s = slurm::submit(reg, manifest, &runs, &cfg)?;
+    for (d, why) in &s.skipped {
+        println!("not submitted: {} ({why})", d.display());
+    }
+    if s.submitted == 0 {
+        println!("nothing to submit: all {} runs are done or queued already", runs.len());
+        return Ok(());
+    }
+    let exp = s.state_dir.parent().unwrap_or(&s.state_dir);
+    println!(
+        "submitted {} run(s) as job array(s) {} (state in {})",
+        s.submitted,
+        s.job_ids.join(", "),
+        s.state_dir.display()
+    );
+    println!("follow it: goalspace sweep status {}   (squeue -j {})", exp.display(), s.job_ids.join(","));
+    println!("stop it:   goalspace sweep cancel {}", exp.display());
+    Ok(())
+}
+
+fn slurm_status(dir: &std::path::Path) -> Done {
+    let states = slurm::status(dir).map_err(Failure::Usage)?;
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for s in &states {
+        println!("{:<12} {:<10} {} {}", s.state, s.task, s.run_dir.display(), s.detail);
+        match counts.iter_mut().find(|(k, _)| *k == s.state) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((s.state.clone(), 1)),
+        }
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    println!("{} runs: {}", states.len(), summary.join(", "));
+    Ok(())
+}
+
+/// One run as a Slurm array task: skip a done run, resume an interrupted one, start the rest;
+/// a failure is written into the run directory (`failed`) for `sweep status`.
+fn slurm_task_run(
+    reg: &Registry,
+    manifest: &std::path::Path,
+    set: &[String],
+    opts: runner::RunOptions,
+) -> Done {
+    let (_, runs) = load_runs(manifest, set, reg)?;
+    let [cfg] = &runs[..] else {
+        return Err(Failure::Usage(anyhow::anyhow!(
+            "a Slurm task runs one run; {} has {}",
+            manifest.display(),
+            runs.len()
+        )));
+    };
+    let (resume, overwrite) = match sweep::plan(reg, cfg) {
+        sweep::Start::Done => {
+            println!("{} is done already", cfg.run_dir().display());
+            return Ok(());
+        }
+        sweep::Start::Conflict(why) => {
+            return Err(Failure::Error(anyhow::anyhow!("{}: {why}", cfg.run_dir().display())));
+        }
+        sweep::Start::Resume => (true, false),
+        sweep::Start::Overwrite => (false, true),
+        sweep::Start::Fresh => (false, false),
+    };
+    let opts = runner::RunOptions { resume, overwrite, ..opts };
+    match runner::run(reg, cfg, opts) {
+        Ok(out) => {
+            print!("{}", runner::success_table(&out.eval_rows));
+            Ok(())
+        }
+        Err(e) => {
+            if e.downcast_ref::<crate::preempt::Preempted>().is_none() && cfg.run_dir().is_dir() {
+                let why = format!("{e:#}");
+                std::fs::write(
+                    cfg.run_dir().join("failed"),
+                    format!("{}\n", why.lines().next().unwrap_or("")),
+                )
+                .ok();
+            }
+            Err(e.into())
+        }
+    }
 }
 
 /// Env steps/s per env, `name:key=value,…` setting env settings.

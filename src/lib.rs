@@ -12,11 +12,13 @@ pub mod fit;
 pub mod manifest;
 pub mod observers;
 pub mod perturb;
+pub mod preempt;
 pub mod provenance;
 pub mod repr_cmd;
 pub mod rollout;
 pub mod rr;
 pub mod runner;
+pub mod slurm;
 pub mod sweep;
 pub mod world_cmd;
 

@@ -205,7 +205,7 @@ fn to_fvalue(v: &toml::Value) -> FValue {
     FValue::serialize(v).expect("toml values serialize")
 }
 
-const SECTIONS: [&str; 6] = ["env", "agent", "representation", "train", "output", "sweep"];
+const SECTIONS: [&str; 7] = ["env", "agent", "representation", "train", "output", "sweep", "slurm"];
 
 /// A manifest as read, before sweep expansion.
 pub struct Manifest {
@@ -381,6 +381,29 @@ impl Manifest {
 
     pub fn is_sweep(&self) -> bool {
         !self.sweep.is_empty()
+    }
+
+    /// The `[slurm]` section (with `--set slurm.KEY=…` and `GOALSPACE_SLURM__…` layered in),
+    /// checked: every problem named with its key and where it came from.
+    pub fn slurm(&self) -> Result<crate::slurm::SlurmConfig, Problems> {
+        let file = self.path.display().to_string();
+        let top: Dict = self.figment.extract().map_err(|e| figment_problems(e, &file))?;
+        let v = top.get("slurm").map(|v| serde_json::to_value(v).expect("figment values are JSON"));
+        parse_config::<crate::slurm::SlurmConfig>("slurm", v.unwrap_or(Json::Object(Default::default())))
+            .map_err(|errs| {
+                Problems(
+                    errs.into_iter()
+                        .map(|e| {
+                            let (path, message) = match e {
+                                goalspace_core::Error::Config { path, message } => (path, message),
+                                other => ("slurm".into(), other.to_string()),
+                            };
+                            let path = refine_path(path, &message);
+                            Problem { source: source_of(&self.figment, &path, &file), path, message }
+                        })
+                        .collect(),
+                )
+            })
     }
 }
 

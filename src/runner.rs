@@ -253,6 +253,8 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Test hook: abort the process right after the first checkpoint (a crash).
     pub crash_after_checkpoint: bool,
+    /// A task of a Slurm array: on the time-limit warning (SIGUSR1) the run requeues its task.
+    pub slurm_task: bool,
 }
 
 /// What a finished run reports.
@@ -685,6 +687,10 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
             );
         }
     }
+    // A run that starts again is neither preempted nor failed any more.
+    for marker in ["preempted", "failed"] {
+        std::fs::remove_file(dir.join(marker)).ok();
+    }
     let prog = if opts.resume && config_path.exists() {
         let saved = compare_saved(reg, cfg)?;
         if let Some(diffs) = &saved.differences {
@@ -782,6 +788,9 @@ fn train_loop(
         for o in observers.iter_mut() {
             o.on_step(&mut run, &step)?;
         }
+        if let Some(signal) = crate::preempt::requested() {
+            return Err(stop_on_signal(&mut run, signal, opts));
+        }
     }
     for o in observers.iter_mut() {
         o.on_end(&mut run)?;
@@ -796,6 +805,43 @@ fn train_loop(
     });
     std::fs::write(dir.join("done"), serde_json::to_string_pretty(&summary)?)?;
     Ok(Outcome { dir: dir.to_path_buf(), eval_rows: std::mem::take(&mut run.prog.eval_rows), skipped: false })
+}
+
+/// A signal arrived: the checkpoint and tables as of this step, a `preempted` marker, and for
+/// a Slurm task's time-limit warning (SIGUSR1) a requeue of the task, which resumes from here.
+fn stop_on_signal(run: &mut Training, signal: i32, opts: RunOptions) -> anyhow::Error {
+    let step = run.prog.step;
+    let written = (|| -> anyhow::Result<()> {
+        run.write_tables()?;
+        run.write_checkpoint()?;
+        run.prov.write(run.dir)?;
+        run.write_transfer()?;
+        let marker = serde_json::json!({
+            "step": step,
+            "signal": crate::preempt::name(signal),
+            "at": crate::provenance::now(),
+            "slurm_job": std::env::var("SLURM_JOB_ID").ok(),
+        });
+        std::fs::write(run.dir.join("preempted"), serde_json::to_string_pretty(&marker)?)?;
+        Ok(())
+    })();
+    if let Err(e) = written {
+        return e.context(format!("stopping on {} at step {step}", crate::preempt::name(signal)));
+    }
+    let mut requeued = false;
+    if opts.slurm_task
+        && signal == libc::SIGUSR1
+        && let Ok(job) = std::env::var("SLURM_JOB_ID")
+    {
+        match std::process::Command::new("scontrol").args(["requeue", &job]).status() {
+            Ok(s) if s.success() => requeued = true,
+            Ok(s) => {
+                eprintln!("warning: `scontrol requeue {job}` exited with {s}; resubmit the sweep to continue")
+            }
+            Err(e) => eprintln!("warning: `scontrol requeue {job}`: {e}; resubmit the sweep to continue"),
+        }
+    }
+    crate::preempt::Preempted { signal, step, dir: run.dir.to_path_buf(), requeued }.into()
 }
 
 /// A run in training, as the observers see it.

@@ -28,7 +28,7 @@ fn stem(r: &RunConfig) -> String {
 
 /// How a run starts: skip, resume, or fresh (a directory without a checkpoint holds nothing to
 /// keep, so it is started over).
-enum Start {
+pub(crate) enum Start {
     Done,
     /// Finished under other settings: neither skipped nor overwritten.
     Conflict(String),
@@ -37,7 +37,7 @@ enum Start {
     Overwrite,
 }
 
-fn plan(reg: &goalspace_core::Registry, r: &RunConfig) -> Start {
+pub(crate) fn plan(reg: &goalspace_core::Registry, r: &RunConfig) -> Start {
     let d = r.run_dir();
     if d.join("done").exists() {
         match crate::runner::compare_saved(reg, r).map(|s| s.differences) {

@@ -1586,3 +1586,237 @@ fn bench_times_each_part_of_the_registered_agents_update() {
     assert!(!o.status.success());
     assert!(text(&o).1.contains("hiro"), "{}", text(&o).1);
 }
+
+/// A run stopped by SIGTERM checkpoints at the next step, says so, and `--resume` finishes it
+/// with the eval table an uninterrupted run writes.
+#[test]
+fn sigterm_checkpoints_and_resume_matches_an_uninterrupted_run() {
+    let (full, cut) = (tmp("term-full"), tmp("term-cut"));
+    let long = ["--set", "train.steps=30000", "--set", "train.eval_every=3000"];
+    assert!(run_small(&full, &long).status.success());
+    let p = write(&cut, "small.toml", SMALL);
+    let child = bin()
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", cut.join("runs").display())])
+        .args(long)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let rd = run_dir(&cut);
+    let t0 = std::time::Instant::now();
+    while !rd.join("provenance.json").exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY: a plain kill(2) of our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(128 + 15), "{}", text(&o).1);
+    assert!(text(&o).1.contains("stopped by SIGTERM at step"), "{}", text(&o).1);
+    let marker: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("preempted")).unwrap()).unwrap();
+    let step = marker["step"].as_u64().unwrap();
+    assert!(step > 0 && step < 30000, "{marker}");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("checkpoint/meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["step"].as_u64(), Some(step), "the checkpoint is the signal's step");
+    let o = run_small(&cut, &[&long[..], &["--resume"]].concat());
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(!rd.join("preempted").exists());
+    assert_eq!(
+        std::fs::read(run_dir(&full).join("eval.csv")).unwrap(),
+        std::fs::read(rd.join("eval.csv")).unwrap()
+    );
+}
+
+/// The Slurm tests need the single-node cluster of tests/slurm/start.sh; `.ci/run` starts it
+/// and sets GS_TEST_SLURM=1. Without the variable they say so and pass; with it, a
+/// cluster that does not answer fails them.
+fn slurm_cluster() -> bool {
+    if std::env::var("GS_TEST_SLURM").is_err() {
+        eprintln!("Slurm test skipped: run tests/slurm/start.sh and set GS_TEST_SLURM=1 (as .ci/run does)");
+        return false;
+    }
+    let ok = Command::new("sinfo").arg("-h").output().map(|o| o.status.success()).unwrap_or(false);
+    assert!(ok, "GS_TEST_SLURM is set but `sinfo` does not answer: start tests/slurm/start.sh");
+    true
+}
+
+/// `goalspace sweep status DIR`'s output.
+fn slurm_status(exp: &Path) -> String {
+    let o = bin().args(["sweep", "status"]).arg(exp).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    text(&o).0
+}
+
+/// Requeued tasks wait 120 s before Slurm starts them again (its cleanup delay); the tests
+/// release them at once.
+fn release_requeued(status: &str) {
+    for line in status.lines().filter(|l| l.starts_with("pending")) {
+        if let Some(task) = line.split_whitespace().nth(1) {
+            let _ =
+                Command::new("scontrol").args(["update", &format!("jobid={task}"), "StartTime=now"]).output();
+        }
+    }
+}
+
+/// Poll `sweep status` until `done(status)` or `secs` pass (then panic with the last status).
+fn wait_status(exp: &Path, secs: u64, done: impl Fn(&str) -> bool) -> String {
+    let t0 = std::time::Instant::now();
+    loop {
+        let s = slurm_status(exp);
+        if done(&s) {
+            return s;
+        }
+        assert!(t0.elapsed().as_secs() < secs, "after {secs} s:\n{s}");
+        release_requeued(&s);
+        std::thread::sleep(std::time::Duration::from_secs(1));
+    }
+}
+
+fn slurm_submit(manifest: &Path, out: &Path, extra: &[&str]) -> (String, String) {
+    let o = bin()
+        .arg("sweep")
+        .arg(manifest)
+        .args(["--backend", "slurm", "--set", &format!("output.dir={}", out.display())])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}\n{}", text(&o).0, text(&o).1);
+    text(&o)
+}
+
+/// A 3-run sweep as one array finishes and `analyze` reads it; resubmitting submits nothing, a
+/// grown grid only its new run; a failing run is reported failed with its log.
+#[test]
+fn slurm_sweep_runs_as_one_array_resubmits_only_unfinished_runs_and_reports_failures() {
+    if !slurm_cluster() {
+        return;
+    }
+    let d = tmp("slurm-sweep");
+    let out = d.join("runs");
+    let small = SMALL.replace("steps = 1200", "steps = 400");
+    let p = write(&d, "sl.toml", &(small.clone() + "\n[sweep]\n\"train.seed\" = [0, 1, 2]\n"));
+    let (so, _) = slurm_submit(&p, &out, &[]);
+    assert!(so.contains("submitted 3 run(s) as job array(s)"), "{so}");
+    let exp = out.join("sl");
+    let s = wait_status(&exp, 300, |s| s.contains("3 runs: 3 done"));
+    assert_eq!(s.lines().filter(|l| l.starts_with("done")).count(), 3, "{s}");
+    let o = bin().arg("analyze").arg(&exp).arg("--no-figure").output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("3 runs aggregated"), "{}", text(&o).0);
+    // Nothing left to do.
+    let (so, _) = slurm_submit(&p, &out, &[]);
+    assert!(so.contains("nothing to submit"), "{so}");
+    // A grown grid: only its new run.
+    let p4 = write(&d, "sl.toml", &(small.clone() + "\n[sweep]\n\"train.seed\" = [0, 1, 2, 3]\n"));
+    let (so, _) = slurm_submit(&p4, &out, &[]);
+    assert!(so.contains("submitted 1 run(s)") && so.contains("seed-0 (done)"), "{so}");
+    // A run that diverges fails; the sweep's other runs are unaffected.
+    let bad = d.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    let pb = write(&bad, "sl.toml", &small);
+    slurm_submit(
+        &pb,
+        &out,
+        &["--set", "agent.critic_lr=1e30", "--set", "agent.actor_lr=1e30", "--set", "output.variant=broken"],
+    );
+    let s = wait_status(&exp, 300, |s| s.contains("5 runs: 4 done, 1 failed"));
+    let line = s.lines().find(|l| l.starts_with("failed")).unwrap();
+    assert!(line.contains("broken") && line.contains("non-finite") && line.contains("log: "), "{line}");
+    let log = line.rsplit("log: ").next().unwrap().trim();
+    assert!(std::fs::read_to_string(log).unwrap().contains("non-finite"), "{log}");
+}
+
+/// `scontrol requeue` of a running task: it checkpoints on SIGTERM, comes back, finishes, and its
+/// eval table equals an uninterrupted run's byte for byte.
+#[test]
+fn slurm_requeued_task_resumes_and_matches_an_uninterrupted_run() {
+    if !slurm_cluster() {
+        return;
+    }
+    let d = tmp("slurm-requeue");
+    let out = d.join("runs");
+    let body = SMALL
+        .replace("steps = 1200", "steps = 30000")
+        .replace("eval_every = 400", "eval_every = 3000")
+        .replace("checkpoint_every = 600", "checkpoint_every = 6000");
+    let p = write(&d, "rq.toml", &body);
+    let (so, _) = slurm_submit(&p, &out, &[]);
+    assert!(so.contains("submitted 1 run(s)"), "{so}");
+    let exp = out.join("rq");
+    let rd = exp.join("default/seed-3");
+    let s = wait_status(&exp, 120, |s| s.starts_with("running") && rd.join("provenance.json").exists());
+    let task = s.split_whitespace().nth(1).unwrap().to_string();
+    let o = Command::new("scontrol").args(["requeue", &task]).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    wait_status(&exp, 300, |s| s.starts_with("done"));
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
+    assert_eq!(prov["segments"].as_array().unwrap().len(), 2, "{prov}");
+    let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
+    assert!(log.contains("stopped by SIGTERM") && log.contains("restart 1"), "{log}");
+    // The same resolved manifest, uninterrupted, elsewhere.
+    let runs = exp.join(".slurm/submit-0/runs");
+    let m = std::fs::read_dir(&runs).unwrap().next().unwrap().unwrap().path();
+    let o = run_manifest(bin(), &m, &d.join("ref"), &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert_eq!(
+        std::fs::read(d.join("ref/rq/default/seed-3/eval.csv")).unwrap(),
+        std::fs::read(rd.join("eval.csv")).unwrap()
+    );
+}
+
+/// A time limit shorter than the run: the warning signal makes it checkpoint and requeue its
+/// task, and it finishes over several allocations.
+#[test]
+fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
+    if !slurm_cluster() {
+        return;
+    }
+    let d = tmp("slurm-limit");
+    let out = d.join("runs");
+    let body = SMALL
+        // ≈ 130 s of training here: longer than a 2-minute task, which is warned 30–90 s in.
+        .replace("steps = 1200", "steps = 2000000")
+        .replace("eval_every = 400", "eval_every = 500000")
+        .replace("checkpoint_every = 600", "checkpoint_every = 250000")
+        .replace("log_every = 100", "log_every = 50000");
+    let p = write(&d, "tl.toml", &body);
+    let (so, _) = slurm_submit(&p, &out, &["--time", "2", "--signal-lead-s", "30"]);
+    assert!(so.contains("submitted 1 run(s)"), "{so}");
+    let exp = out.join("tl");
+    wait_status(&exp, 900, |s| s.starts_with("done"));
+    let rd = exp.join("default/seed-3");
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
+    assert!(prov["segments"].as_array().unwrap().len() >= 2, "{prov}");
+    let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
+    assert!(log.contains("stopped by SIGUSR1") && log.contains("its Slurm task is requeued"), "{log}");
+    let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| l.starts_with("2000000,")).count(), 6, "{csv}");
+}
+
+/// Bad Slurm settings are refused before anything is submitted, with the key named.
+#[test]
+fn slurm_settings_are_checked_before_submitting() {
+    let d = tmp("slurm-bad");
+    let p = write(&d, "s.toml", &(SMALL.to_string() + "\n[slurm]\ntime = \"1h\"\n"));
+    let o = bin().arg("sweep").arg(&p).args(["--backend", "slurm"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+    assert!(text(&o).1.contains("slurm.time") && text(&o).1.contains("HH:MM:SS"), "{}", text(&o).1);
+    let o = bin()
+        .arg("sweep")
+        .arg(&p)
+        .args(["--backend", "slurm", "--set", "slurm.time=\"2:00:00\"", "--mem", "4GB"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+    assert!(text(&o).1.contains("slurm.mem"), "{}", text(&o).1);
+    let o = bin().arg("sweep").arg(&p).args(["--partition", "cpu"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+    assert!(text(&o).1.contains("--backend slurm"), "{}", text(&o).1);
+    assert!(!d.join("runs").exists(), "nothing was written");
+}
