@@ -695,11 +695,9 @@ fn slurm_task_run(
         Err(e) => {
             if e.downcast_ref::<crate::preempt::Preempted>().is_none() && cfg.run_dir().is_dir() {
                 let why = format!("{e:#}");
-                std::fs::write(
-                    cfg.run_dir().join("failed"),
-                    format!("{}\n", why.lines().next().unwrap_or("")),
-                )
-                .ok();
+                let log = std::env::var("GS_TASK_LOG").map(|l| format!(" (log: {l})")).unwrap_or_default();
+                let first = why.lines().next().unwrap_or("");
+                std::fs::write(cfg.run_dir().join("failed"), format!("{first}{log}\n")).ok();
             }
             Err(e.into())
         }

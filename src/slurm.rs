@@ -349,6 +349,10 @@ fn script(cfg: &SlurmConfig, experiment: &str, binary: &Path, logs: &Path) -> St
     s += "# The runs' manifests are resolved already: no GOALSPACE_* override may apply twice.\n";
     s += "for v in $(compgen -e | grep '^GOALSPACE_' || true); do unset \"$v\"; done\n";
     s += "run=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" \"$1\")\n";
+    s += &format!(
+        "export GS_TASK_LOG={}/task-$SLURM_ARRAY_TASK_ID.log\n",
+        shell_quote(&logs.display().to_string())
+    );
     s += "echo \"[$(date -u +%FT%TZ)] task $SLURM_ARRAY_JOB_ID.$SLURM_ARRAY_TASK_ID (job $SLURM_JOB_ID, restart ${SLURM_RESTART_COUNT:-0}) on $(hostname): $run\"\n";
     s += &format!("exec {} run \"$run\" --quiet --slurm-task\n", shell_quote(&binary.display().to_string()));
     s

@@ -1688,10 +1688,10 @@ fn slurm_submit(manifest: &Path, out: &Path, extra: &[&str]) -> (String, String)
     text(&o)
 }
 
-/// A 3-run sweep as one array finishes and `analyze` reads it; resubmitting submits nothing, a
+/// A 3-run sweep (two arrays: the test cluster's MaxArraySize is 2) finishes and `analyze` reads it; resubmitting submits nothing, a
 /// grown grid only its new run; a failing run is reported failed with its log.
 #[test]
-fn slurm_sweep_runs_as_one_array_resubmits_only_unfinished_runs_and_reports_failures() {
+fn slurm_sweep_runs_as_job_arrays_resubmits_only_unfinished_runs_and_reports_failures() {
     if !slurm_cluster() {
         return;
     }
@@ -1700,7 +1700,9 @@ fn slurm_sweep_runs_as_one_array_resubmits_only_unfinished_runs_and_reports_fail
     let small = SMALL.replace("steps = 1200", "steps = 400");
     let p = write(&d, "sl.toml", &(small.clone() + "\n[sweep]\n\"train.seed\" = [0, 1, 2]\n"));
     let (so, _) = slurm_submit(&p, &out, &[]);
-    assert!(so.contains("submitted 3 run(s) as job array(s)"), "{so}");
+    // The test cluster's MaxArraySize is 2: two arrays.
+    let ids = so.split("job array(s) ").nth(1).and_then(|r| r.split(" (").next()).unwrap_or("");
+    assert!(so.contains("submitted 3 run(s)") && ids.split(", ").count() == 2, "{so}");
     let exp = out.join("sl");
     let s = wait_status(&exp, 300, |s| s.contains("3 runs: 3 done"));
     assert_eq!(s.lines().filter(|l| l.starts_with("done")).count(), 3, "{s}");
