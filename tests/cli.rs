@@ -1688,8 +1688,9 @@ fn slurm_submit(manifest: &Path, out: &Path, extra: &[&str]) -> (String, String)
     text(&o)
 }
 
-/// A 3-run sweep (two arrays: the test cluster's MaxArraySize is 2) finishes and `analyze` reads it; resubmitting submits nothing, a
-/// grown grid only its new run; a failing run is reported failed with its log.
+/// A 3-run sweep (two arrays: the test cluster's MaxArraySize is 2) finishes and `analyze`
+/// reads it; resubmitting submits nothing, a grown grid only its new run; a failing run is
+/// reported failed with its log.
 #[test]
 fn slurm_sweep_runs_as_job_arrays_resubmits_only_unfinished_runs_and_reports_failures() {
     if !slurm_cluster() {
