@@ -1731,6 +1731,22 @@ fn slurm_sweep_runs_as_job_arrays_resubmits_only_unfinished_runs_and_reports_fai
     assert!(line.contains("broken") && line.contains("non-finite") && line.contains("log: "), "{line}");
     let log = line.rsplit("log: ").next().unwrap().trim();
     assert!(std::fs::read_to_string(log).unwrap().contains("non-finite"), "{log}");
+    // `sweep cancel`: the long run stops on Slurm's SIGTERM with a checkpoint, and `status`
+    // says it is preempted and how to continue.
+    let long = d.join("long");
+    std::fs::create_dir_all(&long).unwrap();
+    let pl = write(&long, "sl.toml", &SMALL.replace("steps = 1200", "steps = 10000000"));
+    slurm_submit(&pl, &out, &["--set", "output.variant=long"]);
+    let ld = exp.join("long/seed-3");
+    wait_status(&exp, 120, |s| {
+        s.lines().any(|l| l.starts_with("running") && l.contains("long"))
+            && ld.join("provenance.json").exists()
+    });
+    let o = bin().args(["sweep", "cancel"]).arg(&exp).output().unwrap();
+    assert!(o.status.success() && text(&o).0.contains("cancelled job array(s)"), "{}", text(&o).1);
+    let s = wait_status(&exp, 120, |s| s.lines().any(|l| l.starts_with("preempted") && l.contains("long")));
+    assert!(s.contains("stopped by SIGTERM") && s.contains("resubmit the sweep to continue"), "{s}");
+    assert!(ld.join("checkpoint/run.bin").exists());
 }
 
 /// `scontrol requeue` of a running task: it checkpoints on SIGTERM, comes back, finishes, and its
