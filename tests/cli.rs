@@ -422,7 +422,8 @@ fn quickstart_with_few_steps_writes_every_file() {
 
 #[test]
 fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
-    let all = ["xy", "hiro_orig", "whole_obs", "norl", "vae", "beta_vae", "cpc", "e2c", "e2e"];
+    let all =
+        ["xy", "hiro_orig", "whole_obs", "norl", "vae", "beta_vae", "cpc", "e2c", "e2e", "temporal_nce"];
     for (repr, images) in all.iter().flat_map(|r| [(r, false), (r, true)]) {
         let d = tmp(&format!("repr-{repr}-{images}"));
         let o = run_small(
@@ -446,7 +447,7 @@ fn every_representation_trains_and_a_nan_stops_the_run_with_a_clear_error() {
             "e2e" => Some("repr/grad_norm"),
             "e2c" => Some("repr/transition_kl"),
             "cpc" => Some("repr/accuracy"),
-            "norl" | "vae" | "beta_vae" => Some("repr/loss"),
+            "norl" | "vae" | "beta_vae" | "temporal_nce" => Some("repr/loss"),
             _ => None,
         };
         if let Some(k) = key {

@@ -5,6 +5,7 @@ pub mod agent;
 pub mod env;
 pub mod error;
 pub mod fidelity;
+pub mod gradcheck;
 pub mod nn;
 pub mod par;
 pub mod registry;

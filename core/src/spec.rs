@@ -75,6 +75,15 @@ pub struct ObsSpec {
 }
 
 impl ObsSpec {
+    /// What a representation network may read: the env's mask with the time feature zeroed too
+    /// (reference §1.3–1.4).
+    pub fn representation_mask(&self) -> Vec<f32> {
+        let mut m = self.mask.clone();
+        if let Some(t) = self.time_index {
+            m[t] = 0.0;
+        }
+        m
+    }
     pub fn check(&self) {
         assert_eq!(self.names.len(), self.dim);
         assert_eq!(self.mask.len(), self.dim);

@@ -5,6 +5,7 @@ pub mod e2c;
 pub mod e2e;
 pub mod fixed;
 pub mod norl;
+pub mod temporal_nce;
 #[cfg(test)]
 mod testdata;
 pub mod vae;
@@ -56,6 +57,11 @@ pub fn register(r: &mut Registry) {
         "e2e",
         "E2E baseline: the meta actor and critic take f(s), and f learns only from the meta critic's gradient",
         |c, ctx| Ok(Box::new(e2e::E2e::new(c, ctx.env, ctx.rng)?)),
+    );
+    r.add_representation::<temporal_nce::TemporalNceConfig>(
+        "temporal_nce",
+        "Not in the paper: temporal InfoNCE with a learned metric, written on the autodiff path (dfdx)",
+        temporal_nce::build,
     );
     r.add_representation::<fixed::HiroOrigConfig>(
         "hiro_orig",

@@ -265,10 +265,9 @@ pub(crate) fn predictor_nets(
     rng: &mut Rng,
 ) -> (Mlp, Mlp) {
     let (od, ad) = (env.obs_dim(), env.action_dim());
-    let mut f_mask = env.obs.mask.clone();
+    let f_mask = env.obs.representation_mask();
     let mut phi_mask = vec![1.0; c * ad + od];
     if let Some(t) = env.obs.time_index {
-        f_mask[t] = 0.0;
         phi_mask[c * ad + t] = 0.0;
     }
     let f = Mlp::new(MlpSpec::new(od, f_hidden, gd).with_mask(Some(f_mask)), rng);

@@ -1,0 +1,46 @@
+//! One finite-difference gradient checker for every learner's tests (native and autodiff).
+
+/// Central differences of `loss` at `x` against `grad` = ∂loss/∂x, at up to `max` coordinates
+/// spread over x (all if x is shorter). Returns the largest error relative to
+/// max(‖grad‖∞, 1e-3) and the coordinate where it occurs. `loss` is evaluated in f64 so the
+/// differences are limited by f32 rounding of x ± eps only.
+pub fn max_relative_error(
+    loss: &mut dyn FnMut(&[f32]) -> f64,
+    x: &[f32],
+    grad: &[f32],
+    eps: f32,
+    max: usize,
+) -> (f64, usize) {
+    assert_eq!(x.len(), grad.len(), "{} coordinates, {} gradient entries", x.len(), grad.len());
+    let scale = grad.iter().fold(0.0f64, |m, g| m.max(g.abs() as f64)).max(1e-3);
+    let step = (x.len() / max.max(1)).max(1);
+    let mut p = x.to_vec();
+    let (mut worst, mut at) = (0.0, 0);
+    for i in (0..x.len()).step_by(step) {
+        p[i] = x[i] + eps;
+        let up = loss(&p);
+        p[i] = x[i] - eps;
+        let down = loss(&p);
+        p[i] = x[i];
+        let fd = (up - down) / (2.0 * eps as f64);
+        let err = (fd - grad[i] as f64).abs() / scale;
+        if err > worst {
+            (worst, at) = (err, i);
+        }
+    }
+    (worst, at)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_checker_finds_a_wrong_gradient() {
+        let x = [0.5f32, -1.0, 2.0];
+        let mut f = |p: &[f32]| p.iter().map(|v| (*v as f64).powi(3)).sum::<f64>();
+        let good: Vec<f32> = x.iter().map(|v| 3.0 * v * v).collect();
+        assert!(super::max_relative_error(&mut f, &x, &good, 1e-3, 10).0 < 1e-3);
+        let mut bad = good.clone();
+        bad[1] += 0.5;
+        assert_eq!(super::max_relative_error(&mut f, &x, &bad, 1e-3, 10).1, 1);
+    }
+}

@@ -1,0 +1,689 @@
+//! goalspace-autodiff: write a representation learner as a loss over tensors and get its
+//! gradients for free (the hand-derived `core::nn` path stays for the hot loop).
+//!
+//! A learner author writes networks ([`Net`]) and a loss made of [`Var`] operations on a
+//! [`SegmentBatch`]; [`Autodiff`] turns that into a [`RepresentationLearner`]: `encode` through f,
+//! `update` as backward + Adam on every network, the state inside goalspace's checkpoints, initial
+//! weights from the run's seed. The engine is dfdx 0.13 on the CPU, hidden behind this module: no
+//! learner names a dfdx type, so another engine would replace this file only.
+//!
+//! One tape per [`Graph`] records every operation; a `Var` is a value on it, so `&a - &b`,
+//! `a.relu()`, `g.input(…)` all extend the same graph and `Graph::backward` differentiates the
+//! scalar loss with respect to every network's parameters. Each update and each encode runs on
+//! one thread (the rest of the step is the agent's).
+
+use dfdx::prelude::*;
+use goalspace_core::replay::SegmentBatch;
+use goalspace_core::{BoxSpace, Error, MetricSink, RepresentationLearner, Result, Rng};
+use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
+use std::rc::Rc;
+
+type T2 = Tensor<(usize, usize), f32, Cpu>;
+type Tape = OwnedTape<f32, Cpu>;
+
+struct Inner {
+    dev: Cpu,
+    tape: Option<Tape>,
+    /// The leaf tensor of each network parameter used so far (one per parameter and graph, so
+    /// a network applied twice accumulates both gradients into it).
+    leaves: Vec<(u64, T2)>,
+}
+
+/// One loss evaluation: the tape every [`Var`] of it is recorded on.
+#[derive(Clone)]
+pub struct Graph(Rc<RefCell<Inner>>);
+
+/// A 2-D value (rows × cols, f32) on a [`Graph`]. Operations take `&self` and record onto the
+/// graph; use a `Var` in as many places as you like.
+#[derive(Clone)]
+pub struct Var {
+    t: T2,
+    g: Graph,
+}
+
+impl Default for Graph {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Graph {
+    pub fn new() -> Self {
+        let dev = Cpu::default();
+        // A leaky tape keeps every gradient, so any leaf's can be read after `backward`.
+        let zero: Tensor<Rank0, f32, Cpu> = dev.zeros();
+        let (_, tape) = zero.leaky_traced().split_tape();
+        Graph(Rc::new(RefCell::new(Inner { dev, tape: Some(tape), leaves: Vec::new() })))
+    }
+
+    /// A constant (no gradient): `data` row-major, rows × cols.
+    pub fn input(&self, data: &[f32], rows: usize, cols: usize) -> Var {
+        assert_eq!(data.len(), rows * cols, "input: {} values for {rows} × {cols}", data.len());
+        let t = self.0.borrow().dev.tensor_from_vec(data.to_vec(), (rows, cols));
+        Var { t, g: self.clone() }
+    }
+
+    /// rows × cols of `value`.
+    pub fn full(&self, value: f32, rows: usize, cols: usize) -> Var {
+        self.input(&vec![value; rows * cols], rows, cols)
+    }
+
+    fn param(&self, key: u64, data: &[f32], rows: usize, cols: usize) -> Var {
+        let found = self.0.borrow().leaves.iter().find(|(k, _)| *k == key).map(|(_, t)| t.clone());
+        let t = found.unwrap_or_else(|| {
+            let t = self.0.borrow().dev.tensor_from_vec(data.to_vec(), (rows, cols));
+            self.0.borrow_mut().leaves.push((key, t.clone()));
+            t
+        });
+        Var { t, g: self.clone() }
+    }
+
+    /// d(loss)/d(parameter) for every parameter the loss used, by parameter key.
+    fn backward(&self, loss: &Var) -> Vec<(u64, Vec<f32>)> {
+        let tape = self.0.borrow_mut().tape.take().expect("backward once per graph");
+        let grads = loss.t.clone().put_tape(tape).sum::<Rank0, _>().backward();
+        let mut grads = grads;
+        let leaves = std::mem::take(&mut self.0.borrow_mut().leaves);
+        leaves
+            .iter()
+            .map(|(k, t)| (*k, grads.get_or_alloc_mut(t).expect("gradient buffer").iter().copied().collect()))
+            .collect()
+    }
+
+    /// Record a unary operation on `x`.
+    fn unary(
+        &self,
+        x: &T2,
+        f: impl FnOnce(Tensor<(usize, usize), f32, Cpu, Tape>) -> Tensor<(usize, usize), f32, Cpu, Tape>,
+    ) -> Var {
+        let tape = self.0.borrow_mut().tape.take().expect("the graph was differentiated already");
+        let (t, tape) = f(x.clone().put_tape(tape)).split_tape();
+        self.0.borrow_mut().tape = Some(tape);
+        Var { t, g: self.clone() }
+    }
+
+    fn binary(
+        &self,
+        a: &T2,
+        b: &T2,
+        f: impl FnOnce(Tensor<(usize, usize), f32, Cpu, Tape>, T2) -> Tensor<(usize, usize), f32, Cpu, Tape>,
+    ) -> Var {
+        let tape = self.0.borrow_mut().tape.take().expect("the graph was differentiated already");
+        let (t, tape) = f(a.clone().put_tape(tape), b.clone()).split_tape();
+        self.0.borrow_mut().tape = Some(tape);
+        Var { t, g: self.clone() }
+    }
+}
+
+impl Var {
+    /// (rows, cols).
+    pub fn shape(&self) -> (usize, usize) {
+        *self.t.shape()
+    }
+    pub fn rows(&self) -> usize {
+        self.shape().0
+    }
+    pub fn cols(&self) -> usize {
+        self.shape().1
+    }
+    /// The values, row-major.
+    pub fn values(&self) -> Vec<f32> {
+        self.t.as_vec()
+    }
+    /// The value of a 1 × 1 Var.
+    pub fn item(&self) -> f32 {
+        assert_eq!(self.shape(), (1, 1), "item() of a {:?} Var", self.shape());
+        self.t.as_vec()[0]
+    }
+    fn same(&self, o: &Var, what: &str) {
+        assert_eq!(self.shape(), o.shape(), "{what}: shapes {:?} and {:?}", self.shape(), o.shape());
+    }
+
+    /// Matrix product: (n, k) · (k, m).
+    pub fn matmul(&self, o: &Var) -> Var {
+        assert_eq!(self.cols(), o.rows(), "matmul: {:?} · {:?}", self.shape(), o.shape());
+        self.g.binary(&self.t, &o.t, |a, b| a.matmul(b))
+    }
+    /// (n, m)ᵀ.
+    pub fn t(&self) -> Var {
+        self.g.unary(&self.t, |a| a.permute::<(usize, usize), Axes2<1, 0>>())
+    }
+    /// A (1, m) row added to every row (a bias), or an (n, 1) column to every column.
+    pub fn add_broadcast(&self, o: &Var) -> Var {
+        self + &o.broadcast_to(self.rows(), self.cols())
+    }
+    /// A (1, m) row repeated to (n, m), or an (n, 1) column to (n, m).
+    pub fn broadcast_to(&self, rows: usize, cols: usize) -> Var {
+        let (r, c) = self.shape();
+        match (r, c) {
+            (1, c) if c == cols => {
+                self.g.unary(&self.t, |a| a.reshape_like(&(c,)).broadcast_like::<_, Axis<0>>(&(rows, cols)))
+            }
+            (r, 1) if r == rows => {
+                self.g.unary(&self.t, |a| a.reshape_like(&(r,)).broadcast_like::<_, Axis<1>>(&(rows, cols)))
+            }
+            _ if (r, c) == (rows, cols) => self.clone(),
+            _ => panic!("broadcast_to: a {:?} Var to ({rows}, {cols})", self.shape()),
+        }
+    }
+    pub fn relu(&self) -> Var {
+        self.g.unary(&self.t, |a| a.relu())
+    }
+    pub fn tanh(&self) -> Var {
+        self.g.unary(&self.t, |a| a.tanh())
+    }
+    pub fn sigmoid(&self) -> Var {
+        self.g.unary(&self.t, |a| a.sigmoid())
+    }
+    pub fn exp(&self) -> Var {
+        self.g.unary(&self.t, |a| a.exp())
+    }
+    pub fn ln(&self) -> Var {
+        self.g.unary(&self.t, |a| a.ln())
+    }
+    pub fn square(&self) -> Var {
+        self.g.unary(&self.t, |a| a.square())
+    }
+    pub fn sqrt(&self) -> Var {
+        self.g.unary(&self.t, |a| a.sqrt())
+    }
+    pub fn abs(&self) -> Var {
+        self.g.unary(&self.t, |a| a.abs())
+    }
+    /// Huber of each value: x²/2 for |x| ≤ delta, delta·(|x| − delta/2) beyond.
+    pub fn huber(&self, delta: f32) -> Var {
+        let zeros = self.g.0.borrow().dev.zeros_like(self.t.shape());
+        self.g.binary(&self.t, &zeros, |a, z| a.huber_error(z, delta))
+    }
+    pub fn scale(&self, s: f32) -> Var {
+        self.g.unary(&self.t, |a| a * s)
+    }
+    pub fn shift(&self, s: f32) -> Var {
+        self.g.unary(&self.t, |a| a + s)
+    }
+    /// Each row's sum: (n, m) → (n, 1).
+    pub fn sum_rows(&self) -> Var {
+        let n = self.rows();
+        self.g.unary(&self.t, |a| a.sum::<(usize,), Axis<1>>().reshape_like(&(n, 1)))
+    }
+    /// Each row's log Σ exp: (n, m) → (n, 1).
+    pub fn logsumexp_rows(&self) -> Var {
+        let n = self.rows();
+        self.g.unary(&self.t, |a| a.logsumexp::<(usize,), Axis<1>>().reshape_like(&(n, 1)))
+    }
+    /// The sum of every value: (1, 1).
+    pub fn sum(&self) -> Var {
+        self.g.unary(&self.t, |a| a.sum::<Rank0, _>().reshape_like(&(1, 1)))
+    }
+    /// The mean of every value: (1, 1).
+    pub fn mean(&self) -> Var {
+        self.g.unary(&self.t, |a| a.mean::<Rank0, _>().reshape_like(&(1, 1)))
+    }
+    /// Columns `from..to`. (As a product with a 0/1 selection matrix: dfdx 0.13's `slice`
+    /// lost gradients on these runtime shapes in this module's gradient test.)
+    pub fn cols_range(&self, from: usize, to: usize) -> Var {
+        assert!(from < to && to <= self.cols(), "cols_range {from}..{to} of {:?}", self.shape());
+        let (m, k) = (self.cols(), to - from);
+        let mut sel = vec![0.0; m * k];
+        for j in 0..k {
+            sel[(from + j) * k + j] = 1.0;
+        }
+        self.matmul(&self.g.input(&sel, m, k))
+    }
+    /// Rows `from..to`.
+    pub fn rows_range(&self, from: usize, to: usize) -> Var {
+        assert!(from < to && to <= self.rows(), "rows_range {from}..{to} of {:?}", self.shape());
+        let (n, k) = (self.rows(), to - from);
+        let mut sel = vec![0.0; k * n];
+        for i in 0..k {
+            sel[i * n + from + i] = 1.0;
+        }
+        self.g.input(&sel, k, n).matmul(self)
+    }
+    /// [self, o] side by side: (n, a) and (n, b) → (n, a + b).
+    pub fn concat_cols(&self, o: &Var) -> Var {
+        assert_eq!(self.rows(), o.rows(), "concat_cols: {:?} and {:?}", self.shape(), o.shape());
+        let (a, b) = (self.cols(), o.cols());
+        let place = |rows: usize, at: usize| {
+            let mut sel = vec![0.0; rows * (a + b)];
+            for i in 0..rows {
+                sel[i * (a + b) + at + i] = 1.0;
+            }
+            self.g.input(&sel, rows, a + b)
+        };
+        &self.matmul(&place(a, 0)) + &o.matmul(&place(b, a))
+    }
+    /// ‖self_i − o_j‖² for every pair of rows: (n, d) and (m, d) → (n, m).
+    pub fn pairwise_sq_dist(&self, o: &Var) -> Var {
+        assert_eq!(self.cols(), o.cols(), "pairwise_sq_dist: {:?} and {:?}", self.shape(), o.shape());
+        let (n, m) = (self.rows(), o.rows());
+        let a2 = self.square().sum_rows().broadcast_to(n, m);
+        let b2 = o.square().sum_rows().t().broadcast_to(n, m);
+        &(&a2 + &b2) - &self.matmul(&o.t()).scale(2.0)
+    }
+}
+
+macro_rules! elementwise {
+    ($tr:ident, $m:ident, $op:tt) => {
+        impl std::ops::$tr<&Var> for &Var {
+            type Output = Var;
+            fn $m(self, o: &Var) -> Var {
+                self.same(o, stringify!($m));
+                self.g.binary(&self.t, &o.t, |a, b| a $op b)
+            }
+        }
+    };
+}
+elementwise!(Add, add, +);
+elementwise!(Sub, sub, -);
+elementwise!(Mul, mul, *);
+elementwise!(Div, div, /);
+
+static NEXT_KEY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+/// Adam's state of one parameter tensor (β = 0.9, 0.999, ε = 1e-8, as `core::nn`'s Adam).
+#[derive(Clone, Serialize, Deserialize)]
+struct Layer {
+    fan_in: usize,
+    fan_out: usize,
+    w: Vec<f32>,
+    b: Vec<f32>,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+/// Hidden layers' nonlinearity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    Relu,
+    Tanh,
+}
+
+/// A multilayer perceptron whose parameters live here (so a checkpoint holds them) and enter a
+/// [`Graph`] as leaves when it is applied. Hidden layers take `activation`, the last is linear.
+/// An input mask (the env's: 0 for the time feature and the Images variant's hidden x,y)
+/// zeroes those inputs, as every goalspace learner does.
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Net {
+    #[serde(skip, default = "fresh_key")]
+    key: u64,
+    layers: Vec<Layer>,
+    activation: Activation,
+    mask: Option<Vec<f32>>,
+    steps: u64,
+}
+
+fn fresh_key() -> u64 {
+    NEXT_KEY.fetch_add(1000, std::sync::atomic::Ordering::Relaxed)
+}
+
+impl Net {
+    /// Widths `[input, hidden…, output]`; weights and biases U(±1/√fan_in) from `rng` (the run's
+    /// init stream, so the seed fixes them).
+    pub fn new(widths: &[usize], activation: Activation, rng: &mut Rng) -> Self {
+        assert!(widths.len() >= 2 && widths.iter().all(|&w| w > 0), "Net widths {widths:?}");
+        use rand::Rng as _;
+        let layers = widths
+            .windows(2)
+            .map(|w| {
+                let (i, o) = (w[0], w[1]);
+                let bound = 1.0 / (i as f32).sqrt();
+                let mut u = |n: usize| (0..n).map(|_| rng.gen_range(-bound..bound)).collect::<Vec<f32>>();
+                let (w, b) = (u(i * o), u(o));
+                Layer { fan_in: i, fan_out: o, w, b, m: vec![0.0; i * o + o], v: vec![0.0; i * o + o] }
+            })
+            .collect();
+        Self { key: fresh_key(), layers, activation, mask: None, steps: 0 }
+    }
+    /// Zero the inputs where `mask` is 0 (`EnvSpec::obs.mask`).
+    pub fn with_input_mask(mut self, mask: &[f32]) -> Self {
+        assert_eq!(
+            mask.len(),
+            self.input_dim(),
+            "input mask of {} values for a {}-wide net",
+            mask.len(),
+            self.input_dim()
+        );
+        self.mask = Some(mask.to_vec());
+        self
+    }
+    pub fn input_dim(&self) -> usize {
+        self.layers[0].fan_in
+    }
+    pub fn output_dim(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.fan_out)
+    }
+    pub fn num_params(&self) -> usize {
+        self.layers.iter().map(|l| l.w.len() + l.b.len()).sum()
+    }
+    /// Every parameter, layer by layer (weights in × out row-major, then biases).
+    pub fn params(&self) -> Vec<f32> {
+        self.layers.iter().flat_map(|l| l.w.iter().chain(&l.b).copied()).collect()
+    }
+    pub fn set_params(&mut self, p: &[f32]) {
+        assert_eq!(p.len(), self.num_params());
+        let mut at = 0;
+        for l in &mut self.layers {
+            let (nw, nb) = (l.w.len(), l.b.len());
+            l.w.copy_from_slice(&p[at..at + nw]);
+            l.b.copy_from_slice(&p[at + nw..at + nw + nb]);
+            at += nw + nb;
+        }
+    }
+
+    /// The net applied to the rows of `x` (rows × input_dim), recorded on `x`'s graph.
+    pub fn forward(&self, x: &Var) -> Var {
+        assert_eq!(x.cols(), self.input_dim(), "a {}-wide net given {:?}", self.input_dim(), x.shape());
+        let mut h = match &self.mask {
+            Some(m) => x * &x.g.input(m, 1, m.len()).broadcast_to(x.rows(), m.len()),
+            None => x.clone(),
+        };
+        let last = self.layers.len() - 1;
+        for (k, l) in self.layers.iter().enumerate() {
+            let key = self.key + 2 * k as u64;
+            let w = x.g.param(key, &l.w, l.fan_in, l.fan_out);
+            let b = x.g.param(key + 1, &l.b, 1, l.fan_out);
+            h = h.matmul(&w).add_broadcast(&b);
+            if k < last {
+                h = match self.activation {
+                    Activation::Relu => h.relu(),
+                    Activation::Tanh => h.tanh(),
+                };
+            }
+        }
+        h
+    }
+
+    /// The net's outputs for `rows` rows of plain data (no gradient).
+    pub fn eval(&self, x: &[f32], rows: usize) -> Vec<f32> {
+        let g = Graph::new();
+        self.forward(&g.input(x, rows, self.input_dim())).values()
+    }
+
+    /// One Adam step with this net's gradients from `grads` (by parameter key); unused
+    /// parameters get a zero gradient, as in `core::nn`.
+    fn adam(&mut self, grads: &[(u64, Vec<f32>)], lr: f32) {
+        const B1: f32 = 0.9;
+        const B2: f32 = 0.999;
+        const EPS: f32 = 1e-8;
+        self.steps += 1;
+        let t = self.steps as i32;
+        let (c1, c2) = (1.0 - B1.powi(t), 1.0 - B2.powi(t));
+        for (k, l) in self.layers.iter_mut().enumerate() {
+            let key = self.key + 2 * k as u64;
+            let find = |key: u64| grads.iter().find(|(g, _)| *g == key).map(|(_, v)| v.as_slice());
+            let nw = l.w.len();
+            for (part, key, off) in [(0, key, 0), (1, key + 1, nw)] {
+                let p: &mut [f32] = if part == 0 { &mut l.w } else { &mut l.b };
+                let g = find(key);
+                for i in 0..p.len() {
+                    let gi = g.map_or(0.0, |g| g[i]);
+                    let (m, v) = (&mut l.m[off + i], &mut l.v[off + i]);
+                    *m = B1 * *m + (1.0 - B1) * gi;
+                    *v = B2 * *v + (1.0 - B2) * gi * gi;
+                    p[i] -= lr * (*m / c1) / ((*v / c2).sqrt() + EPS);
+                }
+            }
+        }
+    }
+}
+
+/// A representation learner written as a loss over tensors: `f` is the representation, `nets`
+/// every network the loss trains (f among them), `loss` one batch's scalar loss.
+pub trait Learner: Send + Sync + 'static {
+    fn f(&self) -> &Net;
+    fn nets_mut(&mut self) -> Vec<&mut Net>;
+    fn nets(&self) -> Vec<&Net>;
+    /// The (1, 1) loss of one batch of c-step segments; `rng` for anything it samples.
+    fn loss(&self, g: &Graph, batch: &SegmentBatch, rng: &mut Rng) -> Var;
+}
+
+/// A [`Learner`] as a goalspace [`RepresentationLearner`].
+pub struct Autodiff<L: Learner> {
+    learner: L,
+    space: BoxSpace,
+    lr: f32,
+    updates: u64,
+    pool: rayon::ThreadPool,
+}
+
+impl<L: Learner> Autodiff<L> {
+    /// Goals in [−goal_range, goal_range]^dim(f); Adam with learning rate `lr`.
+    pub fn new(learner: L, goal_range: f32, lr: f32) -> Self {
+        let d = learner.f().output_dim();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool");
+        Self { learner, space: BoxSpace::symmetric(d, goal_range), lr, updates: 0, pool }
+    }
+    pub fn learner(&self) -> &L {
+        &self.learner
+    }
+    /// The loss and d(loss)/d(every parameter, net by net) on one batch, without a step
+    /// (gradient checks).
+    pub fn loss_and_gradients(&self, batch: &SegmentBatch, rng: &mut Rng) -> (f32, Vec<Vec<f32>>) {
+        self.pool.install(|| {
+            let g = Graph::new();
+            let loss = self.learner.loss(&g, batch, rng);
+            let v = loss.item();
+            let grads = g.backward(&loss);
+            let per_net = self
+                .learner
+                .nets()
+                .iter()
+                .map(|n| {
+                    (0..n.layers.len())
+                        .flat_map(|k| {
+                            let key = n.key + 2 * k as u64;
+                            let pick = |key: u64, len: usize| {
+                                grads
+                                    .iter()
+                                    .find(|(g, _)| *g == key)
+                                    .map_or(vec![0.0; len], |(_, v)| v.clone())
+                            };
+                            let l = &n.layers[k];
+                            let mut w = pick(key, l.w.len());
+                            w.extend(pick(key + 1, l.b.len()));
+                            w
+                        })
+                        .collect()
+                })
+                .collect();
+            (v, per_net)
+        })
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct Saved {
+    nets: Vec<Net>,
+    updates: u64,
+}
+
+impl<L: Learner> RepresentationLearner for Autodiff<L> {
+    fn goal_space(&self) -> &BoxSpace {
+        &self.space
+    }
+    fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
+        let y =
+            self.pool.install(|| self.learner.f().eval(&obs[..rows * self.learner.f().input_dim()], rows));
+        out[..y.len()].copy_from_slice(&y);
+    }
+    fn trainable(&self) -> bool {
+        true
+    }
+    fn update(&mut self, batch: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
+        let Self { learner, pool, lr, .. } = self;
+        let (loss, grads) = pool.install(|| {
+            let g = Graph::new();
+            let loss = learner.loss(&g, batch, rng);
+            let v = loss.item();
+            (v, g.backward(&loss))
+        });
+        if !loss.is_finite() {
+            return Err(Error::NonFinite { what: "autodiff representation loss".into(), step: self.updates });
+        }
+        for n in learner.nets_mut() {
+            n.adam(&grads, *lr);
+        }
+        self.updates += 1;
+        metrics.record("repr/loss", loss as f64);
+        Ok(())
+    }
+    fn save(&self) -> Vec<u8> {
+        goalspace_core::to_bytes(&Saved {
+            nets: self.learner.nets().into_iter().cloned().collect(),
+            updates: self.updates,
+        })
+    }
+    fn load(&mut self, bytes: &[u8]) -> Result<()> {
+        let s: Saved = goalspace_core::from_bytes(bytes, "autodiff learner")?;
+        let mut nets = self.learner.nets_mut();
+        if s.nets.len() != nets.len()
+            || s.nets.iter().zip(&nets).any(|(a, b)| a.num_params() != b.num_params())
+        {
+            return Err(Error::Checkpoint(
+                "the saved learner's networks have other shapes than this one's".into(),
+            ));
+        }
+        for (n, saved) in nets.iter_mut().zip(s.nets) {
+            let key = n.key;
+            **n = Net { key, ..saved };
+        }
+        self.updates = s.updates;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// A loss made of every operation, on two networks, with the gradients dfdx gives against
+    /// central differences.
+    struct Every {
+        f: Net,
+        h: Net,
+        /// Which term: 0 all, else one of them.
+        term: usize,
+    }
+
+    impl Learner for Every {
+        fn f(&self) -> &Net {
+            &self.f
+        }
+        fn nets(&self) -> Vec<&Net> {
+            vec![&self.f, &self.h]
+        }
+        fn nets_mut(&mut self) -> Vec<&mut Net> {
+            vec![&mut self.f, &mut self.h]
+        }
+        fn loss(&self, g: &Graph, b: &SegmentBatch, _: &mut Rng) -> Var {
+            let n = b.len;
+            let a = self.f.forward(&g.input(&b.start, n, b.obs_dim));
+            let e = self.f.forward(&g.input(&b.end, n, b.obs_dim));
+            let both = a.concat_cols(&e);
+            let h = self.h.forward(&both);
+            let d = a.pairwise_sq_dist(&e).scale(-0.5);
+            let nce = (&d.logsumexp_rows() - &(&a - &e).square().sum_rows().scale(-0.5)).mean();
+            let hub = h.cols_range(0, 1).huber(0.3).mean();
+            let smooth = (&h.cols_range(1, 2).tanh().exp().shift(1.0).ln()
+                / &h.rows_range(0, n).cols_range(1, 2).sigmoid().shift(0.5))
+                .mean();
+            let norms = a.square().sum_rows().shift(1e-3).sqrt().abs().mean();
+            let bias = e.add_broadcast(&g.full(0.2, 1, e.cols())).relu().sum().scale(0.01);
+            let t_a = h.cols_range(1, 2).tanh().exp().shift(1.0).ln().mean();
+            let t_b = h.rows_range(0, n).cols_range(1, 2).sigmoid().mean();
+            let t_c = h.rows_range(0, n).mean();
+            let t_d = h.cols_range(1, 2).tanh().mean();
+            let t_e = h.cols_range(1, 2).exp().mean();
+            let terms = [nce, hub, smooth, norms, &bias * &g.full(1.0, 1, 1), t_a, t_b, t_c, t_d, t_e];
+            match self.term {
+                0 => terms.iter().skip(1).fold(terms[0].clone(), |acc, t| &acc + t),
+                k => terms[k - 1].clone(),
+            }
+        }
+    }
+
+    fn batch(n: usize, od: usize, rng: &mut Rng) -> SegmentBatch {
+        use rand::Rng as _;
+        let mut u = |k: usize| (0..k).map(|_| rng.gen_range(-1.0..1.0f32)).collect::<Vec<_>>();
+        SegmentBatch {
+            len: n,
+            meta_period: 1,
+            obs_dim: od,
+            action_dim: 1,
+            start: u(n * od),
+            end: u(n * od),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn gradients_of_every_operation_match_finite_differences() {
+        let mut rng = Rng::seed_from_u64(3);
+        let (od, n) = (5, 6);
+        let f = Net::new(&[od, 8, 3], Activation::Tanh, &mut rng).with_input_mask(&[1.0, 1.0, 0.0, 1.0, 1.0]);
+        let h = Net::new(&[6, 7, 2], Activation::Relu, &mut rng);
+        let b = batch(n, od, &mut rng);
+        // Each term alone (so a wrong operation is named), then all of them.
+        for term in [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 0] {
+            let learner = Autodiff::new(Every { f: f.clone(), h: h.clone(), term }, 10.0, 1e-3);
+            let (_, grads) = learner.loss_and_gradients(&b, &mut rng);
+            for (which, g) in grads.iter().enumerate() {
+                let x = learner.learner().nets()[which].params();
+                let mut loss = |p: &[f32]| {
+                    let mut nets: Vec<Net> = learner.learner().nets().into_iter().cloned().collect();
+                    nets[which].set_params(p);
+                    let (f, h) = (nets.remove(0), nets.remove(0));
+                    let l = Autodiff::new(Every { f, h, term }, 10.0, 1e-3);
+                    l.loss_and_gradients(&b, &mut Rng::seed_from_u64(0)).0 as f64
+                };
+                let (err, at) = goalspace_core::gradcheck::max_relative_error(&mut loss, &x, g, 3e-3, 80);
+                assert!(err < 5e-3, "term {term}, net {which}: relative error {err} at parameter {at}");
+                // The masked input's weights get no gradient.
+                if which == 0 {
+                    assert!((0..8).all(|j| g[2 * 8 + j] == 0.0), "the masked input's row of W₁");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn updates_lower_the_loss_and_the_seed_fixes_every_number() {
+        let run = |seed: u64| {
+            let mut rng = Rng::seed_from_u64(seed);
+            let f = Net::new(&[4, 16, 2], Activation::Relu, &mut rng);
+            let h = Net::new(&[4, 8, 2], Activation::Relu, &mut rng);
+            let mut l = Autodiff::new(Every { f, h, term: 0 }, 10.0, 1e-2);
+            let b = batch(16, 4, &mut rng);
+            let first = l.loss_and_gradients(&b, &mut rng).0;
+            for _ in 0..200 {
+                l.update(&b, &mut rng, &mut goalspace_core::NoMetrics).unwrap();
+            }
+            let last = l.loss_and_gradients(&b, &mut rng).0;
+            (first, last, l.save())
+        };
+        let (first, last, saved) = run(1);
+        assert!(last < first - 0.1, "loss {first} → {last}");
+        assert_eq!(saved, run(1).2, "same seed, same bits");
+        assert_ne!(saved, run(2).2);
+        // A checkpoint round trip continues with the same numbers.
+        let mut rng = Rng::seed_from_u64(1);
+        let f = Net::new(&[4, 16, 2], Activation::Relu, &mut rng);
+        let h = Net::new(&[4, 8, 2], Activation::Relu, &mut rng);
+        let mut l = Autodiff::new(Every { f, h, term: 0 }, 10.0, 1e-2);
+        l.load(&saved).unwrap();
+        assert_eq!(l.save(), saved);
+        let mut wrong = Autodiff::new(
+            Every {
+                f: Net::new(&[4, 3, 2], Activation::Relu, &mut rng),
+                h: Net::new(&[4, 8, 2], Activation::Relu, &mut rng),
+                term: 0,
+            },
+            10.0,
+            1e-2,
+        );
+        assert!(wrong.load(&saved).is_err());
+    }
+}
