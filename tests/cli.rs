@@ -1840,3 +1840,32 @@ fn slurm_settings_are_checked_before_submitting() {
     assert!(text(&o).1.contains("--backend slurm"), "{}", text(&o).1);
     assert!(!d.join("runs").exists(), "nothing was written");
 }
+
+/// `cpc` on the autodiff engine trains through a manifest like the native one, and the dot
+/// energy, which it lacks, is refused with the setting named.
+#[test]
+fn cpc_on_the_dfdx_backend_trains_and_refuses_the_dot_energy() {
+    let d = tmp("cpc-dfdx");
+    let sets = [
+        "--set",
+        "representation.name=cpc",
+        "--set",
+        "representation.backend=dfdx",
+        "--set",
+        "train.steps=600",
+    ];
+    let o = run_small(&d, &sets);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let m = std::fs::read_to_string(run_dir(&d).join("metrics.csv")).unwrap();
+    let col = m.lines().next().unwrap().split(',').position(|c| c == "repr/loss").expect("repr/loss column");
+    let losses: Vec<f64> = m.lines().skip(1).filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
+    assert!(losses.len() >= 2 && losses.first() != losses.last(), "{losses:?}");
+    let d = tmp("cpc-dfdx-dot");
+    let o = run_small(&d, &[&sets[..], &["--set", "representation.energy=dot"]].concat());
+    assert!(!o.status.success());
+    assert!(
+        text(&o).1.contains("representation.backend") && text(&o).1.contains("distance energy only"),
+        "{}",
+        text(&o).1
+    );
+}

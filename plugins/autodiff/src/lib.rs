@@ -336,6 +336,14 @@ impl Net {
             .collect();
         Self { key: fresh_key(), layers, activation, mask: None, steps: 0 }
     }
+    /// A net with the given parameters (layout as [`Net::params`]), e.g. copied from a
+    /// `core::nn::Mlp` (the same layout: weights in × out row-major, then biases, per layer).
+    pub fn from_params(widths: &[usize], activation: Activation, params: &[f32]) -> Self {
+        let mut rng = <Rng as rand::SeedableRng>::seed_from_u64(0);
+        let mut n = Self::new(widths, activation, &mut rng);
+        n.set_params(params);
+        n
+    }
     /// Zero the inputs where `mask` is 0 (`EnvSpec::obs.mask`).
     pub fn with_input_mask(mut self, mask: &[f32]) -> Self {
         assert_eq!(
@@ -443,6 +451,7 @@ pub trait Learner: Send + Sync + 'static {
 pub struct Autodiff<L: Learner> {
     learner: L,
     space: BoxSpace,
+    hints: Option<goalspace_core::AgentHints>,
     lr: f32,
     updates: u64,
     pool: rayon::ThreadPool,
@@ -453,10 +462,18 @@ impl<L: Learner> Autodiff<L> {
     pub fn new(learner: L, goal_range: f32, lr: f32) -> Self {
         let d = learner.f().output_dim();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool");
-        Self { learner, space: BoxSpace::symmetric(d, goal_range), lr, updates: 0, pool }
+        Self { learner, space: BoxSpace::symmetric(d, goal_range), hints: None, lr, updates: 0, pool }
+    }
+    /// Defaults the learner suggests to the agent (`RepresentationLearner::agent_hints`).
+    pub fn with_agent_hints(mut self, hints: goalspace_core::AgentHints) -> Self {
+        self.hints = Some(hints);
+        self
     }
     pub fn learner(&self) -> &L {
         &self.learner
+    }
+    pub fn learner_mut(&mut self) -> &mut L {
+        &mut self.learner
     }
     /// The loss and d(loss)/d(every parameter, net by net) on one batch, without a step
     /// (gradient checks).

@@ -27,12 +27,23 @@ pub enum Energy {
     Dot,
 }
 
+/// Which engine computes the gradients.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    Native,
+    Dfdx,
+}
+
 /// Settings of `cpc` (network and horizon defaults: norl's, reference §4).
 #[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct CpcConfig {
     /// `distance` | `dot`.
     pub energy: Energy,
+    /// `native` (hand-derived gradients, `core::nn`) or `dfdx` (the same objective on the
+    /// autodiff path, distance energy only; the same initial weights; for comparing engines).
+    pub backend: Backend,
     #[serde(flatten)]
     pub predictor: PredictorConfig,
     /// c, the segments' length: the agent's meta period, given at build (not a setting).
@@ -43,7 +54,12 @@ pub struct CpcConfig {
 
 impl Default for CpcConfig {
     fn default() -> Self {
-        Self { energy: Energy::Distance, predictor: PredictorConfig::default(), meta_period: 10 }
+        Self {
+            energy: Energy::Distance,
+            backend: Backend::Native,
+            predictor: PredictorConfig::default(),
+            meta_period: 10,
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 //! goalspace-representations: one module per representation learner.
 
 pub mod cpc;
+pub mod cpc_dfdx;
 pub mod e2c;
 pub mod e2e;
 pub mod fixed;
@@ -42,7 +43,10 @@ pub fn register(r: &mut Registry) {
         "CPC-style variant of the paper's objective: InfoNCE over batch negatives, energy = distance | dot",
         |c, ctx| {
             let c = cpc::CpcConfig { meta_period: ctx.meta_period("cpc")?, ..c };
-            Ok(Box::new(cpc::Cpc::new(c, ctx.env, ctx.rng)?))
+            Ok(match c.backend {
+                cpc::Backend::Native => Box::new(cpc::Cpc::new(c, ctx.env, ctx.rng)?),
+                cpc::Backend::Dfdx => Box::new(cpc_dfdx::build(c, ctx.env, ctx.rng)?),
+            })
         },
     );
     r.add_representation::<e2c::E2cConfig>(
