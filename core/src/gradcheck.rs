@@ -31,6 +31,53 @@ pub fn max_relative_error(
     (worst, at)
 }
 
+/// How far a finite difference may be from the gradient: |fd − g| < abs + rel·|fd|.
+#[derive(Clone, Copy, Debug)]
+pub struct Tolerance {
+    pub abs: f64,
+    pub rel: f64,
+}
+
+/// What `check` saw.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Checked {
+    /// Coordinates compared.
+    pub coordinates: usize,
+    /// Of them, where |fd| > `tol.abs` (a check must see real gradients, not only zeros).
+    pub nonzero: usize,
+}
+
+/// Central differences of `loss` at every `stride`-th coordinate of `x` against `grad`: what was
+/// checked, or the first coordinate outside `tol`, described with `what`.
+pub fn check(
+    what: &str,
+    loss: &mut dyn FnMut(&[f32]) -> f64,
+    x: &[f32],
+    grad: &[f32],
+    eps: f32,
+    stride: usize,
+    tol: Tolerance,
+) -> Result<Checked, String> {
+    assert_eq!(x.len(), grad.len(), "{what}: {} coordinates, {} gradient entries", x.len(), grad.len());
+    let mut p = x.to_vec();
+    let mut seen = Checked::default();
+    for i in (0..x.len()).step_by(stride.max(1)) {
+        p[i] = x[i] + eps;
+        let up = loss(&p);
+        p[i] = x[i] - eps;
+        let down = loss(&p);
+        p[i] = x[i];
+        let fd = (up - down) / (2.0 * eps as f64);
+        let g = grad[i] as f64;
+        if (fd - g).abs() >= tol.abs + tol.rel * fd.abs() {
+            return Err(format!("{what}, coordinate {i}: finite difference {fd} against gradient {g}"));
+        }
+        seen.coordinates += 1;
+        seen.nonzero += usize::from(fd.abs() > tol.abs);
+    }
+    Ok(seen)
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -42,5 +89,9 @@ mod tests {
         let mut bad = good.clone();
         bad[1] += 0.5;
         assert_eq!(super::max_relative_error(&mut f, &x, &bad, 1e-3, 10).1, 1);
+        let tol = super::Tolerance { abs: 1e-3, rel: 0.01 };
+        assert_eq!(super::check("cube", &mut f, &x, &good, 1e-3, 1, tol).unwrap().coordinates, 3);
+        let e = super::check("cube", &mut f, &x, &bad, 1e-3, 1, tol).unwrap_err();
+        assert!(e.contains("cube, coordinate 1"), "{e}");
     }
 }

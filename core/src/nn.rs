@@ -528,36 +528,27 @@ mod tests {
         net.zero_grad();
         net.backward(&dy, true, true);
         let (dx, de, g) = (net.dx().to_vec(), net.dextra().to_vec(), net.grads.clone());
-        let h = 1e-3f32;
-        for i in (0..net.params.len()).step_by(3) {
-            let p0 = net.params[i];
-            net.params[i] = p0 + h;
-            let lp = loss(&mut net, &x, &e, rows);
-            net.params[i] = p0 - h;
-            let lm = loss(&mut net, &x, &e, rows);
-            net.params[i] = p0;
-            let fd = (lp - lm) / (2.0 * h as f64);
-            assert!((fd - g[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "param {i}: {fd} vs {}", g[i]);
-        }
-        for i in 0..x.len() {
-            let mut xp = x.clone();
-            xp[i] += h;
-            let lp = loss(&mut net, &xp, &e, rows);
-            xp[i] -= 2.0 * h;
-            let lm = loss(&mut net, &xp, &e, rows);
-            let fd = (lp - lm) / (2.0 * h as f64);
-            assert!((fd - dx[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "x {i}: {fd} vs {}", dx[i]);
-        }
+        let tol = crate::gradcheck::Tolerance { abs: 2e-3, rel: 2e-3 };
+        let p0 = net.params.clone();
+        let mut by_param = |p: &[f32]| {
+            net.params.copy_from_slice(p);
+            loss(&mut net, &x, &e, rows)
+        };
+        crate::gradcheck::check("param", &mut by_param, &p0, &g, 1e-3, 3, tol).unwrap();
+        net.params.copy_from_slice(&p0);
+        crate::gradcheck::check("x", &mut |xp: &[f32]| loss(&mut net, xp, &e, rows), &x, &dx, 1e-3, 1, tol)
+            .unwrap();
         assert!(dx.iter().step_by(4).all(|v| *v == 0.0), "masked input gets no gradient");
-        for i in 0..e.len() {
-            let mut ep = e.clone();
-            ep[i] += h;
-            let lp = loss(&mut net, &x, &ep, rows);
-            ep[i] -= 2.0 * h;
-            let lm = loss(&mut net, &x, &ep, rows);
-            let fd = (lp - lm) / (2.0 * h as f64);
-            assert!((fd - de[i] as f64).abs() < 2e-3 * (1.0 + fd.abs()), "extra {i}");
-        }
+        crate::gradcheck::check(
+            "extra",
+            &mut |ep: &[f32]| loss(&mut net, &x, ep, rows),
+            &e,
+            &de,
+            1e-3,
+            1,
+            tol,
+        )
+        .unwrap();
     }
 
     /// Every path of `matmul` (gemm, few rows, the narrow output-layer kernels) against the

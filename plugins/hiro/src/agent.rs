@@ -1053,22 +1053,18 @@ mod tests {
         loss_at(&mut h, &mut repr);
         let (d_f, starts) = (repr.got.clone(), h.scratch.meta_batch.start.clone());
         assert_eq!(d_f.len(), 8 * 2);
-        let eps = 1e-3;
-        let mut seen = 0;
-        for q in 0..2 * od {
-            let (i, j) = (q / od, q % od);
-            let analytic: f64 = (0..8).map(|r| (d_f[r * 2 + i] * starts[r * od + j]) as f64).sum();
-            let w0 = repr.w[q];
-            repr.w[q] = w0 + eps;
-            let a = loss_at(&mut h, &mut repr);
-            repr.w[q] = w0 - eps;
-            let b = loss_at(&mut h, &mut repr);
-            repr.w[q] = w0;
-            let fd = (a - b) / (2.0 * eps as f64);
-            assert!((fd - analytic).abs() < 2e-3 + 0.02 * fd.abs(), "W[{i},{j}]: fd {fd} vs {analytic}");
-            seen += usize::from(fd.abs() > 1e-2);
-        }
-        assert!(seen >= 4, "the check must see real gradients ({seen} of 8)");
+        // ∂loss/∂W[i, j] = Σ_r ∂loss/∂f_r[i] · s_r[j] for f = W s.
+        let analytic: Vec<f32> = (0..2 * od)
+            .map(|q| (0..8).map(|r| d_f[r * 2 + q / od] * starts[r * od + q % od]).sum())
+            .collect();
+        let w = repr.w.clone();
+        let mut loss = |p: &[f32]| {
+            repr.w.copy_from_slice(p);
+            loss_at(&mut h, &mut repr)
+        };
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 2e-3, rel: 0.02 };
+        let seen = goalspace_core::gradcheck::check("W", &mut loss, &w, &analytic, 1e-3, 1, tol).unwrap();
+        assert!(seen.nonzero >= 4, "the check must see real gradients ({seen:?})");
     }
 
     /// The actor's gradient dQ1/da through the agent's own low-level critic (default settings:
@@ -1107,19 +1103,13 @@ mod tests {
             low.critic1.backward_extra_only(&vec![1.0; rows]);
             low.critic1.dextra().to_vec()
         };
-        let h_ = 1e-3f32;
-        let mut differs = 0;
-        for i in 0..act.len() {
-            let (mut a, mut b) = (act.clone(), act.clone());
-            a[i] += h_;
-            b[i] -= h_;
-            let r = i / ad;
-            let fd = (low.q1(&obs, &goal, &a, rows)[r] - low.q1(&obs, &goal, &b, rows)[r]) as f64
-                / (2.0 * h_ as f64);
-            assert!((fd - g[i] as f64).abs() < 1e-3 + 0.02 * fd.abs(), "a[{i}]: fd {fd} vs {}", g[i]);
-            assert!(fd.abs() > 1e-3, "a[{i}]: the check must see a real gradient ({fd})");
-            differs += usize::from((q_extra_only[i] - g[i]).abs() > 0.05 * fd.abs().max(1e-3) as f32);
-        }
+        // Σ_r Q1(s_r, g_r, a_r): row r's Q depends on a_r only, so its gradient is dQ1/da row by row.
+        let mut q_sum = |a: &[f32]| low.q1(&obs, &goal, a, rows).iter().map(|q| *q as f64).sum::<f64>();
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 1e-3, rel: 0.02 };
+        let seen = goalspace_core::gradcheck::check("a", &mut q_sum, &act, &g, 1e-3, 1, tol).unwrap();
+        assert_eq!(seen.nonzero, act.len(), "the check must see real gradients: {seen:?}");
+        let differs =
+            (0..act.len()).filter(|&i| (q_extra_only[i] - g[i]).abs() > 0.05 * g[i].abs().max(1e-3)).count();
         assert!(differs > act.len() / 2, "the input entry point must contribute to dQ/da");
     }
 

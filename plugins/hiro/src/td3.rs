@@ -563,19 +563,10 @@ mod tests {
         let mut g = Vec::new();
         loss_at(&obs, Some(&mut g));
         assert_eq!(g.len(), rows * 3);
-        let h = 1e-3;
-        let mut nonzero = 0;
-        for i in 0..obs.len() {
-            let (mut a, mut b) = (obs.clone(), obs.clone());
-            a[i] += h;
-            b[i] -= h;
-            let fd = (loss_at(&a, None) - loss_at(&b, None)) / (2.0 * h as f64);
-            assert!((fd - g[i] as f64).abs() < 1e-3 + 0.02 * fd.abs(), "obs {i}: fd {fd} vs {}", g[i]);
-            if fd.abs() > 1e-3 {
-                nonzero += 1;
-            }
-        }
-        assert!(nonzero > 5, "the check must see real gradients");
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 1e-3, rel: 0.02 };
+        let mut loss = |o: &[f32]| loss_at(o, None);
+        let seen = goalspace_core::gradcheck::check("obs", &mut loss, &obs, &g, 1e-3, 1, tol).unwrap();
+        assert!(seen.nonzero > 5, "the check must see real gradients");
     }
 
     /// Both critic forms: the shapes, and dQ1/da (the actor's gradient) against finite
@@ -599,23 +590,13 @@ mod tests {
                 uniform(rows * 2, 1.0, &mut rng),
             );
             let g = t.critic_action_gradient(&obs, &cond, &act, rows);
-            let h = 1e-3f32;
-            let mut seen = 0;
-            for i in 0..act.len() {
-                let (mut a, mut b) = (act.clone(), act.clone());
-                a[i] += h;
-                b[i] -= h;
-                let row = i / 2;
-                let fd = (t.q1(&obs, &cond, &a, rows)[row] - t.q1(&obs, &cond, &b, rows)[row]) as f64
-                    / (2.0 * h as f64);
-                assert!(
-                    (fd - g[i] as f64).abs() < 2e-3 + 0.02 * fd.abs(),
-                    "{mode:?} a[{i}]: {fd} vs {}",
-                    g[i]
-                );
-                seen += usize::from(fd.abs() > 1e-2);
-            }
-            assert!(seen > 4, "{mode:?}: the check must see real gradients");
+            // Σ_r Q1(s_r, c_r, a_r): row r's Q depends on a_r only.
+            let mut q_sum = |a: &[f32]| t.q1(&obs, &cond, a, rows).iter().map(|q| *q as f64).sum::<f64>();
+            let tol = goalspace_core::gradcheck::Tolerance { abs: 2e-3, rel: 0.02 };
+            let seen =
+                goalspace_core::gradcheck::check(&format!("{mode:?} a"), &mut q_sum, &act, &g, 1e-3, 1, tol)
+                    .unwrap();
+            assert!(seen.nonzero > 4, "{mode:?}: the check must see real gradients");
             // The state dim the mask hides moves no Q.
             let mut o2 = obs.clone();
             o2[0] += 5.0;

@@ -380,25 +380,19 @@ mod tests {
         let hz = [1, 4, 2, 3, 4, 1];
         m.evaluate(&b, &hz);
         let grads: Vec<Vec<f32>> = m.nets_mut().iter().map(|n| n.grads.clone()).collect();
-        let h = 1e-3f32;
-        let mut checked = 0;
         let nets = if energy == Energy::Dot { 3 } else { 2 };
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 3e-3, rel: 0.02 };
+        let mut checked = 0;
         for (which, gw) in grads.iter().enumerate().take(nets) {
-            for i in (0..gw.len()).step_by(5) {
-                let p0 = m.nets_mut()[which].params[i];
-                let mut at = |v: f32| {
-                    m.nets_mut()[which].params[i] = v;
-                    m.evaluate(&b, &hz).loss as f64
-                };
-                let fd = (at(p0 + h) - at(p0 - h)) / (2.0 * h as f64);
-                at(p0);
-                let g = gw[i] as f64;
-                assert!(
-                    (fd - g).abs() < 3e-3 + 0.02 * g.abs(),
-                    "{energy:?} net {which} param {i}: fd {fd} vs {g}"
-                );
-                checked += 1;
-            }
+            let x = m.nets_mut()[which].params.clone();
+            let mut loss = |p: &[f32]| {
+                m.nets_mut()[which].params.copy_from_slice(p);
+                m.evaluate(&b, &hz).loss as f64
+            };
+            let what = format!("{energy:?} net {which}");
+            checked +=
+                goalspace_core::gradcheck::check(&what, &mut loss, &x, gw, 1e-3, 5, tol).unwrap().coordinates;
+            m.nets_mut()[which].params.copy_from_slice(&x);
         }
         assert!(checked > 20);
     }

@@ -195,17 +195,14 @@ mod tests {
         e.st.f.zero_grad();
         e.st.f.backward(&d_f, true, false);
         let g = e.st.f.grads.clone();
-        let h = 1e-3;
-        for i in (0..g.len()).step_by(3) {
-            let p0 = e.st.f.params[i];
-            e.st.f.params[i] = p0 + h;
-            let a = lin(&mut e);
-            e.st.f.params[i] = p0 - h;
-            let c = lin(&mut e);
-            e.st.f.params[i] = p0;
-            let fd = (a - c) / (2.0 * h as f64);
-            assert!((fd - g[i] as f64).abs() < 2e-3 + 0.01 * fd.abs(), "param {i}: fd {fd} vs {}", g[i]);
-        }
+        let x = e.st.f.params.clone();
+        let mut loss = |p: &[f32]| {
+            e.st.f.params.copy_from_slice(p);
+            lin(&mut e)
+        };
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 2e-3, rel: 0.01 };
+        goalspace_core::gradcheck::check("f", &mut loss, &x, &g, 1e-3, 3, tol).unwrap();
+        e.st.f.params.copy_from_slice(&x);
         // One step against the gradient lowers L.
         let before = lin(&mut e);
         e.apply_goal_gradient(&b.start, 5, &d_f, &mut goalspace_core::NoMetrics).unwrap();

@@ -1012,29 +1012,21 @@ mod tests {
         n.freeze_log_partition(true);
         n.grads_at(&b, &hz);
         let (gf, gp) = (n.st.f.grads.clone(), n.st.phi.grads.clone());
-        let h = 1e-3f32;
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 3e-3, rel: 0.02 };
         let mut checked = 0;
-        for which in 0..2 {
-            let len = if which == 0 { gf.len() } else { gp.len() };
-            for i in (0..len).step_by(7) {
-                let p0 = if which == 0 { n.st.f.params[i] } else { n.st.phi.params[i] };
-                let at = |v: f32, n: &mut Norl| {
-                    if which == 0 {
-                        n.st.f.params[i] = v
-                    } else {
-                        n.st.phi.params[i] = v
-                    }
-                    n.loss_at(&b, &hz) as f64
-                };
-                let fd = (at(p0 + h, &mut n) - at(p0 - h, &mut n)) / (2.0 * h as f64);
-                at(p0, &mut n);
-                let g = if which == 0 { gf[i] } else { gp[i] } as f64;
-                assert!(
-                    (fd - g).abs() < 3e-3 + 0.02 * g.abs(),
-                    "{variant:?} {partition:?} {horizon:?}: net {which} param {i}: fd {fd} vs {g}"
-                );
-                checked += 1;
+        for (which, g) in [gf, gp].iter().enumerate() {
+            fn net(n: &mut Norl, which: usize) -> &mut Vec<f32> {
+                if which == 0 { &mut n.st.f.params } else { &mut n.st.phi.params }
             }
+            let x = net(&mut n, which).clone();
+            let mut loss = |p: &[f32]| {
+                net(&mut n, which).copy_from_slice(p);
+                n.loss_at(&b, &hz) as f64
+            };
+            let what = format!("{variant:?} {partition:?} {horizon:?}: net {which}");
+            checked +=
+                goalspace_core::gradcheck::check(&what, &mut loss, &x, g, 1e-3, 7, tol).unwrap().coordinates;
+            net(&mut n, which).copy_from_slice(&x);
         }
         assert!(checked > 20);
     }

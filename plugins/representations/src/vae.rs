@@ -480,23 +480,19 @@ mod tests {
         let eps: Vec<f32> = (0..14).map(|_| goalspace_core::normal(&mut rng)).collect();
         v.evaluate(&obs, 7, &eps);
         let (ge, gdc) = (v.st.enc.grads.clone(), v.st.dec.grads.clone());
-        let h = 1e-3f32;
-        for which in 0..2 {
-            let len = if which == 0 { ge.len() } else { gdc.len() };
-            for i in (0..len).step_by(3) {
-                let set = |v: &mut Vae, x: f32| {
-                    if which == 0 { v.st.enc.params[i] = x } else { v.st.dec.params[i] = x }
-                };
-                let p0 = if which == 0 { v.st.enc.params[i] } else { v.st.dec.params[i] };
-                set(&mut v, p0 + h);
-                let a = v.evaluate(&obs, 7, &eps).loss as f64;
-                set(&mut v, p0 - h);
-                let b = v.evaluate(&obs, 7, &eps).loss as f64;
-                set(&mut v, p0);
-                let fd = (a - b) / (2.0 * h as f64);
-                let g = if which == 0 { ge[i] } else { gdc[i] } as f64;
-                assert!((fd - g).abs() < 2e-3 + 0.02 * g.abs(), "net {which} param {i}: fd {fd} vs {g}");
+        let tol = goalspace_core::gradcheck::Tolerance { abs: 2e-3, rel: 0.02 };
+        for (which, g) in [ge, gdc].iter().enumerate() {
+            fn net(v: &mut Vae, which: usize) -> &mut Vec<f32> {
+                if which == 0 { &mut v.st.enc.params } else { &mut v.st.dec.params }
             }
+            let x = net(&mut v, which).clone();
+            let mut loss = |p: &[f32]| {
+                net(&mut v, which).copy_from_slice(p);
+                v.evaluate(&obs, 7, &eps).loss as f64
+            };
+            goalspace_core::gradcheck::check(&format!("net {which}"), &mut loss, &x, g, 1e-3, 3, tol)
+                .unwrap();
+            net(&mut v, which).copy_from_slice(&x);
         }
     }
 
