@@ -1841,11 +1841,25 @@ fn slurm_settings_are_checked_before_submitting() {
     assert!(!d.join("runs").exists(), "nothing was written");
 }
 
-/// `cpc` on the autodiff engine trains through a manifest like the native one, and the dot
-/// energy, which it lacks, is refused with the setting named.
+/// `cpc` and `vae` on the autodiff engine train through a manifest like the native ones, and
+/// the dot energy, which cpc lacks there, is refused with the setting named.
 #[test]
-fn cpc_on_the_dfdx_backend_trains_and_refuses_the_dot_energy() {
-    let d = tmp("cpc-dfdx");
+fn cpc_and_vae_on_the_dfdx_backend_train_and_the_dot_energy_is_refused() {
+    for learner in ["cpc", "vae"] {
+        let d = tmp(&format!("{learner}-dfdx"));
+        let name = format!("representation.name={learner}");
+        let o = run_small(
+            &d,
+            &["--set", &name, "--set", "representation.backend=dfdx", "--set", "train.steps=600"],
+        );
+        assert!(o.status.success(), "{learner}: {}", text(&o).1);
+        let m = std::fs::read_to_string(run_dir(&d).join("metrics.csv")).unwrap();
+        let col =
+            m.lines().next().unwrap().split(',').position(|c| c == "repr/loss").expect("repr/loss column");
+        let losses: Vec<f64> =
+            m.lines().skip(1).filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
+        assert!(losses.len() >= 2 && losses.first() != losses.last(), "{learner}: {losses:?}");
+    }
     let sets = [
         "--set",
         "representation.name=cpc",
@@ -1854,12 +1868,6 @@ fn cpc_on_the_dfdx_backend_trains_and_refuses_the_dot_energy() {
         "--set",
         "train.steps=600",
     ];
-    let o = run_small(&d, &sets);
-    assert!(o.status.success(), "{}", text(&o).1);
-    let m = std::fs::read_to_string(run_dir(&d).join("metrics.csv")).unwrap();
-    let col = m.lines().next().unwrap().split(',').position(|c| c == "repr/loss").expect("repr/loss column");
-    let losses: Vec<f64> = m.lines().skip(1).filter_map(|l| l.split(',').nth(col)?.parse().ok()).collect();
-    assert!(losses.len() >= 2 && losses.first() != losses.last(), "{losses:?}");
     let d = tmp("cpc-dfdx-dot");
     let o = run_small(&d, &[&sets[..], &["--set", "representation.energy=dot"]].concat());
     assert!(!o.status.success());

@@ -127,6 +127,10 @@ impl Var {
     pub fn cols(&self) -> usize {
         self.shape().1
     }
+    /// The graph this value is on.
+    pub fn graph(&self) -> Graph {
+        self.g.clone()
+    }
     /// The values, row-major.
     pub fn values(&self) -> Vec<f32> {
         self.t.as_vec()
@@ -192,6 +196,10 @@ impl Var {
         self.g.unary(&self.t, |a| a.abs())
     }
     /// Huber of each value: x²/2 for |x| ≤ delta, delta·(|x| − delta/2) beyond.
+    /// Each value clamped to [lo, hi] (gradient 1 inside, 0 outside).
+    pub fn clamp(&self, lo: f32, hi: f32) -> Var {
+        self.g.unary(&self.t, |a| a.clamp(lo, hi))
+    }
     pub fn huber(&self, delta: f32) -> Var {
         let zeros = self.g.0.borrow().dev.zeros_like(self.t.shape());
         self.g.binary(&self.t, &zeros, |a, z| a.huber_error(z, delta))
@@ -282,7 +290,7 @@ elementwise!(Div, div, /);
 
 static NEXT_KEY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
-/// Adam's state of one parameter tensor (β = 0.9, 0.999, ε = 1e-8, as `core::nn`'s Adam).
+/// One layer's parameters and their Adam moments (β = 0.9, 0.999, ε = 1e-8, as `core::nn`'s Adam).
 #[derive(Clone, Serialize, Deserialize)]
 struct Layer {
     fan_in: usize,
@@ -417,7 +425,8 @@ impl Net {
         const EPS: f32 = 1e-8;
         self.steps += 1;
         let t = self.steps as i32;
-        let (c1, c2) = (1.0 - B1.powi(t), 1.0 - B2.powi(t));
+        // TF's form, as core::nn's Adam: lr_t = lr·√(1−β2ᵗ)/(1−β1ᵗ), ε added to √v.
+        let lr_t = lr * (1.0 - B2.powi(t)).sqrt() / (1.0 - B1.powi(t));
         for (k, l) in self.layers.iter_mut().enumerate() {
             let key = self.key + 2 * k as u64;
             let find = |key: u64| grads.iter().find(|(g, _)| *g == key).map(|(_, v)| v.as_slice());
@@ -430,7 +439,7 @@ impl Net {
                     let (m, v) = (&mut l.m[off + i], &mut l.v[off + i]);
                     *m = B1 * *m + (1.0 - B1) * gi;
                     *v = B2 * *v + (1.0 - B2) * gi * gi;
-                    p[i] -= lr * (*m / c1) / ((*v / c2).sqrt() + EPS);
+                    p[i] -= lr_t * *m / (v.sqrt() + EPS);
                 }
             }
         }
@@ -445,6 +454,23 @@ pub trait Learner: Send + Sync + 'static {
     fn nets(&self) -> Vec<&Net>;
     /// The (1, 1) loss of one batch of c-step segments; `rng` for anything it samples.
     fn loss(&self, g: &Graph, batch: &SegmentBatch, rng: &mut Rng) -> Var;
+    /// f(s) of the rows of `obs`; by default `f` applied to them.
+    fn encode(&self, obs: &Var) -> Var {
+        self.f().forward(obs)
+    }
+    /// Dimension of f(s); by default f's output width.
+    fn goal_dim(&self) -> usize {
+        self.f().output_dim()
+    }
+    /// Before each update's loss: state that is not a network (running statistics, say).
+    fn prepare(&mut self, _batch: &SegmentBatch) {}
+    /// That state, for checkpoints.
+    fn save_extra(&self) -> Vec<u8> {
+        Vec::new()
+    }
+    fn load_extra(&mut self, _bytes: &[u8]) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// A [`Learner`] as a goalspace [`RepresentationLearner`].
@@ -460,7 +486,7 @@ pub struct Autodiff<L: Learner> {
 impl<L: Learner> Autodiff<L> {
     /// Goals in [−goal_range, goal_range]^dim(f); Adam with learning rate `lr`.
     pub fn new(learner: L, goal_range: f32, lr: f32) -> Self {
-        let d = learner.f().output_dim();
+        let d = learner.goal_dim();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool");
         Self { learner, space: BoxSpace::symmetric(d, goal_range), hints: None, lr, updates: 0, pool }
     }
@@ -514,6 +540,7 @@ impl<L: Learner> Autodiff<L> {
 struct Saved {
     nets: Vec<Net>,
     updates: u64,
+    extra: Vec<u8>,
 }
 
 impl<L: Learner> RepresentationLearner for Autodiff<L> {
@@ -521,8 +548,11 @@ impl<L: Learner> RepresentationLearner for Autodiff<L> {
         &self.space
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
-        let y =
-            self.pool.install(|| self.learner.f().eval(&obs[..rows * self.learner.f().input_dim()], rows));
+        let od = self.learner.f().input_dim();
+        let y = self.pool.install(|| {
+            let g = Graph::new();
+            self.learner.encode(&g.input(&obs[..rows * od], rows, od)).values()
+        });
         out[..y.len()].copy_from_slice(&y);
     }
     fn trainable(&self) -> bool {
@@ -530,6 +560,7 @@ impl<L: Learner> RepresentationLearner for Autodiff<L> {
     }
     fn update(&mut self, batch: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
         let Self { learner, pool, lr, .. } = self;
+        learner.prepare(batch);
         let (loss, grads) = pool.install(|| {
             let g = Graph::new();
             let loss = learner.loss(&g, batch, rng);
@@ -550,6 +581,7 @@ impl<L: Learner> RepresentationLearner for Autodiff<L> {
         goalspace_core::to_bytes(&Saved {
             nets: self.learner.nets().into_iter().cloned().collect(),
             updates: self.updates,
+            extra: self.learner.save_extra(),
         })
     }
     fn load(&mut self, bytes: &[u8]) -> Result<()> {
@@ -567,7 +599,7 @@ impl<L: Learner> RepresentationLearner for Autodiff<L> {
             **n = Net { key, ..saved };
         }
         self.updates = s.updates;
-        Ok(())
+        self.learner.load_extra(&s.extra)
     }
 }
 

@@ -8,6 +8,7 @@
 //! - `dot`: E(b, j) = f(s′_j)ᵀ (W_k ψ_b + c_k), a learned linear map per horizon k (CPC's W_k,
 //!   started at the identity; the paper: "worse").
 
+pub use crate::Backend;
 use crate::norl::{
     PredictorConfig, backward_pair, distance, draw_horizon, forward_pair, horizon_cdf, horizon_probs,
     predictor_nets, step_pair,
@@ -25,14 +26,6 @@ use serde::{Deserialize, Serialize};
 pub enum Energy {
     Distance,
     Dot,
-}
-
-/// Which engine computes the gradients.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Backend {
-    Native,
-    Dfdx,
 }
 
 /// Settings of `cpc` (network and horizon defaults: norl's, reference §4).

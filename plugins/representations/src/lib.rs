@@ -10,8 +10,20 @@ pub mod temporal_nce;
 #[cfg(test)]
 mod testdata;
 pub mod vae;
+pub mod vae_dfdx;
 
 use goalspace_core::Registry;
+
+/// Which engine computes a learner's gradients (`cpc`, `vae`, `beta_vae`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// Hand-derived gradients on `core::nn`.
+    Native,
+    /// The same objective on the autodiff path (goalspace-autodiff on dfdx), from the same
+    /// initial weights: for comparing engines.
+    Dfdx,
+}
 
 /// Register every learner of this crate.
 pub fn register(r: &mut Registry) {
@@ -31,12 +43,22 @@ pub fn register(r: &mut Registry) {
     r.add_representation::<vae::VaeConfig<vae::PlainVae>>(
         "vae",
         "VAE baseline: f(s) = μ(s) of a 2-D Gaussian latent, trained on replay states (β = 1)",
-        |c, ctx| Ok(Box::new(vae::Vae::new(c, ctx.env, ctx.rng)?)),
+        |c, ctx| {
+            Ok(match c.backend {
+                Backend::Native => Box::new(vae::Vae::new(c, ctx.env, ctx.rng)?),
+                Backend::Dfdx => Box::new(vae_dfdx::build(c, ctx.env, ctx.rng)?),
+            })
+        },
     );
     r.add_representation::<vae::VaeConfig<vae::BetaVae>>(
         "beta_vae",
         "β-VAE baseline: the VAE with the KL weighted by β (default 4)",
-        |c, ctx| Ok(Box::new(vae::Vae::new(c, ctx.env, ctx.rng)?)),
+        |c, ctx| {
+            Ok(match c.backend {
+                Backend::Native => Box::new(vae::Vae::new(c, ctx.env, ctx.rng)?),
+                Backend::Dfdx => Box::new(vae_dfdx::build(c, ctx.env, ctx.rng)?),
+            })
+        },
     );
     r.add_representation::<cpc::CpcConfig>(
         "cpc",

@@ -60,6 +60,26 @@ pub fn segments(n: usize, c: usize, rng: &mut Rng) -> (SegmentBatch, Vec<[f32; 2
     (b, xy)
 }
 
+/// `n` states of a 2-D latent in ±2 seen through a smooth mix of 4 noisy channels and one
+/// uniform distractor (the VAE's test data, where reconstruction finds the latent); returns the
+/// 5-D observations and the latent x,y.
+pub fn smooth_mix(n: usize, rng: &mut Rng) -> (Vec<f32>, Vec<[f32; 2]>) {
+    let (mut o, mut xy) = (Vec::new(), Vec::new());
+    for _ in 0..n {
+        let (x, y): (f32, f32) = (rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+        let noise = |rng: &mut Rng| 0.05 * goalspace_core::normal(rng);
+        o.extend_from_slice(&[
+            3.0 * x + noise(rng),
+            y + 0.3 * x * x + noise(rng),
+            (x + y).tanh() + noise(rng),
+            x - 2.0 * y + noise(rng),
+            0.7 * rng.gen_range(0.0..1.0),
+        ]);
+        xy.push([x, y]);
+    }
+    (o, xy)
+}
+
 /// Affine R² of predicting x and y from f, fitted and scored on the same states.
 pub fn affine_r2(f: &[f32], xy: &[[f32; 2]]) -> f64 {
     let t: Vec<f32> = xy.iter().flatten().copied().collect();

@@ -51,8 +51,10 @@ pub struct VaeConfig<B: BetaDefault = PlainVae> {
     /// States per update: the start states of the agent's segment batch, or with `all_states`
     /// every state of every segment.
     pub all_states: bool,
+    /// `native` (hand-derived gradients) or `dfdx` (the same loss on the autodiff path).
+    pub backend: crate::Backend,
     #[serde(skip)]
-    _b: std::marker::PhantomData<B>,
+    pub(crate) _b: std::marker::PhantomData<B>,
 }
 
 impl<B: BetaDefault> Default for VaeConfig<B> {
@@ -65,6 +67,7 @@ impl<B: BetaDefault> Default for VaeConfig<B> {
             hidden: vec![100, 100],
             lr: 1e-3,
             all_states: false,
+            backend: crate::Backend::Native,
             _b: std::marker::PhantomData,
         }
     }
@@ -145,18 +148,18 @@ pub(crate) fn encode_mean(
 
 /// Running per-dim mean and variance (Welford), for standardizing observations.
 #[derive(Clone, Serialize, Deserialize)]
-pub(crate) struct Stats {
+pub struct Stats {
     n: f64,
     mean: Vec<f64>,
     m2: Vec<f64>,
 }
 
 impl Stats {
-    pub(crate) fn new(dim: usize) -> Self {
+    pub fn new(dim: usize) -> Self {
         Self { n: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim] }
     }
     /// Standardize `rows` observations into `out`.
-    pub(crate) fn standardize(&self, obs: &[f32], rows: usize, out: &mut Vec<f32>) {
+    pub fn standardize(&self, obs: &[f32], rows: usize, out: &mut Vec<f32>) {
         let od = self.mean.len();
         out.clear();
         for r in 0..rows {
@@ -165,7 +168,7 @@ impl Stats {
             }
         }
     }
-    pub(crate) fn push(&mut self, x: &[f32]) {
+    pub fn push(&mut self, x: &[f32]) {
         self.n += 1.0;
         for (i, &v) in x.iter().enumerate() {
             let d = v as f64 - self.mean[i];
@@ -391,22 +394,7 @@ mod tests {
     }
 
     /// Observations: a non-linear mix of a 2-D latent (x, y) plus small noise, then time.
-    fn data(n: usize, rng: &mut Rng) -> (Vec<f32>, Vec<[f32; 2]>) {
-        let (mut o, mut xy) = (Vec::new(), Vec::new());
-        for _ in 0..n {
-            let (x, y): (f32, f32) = (rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
-            let noise = |rng: &mut Rng| 0.05 * goalspace_core::normal(rng);
-            o.extend_from_slice(&[
-                3.0 * x + noise(rng),
-                y + 0.3 * x * x + noise(rng),
-                (x + y).tanh() + noise(rng),
-                x - 2.0 * y + noise(rng),
-                0.7 * rng.gen_range(0.0..1.0),
-            ]);
-            xy.push([x, y]);
-        }
-        (o, xy)
-    }
+    use crate::testdata::smooth_mix as data;
 
     fn vae(beta: f32, rng: &mut Rng) -> Vae {
         Vae::new(
