@@ -301,6 +301,18 @@ struct Layer {
     v: Vec<f32>,
 }
 
+/// The net as a `core::nn::Mlp` for inference (the same parameter layout), built when first
+/// needed after a change: `encode` is called for a few rows at every env step, and a graph per
+/// call would cost more than the rows.
+#[derive(Default)]
+struct Inference(std::sync::Mutex<Option<goalspace_core::nn::Mlp>>);
+
+impl Clone for Inference {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
 /// Hidden layers' nonlinearity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Activation {
@@ -320,6 +332,8 @@ pub struct Net {
     activation: Activation,
     mask: Option<Vec<f32>>,
     steps: u64,
+    #[serde(skip)]
+    inference: Inference,
 }
 
 fn fresh_key() -> u64 {
@@ -342,7 +356,7 @@ impl Net {
                 Layer { fan_in: i, fan_out: o, w, b, m: vec![0.0; i * o + o], v: vec![0.0; i * o + o] }
             })
             .collect();
-        Self { key: fresh_key(), layers, activation, mask: None, steps: 0 }
+        Self { key: fresh_key(), layers, activation, mask: None, steps: 0, inference: Inference::default() }
     }
     /// A net with the given parameters (layout as [`Net::params`]), e.g. copied from a
     /// `core::nn::Mlp` (the same layout: weights in × out row-major, then biases, per layer).
@@ -379,6 +393,7 @@ impl Net {
     }
     pub fn set_params(&mut self, p: &[f32]) {
         assert_eq!(p.len(), self.num_params());
+        self.inference = Inference::default();
         let mut at = 0;
         for l in &mut self.layers {
             let (nw, nb) = (l.w.len(), l.b.len());
@@ -411,15 +426,30 @@ impl Net {
         h
     }
 
-    /// The net's outputs for `rows` rows of plain data (no gradient).
+    /// The net's outputs for `rows` rows of plain data (no gradient, no graph: ReLU nets run
+    /// as a `core::nn::Mlp`, equal to the graph's forward to float rounding).
     pub fn eval(&self, x: &[f32], rows: usize) -> Vec<f32> {
-        let g = Graph::new();
-        self.forward(&g.input(x, rows, self.input_dim())).values()
+        if self.activation != Activation::Relu {
+            let g = Graph::new();
+            return self.forward(&g.input(x, rows, self.input_dim())).values();
+        }
+        let mut cache = self.inference.0.lock().expect("inference cache");
+        let mlp = cache.get_or_insert_with(|| {
+            use goalspace_core::nn::{Mlp, MlpSpec};
+            let hidden: Vec<usize> = self.layers[..self.layers.len() - 1].iter().map(|l| l.fan_out).collect();
+            let spec =
+                MlpSpec::new(self.input_dim(), &hidden, self.output_dim()).with_mask(self.mask.clone());
+            let mut m = Mlp::new(spec, &mut <Rng as rand::SeedableRng>::seed_from_u64(0));
+            m.params.copy_from_slice(&self.params());
+            m
+        });
+        mlp.forward(&x[..rows * self.input_dim()], None, rows).to_vec()
     }
 
     /// One Adam step with this net's gradients from `grads` (by parameter key); unused
     /// parameters get a zero gradient, as in `core::nn`.
     fn adam(&mut self, grads: &[(u64, Vec<f32>)], lr: f32) {
+        self.inference = Inference::default();
         const B1: f32 = 0.9;
         const B2: f32 = 0.999;
         const EPS: f32 = 1e-8;
@@ -454,9 +484,9 @@ pub trait Learner: Send + Sync + 'static {
     fn nets(&self) -> Vec<&Net>;
     /// The (1, 1) loss of one batch of c-step segments; `rng` for anything it samples.
     fn loss(&self, g: &Graph, batch: &SegmentBatch, rng: &mut Rng) -> Var;
-    /// f(s) of the rows of `obs`; by default `f` applied to them.
-    fn encode(&self, obs: &Var) -> Var {
-        self.f().forward(obs)
+    /// f(s) of `rows` observations (row-major), no gradient; by default `f` applied to them.
+    fn encode(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        self.f().eval(obs, rows)
     }
     /// Dimension of f(s); by default f's output width.
     fn goal_dim(&self) -> usize {
@@ -549,10 +579,9 @@ impl<L: Learner> RepresentationLearner for Autodiff<L> {
     }
     fn encode(&mut self, obs: &[f32], rows: usize, out: &mut [f32]) {
         let od = self.learner.f().input_dim();
-        let y = self.pool.install(|| {
-            let g = Graph::new();
-            self.learner.encode(&g.input(&obs[..rows * od], rows, od)).values()
-        });
+        // On the caller's thread: a hand-off to the one-thread pool would cost more than the few
+        // rows HIRO encodes per env step (and `core::nn` runs ReLU nets on one thread anyway).
+        let y = self.learner.encode(&obs[..rows * od], rows);
         out[..y.len()].copy_from_slice(&y);
     }
     fn trainable(&self) -> bool {

@@ -68,9 +68,11 @@ impl Learner for VaeDfdx {
         self.gd
     }
     /// f(s) = μ(s), the encoder's first half on the standardized observation.
-    fn encode(&self, obs: &Var) -> Var {
-        let x = self.standardized(&obs.graph(), &obs.values(), obs.rows());
-        self.enc.forward(&x).cols_range(0, self.gd)
+    fn encode(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        let mut x = Vec::new();
+        self.stats.standardize(obs, rows, &mut x);
+        let h = self.enc.eval(&x, rows);
+        h.chunks(2 * self.gd).flat_map(|r| r[..self.gd].to_vec()).collect()
     }
     fn prepare(&mut self, b: &SegmentBatch) {
         let (obs, rows) = self.states(b);
