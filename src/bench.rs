@@ -26,6 +26,8 @@ pub struct BenchArgs<'a> {
     pub env_name: &'a str,
     pub repr_sets: &'a [String],
     pub agent_sets: &'a [String],
+    /// Also a time budget of the full step by component (`core::profile`).
+    pub profile: bool,
 }
 
 /// A plugin's settings from `key=value` flags, resolved through the registry (defaults filled,
@@ -66,7 +68,8 @@ impl Collect {
 }
 
 pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
-    let BenchArgs { steps, fill_replay, json, serial, agent, repr, env_name, repr_sets, agent_sets } = args;
+    let BenchArgs { steps, fill_replay, json, serial, agent, repr, env_name, repr_sets, agent_sets, profile } =
+        args;
     let mut agent_settings = settings(reg, Kind::Agent, agent, "--agent-set", agent_sets)?;
     // Two threads unless --serial (or the flags) say otherwise.
     let named_parallel = agent_sets.iter().any(|s| s.trim_start().starts_with("parallel"));
@@ -106,6 +109,21 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         p.agent.update(warmup + 301 + s, p.repr.as_mut(), &mut c.rng, &mut m)?;
     }
     let steps_per_s = steps as f64 / t0.elapsed().as_secs_f64();
+    // The same loop again with the profiler on (its spans cost ≈ 1 µs per step), for the budget.
+    let budget = if profile {
+        goalspace_core::profile::take();
+        goalspace_core::profile::enable(true);
+        let t0 = Instant::now();
+        for s in 0..steps {
+            c.steps(&mut p, 1)?;
+            p.agent.update(warmup + 301 + steps + s, p.repr.as_mut(), &mut c.rng, &mut m)?;
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        goalspace_core::profile::enable(false);
+        Some((wall, goalspace_core::profile::take()))
+    } else {
+        None
+    };
     // Its parts: the env step alone, the policy's action, then each part of the update.
     let n_env = if spec.obs_dim() > 10 { 2_000 } else { 20_000 };
     let mut next = vec![0.0; spec.obs_dim()];
@@ -157,6 +175,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         peak = peak_rss_mib();
     }
     let step_us = env_us + act_us + parts.iter().map(|(_, us, per)| us * per).sum::<f64>();
+    let budget_rows = budget.as_ref().map(|(wall, rec)| budget_table(*wall, rec, steps));
     if json {
         let mut o = serde_json::json!({
             "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": agent,
@@ -174,6 +193,12 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
             ("meta update + relabelling", "meta_update_us"),
         ] {
             o[key] = serde_json::json!(parts.iter().find(|p| p.0 == name).map_or(0.0, |p| p.1));
+        }
+        if let Some(rows) = &budget_rows {
+            o["budget_us_per_step"] = serde_json::json!(rows
+                .iter()
+                .map(|r| serde_json::json!({"component": r.0, "total": r.1, "forward": r.2, "backward": r.3, "adam": r.4, "polyak": r.5, "other": r.6}))
+                .collect::<Vec<_>>());
         }
         println!("{o}");
     } else {
@@ -199,6 +224,64 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         if let Some(pk) = peak {
             println!("peak resident memory         {pk:>10.1} MiB");
         }
+        if let Some(rows) = &budget_rows {
+            print_budget(rows, threads);
+        }
     }
     Ok(())
+}
+
+/// Per component, µs per agent step: total, forward, backward, Adam, Polyak, the rest (its
+/// nested components excluded: relabelling is inside the meta update, its own row).
+type BudgetRow = (String, f64, f64, f64, f64, f64, f64);
+
+fn budget_table(wall: f64, rec: &[(&'static str, &'static str, f64, u64)], steps: u64) -> Vec<BudgetRow> {
+    const OUTSIDE: &str = "(outside any scope)";
+    let per = |s: f64| s / steps as f64 * 1e6;
+    let get = |sc: &str, op: &str| rec.iter().filter(|r| r.0 == sc && r.1 == op).map(|r| r.2).sum::<f64>();
+    let mut scopes: Vec<&str> = vec![];
+    for r in rec {
+        if !scopes.contains(&r.0) {
+            scopes.push(r.0);
+        }
+    }
+    let mut rows: Vec<BudgetRow> = scopes
+        .iter()
+        .map(|sc| {
+            let total = if *sc == OUTSIDE { wall - get(OUTSIDE, "nested scopes") } else { get(sc, "total") };
+            let (f, b, a, p) = (get(sc, "forward"), get(sc, "backward"), get(sc, "adam"), get(sc, "polyak"));
+            let nested = if *sc == OUTSIDE { 0.0 } else { get(sc, "nested scopes") };
+            let other = total - f - b - a - p - nested;
+            let name = if *sc == OUTSIDE { "rest (episode starts, loop)" } else { sc };
+            // (+ 0.0 turns the −0.0 of an empty sum into 0.0.)
+            (
+                name.to_string(),
+                per(total) + 0.0,
+                per(f) + 0.0,
+                per(b) + 0.0,
+                per(a) + 0.0,
+                per(p) + 0.0,
+                per(other) + 0.0,
+            )
+        })
+        .collect();
+    rows.push(("full step (wall)".into(), per(wall), 0.0, 0.0, 0.0, 0.0, 0.0));
+    rows
+}
+
+fn print_budget(rows: &[BudgetRow], threads: usize) {
+    if threads == 1 {
+        println!("time budget, µs per agent step (profiled run, one thread):");
+    } else {
+        println!(
+            "time budget, µs per agent step (profiled run; the helper thread's work shows as `other` of its component: --serial for a complete budget):"
+        );
+    }
+    println!(
+        "  {:<36} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9}",
+        "component", "total", "forward", "backward", "adam", "polyak", "other"
+    );
+    for (name, t, f, b, a, p, o) in rows {
+        println!("  {name:<36} {t:>9.1} {f:>9.1} {b:>9.1} {a:>8.1} {p:>8.1} {o:>9.1}");
+    }
 }

@@ -174,6 +174,10 @@ enum Cmd {
         /// The agent (any registered one; `hiro` is built in).
         #[arg(long, default_value = "hiro")]
         agent: String,
+        /// Also time the full step by component (env, act, observe, each update, relabelling;
+        /// forward, backward, Adam, Polyak inside each).
+        #[arg(long)]
+        profile: bool,
         /// The representation (`xy`, or `norl` to include its update in every step).
         #[arg(long, default_value = "xy")]
         representation: String,
@@ -515,7 +519,18 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::BenchEnv { envs, steps, json } => bench_env(reg, &envs, steps, json),
-        Cmd::Bench { steps, fill_replay, json, serial, agent, representation, env, repr_set, agent_set } => {
+        Cmd::Bench {
+            steps,
+            fill_replay,
+            json,
+            serial,
+            agent,
+            profile,
+            representation,
+            env,
+            repr_set,
+            agent_set,
+        } => {
             let args = bench::BenchArgs {
                 steps,
                 fill_replay,
@@ -526,6 +541,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 env_name: &env,
                 repr_sets: &repr_set,
                 agent_sets: &agent_set,
+                profile,
             };
             Ok(bench::run(reg, args)?)
         }

@@ -137,14 +137,18 @@ impl Rollout {
     pub fn step(&mut self, a: &mut Actors, rng: &mut impl Streams, ep: &mut Episode) -> anyhow::Result<Step> {
         let task = &self.spec.task;
         task.agent_goal(&ep.task_goal, &ep.obs, &mut self.goal);
+        let act = goalspace_core::profile::scope("act");
         a.agent.act(self.mode, &ep.obs, &self.goal, a.repr, rng.agent(), &mut self.action);
+        drop(act);
         if self.action.iter().any(|v| !v.is_finite()) {
             bail!(
                 "the agent produced a non-finite action {:?}: its networks diverged (check the learning rates)",
                 self.action
             );
         }
+        let env = goalspace_core::profile::scope("env step");
         a.env.step(&self.action, &mut self.next);
+        drop(env);
         if self.next.iter().any(|v| !v.is_finite()) {
             bail!("the environment returned a non-finite observation; the action was {:?}", self.action);
         }
@@ -158,7 +162,9 @@ impl Rollout {
             task_goal: &self.goal,
             next_task_goal: &self.next_goal,
         };
+        let observe = goalspace_core::profile::scope("observe (goal transition, replay)");
         a.agent.observe(self.mode, &rec, a.repr, rng.agent());
+        drop(observe);
         std::mem::swap(&mut ep.obs, &mut self.next);
         ep.t += 1;
         let ended = ep.t == self.spec.episode_len;

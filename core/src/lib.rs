@@ -8,6 +8,7 @@ pub mod fidelity;
 pub mod gradcheck;
 pub mod nn;
 pub mod par;
+pub mod profile;
 pub mod registry;
 pub mod replay;
 pub mod repr;

@@ -297,6 +297,7 @@ impl Mlp {
         extra: Option<&[f32]>,
         rows: usize,
     ) -> &'w [f32] {
+        let _op = crate::profile::op("forward");
         let nl = self.layers.len();
         c.rows = rows;
         if c.acts.len() != nl + 1 {
@@ -355,12 +356,14 @@ impl Mlp {
     /// Backprop `dy` (∂loss/∂output, rows × out) through the last forward pass. Adds parameter
     /// gradients into `grads` when `param_grads`; `dx()`/`dextra()` hold input gradients after.
     pub fn backward(&mut self, dy: &[f32], param_grads: bool, input_grads: bool) {
+        let _op = crate::profile::op("backward");
         self.backward_impl(dy, param_grads, input_grads, false)
     }
 
     /// ∂loss/∂extra input only (TD3's dQ/da): stops at the layer the extra input enters.
     pub fn backward_extra_only(&mut self, dy: &[f32]) {
         assert!(self.spec.extra > 0, "this network has no extra input");
+        let _op = crate::profile::op("backward");
         self.backward_impl(dy, false, true, true)
     }
 
@@ -441,6 +444,7 @@ impl Mlp {
 
     /// Polyak averaging `self ← τ·src + (1−τ)·self` (reference §3.3 soft target update).
     pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
+        let _op = crate::profile::op("polyak");
         assert_eq!(self.params.len(), src.params.len());
         crate::simd::polyak(&mut self.params, &src.params, tau);
     }
@@ -487,6 +491,7 @@ impl Adam {
     }
     /// One step on `net.grads`, then zero them.
     pub fn step(&mut self, net: &mut Mlp) {
+        let _op = crate::profile::op("adam");
         assert_eq!(self.m.len(), net.params.len());
         self.t += 1;
         let b1t = 1.0 - self.beta1.powi(self.t as i32);

@@ -548,6 +548,7 @@ impl Hiro {
         rng: &mut Rng,
         metrics: &mut dyn MetricSink,
     ) -> f64 {
+        let _scope = goalspace_core::profile::scope("low-level update");
         let (rows, goal_dim) = (self.cfg.batch_size, self.goal_dim);
         let segments = repr.segment_reward().is_some();
         if segments {
@@ -606,6 +607,7 @@ impl Hiro {
         rng: &mut Rng,
         metrics: &mut dyn MetricSink,
     ) -> Result<f64> {
+        let _scope = goalspace_core::profile::scope("meta update");
         let rows = self.cfg.batch_size;
         let (goal_dim, obs_dim) = (self.goal_dim, self.obs_dim);
         let Self { saved, scratch, cfg, goal_space, action_space, meta_input, .. } = self;
@@ -622,6 +624,7 @@ impl Hiro {
                 };
                 let actor = &saved.low.actor;
                 let (ws, parallel) = (&mut scratch.workspaces, cfg.parallel);
+                let relabelling = goalspace_core::profile::scope("relabelling");
                 let kept = relabel_goals(
                     &r,
                     &scratch.meta_batch,
@@ -659,6 +662,7 @@ impl Hiro {
                     &mut scratch.relabel,
                     &mut scratch.goals,
                 );
+                drop(relabelling);
                 metrics.record("meta/relabel_kept_original", kept as f64 / rows as f64);
             }
         }
@@ -783,6 +787,7 @@ impl UpdateParts for Hiro {
                 self.update_low(repr, rng, m);
             }
             Some("representation update") => {
+                let _scope = goalspace_core::profile::scope("representation update");
                 self.saved.meta_replay.sample(self.cfg.repr_batch_size, rng, &mut self.scratch.repr_batch);
                 repr.update(&self.scratch.repr_batch, rng, m)?;
             }
@@ -886,6 +891,7 @@ impl Agent for Hiro {
             return Err(Error::NonFinite { what: "low-level critic loss".into(), step: env_steps });
         }
         if repr.trainable() && !self.saved.meta_replay.is_empty() {
+            let _scope = goalspace_core::profile::scope("representation update");
             let rows = self.cfg.repr_batch_size;
             self.saved.meta_replay.sample(rows, rng, &mut self.scratch.repr_batch);
             repr.update(&self.scratch.repr_batch, rng, metrics)?;
