@@ -1583,6 +1583,33 @@ fn bench_times_each_part_of_the_registered_agents_update() {
     };
     assert_eq!(parts("xy"), ["low-level TD3 update", "meta update + relabelling"]);
     assert_eq!(parts("norl"), ["low-level TD3 update", "representation update", "meta update + relabelling"]);
+    // --profile: the budget's top-level components add up to the profiled step, and the
+    // networks' passes are charged to the updates they run in.
+    let o = bin()
+        .args(["bench", "--steps", "30", "--serial", "--json", "--profile", "--representation", "norl"])
+        .args(["--agent-set", "warmup_steps=300", "--agent-set", "hidden=[16,16]"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let v: serde_json::Value = serde_json::from_str(text(&o).0.trim()).unwrap();
+    let rows = v["budget_us_per_step"].as_array().unwrap();
+    let row =
+        |name: &str| rows.iter().find(|r| r["component"] == name).unwrap_or_else(|| panic!("{name}: {v}"));
+    let wall = row("full step (wall)")["total"].as_f64().unwrap();
+    let top: f64 = rows
+        .iter()
+        .filter(|r| !["full step (wall)", "relabelling"].contains(&r["component"].as_str().unwrap()))
+        .map(|r| r["total"].as_f64().unwrap())
+        .sum();
+    assert!((top - wall).abs() < 0.02 * wall, "components {top} µs against the step's {wall} µs: {v}");
+    for (c, op) in [
+        ("low-level update", "forward"),
+        ("low-level update", "adam"),
+        ("representation update", "backward"),
+        ("relabelling", "forward"),
+    ] {
+        assert!(row(c)[op].as_f64().unwrap() > 0.0, "{c} {op}: {v}");
+    }
     let o = bin().args(["bench", "--steps", "5", "--agent", "nope"]).output().unwrap();
     assert!(!o.status.success());
     assert!(text(&o).1.contains("hiro"), "{}", text(&o).1);
