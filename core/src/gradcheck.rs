@@ -1,5 +1,16 @@
 //! One finite-difference gradient checker for every learner's tests (native and autodiff).
 
+/// (loss(p + eps·e_i) − loss(p − eps·e_i)) / 2eps, leaving p as it was.
+fn central(loss: &mut dyn FnMut(&[f32]) -> f64, p: &mut [f32], i: usize, eps: f32) -> f64 {
+    let x = p[i];
+    p[i] = x + eps;
+    let up = loss(p);
+    p[i] = x - eps;
+    let down = loss(p);
+    p[i] = x;
+    (up - down) / (2.0 * eps as f64)
+}
+
 /// Central differences of `loss` at `x` against `grad` = ∂loss/∂x, at up to `max` coordinates
 /// spread over x (all if x is shorter). Returns the largest error relative to
 /// max(‖grad‖∞, 1e-3) and the coordinate where it occurs. `loss` is evaluated in f64 so the
@@ -17,12 +28,7 @@ pub fn max_relative_error(
     let mut p = x.to_vec();
     let (mut worst, mut at) = (0.0, 0);
     for i in (0..x.len()).step_by(step) {
-        p[i] = x[i] + eps;
-        let up = loss(&p);
-        p[i] = x[i] - eps;
-        let down = loss(&p);
-        p[i] = x[i];
-        let fd = (up - down) / (2.0 * eps as f64);
+        let fd = central(loss, &mut p, i, eps);
         let err = (fd - grad[i] as f64).abs() / scale;
         if err > worst {
             (worst, at) = (err, i);
@@ -62,12 +68,7 @@ pub fn check(
     let mut p = x.to_vec();
     let mut seen = Checked::default();
     for i in (0..x.len()).step_by(stride.max(1)) {
-        p[i] = x[i] + eps;
-        let up = loss(&p);
-        p[i] = x[i] - eps;
-        let down = loss(&p);
-        p[i] = x[i];
-        let fd = (up - down) / (2.0 * eps as f64);
+        let fd = central(loss, &mut p, i, eps);
         let g = grad[i] as f64;
         if (fd - g).abs() >= tol.abs + tol.rel * fd.abs() {
             return Err(format!("{what}, coordinate {i}: finite difference {fd} against gradient {g}"));

@@ -233,6 +233,17 @@ struct Scratch {
     workspaces: [goalspace_core::nn::Workspace; 2],
 }
 
+impl Scratch {
+    /// [f(a); f(b)] into `f_pair` (one encode of both rows).
+    fn encode_pair(&mut self, repr: &mut dyn RepresentationLearner, a: &[f32], b: &[f32], goal_dim: usize) {
+        self.pair.clear();
+        self.pair.extend_from_slice(a);
+        self.pair.extend_from_slice(b);
+        self.f_pair.resize(2 * goal_dim, 0.0);
+        repr.encode(&self.pair, 2, &mut self.f_pair);
+    }
+}
+
 pub struct Hiro {
     cfg: HiroConfig,
     obs_dim: usize,
@@ -427,11 +438,7 @@ impl Hiro {
         let ep = &mut self.saved.train;
         if ep.seg_active && ep.seg_len == self.cfg.meta_period {
             let scratch = &mut self.scratch;
-            scratch.pair.clear();
-            scratch.pair.extend_from_slice(&ep.seg_start[..obs_dim]);
-            scratch.pair.extend_from_slice(&st.next_obs[..obs_dim]);
-            scratch.f_pair.resize(2 * goal_dim, 0.0);
-            repr.encode(&scratch.pair, 2, &mut scratch.f_pair);
+            scratch.encode_pair(repr, &ep.seg_start[..obs_dim], &st.next_obs[..obs_dim], goal_dim);
             let (mut initial, mut last) = (0.0f64, 0.0f64);
             for k in 0..goal_dim {
                 let g = ep.seg_goal[k] as f64;
@@ -476,11 +483,7 @@ impl Hiro {
     ) {
         let (obs_dim, goal_dim) = (self.obs_dim, self.goal_dim);
         let scratch = &mut self.scratch;
-        scratch.pair.clear();
-        scratch.pair.extend_from_slice(&st.obs[..obs_dim]);
-        scratch.pair.extend_from_slice(&st.next_obs[..obs_dim]);
-        scratch.f_pair.resize(2 * goal_dim, 0.0);
-        repr.encode(&scratch.pair, 2, &mut scratch.f_pair);
+        scratch.encode_pair(repr, &st.obs[..obs_dim], &st.next_obs[..obs_dim], goal_dim);
         let goal = match mode {
             Mode::Train => &self.saved.train.goal,
             Mode::Eval => &self.eval.goal,
