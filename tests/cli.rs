@@ -1786,10 +1786,11 @@ fn slurm_requeued_task_resumes_and_matches_an_uninterrupted_run() {
     }
     let d = tmp("slurm-requeue");
     let out = d.join("runs");
+    // Long enough (≈ 10 s here) that the requeue lands while it trains.
     let body = SMALL
-        .replace("steps = 1200", "steps = 30000")
-        .replace("eval_every = 400", "eval_every = 3000")
-        .replace("checkpoint_every = 600", "checkpoint_every = 6000");
+        .replace("steps = 1200", "steps = 60000")
+        .replace("eval_every = 400", "eval_every = 6000")
+        .replace("checkpoint_every = 600", "checkpoint_every = 12000");
     let p = write(&d, "rq.toml", &body);
     let (so, _) = slurm_submit(&p, &out, &[]);
     assert!(so.contains("submitted 1 run(s)"), "{so}");
