@@ -13,6 +13,7 @@
 //! one thread (the rest of the step is the agent's).
 
 use dfdx::prelude::*;
+use goalspace_core::nn::{Adam, Mlp, MlpSpec, Workspace};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{BoxSpace, Error, MetricSink, RepresentationLearner, Result, Rng};
 use serde::{Deserialize, Serialize};
@@ -64,6 +65,15 @@ impl Graph {
         Var { t, g: self.clone() }
     }
 
+    /// A rows × cols constant, 1 at the given (row, col) places and 0 elsewhere.
+    fn selection(&self, rows: usize, cols: usize, ones: impl Iterator<Item = (usize, usize)>) -> Var {
+        let mut m = vec![0.0; rows * cols];
+        for (r, c) in ones {
+            m[r * cols + c] = 1.0;
+        }
+        self.input(&m, rows, cols)
+    }
+
     /// rows × cols of `value`.
     pub fn full(&self, value: f32, rows: usize, cols: usize) -> Var {
         self.input(&vec![value; rows * cols], rows, cols)
@@ -82,8 +92,7 @@ impl Graph {
     /// d(loss)/d(parameter) for every parameter the loss used, by parameter key.
     fn backward(&self, loss: &Var) -> Vec<(u64, Vec<f32>)> {
         let tape = self.0.borrow_mut().tape.take().expect("backward once per graph");
-        let grads = loss.t.clone().put_tape(tape).sum::<Rank0, _>().backward();
-        let mut grads = grads;
+        let mut grads = loss.t.clone().put_tape(tape).sum::<Rank0, _>().backward();
         let leaves = std::mem::take(&mut self.0.borrow_mut().leaves);
         leaves
             .iter()
@@ -109,10 +118,7 @@ impl Graph {
         b: &T2,
         f: impl FnOnce(Tensor<(usize, usize), f32, Cpu, Tape>, T2) -> Tensor<(usize, usize), f32, Cpu, Tape>,
     ) -> Var {
-        let tape = self.0.borrow_mut().tape.take().expect("the graph was differentiated already");
-        let (t, tape) = f(a.clone().put_tape(tape), b.clone()).split_tape();
-        self.0.borrow_mut().tape = Some(tape);
-        Var { t, g: self.clone() }
+        self.unary(a, |a| f(a, b.clone()))
     }
 }
 
@@ -126,10 +132,6 @@ impl Var {
     }
     pub fn cols(&self) -> usize {
         self.shape().1
-    }
-    /// The graph this value is on.
-    pub fn graph(&self) -> Graph {
-        self.g.clone()
     }
     /// The values, row-major.
     pub fn values(&self) -> Vec<f32> {
@@ -195,11 +197,11 @@ impl Var {
     pub fn abs(&self) -> Var {
         self.g.unary(&self.t, |a| a.abs())
     }
-    /// Huber of each value: x²/2 for |x| ≤ delta, delta·(|x| − delta/2) beyond.
     /// Each value clamped to [lo, hi] (gradient 1 inside, 0 outside).
     pub fn clamp(&self, lo: f32, hi: f32) -> Var {
         self.g.unary(&self.t, |a| a.clamp(lo, hi))
     }
+    /// Huber of each value: x²/2 for |x| ≤ delta, delta·(|x| − delta/2) beyond.
     pub fn huber(&self, delta: f32) -> Var {
         let zeros = self.g.0.borrow().dev.zeros_like(self.t.shape());
         self.g.binary(&self.t, &zeros, |a, z| a.huber_error(z, delta))
@@ -232,35 +234,20 @@ impl Var {
     /// lost gradients on these runtime shapes in this module's gradient test.)
     pub fn cols_range(&self, from: usize, to: usize) -> Var {
         assert!(from < to && to <= self.cols(), "cols_range {from}..{to} of {:?}", self.shape());
-        let (m, k) = (self.cols(), to - from);
-        let mut sel = vec![0.0; m * k];
-        for j in 0..k {
-            sel[(from + j) * k + j] = 1.0;
-        }
-        self.matmul(&self.g.input(&sel, m, k))
+        self.matmul(&self.g.selection(self.cols(), to - from, (0..to - from).map(|j| (from + j, j))))
     }
     /// Rows `from..to`.
     pub fn rows_range(&self, from: usize, to: usize) -> Var {
         assert!(from < to && to <= self.rows(), "rows_range {from}..{to} of {:?}", self.shape());
-        let (n, k) = (self.rows(), to - from);
-        let mut sel = vec![0.0; k * n];
-        for i in 0..k {
-            sel[i * n + from + i] = 1.0;
-        }
-        self.g.input(&sel, k, n).matmul(self)
+        self.g.selection(to - from, self.rows(), (0..to - from).map(|i| (i, from + i))).matmul(self)
     }
     /// [self, o] side by side: (n, a) and (n, b) → (n, a + b).
     pub fn concat_cols(&self, o: &Var) -> Var {
         assert_eq!(self.rows(), o.rows(), "concat_cols: {:?} and {:?}", self.shape(), o.shape());
         let (a, b) = (self.cols(), o.cols());
-        let place = |rows: usize, at: usize| {
-            let mut sel = vec![0.0; rows * (a + b)];
-            for i in 0..rows {
-                sel[i * (a + b) + at + i] = 1.0;
-            }
-            self.g.input(&sel, rows, a + b)
-        };
-        &self.matmul(&place(a, 0)) + &o.matmul(&place(b, a))
+        let left = self.g.selection(a, a + b, (0..a).map(|i| (i, i)));
+        let right = self.g.selection(b, a + b, (0..b).map(|i| (i, a + i)));
+        &self.matmul(&left) + &o.matmul(&right)
     }
     /// ‖self_i − o_j‖² for every pair of rows: (n, d) and (m, d) → (n, m).
     pub fn pairwise_sq_dist(&self, o: &Var) -> Var {
@@ -290,27 +277,8 @@ elementwise!(Div, div, /);
 
 static NEXT_KEY: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
-/// One layer's parameters and their Adam moments (β = 0.9, 0.999, ε = 1e-8, as `core::nn`'s Adam).
-#[derive(Clone, Serialize, Deserialize)]
-struct Layer {
-    fan_in: usize,
-    fan_out: usize,
-    w: Vec<f32>,
-    b: Vec<f32>,
-    m: Vec<f32>,
-    v: Vec<f32>,
-}
-
-/// The net as a `core::nn::Mlp` for inference (the same parameter layout), built when first
-/// needed after a change: `encode` is called for a few rows at every env step, and a graph per
-/// call would cost more than the rows.
-#[derive(Default)]
-struct Inference(std::sync::Mutex<Option<goalspace_core::nn::Mlp>>);
-
-impl Clone for Inference {
-    fn clone(&self) -> Self {
-        Self::default()
-    }
+fn fresh_key() -> u64 {
+    NEXT_KEY.fetch_add(1000, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Hidden layers' nonlinearity.
@@ -320,24 +288,31 @@ pub enum Activation {
     Tanh,
 }
 
-/// A multilayer perceptron whose parameters live here (so a checkpoint holds them) and enter a
-/// [`Graph`] as leaves when it is applied. Hidden layers take `activation`, the last is linear.
-/// An input mask (the env's: 0 for the time feature and the Images variant's hidden x,y)
-/// zeroes those inputs, as every goalspace learner does.
+/// A multilayer perceptron whose parameters live in a `core::nn::Mlp` (so a checkpoint holds
+/// them, inference needs no graph, and `core::nn::Adam` steps them) and enter a [`Graph`] as
+/// leaves when it is applied. Hidden layers take `activation`, the last is linear. An input mask
+/// (the env's: 0 for the time feature and the Images variant's hidden x,y) zeroes those inputs,
+/// as every goalspace learner does.
 #[derive(Clone, Serialize, Deserialize)]
 pub struct Net {
+    /// Graph keys of this net's parameters: key + 2k for layer k's weights, + 1 for its biases.
     #[serde(skip, default = "fresh_key")]
     key: u64,
-    layers: Vec<Layer>,
+    mlp: Mlp,
+    opt: Adam,
     activation: Activation,
-    mask: Option<Vec<f32>>,
-    steps: u64,
     #[serde(skip)]
-    inference: Inference,
+    workspace: Scratch,
 }
 
-fn fresh_key() -> u64 {
-    NEXT_KEY.fetch_add(1000, std::sync::atomic::Ordering::Relaxed)
+/// `eval`'s activations, kept between calls (HIRO encodes a few rows at every env step).
+#[derive(Default)]
+struct Scratch(std::sync::Mutex<Workspace>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
 }
 
 impl Net {
@@ -346,77 +321,72 @@ impl Net {
     pub fn new(widths: &[usize], activation: Activation, rng: &mut Rng) -> Self {
         assert!(widths.len() >= 2 && widths.iter().all(|&w| w > 0), "Net widths {widths:?}");
         use rand::Rng as _;
-        let layers = widths
-            .windows(2)
-            .map(|w| {
-                let (i, o) = (w[0], w[1]);
-                let bound = 1.0 / (i as f32).sqrt();
-                let mut u = |n: usize| (0..n).map(|_| rng.gen_range(-bound..bound)).collect::<Vec<f32>>();
-                let (w, b) = (u(i * o), u(o));
-                Layer { fan_in: i, fan_out: o, w, b, m: vec![0.0; i * o + o], v: vec![0.0; i * o + o] }
-            })
-            .collect();
-        Self { key: fresh_key(), layers, activation, mask: None, steps: 0, inference: Inference::default() }
+        let mut params = Vec::new();
+        for w in widths.windows(2) {
+            let bound = 1.0 / (w[0] as f32).sqrt();
+            params.extend((0..w[0] * w[1] + w[1]).map(|_| rng.gen_range(-bound..bound)));
+        }
+        Self::from_params(widths, activation, &params)
     }
-    /// A net with the given parameters (layout as [`Net::params`]), e.g. copied from a
-    /// `core::nn::Mlp` (the same layout: weights in × out row-major, then biases, per layer).
+    /// A net with the given parameters (layout as [`Net::params`], `core::nn::Mlp`'s).
     pub fn from_params(widths: &[usize], activation: Activation, params: &[f32]) -> Self {
-        let mut rng = <Rng as rand::SeedableRng>::seed_from_u64(0);
-        let mut n = Self::new(widths, activation, &mut rng);
-        n.set_params(params);
-        n
+        let spec = MlpSpec::new(widths[0], &widths[1..widths.len() - 1], widths[widths.len() - 1]);
+        let mut mlp = Mlp::new(spec, &mut <Rng as rand::SeedableRng>::seed_from_u64(0));
+        mlp.params.copy_from_slice(params);
+        let opt = Adam::new(mlp.num_params(), 1e-3);
+        Self { key: fresh_key(), mlp, opt, activation, workspace: Scratch::default() }
     }
     /// Zero the inputs where `mask` is 0 (`EnvSpec::obs.mask`).
     pub fn with_input_mask(mut self, mask: &[f32]) -> Self {
-        assert_eq!(
-            mask.len(),
-            self.input_dim(),
-            "input mask of {} values for a {}-wide net",
-            mask.len(),
-            self.input_dim()
-        );
-        self.mask = Some(mask.to_vec());
+        let d = self.input_dim();
+        assert_eq!(mask.len(), d, "input mask of {} values for a {d}-wide net", mask.len());
+        self.mlp.spec.input_mask = Some(mask.to_vec());
         self
     }
     pub fn input_dim(&self) -> usize {
-        self.layers[0].fan_in
+        self.mlp.input_dim()
     }
     pub fn output_dim(&self) -> usize {
-        self.layers.last().map_or(0, |l| l.fan_out)
+        self.mlp.output_dim()
     }
     pub fn num_params(&self) -> usize {
-        self.layers.iter().map(|l| l.w.len() + l.b.len()).sum()
+        self.mlp.num_params()
     }
     /// Every parameter, layer by layer (weights in × out row-major, then biases).
     pub fn params(&self) -> Vec<f32> {
-        self.layers.iter().flat_map(|l| l.w.iter().chain(&l.b).copied()).collect()
+        self.mlp.params.clone()
     }
     pub fn set_params(&mut self, p: &[f32]) {
-        assert_eq!(p.len(), self.num_params());
-        self.inference = Inference::default();
+        self.mlp.params.copy_from_slice(p);
+    }
+    /// (fan_in, fan_out, offset of the weights) per layer; the biases follow the weights.
+    fn layers(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        let s = &self.mlp.spec;
+        let widths: Vec<usize> =
+            std::iter::once(s.input).chain(s.hidden.iter().copied()).chain([s.output]).collect();
         let mut at = 0;
-        for l in &mut self.layers {
-            let (nw, nb) = (l.w.len(), l.b.len());
-            l.w.copy_from_slice(&p[at..at + nw]);
-            l.b.copy_from_slice(&p[at + nw..at + nw + nb]);
-            at += nw + nb;
-        }
+        (0..widths.len() - 1).map(move |k| {
+            let (i, o) = (widths[k], widths[k + 1]);
+            let w = at;
+            at += i * o + o;
+            (i, o, w)
+        })
     }
 
     /// The net applied to the rows of `x` (rows × input_dim), recorded on `x`'s graph.
     pub fn forward(&self, x: &Var) -> Var {
         assert_eq!(x.cols(), self.input_dim(), "a {}-wide net given {:?}", self.input_dim(), x.shape());
-        let mut h = match &self.mask {
+        let mut h = match &self.mlp.spec.input_mask {
             Some(m) => x * &x.g.input(m, 1, m.len()).broadcast_to(x.rows(), m.len()),
             None => x.clone(),
         };
-        let last = self.layers.len() - 1;
-        for (k, l) in self.layers.iter().enumerate() {
+        let n = self.mlp.spec.hidden.len() + 1;
+        for (k, (i, o, at)) in self.layers().enumerate() {
             let key = self.key + 2 * k as u64;
-            let w = x.g.param(key, &l.w, l.fan_in, l.fan_out);
-            let b = x.g.param(key + 1, &l.b, 1, l.fan_out);
+            let w = x.g.param(key, &self.mlp.params[at..at + i * o], i, o);
+            let b = x.g.param(key + 1, &self.mlp.params[at + i * o..at + i * o + o], 1, o);
             h = h.matmul(&w).add_broadcast(&b);
-            if k < last {
+            if k + 1 < n {
                 h = match self.activation {
                     Activation::Relu => h.relu(),
                     Activation::Tanh => h.tanh(),
@@ -426,53 +396,40 @@ impl Net {
         h
     }
 
-    /// The net's outputs for `rows` rows of plain data (no gradient, no graph: ReLU nets run
-    /// as a `core::nn::Mlp`, equal to the graph's forward to float rounding).
+    /// The net's outputs for `rows` rows of plain data (no gradient): ReLU nets through
+    /// `core::nn`'s forward, without a graph (equal to the graph's to float rounding).
     pub fn eval(&self, x: &[f32], rows: usize) -> Vec<f32> {
-        if self.activation != Activation::Relu {
-            let g = Graph::new();
-            return self.forward(&g.input(x, rows, self.input_dim())).values();
+        let x = &x[..rows * self.input_dim()];
+        match self.activation {
+            Activation::Relu => {
+                let mut w = self.workspace.0.lock().expect("eval workspace");
+                self.mlp.forward_with(&mut w, x, None, rows).to_vec()
+            }
+            Activation::Tanh => self.forward(&Graph::new().input(x, rows, self.input_dim())).values(),
         }
-        let mut cache = self.inference.0.lock().expect("inference cache");
-        let mlp = cache.get_or_insert_with(|| {
-            use goalspace_core::nn::{Mlp, MlpSpec};
-            let hidden: Vec<usize> = self.layers[..self.layers.len() - 1].iter().map(|l| l.fan_out).collect();
-            let spec =
-                MlpSpec::new(self.input_dim(), &hidden, self.output_dim()).with_mask(self.mask.clone());
-            let mut m = Mlp::new(spec, &mut <Rng as rand::SeedableRng>::seed_from_u64(0));
-            m.params.copy_from_slice(&self.params());
-            m
-        });
-        mlp.forward(&x[..rows * self.input_dim()], None, rows).to_vec()
     }
 
-    /// One Adam step with this net's gradients from `grads` (by parameter key); unused
-    /// parameters get a zero gradient, as in `core::nn`.
-    fn adam(&mut self, grads: &[(u64, Vec<f32>)], lr: f32) {
-        self.inference = Inference::default();
-        const B1: f32 = 0.9;
-        const B2: f32 = 0.999;
-        const EPS: f32 = 1e-8;
-        self.steps += 1;
-        let t = self.steps as i32;
-        // TF's form, as core::nn's Adam: lr_t = lr·√(1−β2ᵗ)/(1−β1ᵗ), ε added to √v.
-        let lr_t = lr * (1.0 - B2.powi(t)).sqrt() / (1.0 - B1.powi(t));
-        for (k, l) in self.layers.iter_mut().enumerate() {
-            let key = self.key + 2 * k as u64;
-            let find = |key: u64| grads.iter().find(|(g, _)| *g == key).map(|(_, v)| v.as_slice());
-            let nw = l.w.len();
-            for (part, key, off) in [(0, key, 0), (1, key + 1, nw)] {
-                let p: &mut [f32] = if part == 0 { &mut l.w } else { &mut l.b };
-                let g = find(key);
-                for i in 0..p.len() {
-                    let gi = g.map_or(0.0, |g| g[i]);
-                    let (m, v) = (&mut l.m[off + i], &mut l.v[off + i]);
-                    *m = B1 * *m + (1.0 - B1) * gi;
-                    *v = B2 * *v + (1.0 - B2) * gi * gi;
-                    p[i] -= lr_t * *m / (v.sqrt() + EPS);
+    /// This net's gradient out of a graph's (by parameter key), in [`Net::params`]' layout;
+    /// parameters the loss did not use get 0.
+    fn gradient(&self, grads: &[(u64, Vec<f32>)]) -> Vec<f32> {
+        let mut g = vec![0.0; self.num_params()];
+        for (k, (i, o, at)) in self.layers().enumerate() {
+            for (key, from, len) in
+                [(self.key + 2 * k as u64, at, i * o), (self.key + 2 * k as u64 + 1, at + i * o, o)]
+            {
+                if let Some((_, v)) = grads.iter().find(|(gk, _)| *gk == key) {
+                    g[from..from + len].copy_from_slice(v);
                 }
             }
         }
+        g
+    }
+
+    /// One `core::nn::Adam` step with this net's gradient.
+    fn step(&mut self, grads: &[(u64, Vec<f32>)], lr: f32) {
+        self.mlp.grads = self.gradient(grads);
+        self.opt.lr = lr;
+        self.opt.step(&mut self.mlp);
     }
 }
 
@@ -531,38 +488,19 @@ impl<L: Learner> Autodiff<L> {
     pub fn learner_mut(&mut self) -> &mut L {
         &mut self.learner
     }
-    /// The loss and d(loss)/d(every parameter, net by net) on one batch, without a step
-    /// (gradient checks).
-    pub fn loss_and_gradients(&self, batch: &SegmentBatch, rng: &mut Rng) -> (f32, Vec<Vec<f32>>) {
+    /// The loss and its gradient by parameter key, on one thread.
+    fn evaluate(&self, batch: &SegmentBatch, rng: &mut Rng) -> (f32, Vec<(u64, Vec<f32>)>) {
         self.pool.install(|| {
             let g = Graph::new();
             let loss = self.learner.loss(&g, batch, rng);
-            let v = loss.item();
-            let grads = g.backward(&loss);
-            let per_net = self
-                .learner
-                .nets()
-                .iter()
-                .map(|n| {
-                    (0..n.layers.len())
-                        .flat_map(|k| {
-                            let key = n.key + 2 * k as u64;
-                            let pick = |key: u64, len: usize| {
-                                grads
-                                    .iter()
-                                    .find(|(g, _)| *g == key)
-                                    .map_or(vec![0.0; len], |(_, v)| v.clone())
-                            };
-                            let l = &n.layers[k];
-                            let mut w = pick(key, l.w.len());
-                            w.extend(pick(key + 1, l.b.len()));
-                            w
-                        })
-                        .collect()
-                })
-                .collect();
-            (v, per_net)
+            (loss.item(), g.backward(&loss))
         })
+    }
+    /// The loss and d(loss)/d(every parameter, net by net) on one batch, without a step
+    /// (gradient checks).
+    pub fn loss_and_gradients(&self, batch: &SegmentBatch, rng: &mut Rng) -> (f32, Vec<Vec<f32>>) {
+        let (loss, grads) = self.evaluate(batch, rng);
+        (loss, self.learner.nets().iter().map(|n| n.gradient(&grads)).collect())
     }
 }
 
@@ -588,19 +526,14 @@ impl<L: Learner> RepresentationLearner for Autodiff<L> {
         true
     }
     fn update(&mut self, batch: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
-        let Self { learner, pool, lr, .. } = self;
-        learner.prepare(batch);
-        let (loss, grads) = pool.install(|| {
-            let g = Graph::new();
-            let loss = learner.loss(&g, batch, rng);
-            let v = loss.item();
-            (v, g.backward(&loss))
-        });
+        self.learner.prepare(batch);
+        let (loss, grads) = self.evaluate(batch, rng);
         if !loss.is_finite() {
             return Err(Error::NonFinite { what: "autodiff representation loss".into(), step: self.updates });
         }
-        for n in learner.nets_mut() {
-            n.adam(&grads, *lr);
+        let lr = self.lr;
+        for n in self.learner.nets_mut() {
+            n.step(&grads, lr);
         }
         self.updates += 1;
         metrics.record("repr/loss", loss as f64);
