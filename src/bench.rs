@@ -89,7 +89,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         overrides: vec![],
     };
     let cfg = if serial { crate::sweep::single_threaded(&cfg) } else { cfg };
-    let threads = if crate::sweep::single_threaded(&cfg).to_toml() == cfg.to_toml() { 1 } else { 2 };
+    let threads = cfg.threads();
     let mut p = build(reg, &cfg)?;
     let spec = p.env.spec().clone();
     let mut c =

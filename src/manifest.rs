@@ -666,6 +666,12 @@ impl RunConfig {
     }
 
     /// `dir/experiment/variant/seed-<seed>`.
+    /// Threads the run trains on: 2 if the agent's or the learner's `parallel` is on.
+    pub fn threads(&self) -> usize {
+        let parallel = |s: &Section| s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false);
+        if parallel(&self.agent) || parallel(&self.representation) { 2 } else { 1 }
+    }
+
     pub fn run_dir(&self) -> PathBuf {
         Path::new(&self.output.dir)
             .join(&self.output.experiment)

@@ -867,10 +867,7 @@ impl<'a> Training<'a> {
         prog: Progress,
     ) -> anyhow::Result<Self> {
         let mut prov = Provenance::read(dir)?;
-        let parallel = |s: &crate::manifest::Section| {
-            s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false)
-        };
-        let threads = if parallel(&cfg.agent) || parallel(&cfg.representation) { 2 } else { 1 };
+        let threads = cfg.threads();
         prov.start_segment(prog.step, threads);
         prov.write(dir)?;
         let last_success = last_success_rate(&prog.eval_rows);

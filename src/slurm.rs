@@ -220,6 +220,10 @@ impl SweepState {
         std::fs::rename(&tmp, dir.join("sweep.json"))?;
         Ok(())
     }
+    /// Every array's job id, over all submissions.
+    fn job_ids(&self) -> Vec<String> {
+        self.submissions.iter().flat_map(|s| s.arrays.iter().map(|a| a.job_id.clone())).collect()
+    }
     /// The last task of every run (a resubmitted run is in the later submission).
     fn latest_tasks(&self) -> Vec<(String, usize, Task)> {
         let mut out: Vec<(String, usize, Task)> = Vec::new();
@@ -394,9 +398,7 @@ pub fn submit(
     std::fs::create_dir_all(&state).with_context(|| format!("creating {}", state.display()))?;
     let mut sweep = SweepState::read(&state)?;
     // Tasks of earlier submissions still in the queue are not submitted twice.
-    let earlier: Vec<String> =
-        sweep.submissions.iter().flat_map(|s| s.arrays.iter().map(|a| a.job_id.clone())).collect();
-    let queued = queue_states(&earlier);
+    let queued = queue_states(&sweep.job_ids());
     let in_queue: Vec<PathBuf> = sweep
         .latest_tasks()
         .into_iter()
@@ -498,8 +500,7 @@ fn checkpoint_step(run: &Path) -> Option<u64> {
 pub fn status(dir: &Path) -> anyhow::Result<Vec<RunState>> {
     let state = state_dir(dir)?;
     let sweep = SweepState::read(&state)?;
-    let jobs: Vec<String> =
-        sweep.submissions.iter().flat_map(|s| s.arrays.iter().map(|a| a.job_id.clone())).collect();
+    let jobs = sweep.job_ids();
     let (queue, acct) = (queue_states(&jobs), accounting_states(&jobs));
     let mut out = Vec::new();
     for (job, i, t) in sweep.latest_tasks() {
@@ -548,9 +549,7 @@ pub fn status(dir: &Path) -> anyhow::Result<Vec<RunState>> {
 /// `scancel` every array of the sweep; returns the job ids.
 pub fn cancel(dir: &Path) -> anyhow::Result<Vec<String>> {
     let state = state_dir(dir)?;
-    let sweep = SweepState::read(&state)?;
-    let jobs: Vec<String> =
-        sweep.submissions.iter().flat_map(|s| s.arrays.iter().map(|a| a.job_id.clone())).collect();
+    let jobs = SweepState::read(&state)?.job_ids();
     if !jobs.is_empty() {
         run_cmd(Command::new("scancel").args(&jobs))?;
     }
