@@ -1680,12 +1680,22 @@ fn slurm_status(exp: &Path) -> String {
 }
 
 /// Requeued tasks wait 120 s before Slurm starts them again (its cleanup delay); the tests
-/// release them at once.
-fn release_requeued(status: &str) {
-    for line in status.lines().filter(|l| l.starts_with("pending")) {
-        if let Some(task) = line.split_whitespace().nth(1) {
+/// release them sooner, but only once a task has been pending for 5 s: released at once, Slurm
+/// may start it while its last allocation is still ending, and kills it ("Job credential
+/// revoked") instead of running it.
+fn release_requeued(status: &str, pending_since: &mut std::collections::HashMap<String, std::time::Instant>) {
+    let pending: Vec<&str> = status
+        .lines()
+        .filter(|l| l.starts_with("pending"))
+        .filter_map(|l| l.split_whitespace().nth(1))
+        .collect();
+    pending_since.retain(|t, _| pending.contains(&t.as_str()));
+    for task in pending {
+        let since = *pending_since.entry(task.to_string()).or_insert_with(std::time::Instant::now);
+        if since.elapsed().as_secs() >= 5 {
             let _ =
                 Command::new("scontrol").args(["update", &format!("jobid={task}"), "StartTime=now"]).output();
+            pending_since.remove(task);
         }
     }
 }
@@ -1693,13 +1703,14 @@ fn release_requeued(status: &str) {
 /// Poll `sweep status` until `done(status)` or `secs` pass (then panic with the last status).
 fn wait_status(exp: &Path, secs: u64, done: impl Fn(&str) -> bool) -> String {
     let t0 = std::time::Instant::now();
+    let mut pending_since = std::collections::HashMap::new();
     loop {
         let s = slurm_status(exp);
         if done(&s) {
             return s;
         }
         assert!(t0.elapsed().as_secs() < secs, "after {secs} s:\n{s}");
-        release_requeued(&s);
+        release_requeued(&s, &mut pending_since);
         std::thread::sleep(std::time::Duration::from_secs(1));
     }
 }
