@@ -148,6 +148,11 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// GFLOP/s of each matrix-multiply shape of the ant step, f32 against bf16 on AMX, one thread.
+    BenchKernels {
+        #[arg(long)]
+        json: bool,
+    },
     /// Time the full training step and its parts (agent steps/s, µs per part; `--env`, default Point Maze).
     Bench {
         /// Timed training steps.
@@ -519,6 +524,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::BenchEnv { envs, steps, json } => bench_env(reg, &envs, steps, json),
+        Cmd::BenchKernels { json } => Ok(bench::kernels(json)?),
         Cmd::Bench {
             steps,
             fill_replay,

@@ -2,6 +2,7 @@
 //! blocks (specs, replay buffers, networks, the registry). It depends on no plugin.
 
 pub mod agent;
+pub mod amx;
 pub mod env;
 pub mod error;
 pub mod fidelity;

@@ -10,10 +10,51 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+/// The number format of a network's matrix multiplies. Mixed precision in the usual sense:
+/// with `bf16`, the inputs of each multiply are rounded to bf16 and the products summed in f32
+/// on the AMX tiles (`crate::amx`); master weights, gradients, their sums and Adam's state stay
+/// f32, and so do the element-wise passes. Where AMX is absent or refused, `bf16` runs the f32
+/// path (one warning line per process).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F32,
+    Bf16,
+}
+
+impl Precision {
+    /// The kernel path this precision takes in this process: `f32`, `amx-bf16` or `f32-fallback`.
+    pub fn kernel_path(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => crate::amx::bf16_path(),
+        }
+    }
+}
+
 /// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices, with optional transposes.
 /// `ta`: `a` is stored as k×m (use its transpose); `tb`: `b` is stored as n×k.
 #[allow(clippy::too_many_arguments)]
 pub fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    ta: bool,
+    b: &[f32],
+    tb: bool,
+    dst: &mut [f32],
+    accumulate: bool,
+) {
+    matmul_in(Precision::F32, m, n, k, a, ta, b, tb, dst, accumulate)
+}
+
+/// [`matmul`] in a given precision. The few-rows and few-units shapes stay on their f32
+/// kernels in either (the tiles would be mostly padding there).
+#[allow(clippy::too_many_arguments)]
+pub fn matmul_in(
+    precision: Precision,
     m: usize,
     n: usize,
     k: usize,
@@ -61,6 +102,10 @@ pub fn matmul(
     }
     if n <= NARROW && ta && !tb {
         narrow_weight_grad(m, n, k, a, b, dst, accumulate);
+        return;
+    }
+    if precision == Precision::Bf16 && crate::amx::available() {
+        crate::amx::matmul(m, n, k, a, ta, b, tb, dst, accumulate);
         return;
     }
     let (a_rs, a_cs) = if ta { (1, m as isize) } else { (k as isize, 1) };
@@ -222,6 +267,9 @@ pub struct Mlp {
     /// All weights and biases, layer by layer (weights row-major `in × out`).
     pub params: Vec<f32>,
     pub grads: Vec<f32>,
+    /// Set by the owner from its settings (not saved: a checkpoint's weights are f32 either way).
+    #[serde(skip)]
+    precision: Precision,
     #[serde(skip)]
     cache: Workspace,
 }
@@ -268,7 +316,7 @@ impl Mlp {
             }
         }
         let grads = vec![0.0; n];
-        Self { spec, layers, params, grads, cache: Workspace::default() }
+        Self { spec, layers, params, grads, precision: Precision::F32, cache: Workspace::default() }
     }
 
     pub fn input_dim(&self) -> usize {
@@ -279,6 +327,16 @@ impl Mlp {
     }
     pub fn num_params(&self) -> usize {
         self.params.len()
+    }
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+    /// The precision of this network's multiplies (forward and backward).
+    pub fn set_precision(&mut self, p: Precision) {
+        if p == Precision::Bf16 {
+            crate::amx::warn_if_unavailable();
+        }
+        self.precision = p;
     }
 
     /// Forward pass over `rows` rows; caches what `backward` needs. Returns the output (rows × out).
@@ -292,6 +350,18 @@ impl Mlp {
     /// Forward pass into a caller's workspace (inference from several threads at once).
     pub fn forward_with<'w>(
         &self,
+        c: &'w mut Workspace,
+        x: &[f32],
+        extra: Option<&[f32]>,
+        rows: usize,
+    ) -> &'w [f32] {
+        self.forward_in(self.precision, c, x, extra, rows)
+    }
+
+    /// [`Mlp::forward_with`] in a given precision (e.g. inference in bf16 of an f32-trained net).
+    pub fn forward_in<'w>(
+        &self,
+        precision: Precision,
         c: &'w mut Workspace,
         x: &[f32],
         extra: Option<&[f32]>,
@@ -327,10 +397,10 @@ impl Mlp {
             let out = &mut tail[0];
             out.resize(rows * l.output, 0.0);
             let w = &self.params[l.w..];
-            matmul(rows, l.output, l.input, inp, false, w, false, out, false);
+            matmul_in(precision, rows, l.output, l.input, inp, false, w, false, out, false);
             if l.extra > 0 {
                 let we = &self.params[l.w + l.input * l.output..];
-                matmul(rows, l.output, l.extra, &c.extra, false, we, false, out, true);
+                matmul_in(precision, rows, l.output, l.extra, &c.extra, false, we, false, out, true);
             }
             let bias = &self.params[l.b..l.b + l.output];
             crate::simd::bias_act(out, bias, l.output, l.act == Activation::Relu);
@@ -370,6 +440,7 @@ impl Mlp {
     fn backward_impl(&mut self, dy: &[f32], param_grads: bool, input_grads: bool, extra_only: bool) {
         let nl = self.layers.len();
         let rows = self.cache.rows;
+        let p = self.precision;
         let c = &mut self.cache;
         let lo = &self.layers[nl - 1];
         c.delta.resize(rows * lo.output, 0.0);
@@ -395,18 +466,18 @@ impl Mlp {
             if param_grads {
                 // dW = xᵀ δ, db = Σ_rows δ
                 let gw = &mut self.grads[l.w..l.w + l.input * l.output];
-                matmul(l.input, l.output, rows, inp, true, &c.delta, false, gw, true);
+                matmul_in(p, l.input, l.output, rows, inp, true, &c.delta, false, gw, true);
                 if l.extra > 0 {
                     let o = l.w + l.input * l.output;
                     let gwe = &mut self.grads[o..o + l.extra * l.output];
-                    matmul(l.extra, l.output, rows, &c.extra, true, &c.delta, false, gwe, true);
+                    matmul_in(p, l.extra, l.output, rows, &c.extra, true, &c.delta, false, gwe, true);
                 }
                 crate::simd::col_sum_add(&mut self.grads[l.b..l.b + l.output], &c.delta, l.output);
             }
             if l.extra > 0 && input_grads {
                 let we = &self.params[l.w + l.input * l.output..];
                 c.dextra.resize(rows * l.extra, 0.0);
-                matmul(rows, l.extra, l.output, &c.delta, false, we, true, &mut c.dextra, false);
+                matmul_in(p, rows, l.extra, l.output, &c.delta, false, we, true, &mut c.dextra, false);
             }
             if i == 0 && !input_grads || (extra_only && i == self.spec.extra_at) {
                 break;
@@ -414,7 +485,7 @@ impl Mlp {
             // δ_prev = δ Wᵀ (only the main-input block of W)
             c.delta_prev.resize(rows * l.input, 0.0);
             let w = &self.params[l.w..];
-            matmul(rows, l.input, l.output, &c.delta, false, w, true, &mut c.delta_prev, false);
+            matmul_in(p, rows, l.input, l.output, &c.delta, false, w, true, &mut c.delta_prev, false);
             std::mem::swap(&mut c.delta, &mut c.delta_prev);
         }
         if input_grads && !extra_only {
@@ -456,6 +527,7 @@ impl Mlp {
             layers: self.layers.clone(),
             params: self.params.clone(),
             grads: vec![0.0; self.params.len()],
+            precision: self.precision,
             cache: Workspace::default(),
         }
     }

@@ -2,8 +2,9 @@
 //! policy pursues it, goals move with the state as g ← g + f(s) − f(s′), and stored meta actions
 //! are relabelled off-policy.
 
-use crate::relabel::{Relabel, RelabelScratch, relabel_goals};
+use crate::relabel::{Relabel, RelabelScratch, agreement, relabel_goals};
 use crate::td3::{CriticAction, DelayedActor, Prefix, Td3, Td3Batch, Td3Settings};
+use goalspace_core::nn::Precision;
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay, TransitionBatch, TransitionReplay};
 use goalspace_core::{
     Agent, AgentHints, BoxSpace, EnvSpec, Error, MetaInput, MetricSink, Mode, PluginConfig,
@@ -87,6 +88,15 @@ pub struct HiroConfig {
     /// forward pass (10 candidates × c states × batch rows through the low-level actor) split in
     /// two. The results are identical either way; turn it off when runs share the cores.
     pub parallel: bool,
+    /// Number format of every actor's and critic's matrix multiplies, both levels: `"f32"`, or
+    /// `"bf16"` (AMX tiles, f32 sums, f32 master weights and Adam; f32 where the CPU has no AMX).
+    pub precision: Precision,
+    /// The relabelling's forward pass (10 candidates × c states × batch rows through the low
+    /// actor, inference only); `"auto"` takes `precision`.
+    pub relabel_precision: Auto<Precision>,
+    /// Where the relabelling runs in bf16: every this-many-th meta update it is also run in f32
+    /// on the same candidates, and the agreement is reported (`meta/relabel_bf16_agree*`; 0 = never).
+    pub relabel_agreement_every: u64,
 }
 
 impl Default for HiroConfig {
@@ -121,6 +131,9 @@ impl Default for HiroConfig {
             relabel_sigma_scale: 0.5,
             repr_batch_size: 100,
             parallel: true,
+            precision: Precision::F32,
+            relabel_precision: Auto::Auto(AutoTag::Auto),
+            relabel_agreement_every: 100,
         }
     }
 }
@@ -182,6 +195,46 @@ impl PluginConfig for HiroConfig {
 /// Rows per forward pass in relabelling (≈ 0.6 MB of activations per layer).
 const RELABEL_CHUNK: usize = 500;
 
+/// A relabelling choice counts as clear when its score leads the runner-up's by more than this
+/// fraction of |its score|: 4× bf16's relative rounding (2⁻⁸), the scale of the change bf16
+/// predictions can make to a score.
+pub const RELABEL_CLEAR_MARGIN: f32 = 1.0 / 64.0;
+
+/// The relabelling's forward pass of `rows` low-level inputs through `actor`: the rows split
+/// over two threads (`parallel`), in chunks whose activations stay in L2. It dominates a meta
+/// update.
+fn low_forward(
+    actor: &goalspace_core::nn::Mlp,
+    ws: &mut [goalspace_core::nn::Workspace; 2],
+    parallel: bool,
+    precision: Precision,
+    x: &[f32],
+    rows: usize,
+    out: &mut [f32],
+) {
+    let (w1, w2) = ws.split_at_mut(1);
+    let half = if parallel { rows / 2 } else { rows };
+    let (ad, id) = (actor.output_dim(), actor.input_dim());
+    let (o1, o2) = out.split_at_mut(half * ad);
+    let (x1, x2) = x.split_at(half * id);
+    // The actor is borrowed for the whole pass, so its packed bf16 weights can be kept.
+    let chunked = |workspace: &mut goalspace_core::nn::Workspace, x: &[f32], o: &mut [f32], rows: usize| {
+        goalspace_core::amx::reusing_packed_weights(|| {
+            for start in (0..rows).step_by(RELABEL_CHUNK) {
+                let chunk = RELABEL_CHUNK.min(rows - start);
+                let y =
+                    actor.forward_in(precision, workspace, &x[start * id..(start + chunk) * id], None, chunk);
+                o[start * ad..(start + chunk) * ad].copy_from_slice(y);
+            }
+        })
+    };
+    crate::td3::both(
+        parallel,
+        || chunked(&mut w1[0], x1, o1, half),
+        || chunked(&mut w2[0], x2, o2, rows - half),
+    );
+}
+
 /// Per-episode state of one mode: the goal in force and the segment being collected.
 #[derive(Clone, Default, Serialize, Deserialize)]
 struct Episode {
@@ -217,6 +270,9 @@ struct Scratch {
     reward: Vec<f32>,
     goals: Vec<f32>,
     relabel: RelabelScratch,
+    /// The f32 relabelling beside a bf16 one (`relabel_agreement_every`).
+    relabel_f32: RelabelScratch,
+    goals_f32: Vec<f32>,
     pair: Vec<f32>,
     f_pair: Vec<f32>,
     /// E2E: f rows, the meta observations of starts and ends, ∂loss/∂(meta observation), ∂loss/∂f.
@@ -338,6 +394,8 @@ impl Hiro {
             rng,
         );
         (low.parallel, meta.parallel) = (cfg.parallel, cfg.parallel);
+        low.set_precision(cfg.precision);
+        meta.set_precision(cfg.precision);
         let saved = Saved {
             low,
             meta,
@@ -627,44 +685,40 @@ impl Hiro {
                 };
                 let actor = &saved.low.actor;
                 let (ws, parallel) = (&mut scratch.workspaces, cfg.parallel);
+                let precision = cfg.relabel_precision.or(cfg.precision);
+                let every = cfg.relabel_agreement_every;
+                let check = precision == Precision::Bf16
+                    && goalspace_core::amx::available()
+                    && every > 0
+                    && saved.meta.train_calls % every == 0;
+                // The same draws for the f32 check: it sees the same candidates.
+                let mut check_rng = check.then(|| rng.clone());
                 let relabelling = goalspace_core::profile::scope("relabelling");
                 let kept = relabel_goals(
                     &r,
                     &scratch.meta_batch,
                     &mut |o, rows, out| repr.encode(o, rows, out),
-                    &mut |x, rows, out| {
-                        // The candidates' forward pass dominates a meta update: split its rows
-                        // over two threads, in chunks whose activations stay in L2.
-                        let (w1, w2) = ws.split_at_mut(1);
-                        let half = if parallel { rows / 2 } else { rows };
-                        let (ad, id) = (actor.output_dim(), actor.input_dim());
-                        let (o1, o2) = out.split_at_mut(half * ad);
-                        let (x1, x2) = x.split_at(half * id);
-                        let chunked = |workspace: &mut goalspace_core::nn::Workspace,
-                                       x: &[f32],
-                                       o: &mut [f32],
-                                       rows: usize| {
-                            for start in (0..rows).step_by(RELABEL_CHUNK) {
-                                let chunk = RELABEL_CHUNK.min(rows - start);
-                                let y = actor.forward_with(
-                                    workspace,
-                                    &x[start * id..(start + chunk) * id],
-                                    None,
-                                    chunk,
-                                );
-                                o[start * ad..(start + chunk) * ad].copy_from_slice(y);
-                            }
-                        };
-                        crate::td3::both(
-                            parallel,
-                            || chunked(&mut w1[0], x1, o1, half),
-                            || chunked(&mut w2[0], x2, o2, rows - half),
-                        );
-                    },
+                    &mut |x, rows, out| low_forward(actor, ws, parallel, precision, x, rows, out),
                     rng,
                     &mut scratch.relabel,
                     &mut scratch.goals,
                 );
+                if let Some(check_rng) = &mut check_rng {
+                    scratch.goals_f32.resize(rows * goal_dim, 0.0);
+                    relabel_goals(
+                        &r,
+                        &scratch.meta_batch,
+                        &mut |o, rows, out| repr.encode(o, rows, out),
+                        &mut |x, rows, out| low_forward(actor, ws, parallel, Precision::F32, x, rows, out),
+                        check_rng,
+                        &mut scratch.relabel_f32,
+                        &mut scratch.goals_f32,
+                    );
+                    let (all, clear, _) =
+                        agreement(&scratch.relabel_f32, &scratch.relabel, RELABEL_CLEAR_MARGIN);
+                    metrics.record("meta/relabel_bf16_agree", all);
+                    metrics.record("meta/relabel_bf16_agree_clear", clear);
+                }
                 drop(relabelling);
                 metrics.record("meta/relabel_kept_original", kept as f64 / rows as f64);
             }
@@ -950,6 +1004,8 @@ impl Agent for Hiro {
         }
         self.saved = p;
         (self.saved.low.parallel, self.saved.meta.parallel) = (self.cfg.parallel, self.cfg.parallel);
+        self.saved.low.set_precision(self.cfg.precision);
+        self.saved.meta.set_precision(self.cfg.precision);
         Ok(())
     }
 }

@@ -17,6 +17,29 @@ pub struct RelabelScratch {
     pub inputs: Vec<f32>,
     pub predicted: Vec<f32>,
     pub scores: Vec<f32>,
+    /// Per segment: the candidate chosen, and its score's lead over the runner-up relative to
+    /// |its score| (how robust the choice is to perturbed predictions).
+    pub picks: Vec<usize>,
+    pub margins: Vec<f32>,
+}
+
+/// Of two relabellings of the same segments (the same candidates): the fraction that chose the
+/// same candidate, over all segments and over those whose lead in `reference` exceeds
+/// `min_margin`, with the count of the latter.
+pub fn agreement(reference: &RelabelScratch, other: &RelabelScratch, min_margin: f32) -> (f64, f64, usize) {
+    let n = reference.picks.len();
+    assert_eq!(n, other.picks.len());
+    let (mut same, mut clear, mut clear_same) = (0, 0, 0);
+    for b in 0..n {
+        let s = reference.picks[b] == other.picks[b];
+        same += s as usize;
+        if reference.margins[b] > min_margin {
+            clear += 1;
+            clear_same += s as usize;
+        }
+    }
+    let frac = |a: usize, b: usize| if b == 0 { 1.0 } else { a as f64 / b as f64 };
+    (frac(same, n), frac(clear_same, clear), clear)
 }
 
 /// Settings of the relabelling.
@@ -91,6 +114,8 @@ pub fn relabel_goals(
     let inv_h2 = &sc.inv_h2;
     let mut kept = 0;
     sc.scores.resize(k, 0.0);
+    sc.picks.clear();
+    sc.margins.clear();
     for b in 0..n {
         for j in 0..k {
             let mut s = 0.0;
@@ -111,6 +136,9 @@ pub fn relabel_goals(
             }
         }
         kept += (best == 0) as usize;
+        let second = (0..k).filter(|&j| j != best).map(|j| sc.scores[j]).fold(f32::NEG_INFINITY, f32::max);
+        sc.picks.push(best);
+        sc.margins.push((sc.scores[best] - second) / sc.scores[best].abs().max(f32::MIN_POSITIVE));
         out[b * gd..(b + 1) * gd]
             .copy_from_slice(&sc.candidates[(b * k + best) * gd..(b * k + best + 1) * gd]);
     }

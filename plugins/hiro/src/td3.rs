@@ -120,6 +120,20 @@ pub fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, rows: usize, out:
 }
 
 impl Td3 {
+    /// The precision of all six networks' multiplies (`core::nn::Precision`).
+    pub fn set_precision(&mut self, p: goalspace_core::nn::Precision) {
+        for net in [
+            &mut self.actor,
+            &mut self.actor_target,
+            &mut self.critic1,
+            &mut self.critic2,
+            &mut self.critic1_target,
+            &mut self.critic2_target,
+        ] {
+            net.set_precision(p);
+        }
+    }
+
     /// `obs_mask` hides observation dims from both actor and critics (x,y under images or
     /// ZERO_OBS, reference §3.2); the conditioning input is always visible.
     pub fn new(

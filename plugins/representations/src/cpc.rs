@@ -117,7 +117,7 @@ impl Cpc {
             }
         }
         let cdf = horizon_cdf(&horizon_probs(c, cfg.predictor.horizon_discount, cfg.predictor.tail_weight));
-        let st = State {
+        let mut st = State {
             f_opt: Adam::new(f.num_params(), cfg.predictor.lr),
             phi_opt: Adam::new(phi.num_params(), cfg.predictor.lr),
             w_opt: Adam::new(w.num_params(), cfg.predictor.lr),
@@ -126,6 +126,9 @@ impl Cpc {
             w,
             updates: 0,
         };
+        for net in [&mut st.f, &mut st.phi, &mut st.w] {
+            net.set_precision(cfg.predictor.precision);
+        }
         Ok(Self {
             space: BoxSpace::symmetric(gd, cfg.predictor.goal_range),
             cfg,
@@ -339,6 +342,10 @@ impl RepresentationLearner for Cpc {
             ));
         }
         self.st = st;
+        let p = self.cfg.predictor.precision;
+        for net in self.nets_mut() {
+            net.set_precision(p);
+        }
         Ok(())
     }
 }

@@ -12,7 +12,7 @@
 //! published paper's: eqs. 11–13 the objective, eq. 15 the batch log-partition, eq. 18 the
 //! low-level reward.
 
-use goalspace_core::nn::{Adam, Mlp, MlpSpec};
+use goalspace_core::nn::{Adam, Mlp, MlpSpec, Precision};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
     AgentHints, Auto, BoxSpace, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result, Rng,
@@ -98,6 +98,9 @@ pub struct PredictorConfig {
     /// Run f's and φ's forward and backward passes and Adam steps on two threads (f on the
     /// caller's, φ on a rayon worker). Same numbers either way.
     pub parallel: bool,
+    /// Number format of the networks' matrix multiplies: `"f32"`, or `"bf16"` (AMX tiles, f32
+    /// sums, f32 master weights and Adam; f32 where the CPU has no AMX).
+    pub precision: Precision,
 }
 
 impl Default for PredictorConfig {
@@ -114,6 +117,7 @@ impl Default for PredictorConfig {
             f_hidden: vec![100, 100],
             phi_hidden: vec![400, 300],
             parallel: true,
+            precision: Precision::F32,
         }
     }
 }
@@ -272,6 +276,7 @@ pub(crate) fn predictor_nets(
     }
     let f = Mlp::new(MlpSpec::new(od, f_hidden, gd).with_mask(Some(f_mask)), rng);
     let phi = Mlp::new(MlpSpec::new(c * ad + od, phi_hidden, gd).with_mask(Some(phi_mask)), rng);
+    // (The owner sets their precision: `set_precision`.)
     (f, phi)
 }
 
@@ -386,7 +391,10 @@ pub struct Norl {
 impl Norl {
     pub fn new(cfg: NorlConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
         let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.predictor.goal_dim, cfg.meta_period);
-        let (f, phi) = predictor_nets(env, gd, c, &cfg.predictor.f_hidden, &cfg.predictor.phi_hidden, rng);
+        let (mut f, mut phi) =
+            predictor_nets(env, gd, c, &cfg.predictor.f_hidden, &cfg.predictor.phi_hidden, rng);
+        f.set_precision(cfg.predictor.precision);
+        phi.set_precision(cfg.predictor.precision);
         let p = horizon_probs(c, cfg.predictor.horizon_discount, cfg.predictor.tail_weight);
         let cdf = horizon_cdf(&p);
         let st = State {
@@ -793,6 +801,8 @@ impl RepresentationLearner for Norl {
             ));
         }
         self.st = st;
+        self.st.f.set_precision(self.cfg.predictor.precision);
+        self.st.phi.set_precision(self.cfg.predictor.precision);
         Ok(())
     }
 }
