@@ -51,6 +51,10 @@ enum Cmd {
         /// record a failure in the run directory; requeue on the time-limit warning.
         #[arg(long, hide = true)]
         slurm_task: bool,
+        /// With --resume: go on although the precision settings or their kernel path (AMX bf16
+        /// or its f32 fallback) differ from the checkpoint's.
+        #[arg(long)]
+        allow_precision_change: bool,
     },
     /// Run a manifest's [sweep] grid, N runs at a time as separate processes; done runs are
     /// skipped, interrupted ones resumed from their checkpoints, failures do not stop the rest.
@@ -406,8 +410,24 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::Check { manifest, set } => check(reg, &manifest, &set),
-        Cmd::Run { manifest, set, resume, overwrite, quiet, crash_after_checkpoint, slurm_task } => {
-            let opts = runner::RunOptions { resume, overwrite, quiet, crash_after_checkpoint, slurm_task };
+        Cmd::Run {
+            manifest,
+            set,
+            resume,
+            overwrite,
+            quiet,
+            crash_after_checkpoint,
+            slurm_task,
+            allow_precision_change,
+        } => {
+            let opts = runner::RunOptions {
+                resume,
+                overwrite,
+                quiet,
+                crash_after_checkpoint,
+                slurm_task,
+                allow_precision_change,
+            };
             crate::preempt::install();
             if slurm_task {
                 slurm_task_run(reg, &manifest, &set, opts)

@@ -672,6 +672,28 @@ impl RunConfig {
         if parallel(&self.agent) || parallel(&self.representation) { 2 } else { 1 }
     }
 
+    /// The kernel path of every precision setting of the agent and the learner (`agent.precision`
+    /// → `f32`, `amx-bf16` or `f32-fallback`; a `relabel_precision` of `"auto"` follows the
+    /// agent's): what the numbers of this process come from.
+    pub fn kernel_paths(&self) -> std::collections::BTreeMap<String, String> {
+        use goalspace_core::nn::Precision;
+        let read = |v: Option<&serde_json::Value>| {
+            v.and_then(|v| serde_json::from_value::<Precision>(v.clone()).ok())
+        };
+        let mut out = std::collections::BTreeMap::new();
+        for (section, s) in [("agent", &self.agent), ("representation", &self.representation)] {
+            let base = read(s.settings.get("precision"));
+            for (key, v) in s.settings.as_object().into_iter().flatten() {
+                if key == "precision" || key.ends_with("_precision") {
+                    if let Some(p) = read(Some(v)).or(base) {
+                        out.insert(format!("{section}.{key}"), p.kernel_path().to_string());
+                    }
+                }
+            }
+        }
+        out
+    }
+
     pub fn run_dir(&self) -> PathBuf {
         Path::new(&self.output.dir)
             .join(&self.output.experiment)

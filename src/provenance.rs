@@ -98,6 +98,10 @@ pub struct Segment {
     pub kernel: String,
     /// Threads the run may use (2 where agent or representation runs `parallel`).
     pub threads: usize,
+    /// The kernel path of each precision setting (`agent.precision` → `amx-bf16`, …); empty
+    /// in segments written before precision settings existed (all f32).
+    #[serde(default)]
+    pub precision: std::collections::BTreeMap<String, String>,
     pub host: String,
     pub started: String,
     pub ended: String,
@@ -129,7 +133,12 @@ impl Provenance {
     }
 
     /// Open a new segment for this process, starting at `step`.
-    pub fn start_segment(&mut self, step: u64, threads: usize) {
+    pub fn start_segment(
+        &mut self,
+        step: u64,
+        threads: usize,
+        precision: std::collections::BTreeMap<String, String>,
+    ) {
         let b = build();
         let (cpu, cpu_flags) = cpu();
         let t = now();
@@ -144,6 +153,7 @@ impl Provenance {
             cpu_flags,
             kernel: kernel().to_string(),
             threads,
+            precision,
             host: host(),
             started: t.clone(),
             ended: t,
@@ -207,12 +217,12 @@ mod tests {
     #[test]
     fn segments_map_steps_to_their_commit() {
         let mut p = Provenance::default();
-        p.start_segment(0, 1);
+        p.start_segment(0, 1, Default::default());
         p.advance(100, Some(10.0));
         p.advance(200, Some(30.0));
         p.advance(300, Some(20.0));
         assert_eq!(p.segments[0].median_steps_per_s, Some(20.0));
-        p.start_segment(200, 2); // resumed from the 200-step checkpoint by another binary
+        p.start_segment(200, 2, Default::default()); // resumed from the 200-step checkpoint by another binary
         p.segments[1].commit = "other".into();
         p.segments[1].dirty = false;
         p.advance(400, None);

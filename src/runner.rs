@@ -255,6 +255,8 @@ pub struct RunOptions {
     pub crash_after_checkpoint: bool,
     /// A task of a Slurm array: on the time-limit warning (SIGUSR1) the run requeues its task.
     pub slurm_task: bool,
+    /// Resume with other precision settings or another kernel path than the checkpoint's.
+    pub allow_precision_change: bool,
 }
 
 /// What a finished run reports.
@@ -447,7 +449,12 @@ fn write_metrics(dir: &Path, rows: &[MetricRow], id: &Identity, prov: &Provenanc
     write_table(&dir.join("metrics"), cols)
 }
 
-fn write_checkpoint(dir: &Path, p: &Plugins, prog: &Progress) -> anyhow::Result<()> {
+fn write_checkpoint(
+    dir: &Path,
+    p: &Plugins,
+    prog: &Progress,
+    kernel_paths: &std::collections::BTreeMap<String, String>,
+) -> anyhow::Result<()> {
     let tmp = dir.join("checkpoint.tmp");
     let fin = dir.join("checkpoint");
     let old = dir.join("checkpoint.old");
@@ -469,6 +476,7 @@ fn write_checkpoint(dir: &Path, p: &Plugins, prog: &Progress) -> anyhow::Result<
         "episode": prog.episode,
         "format": provenance::CHECKPOINT_FORMAT,
         "kernel": provenance::kernel(),
+        "precision": kernel_paths,
         "commit": provenance::commit_label(),
     });
     std::fs::write(tmp.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
@@ -484,6 +492,39 @@ fn write_checkpoint(dir: &Path, p: &Plugins, prog: &Progress) -> anyhow::Result<
         std::fs::remove_dir_all(&old)?;
     }
     Ok(())
+}
+
+/// The checkpoint's precision kernel paths (none named: all f32, written before precision
+/// settings existed) against this process's: another path is refused unless `allow`, since the
+/// run would go on from other numbers than it was trained with.
+fn check_kernel_paths(dir: &Path, cfg: &RunConfig, allow: bool) -> anyhow::Result<()> {
+    let meta = dir.join("checkpoint").join("meta.json");
+    let Ok(text) = std::fs::read_to_string(&meta) else { return Ok(()) };
+    let saved: std::collections::BTreeMap<String, String> = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| v.get("precision").cloned())
+        .and_then(|v| serde_json::from_value(v).ok())
+        .unwrap_or_default();
+    let now = cfg.kernel_paths();
+    let differs: Vec<String> = now
+        .iter()
+        .filter_map(|(k, v)| {
+            let was = saved.get(k).map(String::as_str).unwrap_or("f32");
+            (was != v).then(|| format!("{k}: {was} → {v}"))
+        })
+        .collect();
+    if differs.is_empty() {
+        return Ok(());
+    }
+    let what = differs.join(", ");
+    if allow {
+        eprintln!("warning: {} resumes on other kernel paths than its checkpoint's ({what})", dir.display());
+        return Ok(());
+    }
+    bail!(
+        "{}: its checkpoint was trained on other kernel paths than this process would resume it on ({what});          the numbers would change mid-run. Resume on a machine with the same path, or pass          --allow-precision-change (provenance.json records the paths of each segment)",
+        dir.display()
+    )
 }
 
 pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
@@ -588,8 +629,15 @@ fn missing_keys(prefix: &str, saved: &toml::Table, now: &toml::Table, out: &mut 
 }
 
 /// The resolved config without `train.steps`, which a resume may raise to train longer.
-fn comparable(t: &toml::Table) -> toml::Table {
+fn comparable(t: &toml::Table, ignore_precision: bool) -> toml::Table {
     let mut t = t.clone();
+    if ignore_precision {
+        for section in ["agent", "representation"] {
+            if let Some(toml::Value::Table(s)) = t.get_mut(section) {
+                s.retain(|k, _| k != "precision" && !k.ends_with("_precision"));
+            }
+        }
+    }
     if let Some(toml::Value::Table(tr)) = t.get_mut("train") {
         tr.remove("steps");
     }
@@ -617,10 +665,11 @@ pub struct Saved {
     pub added: Vec<String>,
 }
 
-pub fn compare_saved(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Saved> {
+/// `ignore_precision`: precision settings may differ (`--allow-precision-change`).
+pub fn compare_saved(reg: &Registry, cfg: &RunConfig, ignore_precision: bool) -> anyhow::Result<Saved> {
     let path = cfg.run_dir().join("config.toml");
     let resolved = resolve_saved(reg, &path).with_context(|| format!("reading {}", path.display()))?;
-    let (was, now) = (comparable(&resolved), comparable(&cfg.to_toml()));
+    let (was, now) = (comparable(&resolved, ignore_precision), comparable(&cfg.to_toml(), ignore_precision));
     let differences = (was != now).then(|| {
         let mut diffs = Vec::new();
         table_diffs("", &was, &now, &mut diffs);
@@ -652,7 +701,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
     if dir.join("done").exists() && !opts.overwrite {
         // A finished run is the answer only to the settings that made it: any other
         // setting is refused by name, and more steps need --resume.
-        let saved = compare_saved(reg, cfg)?;
+        let saved = compare_saved(reg, cfg, false)?;
         if let Some(diffs) = &saved.differences {
             bail!(
                 "{} is a finished run made by other settings than this manifest resolves to: {diffs}; \
@@ -692,7 +741,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         std::fs::remove_file(dir.join(marker)).ok();
     }
     let prog = if opts.resume && config_path.exists() {
-        let saved = compare_saved(reg, cfg)?;
+        let saved = compare_saved(reg, cfg, opts.allow_precision_change)?;
         if let Some(diffs) = &saved.differences {
             bail!(
                 "{} was made by other settings than this manifest resolves to (only train.steps may change on --resume): {diffs}; \
@@ -708,6 +757,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
                 saved.added.join(", ")
             );
         }
+        check_kernel_paths(&dir, cfg, opts.allow_precision_change)?;
         let prog = load_checkpoint(&dir, &mut p)
             .context("--resume needs a checkpoint; run without --resume to start fresh")?;
         std::fs::remove_file(dir.join("done")).ok();
@@ -868,7 +918,7 @@ impl<'a> Training<'a> {
     ) -> anyhow::Result<Self> {
         let mut prov = Provenance::read(dir)?;
         let threads = cfg.threads();
-        prov.start_segment(prog.step, threads);
+        prov.start_segment(prog.step, threads, cfg.kernel_paths());
         prov.write(dir)?;
         let last_success = last_success_rate(&prog.eval_rows);
         Ok(Self { cfg, dir, plugins, prog, prov, id: Identity::of(cfg), steps_per_s: 0.0, last_success })
@@ -888,7 +938,7 @@ impl<'a> Training<'a> {
     }
 
     pub fn write_checkpoint(&self) -> anyhow::Result<()> {
-        write_checkpoint(self.dir, self.plugins, &self.prog)
+        write_checkpoint(self.dir, self.plugins, &self.prog, &self.cfg.kernel_paths())
     }
 
     pub fn write_transfer(&self) -> anyhow::Result<()> {

@@ -40,7 +40,7 @@ pub(crate) enum Start {
 pub(crate) fn plan(reg: &goalspace_core::Registry, r: &RunConfig) -> Start {
     let d = r.run_dir();
     if d.join("done").exists() {
-        match crate::runner::compare_saved(reg, r).map(|s| s.differences) {
+        match crate::runner::compare_saved(reg, r, false).map(|s| s.differences) {
             Ok(None) => {}
             Ok(Some(diffs)) => return Start::Conflict(format!("finished with other settings: {diffs}")),
             Err(e) => {

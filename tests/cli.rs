@@ -1916,3 +1916,68 @@ fn cpc_and_vae_on_the_dfdx_backend_train_and_the_dot_energy_is_refused() {
         text(&o).1
     );
 }
+
+/// The result columns of a run's eval.csv (the identity columns name settings and commits).
+fn eval_results(run: &Path) -> Vec<String> {
+    let t = std::fs::read_to_string(run.join("eval.csv")).unwrap();
+    t.lines().map(|l| l.split(',').take(6).collect::<Vec<_>>().join(",")).collect()
+}
+
+fn segment_paths(run: &Path) -> Vec<serde_json::Value> {
+    let prov: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("provenance.json")).unwrap()).unwrap();
+    prov["segments"].as_array().unwrap().iter().map(|s| s["precision"].clone()).collect()
+}
+
+#[test]
+fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refused() {
+    let bf16 = ["--set", "agent.precision=bf16"];
+    let f32_run = tmp("prec-f32");
+    assert!(run_small(&f32_run, &[]).status.success());
+    assert_eq!(segment_paths(&run_dir(&f32_run))[0]["agent.precision"], "f32");
+    // Without AMX (here: turned off), bf16 takes the f32 path, says so once, and gives its numbers.
+    let off = tmp("prec-off");
+    let p = write(&off, "small.toml", SMALL);
+    let mut exe = bin();
+    exe.env("GS_AMX", "off");
+    let o = run_manifest(exe, &p, &off.join("runs"), &bf16);
+    let err = text(&o).1;
+    assert!(o.status.success(), "{err}");
+    let warning = "precision = \"bf16\" asked for, but AMX is turned off by GS_AMX";
+    assert_eq!(err.matches(warning).count(), 1, "{err}");
+    assert_eq!(eval_results(&run_dir(&off)), eval_results(&run_dir(&f32_run)));
+    let paths = &segment_paths(&run_dir(&off))[0];
+    assert_eq!(paths["agent.precision"], "f32-fallback", "{paths}");
+    assert_eq!(paths["agent.relabel_precision"], "f32-fallback", "{paths}");
+    // On AMX: a bf16 run trains, the same seed gives the same bits, and a cut run resumes to
+    // them; resuming on the fallback path or with another precision is refused unless asked.
+    let on = tmp("prec-on");
+    let o = run_small(&on, &bf16);
+    assert!(o.status.success(), "{}", text(&o).1);
+    if segment_paths(&run_dir(&on))[0]["agent.precision"] != "amx-bf16" {
+        eprintln!("no AMX on this machine: the bf16 kernel path is not exercised");
+        return;
+    }
+    assert_ne!(eval_results(&run_dir(&on)), eval_results(&run_dir(&f32_run)), "bf16 changes the numbers");
+    let cut = tmp("prec-cut");
+    assert!(!run_small(&cut, &[bf16[0], bf16[1], "--crash-after-checkpoint"]).status.success());
+    let p = write(&cut, "small.toml", SMALL);
+    let mut exe = bin();
+    exe.env("GS_AMX", "off");
+    let o = run_manifest(exe, &p, &cut.join("runs"), &[bf16[0], bf16[1], "--resume"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("agent.precision: amx-bf16 → f32-fallback"), "{}", text(&o).1);
+    assert!(text(&o).1.contains("--allow-precision-change"), "{}", text(&o).1);
+    let o = run_small(&cut, &["--resume", "--set", "agent.precision=f32"]);
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("agent.precision: saved \"bf16\" → now \"f32\""), "{}", text(&o).1);
+    let o = run_small(&cut, &[bf16[0], bf16[1], "--resume"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert_eq!(eval_results(&run_dir(&cut)), eval_results(&run_dir(&on)));
+    // Asked for, another precision resumes (and provenance says which segment ran which).
+    std::fs::remove_file(run_dir(&cut).join("done")).unwrap();
+    let o = run_small(&cut, &["--resume", "--allow-precision-change", "--set", "agent.precision=f32"]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let segs = segment_paths(&run_dir(&cut));
+    assert_eq!(segs.last().unwrap()["agent.precision"], "f32", "{segs:?}");
+}

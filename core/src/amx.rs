@@ -47,8 +47,8 @@ pub fn error_bound(k: usize, abs_dot: f64) -> f64 {
 }
 
 fn detect() -> Result<(), String> {
-    if std::env::var("GOALSPACE_AMX").is_ok_and(|v| v == "off" || v == "0") {
-        return Err("AMX is turned off by GOALSPACE_AMX".into());
+    if std::env::var("GS_AMX").is_ok_and(|v| v == "off" || v == "0") {
+        return Err("AMX is turned off by GS_AMX".into());
     }
     imp::detect()
 }
