@@ -684,10 +684,10 @@ impl RunConfig {
         for (section, s) in [("agent", &self.agent), ("representation", &self.representation)] {
             let base = read(s.settings.get("precision"));
             for (key, v) in s.settings.as_object().into_iter().flatten() {
-                if key == "precision" || key.ends_with("_precision") {
-                    if let Some(p) = read(Some(v)).or(base) {
-                        out.insert(format!("{section}.{key}"), p.kernel_path().to_string());
-                    }
+                if (key == "precision" || key.ends_with("_precision"))
+                    && let Some(p) = read(Some(v)).or(base)
+                {
+                    out.insert(format!("{section}.{key}"), p.kernel_path().to_string());
                 }
             }
         }
