@@ -216,4 +216,101 @@ mod tests {
         let d = ((out[0] - 5.0).powi(2) + (out[1] - 5.0).powi(2)).sqrt();
         assert!(d < 5.0, "chosen {out:?} is {d} from the true goal");
     }
+
+    /// bf16 picks the f32 candidate wherever the choice is clear (a lead above
+    /// `RELABEL_CLEAR_MARGIN`), on an actor trained to imitate a nonlinear policy, with segments
+    /// that policy produced: the relabelling's real situation.
+    #[test]
+    fn bf16_relabelling_agrees_with_f32_on_a_trained_actor() {
+        use goalspace_core::nn::{Adam, Mlp, MlpSpec, Precision, Workspace};
+        use rand::Rng as _;
+        if !goalspace_core::amx::available() {
+            eprintln!("skipped: {}", goalspace_core::amx::status().as_ref().unwrap_err());
+            return;
+        }
+        let (od, gd, ad, c, n) = (30, 2, 8, 10, 300);
+        let mut rng = Rng::seed_from_u64(11);
+        let bounds = (vec![-1.0; ad], vec![1.0; ad]);
+        let spec = MlpSpec::new(od + gd, &[300, 300], ad).with_tanh_bounds(&bounds.0, &bounds.1);
+        let mut teacher = Mlp::new(spec.clone(), &mut rng);
+        let out_w = teacher.params.len() - ad - 300 * ad;
+        for p in &mut teacher.params[out_w..] {
+            *p = rng.gen_range(-0.3..0.3);
+        }
+        let sample =
+            |rng: &mut Rng, rows: usize| -> Vec<f32> {
+                (0..rows * (od + gd))
+                    .map(|i| {
+                        if i % (od + gd) >= od {
+                            rng.gen_range(-10.0..10.0)
+                        } else {
+                            rng.gen_range(-3.0..3.0)
+                        }
+                    })
+                    .collect()
+            };
+        let mut actor = Mlp::new(spec, &mut rng);
+        let mut opt = Adam::new(actor.num_params(), 1e-3);
+        let rows = 256;
+        let (mut first, mut last) = (0.0, 0.0);
+        for step in 0..600 {
+            let x = sample(&mut rng, rows);
+            let want = teacher.forward(&x, None, rows).to_vec();
+            let y = actor.forward(&x, None, rows).to_vec();
+            let mse = y.iter().zip(&want).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / y.len() as f32;
+            if step == 0 {
+                first = mse;
+            }
+            last = mse;
+            let dy: Vec<f32> = y.iter().zip(&want).map(|(a, b)| 2.0 * (a - b) / y.len() as f32).collect();
+            actor.backward(&dy, true, false);
+            opt.step(&mut actor);
+        }
+        assert!(last < 0.2 * first, "the actor learns its teacher: mse {first} → {last}");
+        // Segments: f = the first two obs dims, goals g_i = g + f(s_0) − f(s_i), actions from
+        // the teacher plus a little noise.
+        let mut b =
+            SegmentBatch { len: n, meta_period: c, obs_dim: od, action_dim: ad, ..Default::default() };
+        for _ in 0..n {
+            let g: Vec<f32> = (0..gd).map(|_| rng.gen_range(-10.0..10.0)).collect();
+            let mut s: Vec<f32> = (0..od).map(|_| rng.gen_range(-3.0..3.0)).collect();
+            let s0 = s.clone();
+            b.start.extend_from_slice(&s);
+            b.goal.extend_from_slice(&g);
+            for _ in 0..c {
+                b.states.extend_from_slice(&s);
+                let mut x = s.clone();
+                x.extend((0..gd).map(|d| g[d] + s0[d] - s[d]));
+                let a = teacher.forward(&x, None, 1).to_vec();
+                b.actions.extend(a.iter().map(|v| v + 0.05 * goalspace_core::normal(&mut rng)));
+                for d in 0..gd {
+                    s[d] += 0.3 * a[d];
+                }
+            }
+            b.end.extend_from_slice(&s);
+        }
+        let gs = BoxSpace::symmetric(gd, 10.0);
+        let asp = BoxSpace::symmetric(ad, 1.0);
+        let r = Relabel { candidates: 10, sigma_scale: 0.5, goal_space: &gs, action_space: &asp };
+        let relabel = |p: Precision| {
+            let mut ws = Workspace::default();
+            let mut enc = |o: &[f32], rows: usize, out: &mut [f32]| {
+                for i in 0..rows {
+                    out[i * gd..(i + 1) * gd].copy_from_slice(&o[i * od..i * od + gd]);
+                }
+            };
+            let mut pol = |x: &[f32], rows: usize, out: &mut [f32]| {
+                out[..rows * ad].copy_from_slice(actor.forward_in(p, &mut ws, x, None, rows));
+            };
+            let mut sc = RelabelScratch::default();
+            let mut out = vec![0.0; n * gd];
+            relabel_goals(&r, &b, &mut enc, &mut pol, &mut Rng::seed_from_u64(5), &mut sc, &mut out);
+            sc
+        };
+        let (f32s, bf16s) = (relabel(Precision::F32), relabel(Precision::Bf16));
+        let (all, clear, count) = agreement(&f32s, &bf16s, crate::agent::RELABEL_CLEAR_MARGIN);
+        eprintln!("bf16 vs f32 relabelling: {all:.3} of all {n}, {clear:.3} of the {count} clear choices");
+        assert!(count >= n / 2, "most choices are clear on a trained actor ({count} of {n})");
+        assert!(clear >= 0.99, "bf16 agrees on {clear} of the clear choices");
+    }
 }
