@@ -32,6 +32,9 @@ pub struct E2cConfig {
     pub meta_explore_std: f32,
     /// Encoder and decoder hidden layers.
     pub hidden: Vec<usize>,
+    /// Number format of the networks' matrix multiplies: `"f32"`, or `"bf16"` (AMX tiles, f32
+    /// sums, f32 master weights and Adam; f32 where the CPU has no AMX).
+    pub precision: goalspace_core::nn::Precision,
     /// Transition net h hidden layers.
     pub transition_hidden: Vec<usize>,
     /// Adam learning rate (reference: 1e-4).
@@ -58,6 +61,7 @@ impl Default for E2cConfig {
             meta_explore_std: 1.0,
             hidden: vec![100, 100],
             transition_hidden: vec![100, 100],
+            precision: goalspace_core::nn::Precision::F32,
             lr: 1e-3,
             reconstruction_weight: 1.0,
             prior_weight: 1.0,
@@ -203,6 +207,10 @@ impl E2c {
             stats: Stats::new(od),
             updates: 0,
         };
+        let mut st = st;
+        for net in [&mut st.enc, &mut st.dec, &mut st.trans] {
+            net.set_precision(cfg.precision);
+        }
         Ok(Self {
             space: BoxSpace::symmetric(gd, cfg.goal_range),
             gd,
@@ -491,6 +499,10 @@ impl RepresentationLearner for E2c {
             ));
         }
         self.st = st;
+        let p = self.cfg.precision;
+        for net in self.nets_mut() {
+            net.set_precision(p);
+        }
         Ok(())
     }
 }

@@ -28,6 +28,9 @@ pub struct E2eConfig {
     pub with_obs: bool,
     /// Hidden widths of f.
     pub hidden: Vec<usize>,
+    /// Number format of the networks' matrix multiplies: `"f32"`, or `"bf16"` (AMX tiles, f32
+    /// sums, f32 master weights and Adam; f32 where the CPU has no AMX).
+    pub precision: goalspace_core::nn::Precision,
     /// Adam learning rate of f (its gradient is the meta critic's).
     pub lr: f32,
 }
@@ -40,6 +43,7 @@ impl Default for E2eConfig {
             meta_explore_std: 5.0,
             with_obs: false,
             hidden: vec![100, 100],
+            precision: goalspace_core::nn::Precision::F32,
             lr: 1e-4,
         }
     }
@@ -97,6 +101,8 @@ impl E2e {
             *p = rand::Rng::gen_range(rng, -bound..bound);
         }
         let st = State { opt: Adam::new(n, cfg.lr), f, updates: 0 };
+        let mut st = st;
+        st.f.set_precision(cfg.precision);
         Ok(Self { space: BoxSpace::symmetric(cfg.goal_dim, cfg.goal_range), od, cfg, st })
     }
 
@@ -133,6 +139,7 @@ impl RepresentationLearner for E2e {
             ));
         }
         self.st = st;
+        self.st.f.set_precision(self.cfg.precision);
         Ok(())
     }
 }

@@ -46,6 +46,9 @@ pub struct VaeConfig<B: BetaDefault = PlainVae> {
     pub meta_explore_std: f32,
     /// Hidden widths of the encoder and the decoder.
     pub hidden: Vec<usize>,
+    /// Number format of the networks' matrix multiplies: `"f32"`, or `"bf16"` (AMX tiles, f32
+    /// sums, f32 master weights and Adam; f32 where the CPU has no AMX).
+    pub precision: goalspace_core::nn::Precision,
     /// Adam learning rate (reference: 1e-4).
     pub lr: f32,
     /// States per update: the start states of the agent's segment batch, or with `all_states`
@@ -65,6 +68,7 @@ impl<B: BetaDefault> Default for VaeConfig<B> {
             goal_range: 3.0,
             meta_explore_std: 1.0,
             hidden: vec![100, 100],
+            precision: goalspace_core::nn::Precision::F32,
             lr: 1e-3,
             all_states: false,
             backend: crate::Backend::Native,
@@ -208,6 +212,7 @@ pub struct Vae {
     visible: Vec<f32>,
     space: BoxSpace,
     hints: AgentHints,
+    precision: goalspace_core::nn::Precision,
     st: State,
     // Scratch.
     x: Vec<f32>,
@@ -234,6 +239,9 @@ impl Vae {
             stats: Stats::new(od),
             updates: 0,
         };
+        let mut st = st;
+        st.enc.set_precision(cfg.precision);
+        st.dec.set_precision(cfg.precision);
         Ok(Self {
             beta: cfg.beta,
             gd,
@@ -242,6 +250,7 @@ impl Vae {
             visible,
             space: BoxSpace::symmetric(gd, cfg.goal_range),
             hints: AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: false },
+            precision: cfg.precision,
             st,
             x: Vec::new(),
             z: Vec::new(),
@@ -377,6 +386,8 @@ impl RepresentationLearner for Vae {
             ));
         }
         self.st = st;
+        self.st.enc.set_precision(self.precision);
+        self.st.dec.set_precision(self.precision);
         Ok(())
     }
 }
