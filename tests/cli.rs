@@ -1931,9 +1931,10 @@ fn segment_paths(run: &Path) -> Vec<serde_json::Value> {
 
 #[test]
 fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refused() {
-    let bf16 = ["--set", "agent.precision=bf16"];
+    // Hidden layers of 64: sums at least `AMX_MIN_DEPTH` deep, so the tiles are used.
+    let bf16 = ["--set", "agent.precision=bf16", "--set", "agent.hidden=[64, 64]"];
     let f32_run = tmp("prec-f32");
-    assert!(run_small(&f32_run, &[]).status.success());
+    assert!(run_small(&f32_run, &bf16[2..]).status.success());
     assert_eq!(segment_paths(&run_dir(&f32_run))[0]["agent.precision"], "f32");
     // Without AMX (here: turned off), bf16 takes the f32 path, says so once, and gives its numbers.
     let off = tmp("prec-off");
@@ -1960,23 +1961,26 @@ fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refuse
     }
     assert_ne!(eval_results(&run_dir(&on)), eval_results(&run_dir(&f32_run)), "bf16 changes the numbers");
     let cut = tmp("prec-cut");
-    assert!(!run_small(&cut, &[bf16[0], bf16[1], "--crash-after-checkpoint"]).status.success());
+    assert!(!run_small(&cut, &[&bf16[..], &["--crash-after-checkpoint"]].concat()).status.success());
     let p = write(&cut, "small.toml", SMALL);
     let mut exe = bin();
     exe.env("GS_AMX", "off");
-    let o = run_manifest(exe, &p, &cut.join("runs"), &[bf16[0], bf16[1], "--resume"]);
+    let o = run_manifest(exe, &p, &cut.join("runs"), &[&bf16[..], &["--resume"]].concat());
     assert!(!o.status.success());
     assert!(text(&o).1.contains("agent.precision: amx-bf16 → f32-fallback"), "{}", text(&o).1);
     assert!(text(&o).1.contains("--allow-precision-change"), "{}", text(&o).1);
-    let o = run_small(&cut, &["--resume", "--set", "agent.precision=f32"]);
+    let o = run_small(&cut, &["--resume", "--set", "agent.precision=f32", bf16[2], bf16[3]]);
     assert!(!o.status.success());
     assert!(text(&o).1.contains("agent.precision: saved \"bf16\" → now \"f32\""), "{}", text(&o).1);
-    let o = run_small(&cut, &[bf16[0], bf16[1], "--resume"]);
+    let o = run_small(&cut, &[&bf16[..], &["--resume"]].concat());
     assert!(o.status.success(), "{}", text(&o).1);
     assert_eq!(eval_results(&run_dir(&cut)), eval_results(&run_dir(&on)));
     // Asked for, another precision resumes (and provenance says which segment ran which).
     std::fs::remove_file(run_dir(&cut).join("done")).unwrap();
-    let o = run_small(&cut, &["--resume", "--allow-precision-change", "--set", "agent.precision=f32"]);
+    let o = run_small(
+        &cut,
+        &["--resume", "--allow-precision-change", "--set", "agent.precision=f32", bf16[2], bf16[3]],
+    );
     assert!(o.status.success(), "{}", text(&o).1);
     let segs = segment_paths(&run_dir(&cut));
     assert_eq!(segs.last().unwrap()["agent.precision"], "f32", "{segs:?}");

@@ -104,7 +104,10 @@ pub fn matmul_in(
         narrow_weight_grad(m, n, k, a, b, dst, accumulate);
         return;
     }
-    if precision == Precision::Bf16 && crate::amx::available() {
+    // Below 64-deep sums a 32×32 block's fixed cost (loading, draining and storing four C
+    // tiles) outweighs its one or two TDPBF16PS steps: f32 is as fast there (bench-kernels:
+    // 100×300×40 at 18 µs either way).
+    if precision == Precision::Bf16 && k >= AMX_MIN_DEPTH && crate::amx::available() {
         crate::amx::matmul(m, n, k, a, ta, b, tb, dst, accumulate);
         return;
     }
@@ -135,6 +138,9 @@ pub fn matmul_in(
         );
     }
 }
+
+/// The shallowest sum (k) a bf16 network sends to the AMX tiles.
+pub const AMX_MIN_DEPTH: usize = 64;
 
 /// Widest "few units" side the narrow kernels take.
 const NARROW: usize = 4;
@@ -707,5 +713,67 @@ mod tests {
             let want = 0.75 * a.params[i] + 0.25 * b.params[i];
             assert!((t.params[i] - want).abs() < 1e-6);
         }
+    }
+
+    /// Mixed precision: a bf16 network's outputs and gradients stay near the f32 network's,
+    /// and it learns as well (Adam and the master weights are f32).
+    #[test]
+    fn a_bf16_network_follows_its_f32_twin_and_learns() {
+        if !crate::amx::available() {
+            eprintln!("skipped: {}", crate::amx::status().as_ref().unwrap_err());
+            return;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let (inp, rows) = (96, 100);
+        let mut f32_net = Mlp::new(MlpSpec::new(inp, &[128, 128], 3), &mut rng);
+        for p in f32_net.params.iter_mut() {
+            *p *= 3.0;
+        }
+        let mut bf16_net = f32_net.target_copy();
+        bf16_net.set_precision(Precision::Bf16);
+        let x: Vec<f32> = (0..rows * inp).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let (a, b) = (f32_net.forward(&x, None, rows).to_vec(), bf16_net.forward(&x, None, rows).to_vec());
+        let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let err = a.iter().zip(&b).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+        assert!(err > 0.0 && err < 2e-2 * scale, "forward: max error {err} of max |y| {scale}");
+        let dy: Vec<f32> = (0..rows * 3).map(|i| ((i % 7) as f32 - 3.0) / rows as f32).collect();
+        f32_net.backward(&dy, true, false);
+        bf16_net.backward(&dy, true, false);
+        let dot: f64 =
+            f32_net.grads.iter().zip(&bf16_net.grads).map(|(p, q)| (*p as f64) * (*q as f64)).sum();
+        let norm = |g: &[f32]| g.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
+        let cos = dot / (norm(&f32_net.grads) * norm(&bf16_net.grads));
+        assert!(cos > 0.999, "gradient direction: cosine {cos}");
+        // Learning: fit y = a nonlinear map of x, in bf16.
+        let mut net = Mlp::new(MlpSpec::new(inp, &[128, 128], 1), &mut rng);
+        net.set_precision(Precision::Bf16);
+        let mut opt = Adam::new(net.num_params(), 1e-3);
+        let t: Vec<f32> = x.chunks(inp).map(|r| (2.0 * r[0] - r[1]).tanh() + 0.5 * r[2] * r[3]).collect();
+        let mse = |net: &mut Mlp| {
+            let y = net.forward(&x, None, rows);
+            y.iter().zip(&t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / rows as f32
+        };
+        let first = mse(&mut net);
+        for _ in 0..400 {
+            let y = net.forward(&x, None, rows).to_vec();
+            let dy: Vec<f32> = y.iter().zip(&t).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
+            net.backward(&dy, true, false);
+            opt.step(&mut net);
+        }
+        let last = mse(&mut net);
+        assert!(last < 0.01 * first, "bf16 mse {first} -> {last}");
+    }
+
+    /// Shallow sums stay on the f32 kernels in bf16 too: the same bits.
+    #[test]
+    fn bf16_below_the_tile_depth_is_f32() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let (m, n, k) = (50, 40, AMX_MIN_DEPTH - 1);
+        let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let (mut x, mut y) = (vec![0.0; m * n], vec![0.0; m * n]);
+        matmul_in(Precision::F32, m, n, k, &a, false, &b, false, &mut x, false);
+        matmul_in(Precision::Bf16, m, n, k, &a, false, &b, false, &mut y, false);
+        assert_eq!(x, y);
     }
 }
