@@ -160,6 +160,8 @@ struct Scratch {
     a: Aligned,
     b: Aligned,
     tmp: Aligned,
+    /// A 32×32 block of C at the edges of the destination.
+    stage: Vec<f32>,
 }
 
 thread_local! {
@@ -240,7 +242,7 @@ pub fn matmul(
                 }
             };
             // SAFETY: as above; pa and pb hold the packed operands.
-            unsafe { kernel(m, n, kp, np, pa, pb, dst, accumulate) };
+            unsafe { kernel(m, n, kp, np, pa, pb, dst, accumulate, &mut s.stage) };
         })
     })
 }
@@ -408,10 +410,20 @@ const CONFIG: TileConfig = TileConfig {
 /// # Safety
 /// AMX must be granted (`available`); `a` holds mp × kp and `b` kp × np bf16 as packed above.
 #[allow(clippy::too_many_arguments)]
-unsafe fn kernel(m: usize, n: usize, kp: usize, np: usize, a: &[u16], b: &[u16], dst: &mut [f32], acc: bool) {
+unsafe fn kernel(
+    m: usize,
+    n: usize,
+    kp: usize,
+    np: usize,
+    a: &[u16],
+    b: &[u16],
+    dst: &mut [f32],
+    acc: bool,
+    stage: &mut Vec<f32>,
+) {
     let mp = round_up(m);
     debug_assert!(a.len() >= mp * kp && b.len() >= kp * np);
-    let mut stage = [0f32; BLOCK * BLOCK];
+    stage.resize(BLOCK * BLOCK, 0.0);
     // SAFETY: CONFIG is a valid palette-1 configuration, 64-byte aligned.
     unsafe { std::arch::asm!("ldtilecfg [{}]", in(reg) &CONFIG, options(nostack, readonly)) };
     let ksteps = kp / BLOCK;
