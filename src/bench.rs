@@ -310,7 +310,9 @@ fn kernel_shapes() -> Vec<Shape> {
         s("φ layer 2 forward", 100, 300, 400, false, false),
         s("φ layer 2 weight grad", 400, 300, 100, true, false),
         s("f hidden forward", 100, 100, 100, false, false),
+        s("relabel chunk layer 1", 500, 300, 32, false, false),
         s("relabel chunk layer 2", 500, 300, 300, false, false),
+        s("relabel chunk output layer", 500, 8, 300, false, false),
         s("relabel whole pass layer 2", 10_000, 300, 300, false, false),
     ]
 }

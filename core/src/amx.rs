@@ -141,12 +141,15 @@ struct Aligned {
 }
 
 impl Aligned {
-    /// `len` u16 (a multiple of 32), contents unspecified.
+    /// `len` u16 (a multiple of 32), contents unspecified. The buffer only grows: shrinking
+    /// and growing again would zero the regrown part on every call of another shape.
     fn get(&mut self, len: usize) -> &mut [u16] {
         debug_assert!(len.is_multiple_of(32));
-        self.lines.resize(len / 32, Line([0; 32]));
+        if self.lines.len() < len / 32 {
+            self.lines.resize(len / 32, Line([0; 32]));
+        }
         self.len = len;
-        // SAFETY: `lines` holds len/32 lines of 32 u16 each, contiguous and initialised.
+        // SAFETY: `lines` holds at least len/32 lines of 32 u16 each, contiguous and initialised.
         unsafe { std::slice::from_raw_parts_mut(self.lines.as_mut_ptr() as *mut u16, len) }
     }
     fn view(&self) -> &[u16] {

@@ -104,10 +104,7 @@ pub fn matmul_in(
         narrow_weight_grad(m, n, k, a, b, dst, accumulate);
         return;
     }
-    // Below 64-deep sums a 32×32 block's fixed cost (loading, draining and storing four C
-    // tiles) outweighs its one or two TDPBF16PS steps: f32 is as fast there (bench-kernels:
-    // 100×300×40 at 18 µs either way).
-    if precision == Precision::Bf16 && k >= AMX_MIN_DEPTH && crate::amx::available() {
+    if precision == Precision::Bf16 && tiles_pay(m, k) && crate::amx::available() {
         crate::amx::matmul(m, n, k, a, ta, b, tb, dst, accumulate);
         return;
     }
@@ -139,8 +136,20 @@ pub fn matmul_in(
     }
 }
 
-/// The shallowest sum (k) a bf16 network sends to the AMX tiles.
+/// The shallowest sum (k) a bf16 network sends to the AMX tiles with fewer than
+/// [`AMX_MANY_ROWS`] rows.
 pub const AMX_MIN_DEPTH: usize = 64;
+/// From this many rows (m) the tiles pay at any depth.
+pub const AMX_MANY_ROWS: usize = 256;
+
+/// Whether an m-row, k-deep multiply runs faster on the tiles than in f32. Shallow sums give a
+/// 32×32 block one or two TDPBF16PS steps against its fixed cost (loading, draining and storing
+/// four C tiles), and few rows leave most of a block padding; measured by `bench-kernels`:
+/// 100×300×40 18 µs either way, 40×300×100ᵀ 20 µs in f32 against 22, but 500×300×32 68 against
+/// 32.
+pub fn tiles_pay(m: usize, k: usize) -> bool {
+    (k >= AMX_MIN_DEPTH && m >= AMX_MIN_DEPTH) || m >= AMX_MANY_ROWS
+}
 
 /// Widest "few units" side the narrow kernels take.
 const NARROW: usize = 4;
@@ -764,7 +773,7 @@ mod tests {
         assert!(last < 0.01 * first, "bf16 mse {first} -> {last}");
     }
 
-    /// Shallow sums stay on the f32 kernels in bf16 too: the same bits.
+    /// Shallow sums over few rows stay on the f32 kernels in bf16 too: the same bits.
     #[test]
     fn bf16_below_the_tile_depth_is_f32() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
