@@ -692,23 +692,29 @@ mod tests {
     fn adam_fits_a_linear_map() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let mut net = Mlp::new(MlpSpec::new(3, &[32], 1), &mut rng);
-        let mut opt = Adam::new(net.num_params(), 1e-2);
         let rows = 64;
         let x: Vec<f32> = (0..rows * 3).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let t: Vec<f32> = x.chunks(3).map(|r| 2.0 * r[0] - r[1] + 0.5 * r[2]).collect();
-        let mse = |net: &mut Mlp| {
-            let y = net.forward(&x, None, rows);
-            y.iter().zip(&t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / rows as f32
-        };
-        let first = mse(&mut net);
-        for _ in 0..500 {
-            let y = net.forward(&x, None, rows).to_vec();
-            let dy: Vec<f32> = y.iter().zip(&t).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
-            net.backward(&dy, true, false);
-            opt.step(&mut net);
-        }
-        let last = mse(&mut net);
+        let (first, last) = fit_mse(&mut net, 1e-2, &x, &t, rows, 500);
         assert!(last < 0.01 * first, "mse {first} -> {last}");
+    }
+
+    /// `steps` Adam steps on the mean squared error of `net` (one output) against `t`: the
+    /// error before and after.
+    fn fit_mse(net: &mut Mlp, lr: f32, x: &[f32], t: &[f32], rows: usize, steps: usize) -> (f32, f32) {
+        let mut opt = Adam::new(net.num_params(), lr);
+        let mse = |net: &mut Mlp| {
+            let y = net.forward(x, None, rows);
+            y.iter().zip(t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / rows as f32
+        };
+        let first = mse(net);
+        for _ in 0..steps {
+            let y = net.forward(x, None, rows).to_vec();
+            let dy: Vec<f32> = y.iter().zip(t).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
+            net.backward(&dy, true, false);
+            opt.step(net);
+        }
+        (first, mse(net))
     }
 
     #[test]
@@ -756,20 +762,8 @@ mod tests {
         // Learning: fit y = a nonlinear map of x, in bf16.
         let mut net = Mlp::new(MlpSpec::new(inp, &[128, 128], 1), &mut rng);
         net.set_precision(Precision::Bf16);
-        let mut opt = Adam::new(net.num_params(), 1e-3);
         let t: Vec<f32> = x.chunks(inp).map(|r| (2.0 * r[0] - r[1]).tanh() + 0.5 * r[2] * r[3]).collect();
-        let mse = |net: &mut Mlp| {
-            let y = net.forward(&x, None, rows);
-            y.iter().zip(&t).map(|(a, b)| (a - b) * (a - b)).sum::<f32>() / rows as f32
-        };
-        let first = mse(&mut net);
-        for _ in 0..400 {
-            let y = net.forward(&x, None, rows).to_vec();
-            let dy: Vec<f32> = y.iter().zip(&t).map(|(a, b)| 2.0 * (a - b) / rows as f32).collect();
-            net.backward(&dy, true, false);
-            opt.step(&mut net);
-        }
-        let last = mse(&mut net);
+        let (first, last) = fit_mse(&mut net, 1e-3, &x, &t, rows, 400);
         assert!(last < 0.01 * first, "bf16 mse {first} -> {last}");
     }
 
