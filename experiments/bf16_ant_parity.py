@@ -5,7 +5,8 @@ f32 and bf16, compared over the steps they add. Usage:
 
 Prints, per 25k-step window after FROM_STEP, the low level's subgoal progress (initial − final
 distance to its subgoal), both levels' mean Q, and the bf16 relabelling's agreement with f32,
-then each run's evaluation at its last step.
+then the evaluations both runs made after FROM_STEP. F32_DIR may be the campaign's own run
+(the f32 path continues it bit for bit).
 """
 import csv
 import sys
@@ -38,18 +39,22 @@ def main():
                 agree = f"{a:.3f} / {c:.3f}"
             print(f"| {lo // 1000}k–{hi // 1000}k | {name} | {prog:.3f} | {mean(r['low/q'] for r in w):.2f} "
                   f"| {mean(r['meta/q'] for r in w):.2f} | {agree} |")
+    evals = {}
     for name, d in [("f32", f32_dir), ("bf16", bf16_dir)]:
-        ev = rows(d + "/eval.csv")
-        last = max(int(r["step"]) for r in ev)
         goals = {}
-        for r in ev:
-            if int(r["step"]) == last:
-                goals.setdefault(r["eval_goal"], []).append((1.0 if r["success"] == "true" else 0.0, float(r["final_distance"])))
-        cells = []
-        for g, v in goals.items():
-            d = sorted(x[1] for x in v)
-            cells.append(f"{g} {mean(x[0] for x in v):.2f} (median final distance {d[len(d) // 2]:.1f})")
-        print(f"{name} eval at {last}: " + "; ".join(cells))
+        for r in rows(d + "/eval.csv"):
+            if int(r["step"]) > start:
+                goals.setdefault(int(r["step"]), {}).setdefault(r["eval_goal"], []).append(
+                    (1.0 if r["success"] == "true" else 0.0, float(r["final_distance"])))
+        evals[name] = goals
+    # Evaluations both runs made (a run also evaluates at its last step).
+    for step in sorted(set(evals["f32"]) & set(evals["bf16"])):
+        for name in ("f32", "bf16"):
+            cells = []
+            for g, v in evals[name][step].items():
+                d = sorted(x[1] for x in v)
+                cells.append(f"{g} {mean(x[0] for x in v):.2f} (median final distance {d[len(d) // 2]:.1f})")
+            print(f"{name} eval at {step}: " + "; ".join(cells))
 
 
 if __name__ == "__main__":
