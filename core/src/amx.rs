@@ -649,4 +649,30 @@ mod tests {
         }
         assert!(whole.iter().zip(&parts).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
+
+    /// Weights packed once and kept for a scope give the bits of packing them per multiply, and
+    /// the scope's end forgets them.
+    #[test]
+    fn kept_weights_give_the_same_bits() {
+        if !available() {
+            return;
+        }
+        let (n, k) = (300, 300);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let w: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let x: Vec<f32> = (0..120 * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let mut plain = vec![0.0; 120 * n];
+        for c in 0..3 {
+            matmul(40, n, k, &x[c * 40 * k..], false, &w, false, &mut plain[c * 40 * n..], false);
+        }
+        let mut kept = vec![0.0; 120 * n];
+        reusing_packed_weights(|| {
+            for c in 0..3 {
+                matmul(40, n, k, &x[c * 40 * k..], false, &w, false, &mut kept[c * 40 * n..], false);
+            }
+            assert_eq!(KEPT.with(|k| k.borrow().as_ref().map(|l| l.len())), Some(1), "packed once");
+        });
+        assert!(KEPT.with(|k| k.borrow().is_none()));
+        assert!(plain.iter().zip(&kept).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
 }
