@@ -180,6 +180,10 @@ enum Cmd {
         /// An agent setting, key=value (repeatable), e.g. `critic_action=hidden`.
         #[arg(long = "agent-set", value_name = "KEY=VALUE")]
         agent_set: Vec<String>,
+        /// As `run` takes them: `agent.KEY=VALUE` or `representation.KEY=VALUE` (repeatable),
+        /// e.g. `--set agent.precision=bf16`; the same as `--agent-set` / `--repr-set`.
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
         /// The agent (any registered one; `hiro` is built in).
         #[arg(long, default_value = "hiro")]
         agent: String,
@@ -554,9 +558,21 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             profile,
             representation,
             env,
-            repr_set,
-            agent_set,
+            mut repr_set,
+            mut agent_set,
+            set,
         } => {
+            for raw in set {
+                match raw.split_once('.') {
+                    Some(("agent", rest)) => agent_set.push(rest.to_string()),
+                    Some(("representation", rest)) => repr_set.push(rest.to_string()),
+                    _ => {
+                        return Err(Failure::Usage(anyhow::anyhow!(
+                            "--set {raw}: bench takes agent.KEY=VALUE or representation.KEY=VALUE (the env is --env)"
+                        )));
+                    }
+                }
+            }
             let args = bench::BenchArgs {
                 steps,
                 fill_replay,

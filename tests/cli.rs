@@ -1613,6 +1613,26 @@ fn bench_times_each_part_of_the_registered_agents_update() {
     let o = bin().args(["bench", "--steps", "5", "--agent", "nope"]).output().unwrap();
     assert!(!o.status.success());
     assert!(text(&o).1.contains("hiro"), "{}", text(&o).1);
+    // `--set` as `run` takes it, for the agent's and the learner's settings.
+    let o = bin()
+        .args([
+            "bench",
+            "--steps",
+            "5",
+            "--serial",
+            "--set",
+            "agent.precision=bf16",
+            "--set",
+            "agent.warmup_steps=300",
+        ])
+        .args(["--set", "agent.hidden=[16,16]", "--set", "representation.goal_range=5"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains(r#"hiro ["precision=bf16", "warmup_steps=300""#), "{}", text(&o).0);
+    let o = bin().args(["bench", "--steps", "5", "--set", "train.steps=3"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("agent.KEY=VALUE or representation.KEY=VALUE"), "{}", text(&o).1);
 }
 
 /// A run stopped by SIGTERM checkpoints at the next step, says so, and `--resume` finishes it
