@@ -207,17 +207,17 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let fig = if figure {
         let p = out.join("figure3.png");
         let labels: BTreeMap<String, String> = scoring
-            .iter()
-            .map(|(env, (s, seeds))| {
+            .keys()
+            .map(|env| {
+                let s = &scoring[env].0;
                 let scale = s.scale.map(|v| format!(", maze scale {v}")).unwrap_or_default();
                 let reached = rows.iter().filter(|r| &r.env == env).map(|r| r.step).max().unwrap_or(0);
                 let part = if unfinished_envs.contains(env) { ", runs unfinished" } else { "" };
-                let n = seeds.len();
                 (
                     env.clone(),
                     format!(
-                        "{n} seed{}, {reached} steps{part}\nsuccess: {} distance < {}{scale}",
-                        if n == 1 { " (no band)" } else { "s" },
+                        "{}, {reached} steps{part}\nsuccess: {} distance < {}{scale}",
+                        seed_counts(&rows, env),
                         s.rule,
                         s.threshold
                     ),
@@ -239,6 +239,27 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         summary: stem.with_extension("parquet"),
         figure: fig,
     })
+}
+
+/// The seeds behind each method's curve on one panel: the most any of its evaluations has
+/// (runs without an evaluation yet count for nothing). One method: "2 seeds"; several: "xy 2
+/// seeds, norl 1 seed (no band)".
+fn seed_counts(rows: &[aggregate::Row], env: &str) -> String {
+    let mut per: BTreeMap<String, u64> = BTreeMap::new();
+    for r in rows.iter().filter(|r| r.env == env) {
+        let name = if r.variant == "default" {
+            r.representation.clone()
+        } else {
+            format!("{} ({})", r.representation, r.variant)
+        };
+        let n = per.entry(name).or_default();
+        *n = (*n).max(r.n);
+    }
+    let count = |n: u64| if n == 1 { "1 seed (no band)".to_string() } else { format!("{n} seeds") };
+    if per.len() == 1 {
+        return count(*per.values().next().unwrap());
+    }
+    per.iter().map(|(m, n)| format!("{m} {}", count(*n))).collect::<Vec<_>>().join(", ")
 }
 
 /// The paired test of the campaign's claim (norl against xy): per env and step where both methods have
@@ -577,4 +598,37 @@ pub fn synth_runs(
         std::fs::write(d.join("done"), "")?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(repr: &str, step: u64, n: u64) -> aggregate::Row {
+        aggregate::Row {
+            env: "ant_maze".into(),
+            representation: repr.into(),
+            variant: "default".into(),
+            eval_goal: "(0,16)".into(),
+            step,
+            n,
+            median: 0.0,
+            p30: 0.0,
+            p70: 0.0,
+            mean: 0.0,
+            iqm: 0.0,
+            iqm_low: 0.0,
+            iqm_high: 0.0,
+        }
+    }
+
+    /// A panel counts the seeds that have evaluations, per method: a run that has just started
+    /// (no evaluation yet) adds none.
+    #[test]
+    fn panels_count_the_seeds_behind_each_curve() {
+        let one = [row("xy", 100, 2), row("xy", 200, 2)];
+        assert_eq!(seed_counts(&one, "ant_maze"), "2 seeds");
+        let two = [row("xy", 100, 2), row("norl", 100, 1), row("xy", 200, 3)];
+        assert_eq!(seed_counts(&two, "ant_maze"), "norl 1 seed (no band), xy 3 seeds");
+    }
 }
