@@ -665,7 +665,6 @@ impl RunConfig {
         toml::to_string(&self.to_toml()).expect("resolved manifest prints")
     }
 
-    /// `dir/experiment/variant/seed-<seed>`.
     /// Threads the run trains on: 2 if the agent's or the learner's `parallel` is on.
     pub fn threads(&self) -> usize {
         let parallel = |s: &Section| s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false);
@@ -684,7 +683,7 @@ impl RunConfig {
         for (section, s) in [("agent", &self.agent), ("representation", &self.representation)] {
             let base = read(s.settings.get("precision"));
             for (key, v) in s.settings.as_object().into_iter().flatten() {
-                if (key == "precision" || key.ends_with("_precision"))
+                if is_precision_key(key)
                     && let Some(p) = read(Some(v)).or(base)
                 {
                     out.insert(format!("{section}.{key}"), p.kernel_path().to_string());
@@ -694,12 +693,19 @@ impl RunConfig {
         out
     }
 
+    /// `dir/experiment/variant/seed-<seed>`.
     pub fn run_dir(&self) -> PathBuf {
         Path::new(&self.output.dir)
             .join(&self.output.experiment)
             .join(&self.output.variant)
             .join(format!("seed-{}", self.train.seed))
     }
+}
+
+/// A plugin setting that picks a number format (`precision`, `relabel_precision`, …): what
+/// `kernel_paths` reports and `--allow-precision-change` lets differ.
+pub fn is_precision_key(key: &str) -> bool {
+    key == "precision" || key.ends_with("_precision")
 }
 
 /// Sweep keys and their values, for printing.

@@ -116,10 +116,7 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
             show(&format!("this run's {}", spec.name), o)
         );
     }
-    let mut ck = src.join("checkpoint").join("representation.bin");
-    if !ck.exists() {
-        ck = src.join("checkpoint.old").join("representation.bin");
-    }
+    let ck = checkpoint_dir(src).join("representation.bin");
     let bytes =
         std::fs::read(&ck).with_context(|| format!("{what}: reading its checkpoint {}", ck.display()))?;
     p.repr.load(&bytes).with_context(|| format!("{what}: loading {}", ck.display()))?;
@@ -498,7 +495,7 @@ fn write_checkpoint(
 /// settings existed) against this process's: another path is refused unless `allow`, since the
 /// run would go on from other numbers than it was trained with.
 fn check_kernel_paths(dir: &Path, cfg: &RunConfig, allow: bool) -> anyhow::Result<()> {
-    let meta = dir.join("checkpoint").join("meta.json");
+    let meta = checkpoint_dir(dir).join("meta.json");
     let Ok(text) = std::fs::read_to_string(&meta) else { return Ok(()) };
     let saved: std::collections::BTreeMap<String, String> = serde_json::from_str::<serde_json::Value>(&text)
         .ok()
@@ -522,16 +519,25 @@ fn check_kernel_paths(dir: &Path, cfg: &RunConfig, allow: bool) -> anyhow::Resul
         return Ok(());
     }
     bail!(
-        "{}: its checkpoint was trained on other kernel paths than this process would resume it on ({what});          the numbers would change mid-run. Resume on a machine with the same path, or pass          --allow-precision-change (provenance.json records the paths of each segment)",
+        "{}: its checkpoint was trained on other kernel paths than this process would resume it on ({what}); \
+         the numbers would change mid-run. Resume on a machine with the same path, or pass \
+         --allow-precision-change (provenance.json records the paths of each segment)",
         dir.display()
     )
 }
 
-pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
-    let mut ck = dir.join("checkpoint");
+/// The run's last complete checkpoint: `checkpoint/`, or `checkpoint.old/` where a crash during
+/// the swap left only that one (the one `load_checkpoint` loads).
+fn checkpoint_dir(dir: &Path) -> PathBuf {
+    let ck = dir.join("checkpoint");
     if !ck.join("run.bin").exists() && dir.join("checkpoint.old").join("run.bin").exists() {
-        ck = dir.join("checkpoint.old");
+        return dir.join("checkpoint.old");
     }
+    ck
+}
+
+pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
+    let ck = checkpoint_dir(dir);
     if !ck.join("run.bin").exists() {
         bail!(
             "no checkpoint in {} (expected {}); run without --resume to start fresh",
@@ -634,7 +640,7 @@ fn comparable(t: &toml::Table, ignore_precision: bool) -> toml::Table {
     if ignore_precision {
         for section in ["agent", "representation"] {
             if let Some(toml::Value::Table(s)) = t.get_mut(section) {
-                s.retain(|k, _| k != "precision" && !k.ends_with("_precision"));
+                s.retain(|k, _| !crate::manifest::is_precision_key(k));
             }
         }
     }
