@@ -11,9 +11,20 @@ SRC=${1:-$HOME/goalspace-campaign/campaign}
 DST=experiments/evidence/campaign
 G=${GOALSPACE:-target/release/goalspace}
 n=0
+first_start() {
+  python3 -c 'import json,sys
+try: print(json.load(open(sys.argv[1]+"/provenance.json"))["segments"][0]["started"])
+except Exception: print("none")' "$1"
+}
 for run in "$SRC"/*/seed-*; do
   [ -f "$run/config.toml" ] || continue
   rel=${run#"$SRC"/}
+  # A finished run in the evidence is never replaced by another run in its directory (a restart
+  # after a lost machine): same run = same start of its first provenance segment.
+  if [ -f "$DST/$rel/done" ] && [ "$(first_start "$run")" != "$(first_start "$DST/$rel")" ]; then
+    echo "kept $DST/$rel: finished there, and $run is another run (first segment started $(first_start "$run"), the kept one $(first_start "$DST/$rel"))"
+    continue
+  fi
   mkdir -p "$DST/$rel"
   for f in config.toml provenance.json eval.parquet eval.csv metrics.csv done; do
     if [ -f "$run/$f" ]; then cp "$run/$f" "$DST/$rel/$f"; fi

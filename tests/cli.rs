@@ -36,7 +36,7 @@ fn write(dir: &Path, name: &str, body: &str) -> PathBuf {
 }
 
 /// A small but complete training run: short episodes, small nets, a short warm-up. The golden
-/// runs (tests/golden) were made from it.
+/// runs (tests/golden/<kernel>/) were made from it.
 const SMALL: &str = include_str!("golden/small.toml");
 
 #[test]
@@ -1218,9 +1218,12 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     assert!(o.status.success(), "{so}\n{se}");
     let runs: Vec<&str> = so.lines().filter(|l| l.starts_with("run ")).collect();
     assert_eq!(runs.len(), 3 + 3 + 6 + 1 + 4, "{so}");
-    assert!(runs[0].contains("env.name=ant_maze,representation.name=xy/seed-0"), "{so}");
-    assert!(runs[3].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
-    assert!(runs[12].contains("representation.variant=paper/seed-0"), "{so}");
+    // xy seeds 0 and 1 finished on the lost first machine: re-run last (campaign.toml, item 1b).
+    assert!(runs[0].contains("env.name=ant_maze,representation.name=xy/seed-2"), "{so}");
+    assert!(runs[1].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[10].contains("representation.variant=paper/seed-0"), "{so}");
+    assert!(runs[15].contains("env.name=ant_maze,representation.name=xy/seed-0"), "{so}");
+    assert!(runs[16].contains("env.name=ant_maze,representation.name=xy/seed-1"), "{so}");
     assert!(runs.iter().all(|l| l.contains(": start")), "{so}");
     let dirs: Vec<&str> = runs.iter().map(|l| l.split(" -> ").nth(1).unwrap()).collect();
     assert!(dirs.iter().all(|p| !p.contains("train.steps")), "{so}");
@@ -1484,11 +1487,21 @@ const GOLDEN_NORL: [&str; 6] = [
     "representation.phi_hidden=[16]",
 ];
 
-/// The matmul path the golden runs were made on; another path gives other bits by design.
-fn golden_kernel(v: &str) -> String {
-    let meta =
-        std::fs::read_to_string(root().join(format!("tests/golden/{v}/run/checkpoint/meta.json"))).unwrap();
-    serde_json::from_str::<serde_json::Value>(&meta).unwrap()["kernel"].as_str().unwrap().to_string()
+/// The golden runs of this machine's matmul path (`tests/golden/<kernel>/<v>`); each path gives
+/// its own bits by design, so each has its own set. None for a path without one (said on stderr).
+fn golden_for(v: &str, kernel: &str) -> Option<PathBuf> {
+    let d = root().join(format!("tests/golden/{kernel}/{v}"));
+    if d.is_dir() {
+        let meta = std::fs::read_to_string(d.join("run/checkpoint/meta.json")).unwrap();
+        let made_on =
+            serde_json::from_str::<serde_json::Value>(&meta).unwrap()["kernel"].as_str().unwrap().to_string();
+        assert_eq!(made_on, kernel, "{}: made on another path", d.display());
+        return Some(d);
+    }
+    eprintln!(
+        "{v}: no golden runs for the matmul path {kernel} (tests/golden/make.sh makes them): bits not compared"
+    );
+    None
 }
 
 fn run_kernel(run: &Path) -> String {
@@ -1497,16 +1510,19 @@ fn run_kernel(run: &Path) -> String {
     prov["segments"].as_array().unwrap().last().unwrap()["kernel"].as_str().unwrap().to_string()
 }
 
-/// A checkpoint written by an earlier goalspace (tests/golden/*/run, cut at step 600 by the
+/// A checkpoint written by an earlier goalspace (tests/golden/<kernel>/*/run, cut at step 600 by the
 /// binary of its provenance.json) resumes with this one and finishes with the numbers that
 /// binary gave uninterrupted: refactors keep long runs resumable, bit for bit.
 #[test]
 fn a_committed_checkpoint_continues_bit_identically() {
+    let kernel = goalspace::provenance::kernel();
+    let mut compared = 0;
     for v in ["xy", "norl"] {
+        let Some(golden) = golden_for(v, kernel) else { continue };
         let d = tmp(&format!("golden-resume-{v}"));
         let rd = run_dir(&d);
         std::fs::create_dir_all(&rd).unwrap();
-        let src = root().join(format!("tests/golden/{v}/run"));
+        let src = golden.join("run");
         for e in std::fs::read_dir(&src).unwrap() {
             let e = e.unwrap().path();
             let to = rd.join(e.file_name().unwrap());
@@ -1523,37 +1539,29 @@ fn a_committed_checkpoint_continues_bit_identically() {
         let extra: Vec<&str> = if v == "norl" { GOLDEN_NORL.to_vec() } else { vec![] };
         let o = run_small(&d, &[&extra[..], &["--resume"]].concat());
         assert!(o.status.success(), "{v}: {}", text(&o).1);
+        assert_eq!(run_kernel(&rd), kernel, "{v}");
         let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
         assert!(csv.contains("\n1200,"), "{v}: {csv}");
-        if run_kernel(&rd) != golden_kernel(v) {
-            eprintln!(
-                "{v}: this machine's matmul path is {}, the golden run's {}: bits not compared",
-                run_kernel(&rd),
-                golden_kernel(v)
-            );
-            continue;
-        }
-        let want = root().join(format!("tests/golden/{v}/expected"));
-        assert_same_table(&rd.join("eval.csv"), &want.join("eval.csv"));
-        assert_same_table(&rd.join("metrics.csv"), &want.join("metrics.csv"));
+        assert_same_table(&rd.join("eval.csv"), &golden.join("expected/eval.csv"));
+        assert_same_table(&rd.join("metrics.csv"), &golden.join("expected/metrics.csv"));
+        compared += 1;
     }
+    eprintln!("{compared} golden runs compared on {kernel}");
 }
 
 /// A fresh run gives the numbers the golden runs' binary gave: no refactor changes a number.
 #[test]
 fn fresh_small_runs_give_the_committed_numbers() {
+    let kernel = goalspace::provenance::kernel();
     for v in ["xy", "norl"] {
+        let Some(golden) = golden_for(v, kernel) else { continue };
         let d = tmp(&format!("golden-fresh-{v}"));
         let extra: Vec<&str> = if v == "norl" { GOLDEN_NORL.to_vec() } else { vec![] };
         let o = run_small(&d, &extra);
         assert!(o.status.success(), "{v}: {}", text(&o).1);
-        if run_kernel(&run_dir(&d)) != golden_kernel(v) {
-            eprintln!("{v}: another matmul path than the golden run's: bits not compared");
-            continue;
-        }
-        let want = root().join(format!("tests/golden/{v}/expected"));
-        assert_same_table(&run_dir(&d).join("eval.csv"), &want.join("eval.csv"));
-        assert_same_table(&run_dir(&d).join("metrics.csv"), &want.join("metrics.csv"));
+        assert_eq!(run_kernel(&run_dir(&d)), kernel, "{v}");
+        assert_same_table(&run_dir(&d).join("eval.csv"), &golden.join("expected/eval.csv"));
+        assert_same_table(&run_dir(&d).join("metrics.csv"), &golden.join("expected/metrics.csv"));
     }
 }
 
