@@ -508,7 +508,7 @@ fn resolve(
             }
             match table.remove("from_run") {
                 None => {}
-                Some(Json::String(d)) => transfer.from_run = d,
+                Some(Json::String(d)) => transfer.from_run = expand_home(&d),
                 Some(other) => push(
                     "representation.from_run".into(),
                     format!("must be a run directory (a string), got {other}"),
@@ -585,12 +585,7 @@ fn resolve(
         output.experiment =
             path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or("experiment".into());
     }
-    // `~/…` is the user's home (campaign outputs live outside any checkout).
-    if let Some(rest) = output.dir.strip_prefix("~/")
-        && let Some(home) = std::env::var_os("HOME")
-    {
-        output.dir = Path::new(&home).join(rest).display().to_string();
-    }
+    output.dir = expand_home(&output.dir);
     if output.variant.is_empty() {
         // The seed has its own directory level, and how long a run trains is not what it is (a
         // run resumed with more steps keeps its directory).
@@ -602,6 +597,15 @@ fn resolve(
         output.variant = if parts.is_empty() { "default".into() } else { sanitize(&parts.join(",")) };
     }
     Ok(RunConfig { env, agent, representation, transfer, train: train.unwrap(), output, overrides })
+}
+
+/// `~/…` is the user's home (campaign outputs and the runs a transfer reads live outside any
+/// checkout).
+fn expand_home(p: &str) -> String {
+    match (p.strip_prefix("~/"), std::env::var_os("HOME")) {
+        (Some(rest), Some(home)) => Path::new(&home).join(rest).display().to_string(),
+        _ => p.to_string(),
+    }
 }
 
 fn plain(v: &toml::Value) -> String {

@@ -134,7 +134,7 @@ fn repr_hash(repr: &dyn RepresentationLearner) -> String {
 }
 
 /// `transfer.json` of a run whose f came from another run: where from, whether it trained, the
-/// source's commits, f's hash as loaded and at every checkpoint since.
+/// source's commits and checkpoint step, f's hash as loaded and at every checkpoint since.
 fn write_transfer(
     dir: &Path,
     cfg: &RunConfig,
@@ -157,6 +157,11 @@ fn write_transfer(
     t["source_commits"] = serde_json::json!(Provenance::read(src).map(|p| p.commits()).unwrap_or_default());
     if let Some(h) = loaded {
         t["hash_loaded"] = serde_json::json!(h);
+        // The source may still be training: the step of the checkpoint f came from.
+        let meta = std::fs::read_to_string(checkpoint_dir(src).join("meta.json")).ok();
+        let step =
+            meta.and_then(|m| serde_json::from_str::<serde_json::Value>(&m).ok()).map(|m| m["step"].clone());
+        t["source_step"] = step.unwrap_or(serde_json::Value::Null);
     }
     let h = repr_hash(p.repr.as_ref());
     match t.get_mut("hash_at").and_then(|v| v.as_array_mut()) {

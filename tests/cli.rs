@@ -1263,6 +1263,7 @@ fn a_frozen_representation_from_another_run_trains_hiro_on_the_reflected_maze() 
     let t: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(rd.join("transfer.json")).unwrap()).unwrap();
     let loaded = t["hash_loaded"].as_str().unwrap();
+    assert_eq!(t["source_step"].as_u64(), Some(600), "{t}");
     let at = t["hash_at"].as_array().unwrap();
     assert!(at.len() >= 2 && at.iter().all(|h| h["hash"] == loaded), "f moved while frozen: {t}");
     assert_eq!(t["trainable"], false);
