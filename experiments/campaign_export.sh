@@ -6,9 +6,10 @@
 # reads whole files.
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign
+#   (CAMPAIGN_EVIDENCE=DIR writes elsewhere than experiments/evidence/campaign, GOALSPACE=BIN)
 set -euo pipefail
 SRC=${1:-$HOME/goalspace-campaign/campaign}
-DST=experiments/evidence/campaign
+DST=${CAMPAIGN_EVIDENCE:-experiments/evidence/campaign}
 G=${GOALSPACE:-target/release/goalspace}
 n=0
 first_start() {

@@ -1234,6 +1234,52 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     assert!(text(&o).1.contains("[[sweep]]"), "{}", text(&o).1);
 }
 
+/// The campaign's export (experiments/campaign_export.sh) refreshes the runs it holds, but never
+/// replaces a finished run's evidence with another run in the same directory: a restart after a
+/// lost machine, whose first provenance segment started elsewhen.
+#[test]
+fn campaign_export_keeps_a_finished_run_against_a_restart() {
+    let d = tmp("export");
+    let o = run_small(&d, &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let (src, ev) = (d.join("runs/small"), d.join("evidence"));
+    let export = || {
+        Command::new("bash")
+            .arg(root().join("experiments/campaign_export.sh"))
+            .arg(&src)
+            .env("CAMPAIGN_EVIDENCE", &ev)
+            .env("GOALSPACE", env!("CARGO_BIN_EXE_goalspace"))
+            .current_dir(root())
+            .output()
+            .unwrap()
+    };
+    let read = |p: PathBuf| std::fs::read_to_string(p).unwrap();
+    let o = export();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let (rd, kept) = (run_dir(&d), ev.join("default/seed-3"));
+    assert!(kept.join("done").exists() && ev.join("summary.csv").exists(), "{}", text(&o).0);
+    let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
+    assert_eq!(eval, read(rd.join("eval.csv")));
+    // The same run again with newer tables: refreshed.
+    let first_rows: String = metrics.lines().take(2).map(|l| format!("{l}\n")).collect();
+    std::fs::write(rd.join("metrics.csv"), &first_rows).unwrap();
+    assert!(export().status.success());
+    assert_eq!(read(kept.join("metrics.csv")), first_rows);
+    // A restart in that directory: another first segment, not finished, no evaluation yet.
+    let prov = read(rd.join("provenance.json"));
+    let mut p: serde_json::Value = serde_json::from_str(&prov).unwrap();
+    p["segments"][0]["started"] = serde_json::json!("2099-01-01T00:00:00Z");
+    std::fs::write(rd.join("provenance.json"), p.to_string()).unwrap();
+    std::fs::remove_file(rd.join("done")).unwrap();
+    std::fs::write(rd.join("eval.csv"), eval.lines().next().unwrap()).unwrap();
+    let o = export();
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains(&format!("kept {}", kept.display())), "{}", text(&o).0);
+    assert_eq!(read(kept.join("eval.csv")), eval);
+    assert_eq!(read(kept.join("provenance.json")), prov);
+    assert!(kept.join("done").exists());
+}
+
 /// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains
 /// HIRO on the reflected maze; its parameters do not move (hash before and after) and the run
 /// writes its tables. A trainable transfer moves them; another observation layout or learner is
