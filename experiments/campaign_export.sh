@@ -22,9 +22,12 @@ for run in "$SRC"/*/seed-*; do
   rel=${run#"$SRC"/}
   # A finished run in the evidence is never replaced by another run in its directory (a restart
   # after a lost machine): same run = same start of its first provenance segment.
-  if [ -f "$DST/$rel/done" ] && [ "$(first_start "$run")" != "$(first_start "$DST/$rel")" ]; then
-    echo "kept $DST/$rel: finished there, and $run is another run (first segment started $(first_start "$run"), the kept one $(first_start "$DST/$rel"))"
-    continue
+  if [ -f "$DST/$rel/done" ]; then
+    now=$(first_start "$run") was=$(first_start "$DST/$rel")
+    if [ "$now" != "$was" ]; then
+      echo "kept $DST/$rel: finished there, and $run is another run (first segment started $now, the kept one $was)"
+      continue
+    fi
   fi
   mkdir -p "$DST/$rel"
   for f in config.toml provenance.json eval.parquet eval.csv metrics.csv done; do

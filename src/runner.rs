@@ -47,7 +47,7 @@ pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
 /// `[representation] from_run`: f from another run's last checkpoint, refused unless that run
 /// trained the same learner with the same settings on an observation of the same layout;
 /// `trainable = false` holds it fixed (the paper's transfer experiment).
-fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Result<()> {
+fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Result<Option<u64>> {
     let spec = p.env.spec().clone();
     let src = Path::new(&cfg.transfer.from_run);
     let what = format!("representation.from_run = {:?}", cfg.transfer.from_run);
@@ -116,11 +116,14 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
             show(&format!("this run's {}", spec.name), o)
         );
     }
-    let ck = checkpoint_dir(src).join("representation.bin");
+    let ck = checkpoint_dir(src);
+    let f = ck.join("representation.bin");
     let bytes =
-        std::fs::read(&ck).with_context(|| format!("{what}: reading its checkpoint {}", ck.display()))?;
-    p.repr.load(&bytes).with_context(|| format!("{what}: loading {}", ck.display()))?;
-    Ok(())
+        std::fs::read(&f).with_context(|| format!("{what}: reading its checkpoint {}", f.display()))?;
+    p.repr.load(&bytes).with_context(|| format!("{what}: loading {}", f.display()))?;
+    // The source may still be training: the step of the checkpoint f came from.
+    let meta = std::fs::read_to_string(ck.join("meta.json")).ok();
+    Ok(meta.and_then(|m| serde_json::from_str::<serde_json::Value>(&m).ok()).and_then(|m| m["step"].as_u64()))
 }
 
 /// FNV-1a of a learner's saved bytes: equal before and after a run ⇔ f did not change.
@@ -140,7 +143,7 @@ fn write_transfer(
     cfg: &RunConfig,
     p: &Plugins,
     step: u64,
-    loaded: Option<String>,
+    loaded: Option<(String, Option<u64>)>,
 ) -> anyhow::Result<()> {
     if cfg.transfer.from_run.is_empty() {
         return Ok(());
@@ -155,13 +158,9 @@ fn write_transfer(
         serde_json::json!(std::fs::canonicalize(src).unwrap_or(src.to_path_buf()).display().to_string());
     t["trainable"] = serde_json::json!(cfg.transfer.trainable);
     t["source_commits"] = serde_json::json!(Provenance::read(src).map(|p| p.commits()).unwrap_or_default());
-    if let Some(h) = loaded {
+    if let Some((h, step)) = loaded {
         t["hash_loaded"] = serde_json::json!(h);
-        // The source may still be training: the step of the checkpoint f came from.
-        let meta = std::fs::read_to_string(checkpoint_dir(src).join("meta.json")).ok();
-        let step =
-            meta.and_then(|m| serde_json::from_str::<serde_json::Value>(&m).ok()).map(|m| m["step"].clone());
-        t["source_step"] = step.unwrap_or(serde_json::Value::Null);
+        t["source_step"] = serde_json::json!(step);
     }
     let h = repr_hash(p.repr.as_ref());
     match t.get_mut("hash_at").and_then(|v| v.as_array_mut()) {
@@ -776,9 +775,8 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         prog
     } else {
         // The source's f first: a refused transfer leaves the run directory as it was.
-        if !cfg.transfer.from_run.is_empty() {
-            transfer_in(reg, cfg, &mut p)?;
-        }
+        let source_step =
+            if cfg.transfer.from_run.is_empty() { None } else { transfer_in(reg, cfg, &mut p)? };
         if dir.exists() {
             if !opts.overwrite && std::fs::read_dir(&dir)?.next().is_some() {
                 bail!(
@@ -790,7 +788,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         std::fs::write(&config_path, &resolved)?;
-        write_transfer(&dir, cfg, &p, 0, Some(repr_hash(p.repr.as_ref())))?;
+        write_transfer(&dir, cfg, &p, 0, Some((repr_hash(p.repr.as_ref()), source_step)))?;
         let seed = cfg.train.seed;
         Progress {
             step: 0,
