@@ -1,8 +1,8 @@
 #!/bin/bash
 # The campaign's progress into the repository, run before a session ends: each run's
 # config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, then
-# `goalspace analyze --partial` over them (summary.{csv,parquet}, figure3.png and the printed
-# table in analyze.txt). Tables are replaced atomically by the runs, so copying while they train
+# `goalspace analyze --partial` over them (summary.{csv,parquet}, milestones.csv, pairs.csv,
+# figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs, so copying while they train
 # reads whole files.
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign

@@ -33,6 +33,8 @@ pub struct Report {
     pub commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
     pub summary: PathBuf,
     pub figure: Option<PathBuf>,
+    /// Success at the headline goal at chosen steps (`--at`), per method.
+    pub milestones: Milestones,
 }
 
 fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
@@ -127,10 +129,13 @@ pub struct Options<'a> {
     pub partial: bool,
     /// The paired comparison b − a (representation names).
     pub pair: Option<(&'a str, &'a str)>,
+    /// The steps of the milestone table; `None`: the paper's 1M, 2M, 3M, 5M and 10M, those that
+    /// some run has reached.
+    pub at: Option<Vec<u64>>,
 }
 
 pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Options) -> anyhow::Result<Report> {
-    let Options { reps, seed, figure, partial, pair } = o;
+    let Options { reps, seed, figure, partial, pair, at } = o;
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
     let mut skipped = Vec::new();
@@ -139,6 +144,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let mut headline: BTreeMap<String, String> = BTreeMap::new();
     let mut unfinished_envs = std::collections::BTreeSet::new();
     let mut commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>> = BTreeMap::new();
+    let mut group_seeds: BTreeMap<(String, String, String), std::collections::BTreeSet<i64>> =
+        BTreeMap::new();
     for d in dirs {
         let (meta, sc) = match meta_of(&d) {
             Ok(m) => m,
@@ -180,6 +187,10 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                     .entry((meta.env.clone(), meta.representation.clone(), meta.variant.clone()))
                     .or_default()
                     .extend(commits_of(&d));
+                group_seeds
+                    .entry((meta.env.clone(), meta.representation.clone(), meta.variant.clone()))
+                    .or_default()
+                    .insert(meta.seed);
                 frames.push(f);
             }
             Err(why) => skipped.push(Skipped { dir: d, why: format!("eval.parquet: {why}") }),
@@ -204,23 +215,18 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let stem = out.join("summary");
     goalspace_analysis::write_frame(&stem, &mut summary)?;
     let rows = aggregate::rows(&summary)?;
+    let milestones = milestones(&rows, &headline, &group_seeds, at, out)?;
     let fig = if figure {
         let p = out.join("figure3.png");
-        let labels: BTreeMap<String, String> = scoring
+        let labels: BTreeMap<String, (String, String)> = scoring
             .keys()
             .map(|env| {
                 let s = &scoring[env].0;
                 let scale = s.scale.map(|v| format!(", maze scale {v}")).unwrap_or_default();
-                let reached = rows.iter().filter(|r| &r.env == env).map(|r| r.step).max().unwrap_or(0);
                 let part = if unfinished_envs.contains(env) { ", runs unfinished" } else { "" };
                 (
                     env.clone(),
-                    format!(
-                        "{}, {reached} steps{part}\nsuccess: {} distance < {}{scale}",
-                        seed_counts(&rows, env),
-                        s.rule,
-                        s.threshold
-                    ),
+                    (part.to_string(), format!("success: {} distance < {}{scale}", s.rule, s.threshold)),
                 )
             })
             .collect();
@@ -238,28 +244,206 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         pairs,
         summary: stem.with_extension("parquet"),
         figure: fig,
+        milestones,
     })
 }
 
-/// The seeds behind each method's curve on one panel: the most any of its evaluations has
-/// (runs without an evaluation yet count for nothing). One method: "2 seeds"; several: "xy 2
-/// seeds, norl 1 seed (no band)".
-fn seed_counts(rows: &[aggregate::Row], env: &str) -> String {
-    let mut per: BTreeMap<String, u64> = BTreeMap::new();
-    for r in rows.iter().filter(|r| r.env == env) {
-        let name = if r.variant == "default" {
-            r.representation.clone()
-        } else {
-            format!("{} ({})", r.representation, r.variant)
+/// Steps as the figure and tables write them: 600k, 1M, 2.5M.
+pub fn fmt_steps(step: u64) -> String {
+    if step >= 1_000_000 {
+        let m = format!("{:.2}", step as f64 / 1e6);
+        format!("{}M", m.trim_end_matches('0').trim_end_matches('.'))
+    } else if step >= 1_000 {
+        let k = format!("{:.1}", step as f64 / 1e3);
+        format!("{}k", k.trim_end_matches('0').trim_end_matches('.'))
+    } else {
+        step.to_string()
+    }
+}
+
+/// `1M,2M,3M`, `500k` or plain numbers: the steps of `--at`.
+pub fn parse_steps(text: &str) -> Result<Vec<u64>, String> {
+    let mut out = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (num, mult) = match part.as_bytes().last() {
+            Some(b'M' | b'm') => (&part[..part.len() - 1], 1e6),
+            Some(b'k' | b'K') => (&part[..part.len() - 1], 1e3),
+            _ => (part, 1.0),
         };
-        let n = per.entry(name).or_default();
-        *n = (*n).max(r.n);
+        let v: f64 =
+            num.parse().map_err(|_| format!("`{part}` is not a step count (e.g. 1M, 500k, 250000)"))?;
+        if !(v.is_finite() && v > 0.0) {
+            return Err(format!("`{part}`: a step count is positive"));
+        }
+        out.push((v * mult).round() as u64);
     }
-    let count = |n: u64| if n == 1 { "1 seed (no band)".to_string() } else { format!("{n} seeds") };
-    if per.len() == 1 {
-        return count(*per.values().next().unwrap());
+    if out.is_empty() {
+        return Err("no steps given (e.g. --at 1M,2M,3M)".into());
     }
-    per.iter().map(|(m, n)| format!("{m} {}", count(*n))).collect::<Vec<_>>().join(", ")
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// What one method's curve on a panel stands on: its seeds and how far each got, from the seed
+/// count of every evaluation step: "3 seeds to 600k, 2 to 3M" (three seeds evaluated up to
+/// 600k, two of them on to 3M); one seed says it has no band.
+fn reach_label(points: &[(u64, u64)]) -> String {
+    let mut pts = points.to_vec();
+    pts.sort_unstable();
+    let max_n = pts.iter().map(|p| p.1).max().unwrap_or(0);
+    // For c seeds, the last step at least c seeds reached; equal reaches merge into the largest c.
+    let mut groups: Vec<(u64, u64)> = Vec::new();
+    for c in (1..=max_n).rev() {
+        let reach = pts.iter().filter(|p| p.1 >= c).map(|p| p.0).max().unwrap_or(0);
+        match groups.last() {
+            Some(&(_, r)) if r == reach => {}
+            _ => groups.push((c, reach)),
+        }
+    }
+    let mut text = String::new();
+    for (i, (c, reach)) in groups.iter().enumerate() {
+        let seeds = if i > 0 {
+            format!(", {c}")
+        } else if *c == 1 {
+            "1 seed".to_string()
+        } else {
+            format!("{c} seeds")
+        };
+        text += &format!("{seeds} to {}", fmt_steps(*reach));
+    }
+    match groups.as_slice() {
+        [(1, _)] => text += " (no band)",
+        [.., (_, before), (1, _)] => text += &format!(" (no band past {})", fmt_steps(*before)),
+        _ => {}
+    }
+    text
+}
+
+/// HIRO's published success at each env's hard goal: the best policy within 10M steps over 10
+/// seeds, mean ± sd (shared/spec/paper.md, "Results to reproduce").
+pub fn published_hiro(env: &str) -> Option<(f64, f64)> {
+    match env {
+        "ant_maze" => Some((0.99, 0.01)),
+        "ant_push" => Some((0.92, 0.04)),
+        "ant_fall" => Some((0.66, 0.07)),
+        _ => None,
+    }
+}
+
+/// The campaign's table: per env and method, success at the headline goal at chosen steps.
+pub struct Milestones {
+    pub steps: Vec<u64>,
+    pub rows: Vec<MilestoneRow>,
+    pub csv: PathBuf,
+}
+
+/// One method's line of the milestone table.
+pub struct MilestoneRow {
+    pub env: String,
+    pub representation: String,
+    pub variant: String,
+    pub goal: String,
+    /// Seeds in the group, whether or not they reached a step.
+    pub seeds: usize,
+    /// The summary's row at each step, `None` where no seed reached it.
+    pub cells: Vec<Option<Row>>,
+}
+
+/// The paper reports 10M steps and this campaign stages 1M–3M first.
+const DEFAULT_MILESTONES: [u64; 5] = [1_000_000, 2_000_000, 3_000_000, 5_000_000, 10_000_000];
+
+fn milestones(
+    rows: &[Row],
+    headline: &BTreeMap<String, String>,
+    group_seeds: &BTreeMap<(String, String, String), std::collections::BTreeSet<i64>>,
+    at: Option<Vec<u64>>,
+    out: &Path,
+) -> anyhow::Result<Milestones> {
+    let reached = rows.iter().map(|r| r.step).max().unwrap_or(0);
+    let steps = at.unwrap_or_else(|| DEFAULT_MILESTONES.iter().copied().filter(|s| *s <= reached).collect());
+    let mut table = Vec::new();
+    let mut csv = String::from(
+        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd\n",
+    );
+    for ((env, rep, var), seeds) in group_seeds {
+        let goal = shown_goal(headline, env);
+        let cells: Vec<Option<Row>> = steps
+            .iter()
+            .map(|s| {
+                rows.iter()
+                    .find(|r| {
+                        &r.env == env
+                            && &r.representation == rep
+                            && &r.variant == var
+                            && r.eval_goal == goal
+                            && r.step == *s
+                    })
+                    .cloned()
+            })
+            .collect();
+        let (hiro, sd) = match published_hiro(env) {
+            Some((m, sd)) => (m.to_string(), sd.to_string()),
+            None => (String::new(), String::new()),
+        };
+        for (s, c) in steps.iter().zip(&cells) {
+            let vals = match c {
+                Some(r) => {
+                    format!("{},{},{},{},{},{},{}", r.n, r.median, r.p30, r.p70, r.iqm, r.iqm_low, r.iqm_high)
+                }
+                None => "0,,,,,,".to_string(),
+            };
+            csv += &format!("{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd}\n", seeds.len());
+        }
+        table.push(MilestoneRow {
+            env: env.clone(),
+            representation: rep.clone(),
+            variant: var.clone(),
+            goal: goal.to_string(),
+            seeds: seeds.len(),
+            cells,
+        });
+    }
+    std::fs::create_dir_all(out)?;
+    let path = out.join("milestones.csv");
+    std::fs::write(&path, csv)?;
+    Ok(Milestones { steps, rows: table, csv: path })
+}
+
+/// The milestone table: median [p30, p70] over the seeds that reached each step, and how many of
+/// the group's seeds that is, next to HIRO's published best.
+pub fn print_milestones(m: &Milestones) {
+    if m.steps.is_empty() {
+        println!(
+            "success at the headline goal by step: no run has reached 1M steps yet (--at picks other steps)"
+        );
+        return;
+    }
+    println!(
+        "success at the headline goal by step: median [p30, p70] over the seeds that reached it (reached/seeds)"
+    );
+    let mut head = format!("{:<22} {:<14} {:<22} {:<12}", "env", "representation", "variant", "goal");
+    for s in &m.steps {
+        head += &format!(" {:>24}", fmt_steps(*s));
+    }
+    head += "   HIRO published (best in 10M)";
+    println!("{head}");
+    for MilestoneRow { env, representation: rep, variant: var, goal, seeds, cells } in &m.rows {
+        let mut line = format!("{env:<22} {rep:<14} {var:<22} {goal:<12}");
+        for c in cells {
+            let cell = match c {
+                Some(r) => format!("{:.2} [{:.2}, {:.2}] {}/{seeds}", r.median, r.p30, r.p70, r.n),
+                None => format!("not reached 0/{seeds}"),
+            };
+            line += &format!(" {cell:>24}");
+        }
+        match published_hiro(env) {
+            Some((v, sd)) => line += &format!("   {v:.2} ± {sd:.2}"),
+            None => line += "   —",
+        }
+        println!("{line}");
+    }
+    println!("wrote {}", m.csv.display());
 }
 
 /// The paired test of the campaign's claim (norl against xy): per env and step where both methods have
@@ -441,13 +625,14 @@ const PALETTE: [RGBColor; 8] = [
 ];
 
 /// Figure 3: one panel per env, one colour per method (representation and variant), the median
-/// over seeds as a line with its p30–p70 band, steps on the x axis. Text (titles, the success
-/// rule, threshold, maze scale, seed count, legend) needs a font; without one the panels are
-/// drawn bare and the captions are written to `figure3.txt` beside the PNG.
+/// over seeds as a line with its p30–p70 band where two or more seeds stand behind it, steps on
+/// the x axis; each legend entry says how many seeds the curve has and how far each got. Text
+/// (titles, the success rule, threshold, maze scale, legend) needs a font; without one the
+/// panels are drawn bare and the captions are written to `figure3.txt` beside the PNG.
 fn draw(
     path: &Path,
     rows: &[Row],
-    labels: &BTreeMap<String, String>,
+    labels: &BTreeMap<String, (String, String)>,
     headline: &BTreeMap<String, String>,
 ) -> anyhow::Result<()> {
     let err = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
@@ -467,13 +652,13 @@ fn draw(
     let mut captions = Vec::new();
     for (env, panel) in envs.iter().zip(panels.iter()) {
         let goal = shown_goal(headline, env);
-        let (seeds, rule) = labels[env].split_once('\n').unwrap_or((labels[env].as_str(), ""));
+        let (part, rule) = &labels[env];
         let rs: Vec<&Row> = rows.iter().filter(|r| &r.env == env && r.eval_goal == goal).collect();
         let xmax = rs.iter().map(|r| r.step).max().unwrap_or(1).max(1) as f64;
         let mut b = ChartBuilder::on(panel);
         b.margin(8);
         if text {
-            b.caption(format!("{env}, goal {goal}: {seeds}"), ("sans-serif", 13))
+            b.caption(format!("{env}, goal {goal}{part}"), ("sans-serif", 13))
                 .x_label_area_size(28)
                 .y_label_area_size(34);
         }
@@ -484,30 +669,43 @@ fn draw(
                 .y_desc("success")
                 .label_style(("sans-serif", 11))
                 .x_labels(5)
+                .x_label_formatter(&|x| fmt_steps(x.max(0.0).round() as u64))
                 .y_labels(6)
                 .draw()
                 .map_err(|e| err(e.to_string()))?;
         }
-        captions.push(format!("{env}, goal {goal}: {seeds}; {rule}"));
-        for (k, m) in methods.iter().enumerate() {
-            let mut pts: Vec<&&Row> =
-                rs.iter().filter(|r| (&r.representation, &r.variant) == (&m.0, &m.1)).collect();
-            if pts.is_empty() {
-                continue;
-            }
-            pts.sort_by_key(|r| r.step);
+        captions.push(format!("{env}, goal {goal}{part}; {rule}"));
+        // Colours follow the methods' order on every panel; the shorter curves are drawn last,
+        // so that one that stops early is not hidden under a longer one at the same values.
+        let mut order: Vec<(usize, Vec<&Row>)> = methods
+            .iter()
+            .enumerate()
+            .map(|(k, m)| {
+                let mut pts: Vec<&Row> =
+                    rs.iter().copied().filter(|r| (&r.representation, &r.variant) == (&m.0, &m.1)).collect();
+                pts.sort_by_key(|r| r.step);
+                (k, pts)
+            })
+            .filter(|(_, pts)| !pts.is_empty())
+            .collect();
+        order.sort_by_key(|(k, pts)| (std::cmp::Reverse(pts.last().map(|r| r.step)), *k));
+        for (k, pts) in order {
+            let m = &methods[k];
             let colour = PALETTE[k % PALETTE.len()];
-            let band: Vec<(f64, f64)> = pts
-                .iter()
-                .map(|r| (r.step as f64, r.p70))
-                .chain(pts.iter().rev().map(|r| (r.step as f64, r.p30)))
-                .collect();
-            // One seed has no spread to show: a band would pretend there is one.
-            if pts.iter().any(|r| r.n > 1) {
+            // One seed has no spread to show: a band would pretend there is one, so the band
+            // covers only the stretches with two or more seeds.
+            for seg in pts.split(|r| r.n < 2).filter(|seg| seg.len() > 1) {
+                let band: Vec<(f64, f64)> = seg
+                    .iter()
+                    .map(|r| (r.step as f64, r.p70))
+                    .chain(seg.iter().rev().map(|r| (r.step as f64, r.p30)))
+                    .collect();
                 c.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))
                     .map_err(|e| err(e.to_string()))?;
             }
             let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
+            let reach = reach_label(&pts.iter().map(|r| (r.step, r.n)).collect::<Vec<_>>());
+            let label = format!("{name}: {reach}");
             let s = c
                 .draw_series(LineSeries::new(
                     pts.iter().map(|r| (r.step as f64, r.median)),
@@ -515,11 +713,11 @@ fn draw(
                 ))
                 .map_err(|e| err(e.to_string()))?;
             if text {
-                s.label(name.clone()).legend(move |(x, y)| {
+                s.label(label.clone()).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
                 });
             }
-            captions.push(format!("  colour {k}: {name}"));
+            captions.push(format!("  colour {k}: {label}"));
         }
         if text {
             c.configure_series_labels()
@@ -622,13 +820,64 @@ mod tests {
         }
     }
 
-    /// A panel counts the seeds that have evaluations, per method: a run that has just started
-    /// (no evaluation yet) adds none.
+    /// A curve's legend says how many seeds stand behind it and how far each got, from the
+    /// seed count at each evaluation step.
     #[test]
-    fn panels_count_the_seeds_behind_each_curve() {
-        let one = [row("xy", 100, 2), row("xy", 200, 2)];
-        assert_eq!(seed_counts(&one, "ant_maze"), "2 seeds");
-        let two = [row("xy", 100, 2), row("norl", 100, 1), row("xy", 200, 3)];
-        assert_eq!(seed_counts(&two, "ant_maze"), "norl 1 seed (no band), xy 3 seeds");
+    fn legends_say_how_far_each_curves_seeds_got() {
+        let pts = |v: &[(u64, u64)]| reach_label(v);
+        assert_eq!(pts(&[(100_000, 2), (200_000, 2)]), "2 seeds to 200k");
+        assert_eq!(pts(&[(100_000, 1), (500_000, 1)]), "1 seed to 500k (no band)");
+        // Three seeds to 600k, two of them on to 3M (the campaign's xy group at session 4).
+        let mut xy: Vec<(u64, u64)> = (1..=6).map(|i| (i * 100_000, 3)).collect();
+        xy.extend((7..=30).map(|i| (i * 100_000, 2)));
+        assert_eq!(pts(&xy), "3 seeds to 600k, 2 to 3M");
+        assert_eq!(
+            pts(&[(1_000_000, 3), (2_000_000, 2), (2_500_000, 1)]),
+            "3 seeds to 1M, 2 to 2M, 1 to 2.5M (no band past 2M)"
+        );
+    }
+
+    /// The milestone table takes each method's row at each step, counts the seeds that reached it
+    /// against the group's, and leaves a step nobody reached out unless asked for.
+    #[test]
+    fn milestones_take_each_methods_seeds_at_each_step() {
+        let d = std::env::temp_dir().join(format!("gs-milestones-{}", std::process::id()));
+        let mut rows = vec![row("xy", 1_000_000, 3), row("xy", 2_000_000, 2), row("norl", 1_000_000, 1)];
+        rows[1].median = 0.5;
+        let headline = BTreeMap::from([("ant_maze".to_string(), "(0,16)".to_string())]);
+        let key = |r: &str| ("ant_maze".to_string(), r.to_string(), "default".to_string());
+        let seeds = BTreeMap::from([(key("xy"), [0, 1, 2].into()), (key("norl"), [0].into())]);
+        let m = milestones(&rows, &headline, &seeds, None, &d).unwrap();
+        assert_eq!(m.steps, vec![1_000_000, 2_000_000]);
+        let norl = &m.rows[0];
+        assert_eq!((norl.representation.as_str(), norl.seeds), ("norl", 1));
+        assert!(norl.cells[0].is_some() && norl.cells[1].is_none());
+        let xy = &m.rows[1];
+        assert_eq!(xy.cells[1].as_ref().map(|r| (r.n, r.median)), Some((2, 0.5)));
+        let csv = std::fs::read_to_string(&m.csv).unwrap();
+        assert!(
+            csv.contains("ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01\n"),
+            "{csv}"
+        );
+        assert!(csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01\n"), "{csv}");
+        let m = milestones(&rows, &headline, &seeds, Some(vec![3_000_000]), &d).unwrap();
+        assert_eq!(m.steps, vec![3_000_000]);
+        assert!(m.rows.iter().all(|r| r.cells[0].is_none()));
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn steps_are_written_and_read_in_k_and_m() {
+        assert_eq!(fmt_steps(600_000), "600k");
+        assert_eq!(fmt_steps(2_500_000), "2.5M");
+        assert_eq!(fmt_steps(10_000_000), "10M");
+        assert_eq!(fmt_steps(25_500), "25.5k");
+        assert_eq!(fmt_steps(900), "900");
+        assert_eq!(
+            parse_steps("3M, 1M,500k,250000,1m").unwrap(),
+            vec![250_000, 500_000, 1_000_000, 3_000_000]
+        );
+        assert!(parse_steps("1X").unwrap_err().contains("`1X` is not a step count"));
+        assert!(parse_steps("-1M").is_err() && parse_steps(",").is_err());
     }
 }

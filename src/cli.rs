@@ -102,6 +102,10 @@ enum Cmd {
         /// interval over seeds (e.g. `--pair xy,norl`); writes pairs.csv.
         #[arg(long, value_name = "A,B")]
         pair: Option<String>,
+        /// Steps of the milestone table (success at the headline goal per method; milestones.csv),
+        /// e.g. `1M,2M,3M`; default: whichever of 1M, 2M, 3M, 5M and 10M some run has reached.
+        #[arg(long, value_name = "STEPS")]
+        at: Option<String>,
     },
     /// Write synthetic finished runs for benchmarking `analyze` (hidden).
     #[command(hide = true)]
@@ -472,7 +476,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
             }
         }
-        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair } => {
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair, at } => {
             let out = out.unwrap_or_else(|| dir.clone());
             let pair = match pair.as_deref().map(|p| p.split_once(',')) {
                 None => None,
@@ -483,7 +487,12 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     )));
                 }
             };
-            let opts = analyze::Options { reps: bootstrap, seed, figure: !no_figure, partial, pair };
+            let at = match at.as_deref().map(analyze::parse_steps) {
+                None => None,
+                Some(Ok(v)) => Some(v),
+                Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--at: {e}"))),
+            };
+            let opts = analyze::Options { reps: bootstrap, seed, figure: !no_figure, partial, pair, at };
             let rep = analyze::analyze(reg, &dir, &out, opts)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
             for s in &rep.skipped {
@@ -493,6 +502,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 println!("{env}: headline goal {g}");
             }
             analyze::print_table(&rep.rows, &rep.headline);
+            analyze::print_milestones(&rep.milestones);
             analyze::print_commits(&rep.commits);
             if let Some(p) = &rep.pairs {
                 analyze::print_pairs(p);

@@ -862,6 +862,29 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("6 runs aggregated, 2 left out"), "{so}");
+    // The milestone table: at the headline goal (0,8), step 200 scored 0, 0, 0, 1 and 5 of 5
+    // over the five finished seeds (median 0, p70 at 2.8 → 0.16); no run reached 300.
+    let m = d.join("m");
+    let o = bin()
+        .arg("analyze")
+        .arg(d.join("runs"))
+        .args(["--out", m.to_str().unwrap(), "--at", "200,300", "--no-figure"])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("0.00 [0.00, 0.16] 5/5") && so.contains("not reached 0/5"), "{so}");
+    let csv = std::fs::read_to_string(m.join("milestones.csv")).unwrap();
+    let at200 = csv.lines().find(|l| l.contains("\"(0,8)\",200,")).unwrap_or_else(|| panic!("{csv}"));
+    let v: Vec<&str> = at200.split("\"(0,8)\",").nth(1).unwrap().split(',').collect();
+    // step, seeds, reached, median, p30, p70, …, no published HIRO number for Point Maze.
+    assert_eq!(&v[..5], ["200", "5", "5", "0", "0"], "{at200}");
+    assert!((v[5].parse::<f64>().unwrap() - 0.16).abs() < 1e-9 && v[9..] == ["", ""], "{at200}");
+    assert!(csv.contains("point_maze,xy,default,\"(0,8)\",300,5,0,,"), "{csv}");
+    let o = bin().arg("analyze").arg(d.join("runs")).args(["--at", "1X", "--no-figure"]).output().unwrap();
+    let (so, se) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{so}\n{se}");
+    assert!(se.contains("--at: `1X` is not a step count (e.g. 1M, 500k, 250000)"), "{se}");
 }
 
 #[test]
