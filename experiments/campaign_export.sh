@@ -1,9 +1,10 @@
 #!/bin/bash
 # The campaign's progress into the repository, run before a session ends: each run's
-# config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, then
-# `goalspace analyze --partial` over them (summary.{csv,parquet}, milestones.csv, pairs.csv,
-# figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs, so copying while they train
-# reads whole files.
+# config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, the
+# representation's fidelity at its checkpoint (repr_score.csv), then `goalspace analyze --partial`
+# over them (summary.{csv,parquet}, milestones.csv, pairs.csv, figure3.png and the printed tables
+# in analyze.txt). Tables are replaced atomically by the runs, so copying while they train reads
+# whole files.
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign
 #   (CAMPAIGN_EVIDENCE=DIR writes elsewhere than experiments/evidence/campaign, GOALSPACE=BIN)
@@ -16,6 +17,27 @@ first_start() {
   python3 -c 'import json,sys
 try: print(json.load(open(sys.argv[1]+"/provenance.json"))["segments"][0]["started"])
 except Exception: print("none")' "$1"
+}
+# The representation's fidelity at the run's checkpoint (`goalspace repr score`: affine R² to the
+# true x,y and Spearman's ρ against shortest-path distances, on the trained policy's states),
+# one row per checkpoint step in repr_score.csv, kept across exports: how f evolves over a run.
+score_repr() {
+  local run=$1 out=$2 f=$2/repr_score.csv step s after
+  [ -f "$run/checkpoint/meta.json" ] || return 0
+  step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
+  [ -f "$f" ] || echo "step,run_started,states,affine_r2,geodesic_spearman,pairs" > "$f"
+  if grep -q "^$step,$(first_start "$run")," "$f"; then return 0; fi
+  if ! s=$("$G" repr score "$run" 2>&1); then
+    echo "repr score of $run failed, not recorded: $(echo "$s" | tail -n 1)"
+    return 0
+  fi
+  after=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
+  # The run wrote a newer checkpoint while it was scored: the score's step is not known.
+  [ "$after" = "$step" ] || { echo "repr score of $run: checkpoint moved on ($step → $after), not recorded"; return 0; }
+  echo "$s" | awk -v step="$step" -v started="$(first_start "$run")" '
+    $1 == "states" { n = $2 } $1 == "affine_r2" { r2 = $2 }
+    $1 == "geodesic_spearman" { rho = $2; pairs = ($3 ~ /^\(/) ? substr($3, 2) : "" }
+    END { printf "%s,%s,%s,%s,%s,%s\n", step, started, n, r2, (rho == "-" ? "" : rho), pairs }' >> "$f"
 }
 for run in "$SRC"/*/seed-*; do
   [ -f "$run/config.toml" ] || continue
@@ -33,6 +55,7 @@ for run in "$SRC"/*/seed-*; do
   for f in config.toml provenance.json eval.parquet eval.csv metrics.csv done; do
     if [ -f "$run/$f" ]; then cp "$run/$f" "$DST/$rel/$f"; fi
   done
+  score_repr "$run" "$DST/$rel"
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"

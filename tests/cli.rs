@@ -1283,11 +1283,22 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert!(kept.join("done").exists() && ev.join("summary.csv").exists(), "{}", text(&o).0);
     let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
     assert_eq!(eval, read(rd.join("eval.csv")));
+    // f's fidelity at the checkpoint's step, one row per step however often the export runs:
+    // the x,y oracle maps states to their x,y exactly (affine R² 1).
+    let score = read(kept.join("repr_score.csv"));
+    let rows: Vec<&str> = score.lines().collect();
+    assert_eq!(rows.len(), 2, "{score}\n{}", text(&o).0);
+    assert!(rows[0] == "step,run_started,states,affine_r2,geodesic_spearman,pairs", "{score}");
+    let v: Vec<&str> = rows[1].split(',').collect();
+    let meta: serde_json::Value = serde_json::from_str(&read(rd.join("checkpoint/meta.json"))).unwrap();
+    assert_eq!(v[0], meta["step"].to_string(), "{score}");
+    assert!(v[2].parse::<usize>().unwrap() > 0 && v[3] == "1.0000", "{score}");
     // The same run again with newer tables: refreshed.
     let first_rows: String = metrics.lines().take(2).map(|l| format!("{l}\n")).collect();
     std::fs::write(rd.join("metrics.csv"), &first_rows).unwrap();
     assert!(export().status.success());
     assert_eq!(read(kept.join("metrics.csv")), first_rows);
+    assert_eq!(read(kept.join("repr_score.csv")), score);
     // A restart in that directory: another first segment, not finished, no evaluation yet.
     let prov = read(rd.join("provenance.json"));
     let mut p: serde_json::Value = serde_json::from_str(&prov).unwrap();
