@@ -118,6 +118,25 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     Ok((meta, scoring))
 }
 
+/// A run's last evaluation at its env's headline goal: (goal, step, success); `None` before its
+/// first evaluation or where its tables cannot be read.
+pub(crate) fn last_headline(reg: &goalspace_core::Registry, dir: &Path) -> Option<(String, u64, f64)> {
+    let (meta, _) = meta_of(dir).ok()?;
+    if !dir.join("eval.parquet").exists() {
+        return None;
+    }
+    let goal = headline_of(reg, dir).ok()?;
+    let df = aggregate::run_success(&meta).ok()?;
+    let steps = df.column("step").ok()?.u64().ok()?.clone();
+    let goals = df.column("eval_goal").ok()?.str().ok()?.clone();
+    let succ = df.column("success").ok()?.f64().ok()?.clone();
+    (0..df.height())
+        .filter_map(|i| Some((steps.get(i)?, goals.get(i)?, succ.get(i)?)))
+        .filter(|(_, g, _)| *g == goal)
+        .max_by_key(|(s, _, _)| *s)
+        .map(|(s, _, v)| (goal.clone(), s, v))
+}
+
 /// Analyse every run under `dir`; write `out/summary.{parquet,csv}` and `out/figure3.png`.
 /// What `analyze` does besides the summary.
 pub struct Options<'a> {

@@ -268,10 +268,18 @@ impl SlurmFlags {
 
 #[derive(Subcommand)]
 enum SweepCmd {
-    /// Per run of a Slurm sweep: done, running, pending, failed (with its log), preempted.
+    /// Per run of a sweep. Given its MANIFEST (a local sweep): done, running (with its pid),
+    /// interrupted, failed (with its log) or not started, the steps reached, steps/s, the time
+    /// left at that rate and the last success at the headline goal. Given a Slurm sweep's
+    /// directory: done, running, pending, failed (with its log), preempted.
     Status {
-        /// The sweep's experiment directory (output.dir/experiment) or its .slurm/.
+        /// The sweep's manifest, or a Slurm sweep's experiment directory (output.dir/experiment)
+        /// or its .slurm/.
+        #[arg(value_name = "MANIFEST|DIR")]
         dir: PathBuf,
+        /// As `sweep` takes them (a manifest only).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Cancel every job array of a Slurm sweep (finished runs stay).
     Cancel { dir: PathBuf },
@@ -454,7 +462,17 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
-        Cmd::Sweep { action: Some(SweepCmd::Status { dir }), .. } => slurm_status(&dir),
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, set }), .. } if dir.is_file() => {
+            local_status(reg, &dir, &set)
+        }
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } if !dir.exists() => {
+            Err(Failure::Usage(anyhow::anyhow!(
+                "{}: no such file or directory; `sweep status` takes a sweep's manifest or a Slurm sweep's \
+                 experiment directory",
+                dir.display()
+            )))
+        }
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } => slurm_status(&dir),
         Cmd::Sweep { action: Some(SweepCmd::Cancel { dir }), .. } => {
             let jobs = slurm::cancel(&dir).map_err(Failure::Usage)?;
             println!("cancelled job array(s) {}", jobs.join(", "));
@@ -708,6 +726,64 @@ fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_
     );
     println!("follow it: goalspace sweep status {}   (squeue -j {})", exp.display(), s.job_ids.join(","));
     println!("stop it:   goalspace sweep cancel {}", exp.display());
+    Ok(())
+}
+
+/// `sweep status MANIFEST`: where each run of a local sweep stands, one line each, then the
+/// counts and the time the unfinished runs need at their own rates.
+fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
+    let (_, runs) = load_runs(manifest, set, reg)?;
+    let states = sweep::local_status(reg, &runs);
+    println!(
+        "{:<12} {:>22} {:>8} {:>10}  {:<22} run",
+        "state", "step / steps", "steps/s", "left", "headline (last eval)"
+    );
+    let hours =
+        |s: f64| if s >= 3600.0 { format!("{:.1} h", s / 3600.0) } else { format!("{:.0} min", s / 60.0) };
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    let (mut left, mut unknown) = (0.0, 0usize);
+    for p in &states {
+        let step = match p.step {
+            Some(s) => format!(
+                "{} / {} ({:.0}%)",
+                analyze::fmt_steps(s),
+                analyze::fmt_steps(p.steps),
+                100.0 * s as f64 / p.steps.max(1) as f64
+            ),
+            None => format!("- / {}", analyze::fmt_steps(p.steps)),
+        };
+        let rate = p.rate.map(|r| format!("{r:.0}")).unwrap_or_else(|| "-".into());
+        let rem = p.remaining_s();
+        match (p.state, rem) {
+            ("done" | "conflict", _) => {}
+            (_, Some(r)) => left += r,
+            (_, None) => unknown += 1,
+        }
+        let head = match &p.headline {
+            Some((g, s, v)) => format!("{g} {v:.2} at {}", analyze::fmt_steps(*s)),
+            None => "-".into(),
+        };
+        let detail = if p.detail.is_empty() { String::new() } else { format!("  [{}]", p.detail) };
+        println!(
+            "{:<12} {step:>22} {rate:>8} {:>10}  {head:<22} {}{detail}",
+            p.state,
+            rem.map(hours).unwrap_or_else(|| "-".into()),
+            p.dir.display()
+        );
+        match counts.iter_mut().find(|(k, _)| *k == p.state) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((p.state, 1)),
+        }
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+    let mut line = format!("{} runs: {}", states.len(), summary.join(", "));
+    if left > 0.0 {
+        line += &format!("; {} of one core left for those with a rate", hours(left));
+    }
+    if unknown > 0 {
+        line += &format!(", {unknown} without a rate yet");
+    }
+    println!("{line}");
     Ok(())
 }
 

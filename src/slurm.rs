@@ -249,7 +249,8 @@ pub fn state_dir(dir: &Path) -> anyhow::Result<PathBuf> {
     }
     bail!(
         "{} holds no Slurm sweep (no sweep.json there or in its .slurm/); give the experiment directory \
-         (output.dir/experiment) of a sweep submitted with --backend slurm",
+         (output.dir/experiment) of a sweep submitted with --backend slurm, or for `sweep status` a \
+         sweep's manifest (a local sweep)",
         dir.display()
     )
 }
@@ -481,7 +482,7 @@ pub struct RunState {
     pub detail: String,
 }
 
-fn checkpoint_step(run: &Path) -> Option<u64> {
+pub(crate) fn checkpoint_step(run: &Path) -> Option<u64> {
     for ck in ["checkpoint", "checkpoint.old"] {
         let meta = run.join(ck).join("meta.json");
         if let Some(s) = std::fs::read_to_string(&meta)

@@ -250,3 +250,116 @@ pub fn run(reg: &goalspace_core::Registry, runs: &[RunConfig], jobs: usize) -> a
     }
     Ok(status.into_iter().map(|s| s.expect("every run has a status")).collect())
 }
+
+/// One run of a local sweep as `sweep status MANIFEST` reports it.
+pub struct Progress {
+    pub dir: PathBuf,
+    pub overrides: String,
+    /// done, running, failed, interrupted, not started or conflict.
+    pub state: &'static str,
+    pub detail: String,
+    /// The last step logged (metrics.csv) or checkpointed.
+    pub step: Option<u64>,
+    pub steps: u64,
+    /// The latest provenance segment's median steps/s.
+    pub rate: Option<f64>,
+    /// The last evaluation at the env's headline goal: (goal, step, success).
+    pub headline: Option<(String, u64, f64)>,
+}
+
+impl Progress {
+    /// Seconds left at the run's own rate, for runs that are not finished.
+    pub fn remaining_s(&self) -> Option<f64> {
+        if matches!(self.state, "done" | "conflict") {
+            return None;
+        }
+        let left = self.steps.saturating_sub(self.step.unwrap_or(0)) as f64;
+        self.rate.filter(|r| *r > 0.0).map(|r| left / r)
+    }
+}
+
+/// The process holding a run's lock (`goalspace run` holds it for its whole life), read from
+/// /proc/locks: asking takes no lock, so it never makes a run that is starting fail.
+#[cfg(target_os = "linux")]
+fn lock_holder(lock: &Path) -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    let m = std::fs::metadata(lock).ok()?;
+    let dev = m.dev();
+    let (major, minor) =
+        (((dev >> 8) & 0xfff) | ((dev >> 32) & !0xfff), (dev & 0xff) | ((dev >> 12) & !0xff));
+    let want = (major, minor, m.ino());
+    let locks = std::fs::read_to_string("/proc/locks").ok()?;
+    for line in locks.lines() {
+        let t: Vec<&str> = line.split_whitespace().collect();
+        // "1: FLOCK ADVISORY WRITE PID MAJ:MIN:INODE 0 EOF"; a waiter has "->" after the number.
+        if t.contains(&"->") {
+            continue;
+        }
+        let Some(k) = t.iter().position(|w| w.matches(':').count() == 2) else { continue };
+        let mut id = t[k].split(':');
+        let (Some(a), Some(b), Some(c)) = (id.next(), id.next(), id.next()) else { continue };
+        let got = (u64::from_str_radix(a, 16).ok(), u64::from_str_radix(b, 16).ok(), c.parse::<u64>().ok());
+        if got == (Some(want.0), Some(want.1), Some(want.2)) && k > 0 {
+            return t[k - 1].parse().ok();
+        }
+    }
+    None
+}
+
+#[cfg(not(target_os = "linux"))]
+fn lock_holder(_lock: &Path) -> Option<u32> {
+    None
+}
+
+/// The step of the last row of a run's metrics.csv.
+fn last_logged_step(dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
+    text.lines().rev().find(|l| !l.trim().is_empty())?.split(',').next()?.parse().ok()
+}
+
+/// Where each run of a local sweep stands: its state, how far it got, its rate and its last
+/// evaluation at the headline goal. Reads the run directories only.
+pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<Progress> {
+    runs.iter()
+        .map(|r| {
+            let d = r.run_dir();
+            let log = queue_dir(r).join(format!("{}.log", stem(r)));
+            let ck = crate::slurm::checkpoint_step(&d);
+            let holder = lock_holder(&d.with_extension("lock"));
+            let failed = || {
+                let line = error_line(&log);
+                (log.exists() && line.starts_with("error")).then_some(line)
+            };
+            let (state, detail) = match plan(reg, r) {
+                Start::Done => ("done", String::new()),
+                Start::Conflict(why) => ("conflict", why),
+                _ if holder.is_some() => ("running", format!("pid {}", holder.unwrap_or(0))),
+                _ => match failed() {
+                    Some(line) => ("failed", format!("{line} — log: {}", log.display())),
+                    None if ck.is_some() => {
+                        ("interrupted", "resumes from its checkpoint at the next sweep".into())
+                    }
+                    None => ("not started", String::new()),
+                },
+            };
+            let step = match state {
+                "done" => Some(r.train.steps),
+                "not started" => None,
+                _ => last_logged_step(&d).into_iter().chain(ck).max(),
+            };
+            let rate = crate::provenance::Provenance::read(&d)
+                .ok()
+                .and_then(|p| p.segments.last().and_then(|s| s.median_steps_per_s));
+            Progress {
+                dir: d.clone(),
+                overrides: describe_overrides(&r.overrides),
+                state,
+                detail,
+                step,
+                steps: r.train.steps,
+                rate,
+                headline: crate::analyze::last_headline(reg, &d),
+            }
+        })
+        .collect()
+}

@@ -734,6 +734,44 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     assert!(out.contains("log:"), "{out}");
     assert!(out.contains("2 runs, 1 failed"), "{out}");
     assert!(d.join("runs/sf/default/seed-4/done").exists());
+    // `sweep status MANIFEST`: where each run stands. Seed 6 is running (its lock is held, here
+    // by this test), seed 7 was interrupted after a checkpoint, seed 8 has not started.
+    let runs = d.join("runs/sf/default");
+    let lock = std::fs::File::create(runs.join("seed-6.lock")).unwrap();
+    lock.lock().unwrap();
+    let s7 = runs.join("seed-7");
+    std::fs::create_dir_all(s7.join("checkpoint")).unwrap();
+    std::fs::write(s7.join("checkpoint/run.bin"), b"").unwrap();
+    std::fs::write(s7.join("checkpoint/meta.json"), r#"{"step": 200}"#).unwrap();
+    std::fs::write(s7.join("metrics.csv"), "step,episode\n100,1\n250,2\n").unwrap();
+    let o = bin()
+        .args(["sweep", "status"])
+        .arg(&p)
+        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
+        .args(["--set", "sweep.train.seed=[4, 5, 6, 7, 8]"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    let line = |seed: u32| {
+        out.lines()
+            .find(|l| l.contains(&format!("seed-{seed}")))
+            .unwrap_or_else(|| panic!("{out}"))
+            .to_string()
+    };
+    let (l4, l5) = (line(4), line(5));
+    assert!(l4.starts_with("done") && l4.contains("400 / 400 (100%)") && l4.contains("(0,8) "), "{out}");
+    assert!(l4.contains(" at 400"), "the last evaluation at the headline goal: {out}");
+    assert!(l5.starts_with("failed") && l5.contains("log:"), "{out}");
+    assert!(
+        line(6).starts_with("running") && line(6).contains(&format!("pid {}", std::process::id())),
+        "{out}"
+    );
+    // The step is the last logged one, past the checkpoint's.
+    assert!(line(7).starts_with("interrupted") && line(7).contains("250 / 400 (62%)"), "{out}");
+    assert!(line(8).starts_with("not started") && line(8).contains("- / 400"), "{out}");
+    assert!(out.contains("5 runs: 1 done, 1 failed, 1 running, 1 interrupted, 1 not started"), "{out}");
+    drop(lock);
 }
 
 /// A synthetic run directory: config.toml, an eval table and (if `done`) the done marker.
