@@ -738,10 +738,13 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
         "{:<12} {:>22} {:>8} {:>10}  {:<22} run",
         "state", "step / steps", "steps/s", "left", "headline (last eval)"
     );
-    let hours =
-        |s: f64| if s >= 3600.0 { format!("{:.1} h", s / 3600.0) } else { format!("{:.0} min", s / 60.0) };
+    let hours = |s: f64| match s {
+        s if s >= 3600.0 => format!("{:.1} h", s / 3600.0),
+        s if s >= 60.0 => format!("{:.0} min", s / 60.0),
+        s => format!("{s:.0} s"),
+    };
     let mut counts: Vec<(&str, usize)> = Vec::new();
-    let (mut left, mut unknown) = (0.0, 0usize);
+    let (mut left, mut estimated, mut unknown) = (0.0, 0.0, 0usize);
     for p in &states {
         let step = match p.step {
             Some(s) => format!(
@@ -752,11 +755,17 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
             ),
             None => format!("- / {}", analyze::fmt_steps(p.steps)),
         };
-        let rate = p.rate.map(|r| format!("{r:.0}")).unwrap_or_else(|| "-".into());
+        let est = if p.rate.is_none() { "~" } else { "" };
+        let rate = p.rate.or(p.estimated_rate).map(|r| format!("{est}{r:.0}")).unwrap_or_else(|| "-".into());
         let rem = p.remaining_s();
         match (p.state, rem) {
             ("done" | "conflict", _) => {}
-            (_, Some(r)) => left += r,
+            (_, Some(r)) => {
+                left += r;
+                if p.rate.is_none() {
+                    estimated += r;
+                }
+            }
             (_, None) => unknown += 1,
         }
         let head = match &p.headline {
@@ -767,7 +776,7 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
         println!(
             "{:<12} {step:>22} {rate:>8} {:>10}  {head:<22} {}{detail}",
             p.state,
-            rem.map(hours).unwrap_or_else(|| "-".into()),
+            rem.map(|r| format!("{est}{}", hours(r))).unwrap_or_else(|| "-".into()),
             p.dir.display()
         );
         match counts.iter_mut().find(|(k, _)| *k == p.state) {
@@ -778,7 +787,13 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
     let mut line = format!("{} runs: {}", states.len(), summary.join(", "));
     if left > 0.0 {
-        line += &format!("; {} of one core left for those with a rate", hours(left));
+        line += &format!("; {} of one core left", hours(left));
+        if estimated > 0.0 {
+            line += &format!(
+                " ({} of it at rates (~) of the sweep's runs of the same env and representation, or env)",
+                hours(estimated)
+            );
+        }
     }
     if unknown > 0 {
         line += &format!(", {unknown} without a rate yet");

@@ -263,6 +263,11 @@ pub struct Progress {
     pub steps: u64,
     /// The latest provenance segment's median steps/s.
     pub rate: Option<f64>,
+    /// For a run without a rate of its own: the median rate of the sweep's runs of the same env
+    /// and representation, else of the same env.
+    pub estimated_rate: Option<f64>,
+    /// (env, representation) names.
+    pub group: (String, String),
     /// The last evaluation at the env's headline goal: (goal, step, success).
     pub headline: Option<(String, u64, f64)>,
 }
@@ -274,7 +279,7 @@ impl Progress {
             return None;
         }
         let left = self.steps.saturating_sub(self.step.unwrap_or(0)) as f64;
-        self.rate.filter(|r| *r > 0.0).map(|r| left / r)
+        self.rate.or(self.estimated_rate).filter(|r| *r > 0.0).map(|r| left / r)
     }
 }
 
@@ -320,7 +325,8 @@ fn last_logged_step(dir: &Path) -> Option<u64> {
 /// Where each run of a local sweep stands: its state, how far it got, its rate and its last
 /// evaluation at the headline goal. Reads the run directories only.
 pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<Progress> {
-    runs.iter()
+    let mut out: Vec<Progress> = runs
+        .iter()
         .map(|r| {
             let d = r.run_dir();
             let log = queue_dir(r).join(format!("{}.log", stem(r)));
@@ -358,8 +364,30 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 step,
                 steps: r.train.steps,
                 rate,
+                estimated_rate: None,
+                group: (r.env.name.clone(), r.representation.name.clone()),
                 headline: crate::analyze::last_headline(reg, &d),
             }
         })
-        .collect()
+        .collect();
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (!v.is_empty()).then(|| goalspace_analysis::aggregate::quantile_sorted(&v, 0.5))
+    };
+    let rates = |same: &dyn Fn(&Progress) -> bool| {
+        median(out.iter().filter(|p| same(p)).filter_map(|p| p.rate).collect())
+    };
+    let estimates: Vec<Option<f64>> = out
+        .iter()
+        .map(|p| {
+            if p.rate.is_some() {
+                return None;
+            }
+            rates(&|q| q.group == p.group).or_else(|| rates(&|q| q.group.0 == p.group.0))
+        })
+        .collect();
+    for (p, e) in out.iter_mut().zip(estimates) {
+        p.estimated_rate = e;
+    }
+    out
 }

@@ -770,6 +770,9 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     // The step is the last logged one, past the checkpoint's.
     assert!(line(7).starts_with("interrupted") && line(7).contains("250 / 400 (62%)"), "{out}");
     assert!(line(8).starts_with("not started") && line(8).contains("- / 400"), "{out}");
+    // Without a rate of its own, a run is timed at the rate of its sweep's finished run (`~`).
+    let rate4 = l4.split_whitespace().nth(5).unwrap().to_string();
+    assert!(line(8).contains(&format!("~{rate4}")), "{out}");
     assert!(out.contains("5 runs: 1 done, 1 failed, 1 running, 1 interrupted, 1 not started"), "{out}");
     drop(lock);
 }
