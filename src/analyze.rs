@@ -234,7 +234,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let stem = out.join("summary");
     goalspace_analysis::write_frame(&stem, &mut summary)?;
     let rows = aggregate::rows(&summary)?;
-    let milestones = milestones(&rows, &headline, &group_seeds, at, out)?;
+    let milestones = milestones(&rows, &headline, &group_seeds, &commits, at, out)?;
     let fig = if figure {
         let p = out.join("figure3.png");
         let labels: BTreeMap<String, (String, String)> = scoring
@@ -376,6 +376,7 @@ fn milestones(
     rows: &[Row],
     headline: &BTreeMap<String, String>,
     group_seeds: &BTreeMap<(String, String, String), std::collections::BTreeSet<i64>>,
+    commits: &BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
     at: Option<Vec<u64>>,
     out: &Path,
 ) -> anyhow::Result<Milestones> {
@@ -383,7 +384,7 @@ fn milestones(
     let steps = at.unwrap_or_else(|| DEFAULT_MILESTONES.iter().copied().filter(|s| *s <= reached).collect());
     let mut table = Vec::new();
     let mut csv = String::from(
-        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd\n",
+        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits\n",
     );
     for ((env, rep, var), seeds) in group_seeds {
         let goal = shown_goal(headline, env);
@@ -401,6 +402,10 @@ fn milestones(
                     .cloned()
             })
             .collect();
+        // The commits that trained the group's runs (provenance), space-separated.
+        let key = (env.clone(), rep.clone(), var.clone());
+        let trained_by =
+            commits.get(&key).map(|c| c.iter().cloned().collect::<Vec<_>>().join(" ")).unwrap_or_default();
         let (hiro, sd) = match published_hiro(env) {
             Some((m, sd)) => (m.to_string(), sd.to_string()),
             None => (String::new(), String::new()),
@@ -412,7 +417,10 @@ fn milestones(
                 }
                 None => "0,,,,,,".to_string(),
             };
-            csv += &format!("{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd}\n", seeds.len());
+            csv += &format!(
+                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by}\n",
+                seeds.len()
+            );
         }
         table.push(MilestoneRow {
             env: env.clone(),
@@ -866,7 +874,8 @@ mod tests {
         let headline = BTreeMap::from([("ant_maze".to_string(), "(0,16)".to_string())]);
         let key = |r: &str| ("ant_maze".to_string(), r.to_string(), "default".to_string());
         let seeds = BTreeMap::from([(key("xy"), [0, 1, 2].into()), (key("norl"), [0].into())]);
-        let m = milestones(&rows, &headline, &seeds, None, &d).unwrap();
+        let commits = BTreeMap::from([(key("xy"), ["aaaa".to_string(), "bbbb".to_string()].into())]);
+        let m = milestones(&rows, &headline, &seeds, &commits, None, &d).unwrap();
         assert_eq!(m.steps, vec![1_000_000, 2_000_000]);
         let norl = &m.rows[0];
         assert_eq!((norl.representation.as_str(), norl.seeds), ("norl", 1));
@@ -875,11 +884,11 @@ mod tests {
         assert_eq!(xy.cells[1].as_ref().map(|r| (r.n, r.median)), Some((2, 0.5)));
         let csv = std::fs::read_to_string(&m.csv).unwrap();
         assert!(
-            csv.contains("ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01\n"),
+            csv.contains("ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01,aaaa bbbb\n"),
             "{csv}"
         );
-        assert!(csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01\n"), "{csv}");
-        let m = milestones(&rows, &headline, &seeds, Some(vec![3_000_000]), &d).unwrap();
+        assert!(csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,\n"), "{csv}");
+        let m = milestones(&rows, &headline, &seeds, &commits, Some(vec![3_000_000]), &d).unwrap();
         assert_eq!(m.steps, vec![3_000_000]);
         assert!(m.rows.iter().all(|r| r.cells[0].is_none()));
         std::fs::remove_dir_all(&d).ok();

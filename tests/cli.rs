@@ -920,7 +920,9 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     let v: Vec<&str> = at200.split("\"(0,8)\",").nth(1).unwrap().split(',').collect();
     // step, seeds, reached, median, p30, p70, …, no published HIRO number for Point Maze.
     assert_eq!(&v[..5], ["200", "5", "5", "0", "0"], "{at200}");
-    assert!((v[5].parse::<f64>().unwrap() - 0.16).abs() < 1e-9 && v[9..] == ["", ""], "{at200}");
+    assert!((v[5].parse::<f64>().unwrap() - 0.16).abs() < 1e-9 && v[9..11] == ["", ""], "{at200}");
+    // The commits that trained the group, from provenance (the other runs have none).
+    assert_eq!(v[11], "aaaa bbbb unknown (no provenance)", "{at200}");
     assert!(csv.contains("point_maze,xy,default,\"(0,8)\",300,5,0,,"), "{csv}");
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--at", "1X", "--no-figure"]).output().unwrap();
     let (so, se) = text(&o);
