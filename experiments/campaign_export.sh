@@ -7,7 +7,8 @@
 # whole files.
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign
-#   (CAMPAIGN_EVIDENCE=DIR writes elsewhere than experiments/evidence/campaign, GOALSPACE=BIN)
+#   (CAMPAIGN_EVIDENCE=DIR writes elsewhere than experiments/evidence/campaign, GOALSPACE=BIN;
+#   status.txt: `sweep status` of experiments/campaign.toml, or of CAMPAIGN_MANIFEST)
 set -euo pipefail
 SRC=${1:-$HOME/goalspace-campaign/campaign}
 DST=${CAMPAIGN_EVIDENCE:-experiments/evidence/campaign}
@@ -60,3 +61,10 @@ for run in "$SRC"/*/seed-*; do
 done
 echo "copied $n runs from $SRC"
 "$G" analyze "$DST" --partial --pair xy,norl --out "$DST" | tee "$DST/analyze.txt"
+# Where every run of the manifest stands (state, steps, steps/s, time left), for the campaign's
+# own directory only (another CAMPAIGN_DIR has no manifest here).
+MANIFEST=${CAMPAIGN_MANIFEST:-}
+[ -n "$MANIFEST" ] || [ $# -gt 0 ] || MANIFEST=experiments/campaign.toml
+if [ -n "$MANIFEST" ]; then
+  "$G" sweep status "$MANIFEST" | sed "s|$HOME|~|g" | tee "$DST/status.txt"
+fi
