@@ -35,6 +35,8 @@ pub struct Report {
     pub figure: Option<PathBuf>,
     /// Success at the headline goal at chosen steps (`--at`), per method.
     pub milestones: Milestones,
+    /// Per (env, representation, variant), how many seeds (runs) the group has.
+    pub seeds: BTreeMap<(String, String, String), usize>,
 }
 
 fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
@@ -264,6 +266,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         summary: stem.with_extension("parquet"),
         figure: fig,
         milestones,
+        seeds: group_seeds.iter().map(|(k, v)| (k.clone(), v.len())).collect(),
     })
 }
 
@@ -581,14 +584,19 @@ pub fn print_commits(commits: &BTreeMap<(String, String, String), std::collectio
 }
 
 /// The rows of the printed table: per method, success at the env's headline goal at the final
-/// step and at the step with the best median (summary.csv keeps every goal and "all").
-pub fn print_table(rows: &[Row], headline: &BTreeMap<String, String>) {
+/// step and at the step with the best median (summary.csv keeps every goal and "all"); `n` is
+/// the seeds behind the row out of the group's (`2/3`: one seed has not got that far).
+pub fn print_table(
+    rows: &[Row],
+    headline: &BTreeMap<String, String>,
+    seeds: &BTreeMap<(String, String, String), usize>,
+) {
     let mut by: BTreeMap<(String, String, String), Vec<&Row>> = BTreeMap::new();
     for r in rows.iter().filter(|r| r.eval_goal == shown_goal(headline, &r.env)) {
         by.entry((r.env.clone(), r.representation.clone(), r.variant.clone())).or_default().push(r);
     }
     println!(
-        "{:<22} {:<14} {:<22} {:<12} {:>5} {:>9} {:>3} {:>7} {:>15} {:>6} {:>21}",
+        "{:<22} {:<14} {:<22} {:<12} {:>5} {:>9} {:>5} {:>7} {:>15} {:>6} {:>21}",
         "env",
         "representation",
         "variant",
@@ -604,10 +612,15 @@ pub fn print_table(rows: &[Row], headline: &BTreeMap<String, String>) {
     for ((env, rep, var), rs) in by {
         let last = rs.iter().max_by_key(|r| r.step).unwrap();
         let best = rs.iter().max_by(|a, b| a.median.total_cmp(&b.median).then(b.step.cmp(&a.step))).unwrap();
+        let of = seeds.get(&(env.clone(), rep.clone(), var.clone())).copied();
         for (at, r) in [("final", last), ("best", best)] {
+            let n = match of {
+                Some(all) if all as u64 != r.n => format!("{}/{all}", r.n),
+                _ => r.n.to_string(),
+            };
             println!(
-                "{env:<22} {rep:<14} {var:<22} {:<12} {at:>5} {:>9} {:>3} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]",
-                r.eval_goal, r.step, r.n, r.median, r.p30, r.p70, r.mean, r.iqm, r.iqm_low, r.iqm_high
+                "{env:<22} {rep:<14} {var:<22} {:<12} {at:>5} {:>9} {n:>5} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]",
+                r.eval_goal, r.step, r.median, r.p30, r.p70, r.mean, r.iqm, r.iqm_low, r.iqm_high
             );
         }
     }

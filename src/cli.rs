@@ -519,7 +519,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             for (env, g) in &rep.headline {
                 println!("{env}: headline goal {g}");
             }
-            analyze::print_table(&rep.rows, &rep.headline);
+            analyze::print_table(&rep.rows, &rep.headline, &rep.seeds);
             analyze::print_milestones(&rep.milestones);
             analyze::print_commits(&rep.commits);
             if let Some(p) = &rep.pairs {
