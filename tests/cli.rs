@@ -903,6 +903,8 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("6 runs aggregated, 2 left out"), "{so}");
+    // The unfinished seed has no evaluation at the headline goal: 5 of the group's 6 seeds.
+    assert!(so.lines().any(|l| l.contains(" final ") && l.contains(" 5/6 ")), "{so}");
     // The milestone table: at the headline goal (0,8), step 200 scored 0, 0, 0, 1 and 5 of 5
     // over the five finished seeds (median 0, p70 at 2.8 → 0.16); no run reached 300.
     let m = d.join("m");
