@@ -80,6 +80,23 @@ enum Cmd {
         #[command(flatten)]
         slurm: SlurmFlags,
     },
+    /// A run's training metrics per window of steps: the low level's subgoal progress (initial −
+    /// final distance per meta period), |g|, Q values and critic losses, relabelling, the
+    /// representation's loss, the final distance of training episodes, steps/s. Reads the run
+    /// directory only (a running run too).
+    Metrics {
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Steps per window (`100k`, `25000`, …).
+        #[arg(long, default_value = "100k")]
+        window: String,
+        /// Columns to show, comma-separated (default: the diagnostics above that the run logs).
+        #[arg(long, value_delimiter = ',')]
+        columns: Vec<String>,
+        /// Also write the table to STEM.parquet and STEM.csv (one run only).
+        #[arg(long, value_name = "STEM")]
+        out: Option<PathBuf>,
+    },
     /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
     /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
     Analyze {
@@ -534,6 +551,32 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
+        Cmd::Metrics { runs, window, columns, out } => {
+            let window = match analyze::parse_steps(&window).as_deref() {
+                Ok([w]) => *w,
+                Ok(_) => {
+                    return Err(Failure::Usage(anyhow::anyhow!("--window takes one step count, e.g. 100k")));
+                }
+                Err(e) => return Err(Failure::Usage(anyhow::anyhow!("--window: {e}"))),
+            };
+            if out.is_some() && runs.len() > 1 {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "--out writes one run's table; {} runs given",
+                    runs.len()
+                )));
+            }
+            for run in &runs {
+                let df = goalspace_analysis::windows::read_metrics(run).map_err(Failure::Usage)?;
+                let w =
+                    goalspace_analysis::windows::windows(&df, window, &columns).map_err(Failure::Usage)?;
+                print_windows(run, &w);
+                if let Some(stem) = &out {
+                    goalspace_analysis::write_table(stem, w.columns())?;
+                    println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
+                }
+            }
+            Ok(())
+        }
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
             Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
         }
@@ -727,6 +770,27 @@ fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_
     println!("follow it: goalspace sweep status {}   (squeue -j {})", exp.display(), s.job_ids.join(","));
     println!("stop it:   goalspace sweep cancel {}", exp.display());
     Ok(())
+}
+
+/// One run's metrics per window: a row per window, each column as wide as its name.
+fn print_windows(run: &std::path::Path, w: &goalspace_analysis::windows::Windows) {
+    println!("{}: means per {}-step window", run.display(), analyze::fmt_steps(w.window));
+    let widths: Vec<usize> = w.columns.iter().map(|c| c.len().max(9)).collect();
+    let mut head = format!("{:>8} {:>5}", "to step", "logs");
+    for (c, n) in w.columns.iter().zip(&widths) {
+        head += &format!(" {c:>n$}");
+    }
+    println!("{head}");
+    for (step, logs, means) in &w.rows {
+        let mut line = format!("{:>8} {logs:>5}", analyze::fmt_steps(*step));
+        for (m, n) in means.iter().zip(&widths) {
+            line += &match m {
+                Some(v) => format!(" {v:>n$.4}"),
+                None => format!(" {:>n$}", "-"),
+            };
+        }
+        println!("{line}");
+    }
 }
 
 /// `sweep status MANIFEST`: where each run of a local sweep stands, one line each, then the

@@ -1359,6 +1359,61 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert!(kept.join("done").exists());
 }
 
+/// `goalspace metrics RUN`: the run's logs averaged per window of steps, the low level's subgoal
+/// progress derived from its two distances; `--out` writes the table; a bad column or window says
+/// what there is.
+#[test]
+fn metrics_averages_a_runs_logs_per_window() {
+    let d = tmp("metrics");
+    let o = run_small(&d, &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let rd = run_dir(&d);
+    let stem = d.join("w");
+    let o = bin()
+        .arg("metrics")
+        .arg(&rd)
+        .args(["--window", "400", "--out", stem.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("means per 400-step window") && so.contains("low/subgoal_progress"), "{so}");
+    // 1200 steps logged every 100: three windows of four logs.
+    let rows: Vec<&str> = so.lines().filter(|l| l.trim_start().starts_with(['4', '8', '1'])).collect();
+    assert_eq!(rows.len(), 3, "{so}");
+    assert!(rows.iter().all(|l| l.split_whitespace().nth(1) == Some("4")), "{so}");
+    // The derived progress is the mean of initial − final over the window's logs.
+    let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
+    let m = std::fs::read_to_string(rd.join("metrics.csv")).unwrap();
+    let head: Vec<&str> = m.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (ci, cf) = (col("low/subgoal_initial_distance"), col("low/subgoal_final_distance"));
+    let last: Vec<f64> = m
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').next().unwrap().parse::<u64>().unwrap() > 800)
+        .filter_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            Some(v[ci].parse::<f64>().ok()? - v[cf].parse::<f64>().ok()?)
+        })
+        .filter(|x| x.is_finite())
+        .collect();
+    let want = last.iter().sum::<f64>() / last.len() as f64;
+    let wh: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let row: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
+    assert_eq!(row[0], "1200", "{csv}");
+    let got: f64 = row[wh.iter().position(|h| *h == "low/subgoal_progress").unwrap()].parse().unwrap();
+    assert!((got - want).abs() < 1e-9, "{got} vs {want}\n{csv}");
+    let o = bin().arg("metrics").arg(&rd).args(["--columns", "low/nothing"]).output().unwrap();
+    let (_, se) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{se}");
+    assert!(se.contains("no column `low/nothing`") && se.contains("low/critic_loss"), "{se}");
+    let o = bin().arg("metrics").arg(&rd).args(["--window", "1k,2k"]).output().unwrap();
+    assert!(text(&o).1.contains("--window takes one step count"), "{}", text(&o).1);
+    let o = bin().arg("metrics").arg(d.join("nowhere")).output().unwrap();
+    assert!(text(&o).1.contains("no metrics.parquet or metrics.csv"), "{}", text(&o).1);
+}
+
 /// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains
 /// HIRO on the reflected maze; its parameters do not move (hash before and after) and the run
 /// writes its tables. A trainable transfer moves them; another observation layout or learner is
