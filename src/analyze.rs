@@ -120,6 +120,11 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     Ok((meta, scoring))
 }
 
+/// The label of the headline goal of the env a run's config.toml builds, if it can be had.
+pub(crate) fn headline_label(reg: &goalspace_core::Registry, dir: &Path) -> Option<String> {
+    headline_of(reg, dir).ok()
+}
+
 /// A run's last evaluation at its env's headline goal: (goal, step, success); `None` before its
 /// first evaluation or where its tables cannot be read.
 pub(crate) fn last_headline(reg: &goalspace_core::Registry, dir: &Path) -> Option<(String, u64, f64)> {

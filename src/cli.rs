@@ -97,6 +97,15 @@ enum Cmd {
         #[arg(long, value_name = "STEM")]
         out: Option<PathBuf>,
     },
+    /// A run's evaluations: per step, the success rate and the median final distance at each
+    /// evaluation goal (* marks the headline goal). Reads the run directory only.
+    Evals {
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Only the last N evaluations.
+        #[arg(long)]
+        last: Option<usize>,
+    },
     /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
     /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
     Analyze {
@@ -577,6 +586,15 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
+        Cmd::Evals { runs, last } => {
+            for run in &runs {
+                let df = goalspace_analysis::read_run_table(run, "eval").map_err(Failure::Usage)?;
+                let summary = goalspace_analysis::eval_summary(&df)
+                    .map_err(|e| Failure::Usage(anyhow::anyhow!("{}: eval table: {e}", run.display())))?;
+                print_evals(run, &summary, analyze::headline_label(reg, run).as_deref(), last)?;
+            }
+            Ok(())
+        }
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
             Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
         }
@@ -769,6 +787,57 @@ fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_
     );
     println!("follow it: goalspace sweep status {}   (squeue -j {})", exp.display(), s.job_ids.join(","));
     println!("stop it:   goalspace sweep cancel {}", exp.display());
+    Ok(())
+}
+
+/// One run's evaluations, a row per step: success (median final distance) per goal.
+fn print_evals(
+    run: &std::path::Path,
+    s: &goalspace_analysis::DataFrame,
+    headline: Option<&str>,
+    last: Option<usize>,
+) -> anyhow::Result<()> {
+    let rows = goalspace_analysis::eval_rows(s)?;
+    let mut names: Vec<String> = rows.iter().map(|r| r.1.clone()).collect();
+    names.sort();
+    names.dedup();
+    // The headline goal first: the one the paper reports.
+    if let Some(h) = headline
+        && let Some(i) = names.iter().position(|g| g == h)
+    {
+        let g = names.remove(i);
+        names.insert(0, g);
+    }
+    let mut table: std::collections::BTreeMap<u64, Vec<Option<(f64, f64)>>> = Default::default();
+    let (mut lo, mut hi) = (u64::MAX, 0);
+    for (st, g, v, d, e) in &rows {
+        let k = names.iter().position(|n| n == g).unwrap_or(0);
+        table.entry(*st).or_insert_with(|| vec![None; names.len()])[k] = Some((*v, *d));
+        (lo, hi) = (lo.min(*e), hi.max(*e));
+    }
+    let episodes = if lo == hi { format!("{lo}") } else { format!("{lo}–{hi}") };
+    println!(
+        "{}: success (median final distance) per evaluation, {episodes} episodes per goal{}",
+        run.display(),
+        if headline.is_some() { "; * the headline goal" } else { "" }
+    );
+    let mut head = format!("{:>8}", "step");
+    for g in &names {
+        let mark = if Some(g.as_str()) == headline { "*" } else { "" };
+        head += &format!(" {:>16}", format!("{g}{mark}"));
+    }
+    println!("{head}");
+    let skip = last.map(|n| table.len().saturating_sub(n)).unwrap_or(0);
+    for (st, cells) in table.iter().skip(skip) {
+        let mut line = format!("{:>8}", analyze::fmt_steps(*st));
+        for c in cells {
+            line += &match c {
+                Some((v, d)) => format!(" {:>16}", format!("{v:.2} ({d:.1})")),
+                None => format!(" {:>16}", "-"),
+            };
+        }
+        println!("{line}");
+    }
     Ok(())
 }
 

@@ -1412,6 +1412,28 @@ fn metrics_averages_a_runs_logs_per_window() {
     assert!(text(&o).1.contains("--window takes one step count"), "{}", text(&o).1);
     let o = bin().arg("metrics").arg(d.join("nowhere")).output().unwrap();
     assert!(text(&o).1.contains("no metrics.parquet or metrics.csv"), "{}", text(&o).1);
+    // `goalspace evals RUN`: per evaluation step, success and median final distance per goal,
+    // the headline goal first; the same numbers as the eval table's.
+    let o = bin().arg("evals").arg(&rd).args(["--last", "2"]).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let lines: Vec<&str> = so.lines().collect();
+    assert!(lines[0].contains("2 episodes per goal; * the headline goal"), "{so}");
+    let goals: Vec<&str> = lines[1].split_whitespace().skip(1).collect();
+    assert_eq!(goals.len(), 3, "{so}");
+    assert_eq!(goals[0], "(0,8)*", "{so}");
+    assert_eq!(lines.len(), 4, "two evaluations (800 and 1200): {so}");
+    let eval = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
+    // After `step,"goal",`: episode, success, …
+    let at: Vec<&str> = eval.lines().filter_map(|l| l.strip_prefix("1200,\"(0,8)\",")).collect();
+    let rate = at.iter().filter(|l| l.split(',').nth(1) == Some("true")).count() as f64 / at.len() as f64;
+    assert!(
+        lines[3].trim_start().starts_with("1.2k ")
+            && lines[3].split_whitespace().nth(1) == Some(&format!("{rate:.2}")[..]),
+        "{so}\n{eval}"
+    );
+    let o = bin().arg("evals").arg(d.join("nowhere")).output().unwrap();
+    assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
 }
 
 /// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains

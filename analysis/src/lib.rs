@@ -86,6 +86,27 @@ pub fn read_parquet(path: &Path) -> anyhow::Result<DataFrame> {
     Ok(ParquetReader::new(f).finish()?)
 }
 
+/// One of a run directory's tables (`metrics`, `eval`): `STEM.parquet`, else `STEM.csv`.
+pub fn read_run_table(run: &Path, stem: &str) -> anyhow::Result<DataFrame> {
+    let pq = run.join(format!("{stem}.parquet"));
+    if pq.is_file() {
+        return read_parquet(&pq);
+    }
+    let csv = run.join(format!("{stem}.csv"));
+    if !csv.is_file() {
+        anyhow::bail!(
+            "{}: no {stem}.parquet or {stem}.csv (a run writes them from its first log)",
+            run.display()
+        );
+    }
+    CsvReadOptions::default()
+        .with_has_header(true)
+        .with_infer_schema_length(None)
+        .try_into_reader_with_file_path(Some(csv.clone()))?
+        .finish()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", csv.display()))
+}
+
 /// Success rate, median final distance and mean return per (step, eval_goal) of an eval table.
 pub fn eval_summary(eval: &DataFrame) -> anyhow::Result<DataFrame> {
     Ok(eval
@@ -100,6 +121,28 @@ pub fn eval_summary(eval: &DataFrame) -> anyhow::Result<DataFrame> {
         ])
         .sort(["step", "eval_goal"], Default::default())
         .collect()?)
+}
+
+/// The rows of `eval_summary`'s table: (step, eval_goal, success, median final distance, episodes).
+pub fn eval_rows(summary: &DataFrame) -> anyhow::Result<Vec<(u64, String, f64, f64, u64)>> {
+    let col = |name: &str, t: &DataType| summary.column(name).and_then(|c| c.cast(t));
+    let steps = col("step", &DataType::UInt64)?;
+    let goals = col("eval_goal", &DataType::String)?;
+    let succ = col("success", &DataType::Float64)?;
+    let dist = col("final_distance_median", &DataType::Float64)?;
+    let eps = col("episodes", &DataType::UInt64)?;
+    let (steps, goals, succ, dist, eps) = (steps.u64()?, goals.str()?, succ.f64()?, dist.f64()?, eps.u64()?);
+    Ok((0..summary.height())
+        .filter_map(|i| {
+            Some((
+                steps.get(i)?,
+                goals.get(i)?.to_string(),
+                succ.get(i).unwrap_or(f64::NAN),
+                dist.get(i).unwrap_or(f64::NAN),
+                eps.get(i).unwrap_or(0),
+            ))
+        })
+        .collect())
 }
 
 #[cfg(test)]

@@ -35,23 +35,7 @@ pub struct Windows {
 /// A run's metrics table: `metrics.parquet`, else `metrics.csv` (the campaign's evidence keeps the
 /// CSV only).
 pub fn read_metrics(run: &Path) -> anyhow::Result<DataFrame> {
-    let pq = run.join("metrics.parquet");
-    if pq.is_file() {
-        return crate::read_parquet(&pq);
-    }
-    let csv = run.join("metrics.csv");
-    if !csv.is_file() {
-        anyhow::bail!(
-            "{}: no metrics.parquet or metrics.csv (a run writes them from its first log)",
-            run.display()
-        );
-    }
-    CsvReadOptions::default()
-        .with_has_header(true)
-        .with_infer_schema_length(None)
-        .try_into_reader_with_file_path(Some(csv.clone()))?
-        .finish()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", csv.display()))
+    crate::read_run_table(run, "metrics")
 }
 
 /// A numeric column as f64, NaN and unparsable cells as `None`.
