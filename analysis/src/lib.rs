@@ -123,8 +123,11 @@ pub fn eval_summary(eval: &DataFrame) -> anyhow::Result<DataFrame> {
         .collect()?)
 }
 
-/// The rows of `eval_summary`'s table: (step, eval_goal, success, median final distance, episodes).
-pub fn eval_rows(summary: &DataFrame) -> anyhow::Result<Vec<(u64, String, f64, f64, u64)>> {
+/// One row of `eval_summary`'s table: (step, eval_goal, success, median final distance, episodes).
+pub type EvalRow = (u64, String, f64, f64, u64);
+
+/// The rows of `eval_summary`'s table.
+pub fn eval_rows(summary: &DataFrame) -> anyhow::Result<Vec<EvalRow>> {
     let col = |name: &str, t: &DataType| summary.column(name).and_then(|c| c.cast(t));
     let steps = col("step", &DataType::UInt64)?;
     let goals = col("eval_goal", &DataType::String)?;
