@@ -2,13 +2,14 @@
 # The campaign's progress into the repository, run before a session ends: each run's
 # config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, the
 # representation's fidelity at its checkpoint (repr_score.csv), then `goalspace analyze --partial`
-# over them (summary.{csv,parquet}, milestones.csv, pairs.csv, figure3.png and the printed tables
-# in analyze.txt). Tables are replaced atomically by the runs, so copying while they train reads
-# whole files.
+# over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
+# figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
+# so copying while they train reads whole files.
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign
 #   (CAMPAIGN_EVIDENCE=DIR writes elsewhere than experiments/evidence/campaign, GOALSPACE=BIN;
-#   status.txt: `sweep status` of experiments/campaign.toml, or of CAMPAIGN_MANIFEST)
+#   status.txt: `sweep status` of experiments/campaign.toml, or of CAMPAIGN_MANIFEST;
+#   CAMPAIGN_AT=1M,2M,3M,5M,10M: the milestones of the later stages)
 set -euo pipefail
 SRC=${1:-$HOME/goalspace-campaign/campaign}
 DST=${CAMPAIGN_EVIDENCE:-experiments/evidence/campaign}
@@ -60,7 +61,37 @@ for run in "$SRC"/*/seed-*; do
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"
-"$G" analyze "$DST" --partial --pair xy,norl --out "$DST" | tee "$DST/analyze.txt"
+"$G" analyze "$DST" --partial --pair xy,norl --at "${CAMPAIGN_AT:-1M,2M,3M}" --out "$DST" | tee "$DST/analyze.txt"
+# The campaign's table (issue 14) as markdown, from milestones.csv: per task and method, success at
+# the headline goal at each milestone, next to HIRO's published best.
+python3 - "$DST/milestones.csv" > "$DST/table.md" <<'PY'
+import csv, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+steps = sorted({int(r["step"]) for r in rows})
+name = lambda s: f"{s // 1_000_000}M" if s % 1_000_000 == 0 else f"{s / 1e6:g}M"
+print("| task | method | goal | " + " | ".join(name(s) for s in steps) + " | HIRO published (best in 10M) | commits |")
+print("|---|---|---|" + "---|" * len(steps) + "---|---|")
+groups = {}
+for r in rows:
+    groups.setdefault((r["env"], r["representation"], r["variant"]), []).append(r)
+for (env, rep, var), rs in groups.items():
+    cells = []
+    for s in steps:
+        r = next((r for r in rs if int(r["step"]) == s), None)
+        if r is None or r["median"] == "":
+            cells.append(f"not reached (0/{rs[0]['seeds']})")
+        else:
+            cells.append(f"{float(r['median']):.2f} [{float(r['p30']):.2f}, {float(r['p70']):.2f}] ({r['seeds_reached']}/{r['seeds']})")
+    hiro = f"{float(rs[0]['hiro_published_best_10m']):.2f} ± {float(rs[0]['hiro_sd']):.2f}" if rs[0]["hiro_published_best_10m"] else "—"
+    method = rep if var == "default" else f"{rep} ({var})"
+    commits = ", ".join(c[:7] for c in rs[0]["commits"].split())
+    print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + f" | {hiro} | {commits} |")
+print()
+print("Cells: median [p30, p70] over the seeds that reached the step (reached/seeds). "
+      "The paper reports Figure 3 as curves only (Ours near the x,y oracle on the ant tasks, "
+      "10 seeds, 10M steps); HIRO's numbers are its own goal space's best policy within 10M steps.")
+PY
+echo "wrote $DST/table.md"
 # Where every run of the manifest stands (state, steps, steps/s, time left), for the campaign's
 # own directory only (another CAMPAIGN_DIR has no manifest here).
 MANIFEST=${CAMPAIGN_MANIFEST:-}

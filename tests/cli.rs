@@ -1326,6 +1326,14 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert!(o.status.success(), "{}", text(&o).1);
     let (rd, kept) = (run_dir(&d), ev.join("default/seed-3"));
     assert!(kept.join("done").exists() && ev.join("summary.csv").exists(), "{}", text(&o).0);
+    // The campaign's table: the headline goal at 1M, 2M and 3M, which this 1200-step run has not reached.
+    let table = read(ev.join("table.md"));
+    assert!(
+        table.contains(
+            "| point_maze | xy | (0,8) | not reached (0/1) | not reached (0/1) | not reached (0/1) | — |"
+        ),
+        "{table}"
+    );
     let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
     assert_eq!(eval, read(rd.join("eval.csv")));
     // f's fidelity at the checkpoint's step, one row per step however often the export runs:
