@@ -97,6 +97,30 @@ enum Cmd {
         #[arg(long, value_name = "STEM")]
         out: Option<PathBuf>,
     },
+    /// The paper's bound (§3) checked exactly on a small grid world: per representation, the
+    /// hierarchy's sub-optimality (eq. 2), the theorem's ε (weighted TV) and its bound C·ε, and
+    /// the KL claim's ε.
+    Theory {
+        /// A grid map file (`#` wall, `.` free, `G` goal); default: the ⊃ maze at one cell per block.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// The meta period c.
+        #[arg(long, default_value_t = 3)]
+        c: usize,
+        #[arg(long, default_value_t = 0.9)]
+        gamma: f64,
+        /// `l2` or `huber` (with --kappa): D of the low-level objective.
+        #[arg(long, default_value = "l2")]
+        distance: String,
+        #[arg(long, default_value_t = 0.1)]
+        kappa: f64,
+        /// Representations to compare (default: all of xy, x_only, shuffled, random, constant).
+        #[arg(long, value_delimiter = ',')]
+        representation: Vec<String>,
+        /// Seed of the `shuffled` and `random` representations.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// A run's evaluations: per step, the success rate and the median final distance at each
     /// evaluation goal (* marks the headline goal). Reads the run directory only.
     Evals {
@@ -583,6 +607,62 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     goalspace_analysis::write_table(stem, w.columns())?;
                     println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
                 }
+            }
+            Ok(())
+        }
+        Cmd::Theory { map, c, gamma, distance, kappa, representation, seed } => {
+            let usage = |e: anyhow::Error| Failure::Usage(e);
+            let (text, label) = match &map {
+                Some(p) => (
+                    std::fs::read_to_string(p).map_err(|e| usage(anyhow::anyhow!("{}: {e}", p.display())))?,
+                    p.display().to_string(),
+                ),
+                None => (crate::theory::MAZE.to_string(), "the ⊃ maze".to_string()),
+            };
+            let mdp = crate::theory::Mdp::grid(&text).map_err(|e| usage(anyhow::anyhow!("{label}: {e}")))?;
+            let distance = match distance.as_str() {
+                "l2" => crate::theory::Distance::L2,
+                "huber" if kappa > 0.0 => crate::theory::Distance::Huber(kappa),
+                "huber" => return Err(usage(anyhow::anyhow!("--kappa must be positive, not {kappa}"))),
+                other => return Err(usage(anyhow::anyhow!("--distance `{other}`: l2 or huber"))),
+            };
+            let names: Vec<String> = if representation.is_empty() {
+                crate::theory::REPRESENTATIONS.iter().map(|s| s.to_string()).collect()
+            } else {
+                representation
+            };
+            println!(
+                "{label}: {} states, {} actions, c = {c}, γ = {gamma}, D = {distance:?}; goals: every state's f(s)",
+                mdp.n, mdp.m
+            );
+            println!(
+                "{:<12} {:>10} {:>8} {:>12} {:>6} {:>8}",
+                "f", "SubOpt", "ε (TV)", "bound C·ε", "holds", "ε (KL)"
+            );
+            let mut last = None;
+            for name in &names {
+                let f = crate::theory::representation(name, &mdp, seed).map_err(usage)?;
+                let goals = crate::theory::goals_of(&f);
+                let h = crate::theory::Hierarchy { mdp: &mdp, c, gamma, f, goals, distance };
+                let r = h.check().map_err(usage)?;
+                let bound = r.c_const * r.eps_tv;
+                let holds = if r.subopt <= bound + 1e-9 { "yes" } else { "NO" };
+                println!(
+                    "{name:<12} {:>10.4} {:>8.4} {bound:>12.4} {holds:>6} {:>8.4}",
+                    r.subopt.max(0.0),
+                    r.eps_tv,
+                    r.eps_kl
+                );
+                last = Some(r);
+            }
+            if let Some(r) = last {
+                println!(
+                    "max V* {:.4}; R_max {}, W̄ {:.4}, C = 2γ/(1−γ^c)·R_max·W̄ = {:.4}",
+                    r.v_star.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+                    mdp.r_max(),
+                    r.w_bar,
+                    r.c_const
+                );
             }
             Ok(())
         }

@@ -20,6 +20,7 @@ pub mod rr;
 pub mod runner;
 pub mod slurm;
 pub mod sweep;
+pub mod theory;
 pub mod world_cmd;
 
 pub use cli::main_with;

@@ -1444,6 +1444,32 @@ fn metrics_averages_a_runs_logs_per_window() {
     assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
 }
 
+/// `goalspace theory`: the paper's bound checked exactly on the grid ⊃ maze; the oracle has no
+/// sub-optimality, a constant f loses the most, the bound holds for both; a bad map or name says
+/// what is allowed.
+#[test]
+fn theory_checks_the_bound_on_a_grid_maze() {
+    let o = bin().args(["theory", "--c", "5", "--representation", "xy,constant"]).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("28 states, 5 actions, c = 5"), "{so}");
+    let row = |name: &str| -> Vec<String> {
+        let l = so.lines().find(|l| l.starts_with(&format!("{name} "))).unwrap_or_else(|| panic!("{so}"));
+        l.split_whitespace().map(String::from).collect()
+    };
+    let (xy, constant) = (row("xy"), row("constant"));
+    assert_eq!((xy[1].as_str(), xy[4].as_str()), ("0.0000", "yes"), "{so}");
+    assert_eq!((constant[1].as_str(), constant[4].as_str()), ("10.0000", "yes"), "{so}");
+    let d = tmp("theory");
+    let map = write(&d, "bad.txt", "#####\n#G.x#\n#####\n");
+    let o = bin().args(["theory", "--map"]).arg(&map).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("`x` is not a cell"), "{}", text(&o).1);
+    let o = bin().args(["theory", "--representation", "vae"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("unknown representation `vae`"), "{}", text(&o).1);
+}
+
 /// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains
 /// HIRO on the reflected maze; its parameters do not move (hash before and after) and the run
 /// writes its tables. A trainable transfer moves them; another observation layout or learner is
