@@ -117,9 +117,16 @@ enum Cmd {
         /// Representations to compare (default: all of xy, x_only, shuffled, random, constant).
         #[arg(long, value_delimiter = ',')]
         representation: Vec<String>,
-        /// Seed of the `shuffled` and `random` representations.
+        /// Seed of the `shuffled` and `random` representations and of a learner's training.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// A registered learner (`--representation norl`) trains this many updates on random
+        /// c-step segments of the grid before it is scored.
+        #[arg(long, default_value_t = 2000)]
+        updates: usize,
+        /// Segments per update.
+        #[arg(long, default_value_t = 100)]
+        batch: usize,
     },
     /// A run's evaluations: per step, the success rate and the median final distance at each
     /// evaluation goal (* marks the headline goal). Reads the run directory only.
@@ -610,7 +617,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
-        Cmd::Theory { map, c, gamma, distance, kappa, representation, seed } => {
+        Cmd::Theory { map, c, gamma, distance, kappa, representation, seed, updates, batch } => {
             let usage = |e: anyhow::Error| Failure::Usage(e);
             let (text, label) = match &map {
                 Some(p) => (
@@ -641,7 +648,17 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             );
             let mut last = None;
             for name in &names {
-                let f = crate::theory::representation(name, &mdp, seed).map_err(usage)?;
+                let f = if crate::theory::REPRESENTATIONS.contains(&name.as_str()) {
+                    crate::theory::representation(name, &mdp, seed).map_err(usage)?
+                } else if reg.names(goalspace_core::registry::Kind::Representation).contains(&name.as_str()) {
+                    crate::theory::learned(reg, name, &mdp, c, updates, batch, seed)?
+                } else {
+                    return Err(usage(anyhow::anyhow!(
+                        "unknown representation `{name}`; `theory` knows {} and the registered learners ({})",
+                        crate::theory::REPRESENTATIONS.join(", "),
+                        reg.names(goalspace_core::registry::Kind::Representation).join(", ")
+                    )));
+                };
                 let goals = crate::theory::goals_of(&f);
                 let h = crate::theory::Hierarchy { mdp: &mdp, c, gamma, f, goals, distance };
                 let r = h.check().map_err(usage)?;

@@ -331,6 +331,68 @@ pub fn representation(name: &str, mdp: &Mdp, seed: u64) -> anyhow::Result<Vec<Ve
     })
 }
 
+/// f of a registered learner (`norl`, `vae`, …), trained offline on the grid world through the
+/// learner contract: observations are the cell's (x, y) scaled to [−1, 1], actions the move as a
+/// 2-D vector, `updates` batches of `batch` segments of c uniform random moves from uniform
+/// states; then f(s) for every state.
+pub fn learned(
+    reg: &goalspace_core::Registry,
+    name: &str,
+    mdp: &Mdp,
+    c: usize,
+    updates: usize,
+    batch: usize,
+    seed: u64,
+) -> anyhow::Result<Vec<Vec<f64>>> {
+    use goalspace_core::replay::SegmentBatch;
+    use rand::Rng;
+    let spec = goalspace_core::EnvSpec::synthetic(2, 2);
+    let agent = serde_json::json!({ "meta_period": c });
+    let mut learner = reg.build_representation(
+        name,
+        serde_json::json!({}),
+        &spec,
+        &agent,
+        &mut goalspace_core::rng_stream(seed, 1),
+    )?;
+    if learner.end_to_end().is_some() {
+        bail!(
+            "`{name}` learns only through the agent's meta critic, so it cannot be trained on the grid alone"
+        );
+    }
+    let (lo, hi) = mdp.xy.iter().fold(((f64::MAX, f64::MAX), (f64::MIN, f64::MIN)), |(l, h), (x, y)| {
+        ((l.0.min(*x), l.1.min(*y)), (h.0.max(*x), h.1.max(*y)))
+    });
+    let scale = |v: f64, a: f64, b: f64| if b > a { (2.0 * (v - a) / (b - a) - 1.0) as f32 } else { 0.0 };
+    let obs = |s: usize| [scale(mdp.xy[s].0, lo.0, hi.0), scale(mdp.xy[s].1, lo.1, hi.1)];
+    let mut rng = goalspace_core::rng_stream(seed, 2);
+    let mut sink = goalspace_core::NoMetrics;
+    if learner.trainable() {
+        for _ in 0..updates {
+            let mut b =
+                SegmentBatch { len: batch, meta_period: c, obs_dim: 2, action_dim: 2, ..Default::default() };
+            for _ in 0..batch {
+                let mut x = rng.gen_range(0..mdp.n);
+                b.start.extend_from_slice(&obs(x));
+                for _ in 0..c {
+                    b.states.extend_from_slice(&obs(x));
+                    let a = rng.gen_range(0..mdp.m);
+                    b.actions.extend_from_slice(&[MOVES[a].0 as f32, MOVES[a].1 as f32]);
+                    x = mdp.next[x * mdp.m + a];
+                }
+                b.end.extend_from_slice(&obs(x));
+            }
+            learner.update(&b, &mut rng, &mut sink)?;
+        }
+    }
+    let all: Vec<f32> = (0..mdp.n).flat_map(obs).collect();
+    let d = learner.goal_dim();
+    let mut out = vec![0.0f32; mdp.n * d];
+    learner.encode(&all, mdp.n, &mut out);
+    ensure!(out.iter().all(|v| v.is_finite()), "`{name}` gave a non-finite f(s) after {updates} updates");
+    Ok(out.chunks(d).map(|r| r.iter().map(|v| *v as f64).collect()).collect())
+}
+
 /// The goal set of f: the distinct points f takes (every state's embedding).
 pub fn goals_of(f: &[Vec<f64>]) -> Vec<Vec<f64>> {
     let mut g: Vec<Vec<f64>> = Vec::new();
@@ -451,6 +513,27 @@ mod tests {
         for r in [&xy, &x_only, &constant] {
             assert!(r.subopt <= r.c_const * r.eps_tv, "{r:?}");
         }
+    }
+
+    /// The paper's learner through the learner contract: untrained, its f aliases the maze
+    /// (positive SubOpt, ε near 1); trained on random c-step segments of the grid it reaches the
+    /// oracle's ε and brings the KL claim's ε below the untrained f's.
+    #[test]
+    fn norl_trained_on_the_grid_reaches_the_oracles_epsilon() {
+        let (reg, mdp) = (crate::registry(), Mdp::grid(MAZE).unwrap());
+        let check = |f: Vec<Vec<f64>>| {
+            let goals = goals_of(&f);
+            Hierarchy { mdp: &mdp, c: 3, gamma: 0.9, f, goals, distance: Distance::Huber(0.1) }
+                .check()
+                .unwrap()
+        };
+        let before = check(learned(&reg, "norl", &mdp, 3, 0, 100, 0).unwrap());
+        let after = check(learned(&reg, "norl", &mdp, 3, 3000, 100, 0).unwrap());
+        let oracle = check(representation("xy", &mdp, 0).unwrap());
+        assert!(before.subopt > 0.1 && before.eps_tv > 0.5, "{before:?}");
+        assert!(after.subopt.abs() < 1e-9 && (after.eps_tv - oracle.eps_tv).abs() < 1e-9, "{after:?}");
+        assert!(after.eps_kl < before.eps_kl - 1.0, "{} vs {}", after.eps_kl, before.eps_kl);
+        assert!(learned(&reg, "e2e", &mdp, 3, 1, 10, 0).err().unwrap().to_string().contains("meta critic"));
     }
 
     #[test]

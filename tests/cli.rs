@@ -1465,9 +1465,10 @@ fn theory_checks_the_bound_on_a_grid_maze() {
     let o = bin().args(["theory", "--map"]).arg(&map).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("`x` is not a cell"), "{}", text(&o).1);
-    let o = bin().args(["theory", "--representation", "vae"]).output().unwrap();
+    let o = bin().args(["theory", "--representation", "nosuch"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).1.contains("unknown representation `vae`"), "{}", text(&o).1);
+    let se = text(&o).1;
+    assert!(se.contains("unknown representation `nosuch`") && se.contains("norl"), "{se}");
 }
 
 /// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains
