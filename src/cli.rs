@@ -104,9 +104,9 @@ enum Cmd {
         /// A grid map file (`#` wall, `.` free, `G` goal); default: the ⊃ maze at one cell per block.
         #[arg(long)]
         map: Option<PathBuf>,
-        /// The meta period c.
-        #[arg(long, default_value_t = 3)]
-        c: usize,
+        /// The meta period c, or several (`1,3,5`): a row per c and representation.
+        #[arg(long, value_delimiter = ',', default_value = "3")]
+        c: Vec<usize>,
         #[arg(long, default_value_t = 0.9)]
         gamma: f64,
         /// `l2` or `huber` (with --kappa): D of the low-level objective.
@@ -618,70 +618,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::Theory { map, c, gamma, distance, kappa, representation, seed, updates, batch } => {
-            let usage = |e: anyhow::Error| Failure::Usage(e);
-            let (text, label) = match &map {
-                Some(p) => (
-                    std::fs::read_to_string(p).map_err(|e| usage(anyhow::anyhow!("{}: {e}", p.display())))?,
-                    p.display().to_string(),
-                ),
-                None => (crate::theory::MAZE.to_string(), "the ⊃ maze".to_string()),
-            };
-            let mdp = crate::theory::Mdp::grid(&text).map_err(|e| usage(anyhow::anyhow!("{label}: {e}")))?;
-            let distance = match distance.as_str() {
-                "l2" => crate::theory::Distance::L2,
-                "huber" if kappa > 0.0 => crate::theory::Distance::Huber(kappa),
-                "huber" => return Err(usage(anyhow::anyhow!("--kappa must be positive, not {kappa}"))),
-                other => return Err(usage(anyhow::anyhow!("--distance `{other}`: l2 or huber"))),
-            };
-            let names: Vec<String> = if representation.is_empty() {
-                crate::theory::REPRESENTATIONS.iter().map(|s| s.to_string()).collect()
-            } else {
-                representation
-            };
-            println!(
-                "{label}: {} states, {} actions, c = {c}, γ = {gamma}, D = {distance:?}; goals: every state's f(s)",
-                mdp.n, mdp.m
-            );
-            println!(
-                "{:<12} {:>10} {:>8} {:>12} {:>6} {:>8}",
-                "f", "SubOpt", "ε (TV)", "bound C·ε", "holds", "ε (KL)"
-            );
-            let mut last = None;
-            for name in &names {
-                let f = if crate::theory::REPRESENTATIONS.contains(&name.as_str()) {
-                    crate::theory::representation(name, &mdp, seed).map_err(usage)?
-                } else if reg.names(goalspace_core::registry::Kind::Representation).contains(&name.as_str()) {
-                    crate::theory::learned(reg, name, &mdp, c, updates, batch, seed)?
-                } else {
-                    return Err(usage(anyhow::anyhow!(
-                        "unknown representation `{name}`; `theory` knows {} and the registered learners ({})",
-                        crate::theory::REPRESENTATIONS.join(", "),
-                        reg.names(goalspace_core::registry::Kind::Representation).join(", ")
-                    )));
-                };
-                let goals = crate::theory::goals_of(&f);
-                let h = crate::theory::Hierarchy { mdp: &mdp, c, gamma, f, goals, distance };
-                let r = h.check().map_err(usage)?;
-                let bound = r.c_const * r.eps_tv;
-                let holds = if r.subopt <= bound + 1e-9 { "yes" } else { "NO" };
-                println!(
-                    "{name:<12} {:>10.4} {:>8.4} {bound:>12.4} {holds:>6} {:>8.4}",
-                    r.subopt.max(0.0),
-                    r.eps_tv,
-                    r.eps_kl
-                );
-                last = Some(r);
-            }
-            if let Some(r) = last {
-                println!(
-                    "max V* {:.4}; R_max {}, W̄ {:.4}, C = 2γ/(1−γ^c)·R_max·W̄ = {:.4}",
-                    r.v_star.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-                    mdp.r_max(),
-                    r.w_bar,
-                    r.c_const
-                );
-            }
-            Ok(())
+            let o = TheoryArgs { map, c, gamma, distance, kappa, representation, seed, updates, batch };
+            theory_cmd(reg, o)
         }
         Cmd::Evals { runs, last } => {
             for run in &runs {
@@ -884,6 +822,89 @@ fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_
     );
     println!("follow it: goalspace sweep status {}   (squeue -j {})", exp.display(), s.job_ids.join(","));
     println!("stop it:   goalspace sweep cancel {}", exp.display());
+    Ok(())
+}
+
+struct TheoryArgs {
+    map: Option<PathBuf>,
+    c: Vec<usize>,
+    gamma: f64,
+    distance: String,
+    kappa: f64,
+    representation: Vec<String>,
+    seed: u64,
+    updates: usize,
+    batch: usize,
+}
+
+/// `goalspace theory`: a row per meta period and representation, the bound checked on each.
+fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
+    use crate::theory;
+    let usage = |e: anyhow::Error| Failure::Usage(e);
+    let (text, label) = match &a.map {
+        Some(p) => (
+            std::fs::read_to_string(p).map_err(|e| usage(anyhow::anyhow!("{}: {e}", p.display())))?,
+            p.display().to_string(),
+        ),
+        None => (theory::MAZE.to_string(), "the ⊃ maze".to_string()),
+    };
+    let mdp = theory::Mdp::grid(&text).map_err(|e| usage(anyhow::anyhow!("{label}: {e}")))?;
+    let distance = match a.distance.as_str() {
+        "l2" => theory::Distance::L2,
+        "huber" if a.kappa > 0.0 => theory::Distance::Huber(a.kappa),
+        "huber" => return Err(usage(anyhow::anyhow!("--kappa must be positive, not {}", a.kappa))),
+        other => return Err(usage(anyhow::anyhow!("--distance `{other}`: l2 or huber"))),
+    };
+    let learners = reg.names(goalspace_core::registry::Kind::Representation);
+    let names: Vec<String> = if a.representation.is_empty() {
+        theory::REPRESENTATIONS.iter().map(|s| s.to_string()).collect()
+    } else {
+        a.representation.clone()
+    };
+    if let Some(bad) = names
+        .iter()
+        .find(|n| !theory::REPRESENTATIONS.contains(&n.as_str()) && !learners.contains(&n.as_str()))
+    {
+        return Err(usage(anyhow::anyhow!(
+            "unknown representation `{bad}`; `theory` knows {} and the registered learners ({})",
+            theory::REPRESENTATIONS.join(", "),
+            learners.join(", ")
+        )));
+    }
+    println!(
+        "{label}: {} states, {} actions, R_max {}, γ = {}, D = {distance:?}; goals: every state's f(s)",
+        mdp.n,
+        mdp.m,
+        mdp.r_max(),
+        a.gamma
+    );
+    println!(
+        "{:<12} {:>3} {:>10} {:>8} {:>10} {:>12} {:>6} {:>8}",
+        "f", "c", "SubOpt", "ε (TV)", "C", "bound C·ε", "holds", "ε (KL)"
+    );
+    for &c in &a.c {
+        for name in &names {
+            let f = if theory::REPRESENTATIONS.contains(&name.as_str()) {
+                theory::representation(name, &mdp, a.seed).map_err(usage)?
+            } else {
+                theory::learned(reg, name, &mdp, c, a.updates, a.batch, a.seed)?
+            };
+            let goals = theory::goals_of(&f);
+            let r = theory::Hierarchy { mdp: &mdp, c, gamma: a.gamma, f, goals, distance }
+                .check()
+                .map_err(usage)?;
+            let bound = r.c_const * r.eps_tv;
+            let holds = if r.subopt <= bound + 1e-9 { "yes" } else { "NO" };
+            println!(
+                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>10.4} {bound:>12.4} {holds:>6} {:>8.4}",
+                r.subopt.max(0.0),
+                r.eps_tv,
+                r.c_const,
+                r.eps_kl
+            );
+        }
+    }
+    println!("C = 2γ/(1−γ^c)·R_max·W̄, W̄ = Σ_k γ^(k−1) w_k (w_k = 1 for k < c, w_c = 1/(1−γ))");
     Ok(())
 }
 

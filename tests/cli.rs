@@ -1449,17 +1449,22 @@ fn metrics_averages_a_runs_logs_per_window() {
 /// what is allowed.
 #[test]
 fn theory_checks_the_bound_on_a_grid_maze() {
-    let o = bin().args(["theory", "--c", "5", "--representation", "xy,constant"]).output().unwrap();
+    let o = bin().args(["theory", "--c", "1,5", "--representation", "xy,constant"]).output().unwrap();
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
-    assert!(so.contains("28 states, 5 actions, c = 5"), "{so}");
-    let row = |name: &str| -> Vec<String> {
-        let l = so.lines().find(|l| l.starts_with(&format!("{name} "))).unwrap_or_else(|| panic!("{so}"));
-        l.split_whitespace().map(String::from).collect()
+    assert!(so.contains("28 states, 5 actions, R_max 1"), "{so}");
+    let row = |name: &str, c: &str| -> Vec<String> {
+        let l = so
+            .lines()
+            .map(|l| l.split_whitespace().map(String::from).collect::<Vec<_>>())
+            .find(|t| t.len() > 2 && t[0] == name && t[1] == c);
+        l.unwrap_or_else(|| panic!("{so}"))
     };
-    let (xy, constant) = (row("xy"), row("constant"));
-    assert_eq!((xy[1].as_str(), xy[4].as_str()), ("0.0000", "yes"), "{so}");
-    assert_eq!((constant[1].as_str(), constant[4].as_str()), ("10.0000", "yes"), "{so}");
+    // f, c, SubOpt, ε, C, bound, holds, ε (KL). With c = 1 the oracle's ε is 0; C = 2γ/(1−γ)².
+    let (xy1, xy5, constant5) = (row("xy", "1"), row("xy", "5"), row("constant", "5"));
+    assert_eq!((xy1[2].as_str(), xy1[3].as_str(), xy1[4].as_str()), ("0.0000", "0.0000", "180.0000"), "{so}");
+    assert_eq!((xy5[2].as_str(), xy5[6].as_str()), ("0.0000", "yes"), "{so}");
+    assert_eq!((constant5[2].as_str(), constant5[6].as_str()), ("10.0000", "yes"), "{so}");
     let d = tmp("theory");
     let map = write(&d, "bad.txt", "#####\n#G.x#\n#####\n");
     let o = bin().args(["theory", "--map"]).arg(&map).output().unwrap();
