@@ -605,31 +605,27 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     runs.len()
                 )));
             }
-            for run in &runs {
-                let df = goalspace_analysis::windows::read_metrics(run).map_err(Failure::Usage)?;
-                let w =
-                    goalspace_analysis::windows::windows(&df, window, &columns).map_err(Failure::Usage)?;
+            each_run(&runs, |run| {
+                let df = goalspace_analysis::windows::read_metrics(run)?;
+                let w = goalspace_analysis::windows::windows(&df, window, &columns)?;
                 print_windows(run, &w);
                 if let Some(stem) = &out {
                     goalspace_analysis::write_table(stem, w.columns())?;
                     println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
                 }
-            }
-            Ok(())
+                Ok(())
+            })
         }
         Cmd::Theory { map, c, gamma, distance, kappa, representation, seed, updates, batch } => {
             let o = TheoryArgs { map, c, gamma, distance, kappa, representation, seed, updates, batch };
             theory_cmd(reg, o)
         }
-        Cmd::Evals { runs, last } => {
-            for run in &runs {
-                let df = goalspace_analysis::read_run_table(run, "eval").map_err(Failure::Usage)?;
-                let summary = goalspace_analysis::eval_summary(&df)
-                    .map_err(|e| Failure::Usage(anyhow::anyhow!("{}: eval table: {e}", run.display())))?;
-                print_evals(run, &summary, analyze::headline_label(reg, run).as_deref(), last)?;
-            }
-            Ok(())
-        }
+        Cmd::Evals { runs, last } => each_run(&runs, |run| {
+            let df = goalspace_analysis::read_run_table(run, "eval")?;
+            let summary = goalspace_analysis::eval_summary(&df)
+                .map_err(|e| anyhow::anyhow!("{}: eval table: {e}", run.display()))?;
+            print_evals(run, &summary, analyze::headline_label(reg, run).as_deref(), last)
+        }),
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
             Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
         }
@@ -822,6 +818,32 @@ fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_
     );
     println!("follow it: goalspace sweep status {}   (squeue -j {})", exp.display(), s.job_ids.join(","));
     println!("stop it:   goalspace sweep cancel {}", exp.display());
+    Ok(())
+}
+
+/// Run `each` on every run directory; one that cannot be read is reported and the rest go on;
+/// files are skipped (a glob like `*/seed-*` also matches the runs' lock files). Any failure
+/// makes the exit 2.
+fn each_run(runs: &[PathBuf], mut each: impl FnMut(&std::path::Path) -> anyhow::Result<()>) -> Done {
+    let (mut failed, mut shown) = (0, 0);
+    for run in runs {
+        // A file (a run's `.lock` beside its directory) is no run: said, not counted as a failure.
+        if run.exists() && !run.is_dir() {
+            eprintln!("skipped {}: not a run directory", run.display());
+            continue;
+        }
+        if shown > 0 {
+            println!();
+        }
+        shown += 1;
+        if let Err(e) = each(run) {
+            eprintln!("error: {e:#}");
+            failed += 1;
+        }
+    }
+    if failed > 0 {
+        return Err(Failure::Usage(anyhow::anyhow!("{failed} of {} runs could not be read", runs.len())));
+    }
     Ok(())
 }
 

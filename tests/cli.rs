@@ -1442,6 +1442,15 @@ fn metrics_averages_a_runs_logs_per_window() {
     );
     let o = bin().arg("evals").arg(d.join("nowhere")).output().unwrap();
     assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
+    // A glob over run directories also matches their lock files: skipped, not failed.
+    let lock = rd.with_extension("lock");
+    assert!(lock.is_file());
+    let o = bin().arg("evals").arg(&rd).arg(&lock).output().unwrap();
+    assert!(o.status.success() && text(&o).1.contains("not a run directory"), "{}", text(&o).1);
+    let o = bin().arg("evals").arg(&rd).arg(d.join("nowhere")).output().unwrap();
+    let (so, se) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{se}");
+    assert!(so.contains("(0,8)*") && se.contains("1 of 2 runs could not be read"), "{so}\n{se}");
 }
 
 /// `goalspace theory`: the paper's bound checked exactly on the grid ⊃ maze; the oracle has no
