@@ -32,7 +32,7 @@ pub struct BenchArgs<'a> {
 
 /// A plugin's settings from `key=value` flags, resolved through the registry (defaults filled,
 /// unknown keys refused by name).
-fn settings(
+pub(crate) fn settings(
     reg: &Registry,
     kind: Kind,
     name: &str,

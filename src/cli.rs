@@ -127,6 +127,9 @@ enum Cmd {
         /// Segments per update.
         #[arg(long, default_value_t = 100)]
         batch: usize,
+        /// A setting of the registered learners, key=value (repeatable), e.g. `variant=paper`.
+        #[arg(long, value_name = "KEY=VALUE")]
+        repr_set: Vec<String>,
     },
     /// A run's evaluations: per step, the success rate and the median final distance at each
     /// evaluation goal (* marks the headline goal). Reads the run directory only.
@@ -616,8 +619,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Ok(())
             })
         }
-        Cmd::Theory { map, c, gamma, distance, kappa, representation, seed, updates, batch } => {
-            let o = TheoryArgs { map, c, gamma, distance, kappa, representation, seed, updates, batch };
+        Cmd::Theory { map, c, gamma, distance, kappa, representation, seed, updates, batch, repr_set } => {
+            let o =
+                TheoryArgs { map, c, gamma, distance, kappa, representation, seed, updates, batch, repr_set };
             theory_cmd(reg, o)
         }
         Cmd::Evals { runs, last } => each_run(&runs, |run| {
@@ -857,6 +861,7 @@ struct TheoryArgs {
     seed: u64,
     updates: usize,
     batch: usize,
+    repr_set: Vec<String>,
 }
 
 /// `goalspace theory`: a row per meta period and representation, the bound checked on each.
@@ -909,7 +914,16 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
             let f = if theory::REPRESENTATIONS.contains(&name.as_str()) {
                 theory::representation(name, &mdp, a.seed).map_err(usage)?
             } else {
-                theory::learned(reg, name, &mdp, c, a.updates, a.batch, a.seed)?
+                let settings = crate::bench::settings(
+                    reg,
+                    goalspace_core::registry::Kind::Representation,
+                    name,
+                    "--repr-set",
+                    &a.repr_set,
+                )
+                .map_err(usage)?;
+                let t = theory::Training { updates: a.updates, batch: a.batch, seed: a.seed };
+                theory::learned(reg, name, settings, &mdp, c, t)?
             };
             let goals = theory::goals_of(&f);
             let r = theory::Hierarchy { mdp: &mdp, c, gamma: a.gamma, f, goals, distance }

@@ -331,6 +331,15 @@ pub fn representation(name: &str, mdp: &Mdp, seed: u64) -> anyhow::Result<Vec<Ve
     })
 }
 
+/// How a registered learner is trained on the grid: `updates` batches of `batch` segments, and
+/// the seed of its initialisation and of the segments.
+#[derive(Clone, Copy, Debug)]
+pub struct Training {
+    pub updates: usize,
+    pub batch: usize,
+    pub seed: u64,
+}
+
 /// f of a registered learner (`norl`, `vae`, …), trained offline on the grid world through the
 /// learner contract: observations are the cell's (x, y) scaled to [−1, 1], actions the move as a
 /// 2-D vector, `updates` batches of `batch` segments of c uniform random moves from uniform
@@ -338,23 +347,18 @@ pub fn representation(name: &str, mdp: &Mdp, seed: u64) -> anyhow::Result<Vec<Ve
 pub fn learned(
     reg: &goalspace_core::Registry,
     name: &str,
+    settings: serde_json::Value,
     mdp: &Mdp,
     c: usize,
-    updates: usize,
-    batch: usize,
-    seed: u64,
+    t: Training,
 ) -> anyhow::Result<Vec<Vec<f64>>> {
     use goalspace_core::replay::SegmentBatch;
     use rand::Rng;
+    let Training { updates, batch, seed } = t;
     let spec = goalspace_core::EnvSpec::synthetic(2, 2);
     let agent = serde_json::json!({ "meta_period": c });
-    let mut learner = reg.build_representation(
-        name,
-        serde_json::json!({}),
-        &spec,
-        &agent,
-        &mut goalspace_core::rng_stream(seed, 1),
-    )?;
+    let mut learner =
+        reg.build_representation(name, settings, &spec, &agent, &mut goalspace_core::rng_stream(seed, 1))?;
     if learner.end_to_end().is_some() {
         bail!(
             "`{name}` learns only through the agent's meta critic, so it cannot be trained on the grid alone"
@@ -527,13 +531,39 @@ mod tests {
                 .check()
                 .unwrap()
         };
-        let before = check(learned(&reg, "norl", &mdp, 3, 0, 100, 0).unwrap());
-        let after = check(learned(&reg, "norl", &mdp, 3, 3000, 100, 0).unwrap());
+        let before = check(
+            learned(
+                &reg,
+                "norl",
+                serde_json::json!({}),
+                &mdp,
+                3,
+                Training { updates: 0, batch: 100, seed: 0 },
+            )
+            .unwrap(),
+        );
+        let after = check(
+            learned(
+                &reg,
+                "norl",
+                serde_json::json!({}),
+                &mdp,
+                3,
+                Training { updates: 3000, batch: 100, seed: 0 },
+            )
+            .unwrap(),
+        );
         let oracle = check(representation("xy", &mdp, 0).unwrap());
         assert!(before.subopt > 0.1 && before.eps_tv > 0.5, "{before:?}");
         assert!(after.subopt.abs() < 1e-9 && (after.eps_tv - oracle.eps_tv).abs() < 1e-9, "{after:?}");
         assert!(after.eps_kl < before.eps_kl - 1.0, "{} vs {}", after.eps_kl, before.eps_kl);
-        assert!(learned(&reg, "e2e", &mdp, 3, 1, 10, 0).err().unwrap().to_string().contains("meta critic"));
+        assert!(
+            learned(&reg, "e2e", serde_json::json!({}), &mdp, 3, Training { updates: 1, batch: 10, seed: 0 })
+                .err()
+                .unwrap()
+                .to_string()
+                .contains("meta critic")
+        );
     }
 
     #[test]

@@ -1483,6 +1483,12 @@ fn theory_checks_the_bound_on_a_grid_maze() {
     assert_eq!(o.status.code(), Some(2));
     let se = text(&o).1;
     assert!(se.contains("unknown representation `nosuch`") && se.contains("norl"), "{se}");
+    let o = bin()
+        .args(["theory", "--representation", "norl", "--updates", "1", "--repr-set", "nosuch=1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("unknown field `nosuch`, expected one of `variant`"), "{}", text(&o).1);
 }
 
 /// The transfer experiment (the paper's Appendix): f from a finished norl run, frozen, trains
