@@ -130,6 +130,9 @@ enum Cmd {
         /// A setting of the registered learners, key=value (repeatable), e.g. `variant=paper`.
         #[arg(long, value_name = "KEY=VALUE")]
         repr_set: Vec<String>,
+        /// One JSON object (the rows with V* and V^hier* per state) instead of the table.
+        #[arg(long)]
+        json: bool,
     },
     /// A run's evaluations: per step, the success rate and the median final distance at each
     /// evaluation goal (* marks the headline goal). Reads the run directory only.
@@ -619,9 +622,32 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Ok(())
             })
         }
-        Cmd::Theory { map, c, gamma, distance, kappa, representation, seed, updates, batch, repr_set } => {
-            let o =
-                TheoryArgs { map, c, gamma, distance, kappa, representation, seed, updates, batch, repr_set };
+        Cmd::Theory {
+            map,
+            c,
+            gamma,
+            distance,
+            kappa,
+            representation,
+            seed,
+            updates,
+            batch,
+            repr_set,
+            json,
+        } => {
+            let o = TheoryArgs {
+                map,
+                c,
+                gamma,
+                distance,
+                kappa,
+                representation,
+                seed,
+                updates,
+                batch,
+                repr_set,
+                json,
+            };
             theory_cmd(reg, o)
         }
         Cmd::Evals { runs, last } => each_run(&runs, |run| {
@@ -862,6 +888,7 @@ struct TheoryArgs {
     updates: usize,
     batch: usize,
     repr_set: Vec<String>,
+    json: bool,
 }
 
 /// `goalspace theory`: a row per meta period and representation, the bound checked on each.
@@ -898,17 +925,20 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
             learners.join(", ")
         )));
     }
-    println!(
-        "{label}: {} states, {} actions, R_max {}, γ = {}, D = {distance:?}; goals: every state's f(s)",
-        mdp.n,
-        mdp.m,
-        mdp.r_max(),
-        a.gamma
-    );
-    println!(
-        "{:<12} {:>3} {:>10} {:>8} {:>10} {:>12} {:>6} {:>8}",
-        "f", "c", "SubOpt", "ε (TV)", "C", "bound C·ε", "holds", "ε (KL)"
-    );
+    if !a.json {
+        println!(
+            "{label}: {} states, {} actions, R_max {}, γ = {}, D = {distance:?}; goals: every state's f(s)",
+            mdp.n,
+            mdp.m,
+            mdp.r_max(),
+            a.gamma
+        );
+        println!(
+            "{:<12} {:>3} {:>10} {:>8} {:>10} {:>12} {:>6} {:>8}",
+            "f", "c", "SubOpt", "ε (TV)", "C", "bound C·ε", "holds", "ε (KL)"
+        );
+    }
+    let mut rows = Vec::new();
     for &c in &a.c {
         for name in &names {
             let f = if theory::REPRESENTATIONS.contains(&name.as_str()) {
@@ -930,17 +960,34 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
                 .check()
                 .map_err(usage)?;
             let bound = r.c_const * r.eps_tv;
-            let holds = if r.subopt <= bound + 1e-9 { "yes" } else { "NO" };
+            let holds = r.subopt <= bound + 1e-9;
+            if a.json {
+                rows.push(serde_json::json!({
+                    "representation": name, "c": c, "subopt": r.subopt.max(0.0), "eps_tv": r.eps_tv,
+                    "c_const": r.c_const, "w_bar": r.w_bar, "bound": bound, "holds": holds, "eps_kl": r.eps_kl,
+                    "v_star": r.v_star, "v_hier": r.v_hier,
+                }));
+                continue;
+            }
             println!(
-                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>10.4} {bound:>12.4} {holds:>6} {:>8.4}",
+                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>10.4} {bound:>12.4} {:>6} {:>8.4}",
                 r.subopt.max(0.0),
                 r.eps_tv,
                 r.c_const,
+                if holds { "yes" } else { "NO" },
                 r.eps_kl
             );
         }
     }
-    println!("C = 2γ/(1−γ^c)·R_max·W̄, W̄ = Σ_k γ^(k−1) w_k (w_k = 1 for k < c, w_c = 1/(1−γ))");
+    if a.json {
+        let out = serde_json::json!({
+            "map": label, "states": mdp.n, "actions": mdp.m, "r_max": mdp.r_max(), "gamma": a.gamma,
+            "distance": format!("{distance:?}"), "xy": mdp.xy, "rows": rows,
+        });
+        println!("{}", serde_json::to_string_pretty(&out).map_err(anyhow::Error::from)?);
+    } else {
+        println!("C = 2γ/(1−γ^c)·R_max·W̄, W̄ = Σ_k γ^(k−1) w_k (w_k = 1 for k < c, w_c = 1/(1−γ))");
+    }
     Ok(())
 }
 

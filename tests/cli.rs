@@ -1474,6 +1474,19 @@ fn theory_checks_the_bound_on_a_grid_maze() {
     assert_eq!((xy1[2].as_str(), xy1[3].as_str(), xy1[4].as_str()), ("0.0000", "0.0000", "180.0000"), "{so}");
     assert_eq!((xy5[2].as_str(), xy5[6].as_str()), ("0.0000", "yes"), "{so}");
     assert_eq!((constant5[2].as_str(), constant5[6].as_str()), ("10.0000", "yes"), "{so}");
+    // --json: the same rows with V* and V^hier* per state.
+    let o = bin().args(["theory", "--json", "--c", "5", "--representation", "constant"]).output().unwrap();
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", text(&o).0));
+    let r = &v["rows"][0];
+    assert_eq!(
+        (v["states"].as_u64(), r["c"].as_u64(), r["holds"].as_bool()),
+        (Some(28), Some(5), Some(true))
+    );
+    assert!(
+        (r["subopt"].as_f64().unwrap() - 10.0).abs() < 1e-6 && r["v_hier"].as_array().unwrap().len() == 28,
+        "{v}"
+    );
     let d = tmp("theory");
     let map = write(&d, "bad.txt", "#####\n#G.x#\n#####\n");
     let o = bin().args(["theory", "--map"]).arg(&map).output().unwrap();
