@@ -133,6 +133,10 @@ enum Cmd {
         /// One JSON object (the rows with V* and V^hier* per state) instead of the table.
         #[arg(long)]
         json: bool,
+        /// Write DIR/<f>-c<c>.png per row: the optimal walk through the maze (left) and its
+        /// f(s) (right), black to yellow in time, as the paper's Figure 2 (2-D f only).
+        #[arg(long, value_name = "DIR")]
+        plot: Option<PathBuf>,
     },
     /// A run's evaluations: per step, the success rate and the median final distance at each
     /// evaluation goal (* marks the headline goal). Reads the run directory only.
@@ -634,6 +638,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             batch,
             repr_set,
             json,
+            plot,
         } => {
             let o = TheoryArgs {
                 map,
@@ -647,6 +652,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 batch,
                 repr_set,
                 json,
+                plot,
             };
             theory_cmd(reg, o)
         }
@@ -889,6 +895,7 @@ struct TheoryArgs {
     batch: usize,
     repr_set: Vec<String>,
     json: bool,
+    plot: Option<PathBuf>,
 }
 
 /// `goalspace theory`: a row per meta period and representation, the bound checked on each.
@@ -955,6 +962,23 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
                 let t = theory::Training { updates: a.updates, batch: a.batch, seed: a.seed };
                 theory::learned(reg, name, settings, &mdp, c, t)?
             };
+            if let Some(dir) = &a.plot {
+                std::fs::create_dir_all(dir).map_err(|e| usage(anyhow::anyhow!("{}: {e}", dir.display())))?;
+                let png = dir.join(format!("{name}-c{c}.png"));
+                if f[0].len() == 2 {
+                    let walk = mdp.optimal_path(a.gamma);
+                    let traj = crate::figure::Trajectory {
+                        xy: walk.iter().map(|&s| (mdp.xy[s].0 as f32, mdp.xy[s].1 as f32)).collect(),
+                        emb: walk.iter().map(|&s| (f[s][0] as f32, f[s][1] as f32)).collect(),
+                    };
+                    crate::figure::embedding_png(&png, None, &[traj])?;
+                    if !a.json {
+                        println!("wrote {}", png.display());
+                    }
+                } else {
+                    eprintln!("no plot of {name}: its f is {}-D", f[0].len());
+                }
+            }
             let goals = theory::goals_of(&f);
             let r = theory::Hierarchy { mdp: &mdp, c, gamma: a.gamma, f, goals, distance }
                 .check()

@@ -87,6 +87,27 @@ impl Mdp {
     }
 }
 
+impl Mdp {
+    /// The optimal path from the state farthest from the goal (lowest V*) until it reaches a goal
+    /// cell: the corridor walk of the paper's Figure 2.
+    pub fn optimal_path(&self, gamma: f64) -> Vec<usize> {
+        let v = self.optimal_values(gamma);
+        let mut s = (0..self.n).min_by(|a, b| v[*a].total_cmp(&v[*b])).unwrap_or(0);
+        let mut path = vec![s];
+        for _ in 0..self.n {
+            let q = |a: usize| self.reward[s * self.m + a] + gamma * v[self.next[s * self.m + a]];
+            let a = (0..self.m).max_by(|x, y| q(*x).total_cmp(&q(*y)).then(y.cmp(x))).unwrap_or(0);
+            let done = self.reward[s * self.m + a] > 0.0;
+            s = self.next[s * self.m + a];
+            path.push(s);
+            if done {
+                break;
+            }
+        }
+        path
+    }
+}
+
 /// D of the low-level objective.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Distance {
@@ -564,6 +585,21 @@ mod tests {
                 .to_string()
                 .contains("meta critic")
         );
+    }
+
+    /// The maze's corridor walk: from the closed end of the bottom corridor to the goal, one cell
+    /// a step.
+    #[test]
+    fn the_optimal_path_walks_the_corridor_to_the_goal() {
+        let mdp = Mdp::grid(MAZE).unwrap();
+        let path = mdp.optimal_path(0.9);
+        let (first, last) = (mdp.xy[path[0]], mdp.xy[*path.last().unwrap()]);
+        assert_eq!(last, (2.0, 7.0), "ends on the goal cell: {path:?}");
+        assert_eq!(first.0, 2.0, "starts at the bottom corridor's closed end: {first:?}");
+        for w in path.windows(2) {
+            let (a, b) = (mdp.xy[w[0]], mdp.xy[w[1]]);
+            assert_eq!((a.0 - b.0).abs() + (a.1 - b.1).abs(), 1.0, "one cell a step: {a:?} → {b:?}");
+        }
     }
 
     #[test]

@@ -1488,6 +1488,11 @@ fn theory_checks_the_bound_on_a_grid_maze() {
         "{v}"
     );
     let d = tmp("theory");
+    // --plot: the Figure 2 panel of the corridor walk per row.
+    let o = bin().args(["theory", "--representation", "xy", "--plot"]).arg(d.join("plots")).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let png = std::fs::read(d.join("plots/xy-c3.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && text(&o).0.contains("xy-c3.png"), "{}", text(&o).0);
     let map = write(&d, "bad.txt", "#####\n#G.x#\n#####\n");
     let o = bin().args(["theory", "--map"]).arg(&map).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
