@@ -100,44 +100,7 @@ enum Cmd {
     /// The paper's bound (§3) checked exactly on a small grid world: per representation, the
     /// hierarchy's sub-optimality (eq. 2), the theorem's ε (weighted TV) and its bound C·ε, and
     /// the KL claim's ε.
-    Theory {
-        /// A grid map file (`#` wall, `.` free, `G` goal); default: the ⊃ maze at one cell per block.
-        #[arg(long)]
-        map: Option<PathBuf>,
-        /// The meta period c, or several (`1,3,5`): a row per c and representation.
-        #[arg(long, value_delimiter = ',', default_value = "3")]
-        c: Vec<usize>,
-        #[arg(long, default_value_t = 0.9)]
-        gamma: f64,
-        /// `l2` or `huber` (with --kappa): D of the low-level objective.
-        #[arg(long, default_value = "l2")]
-        distance: String,
-        #[arg(long, default_value_t = 0.1)]
-        kappa: f64,
-        /// Representations to compare (default: all of xy, x_only, shuffled, random, constant).
-        #[arg(long, value_delimiter = ',')]
-        representation: Vec<String>,
-        /// Seed of the `shuffled` and `random` representations and of a learner's training.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// A registered learner (`--representation norl`) trains this many updates on random
-        /// c-step segments of the grid before it is scored.
-        #[arg(long, default_value_t = 2000)]
-        updates: usize,
-        /// Segments per update.
-        #[arg(long, default_value_t = 100)]
-        batch: usize,
-        /// A setting of the registered learners, key=value (repeatable), e.g. `variant=paper`.
-        #[arg(long, value_name = "KEY=VALUE")]
-        repr_set: Vec<String>,
-        /// One JSON object (the rows with V* and V^hier* per state) instead of the table.
-        #[arg(long)]
-        json: bool,
-        /// Write DIR/<f>-c<c>.png per row: the optimal walk through the maze (left) and its
-        /// f(s) (right), black to yellow in time, as the paper's Figure 2 (2-D f only).
-        #[arg(long, value_name = "DIR")]
-        plot: Option<PathBuf>,
-    },
+    Theory(TheoryArgs),
     /// A run's evaluations: per step, the success rate and the median final distance at each
     /// evaluation goal (* marks the headline goal). Reads the run directory only.
     Evals {
@@ -616,7 +579,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 )));
             }
             each_run(&runs, |run| {
-                let df = goalspace_analysis::windows::read_metrics(run)?;
+                let df = goalspace_analysis::read_run_table(run, "metrics")?;
                 let w = goalspace_analysis::windows::windows(&df, window, &columns)?;
                 print_windows(run, &w);
                 if let Some(stem) = &out {
@@ -626,36 +589,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Ok(())
             })
         }
-        Cmd::Theory {
-            map,
-            c,
-            gamma,
-            distance,
-            kappa,
-            representation,
-            seed,
-            updates,
-            batch,
-            repr_set,
-            json,
-            plot,
-        } => {
-            let o = TheoryArgs {
-                map,
-                c,
-                gamma,
-                distance,
-                kappa,
-                representation,
-                seed,
-                updates,
-                batch,
-                repr_set,
-                json,
-                plot,
-            };
-            theory_cmd(reg, o)
-        }
+        Cmd::Theory(o) => theory_cmd(reg, o),
         Cmd::Evals { runs, last } => each_run(&runs, |run| {
             let df = goalspace_analysis::read_run_table(run, "eval")?;
             let summary = goalspace_analysis::eval_summary(&df)
@@ -883,18 +817,43 @@ fn each_run(runs: &[PathBuf], mut each: impl FnMut(&std::path::Path) -> anyhow::
     Ok(())
 }
 
+#[derive(clap::Args)]
 struct TheoryArgs {
+    /// A grid map file (`#` wall, `.` free, `G` goal); default: the ⊃ maze at 2 × 2 cells per block.
+    #[arg(long)]
     map: Option<PathBuf>,
+    /// The meta period c, or several (`1,3,5`): a row per c and representation.
+    #[arg(long, value_delimiter = ',', default_value = "3")]
     c: Vec<usize>,
+    #[arg(long, default_value_t = 0.9)]
     gamma: f64,
+    /// `l2` or `huber` (with --kappa): D of the low-level objective.
+    #[arg(long, default_value = "l2")]
     distance: String,
+    #[arg(long, default_value_t = 0.1)]
     kappa: f64,
+    /// Representations to compare (default: all of xy, x_only, shuffled, random, constant).
+    #[arg(long, value_delimiter = ',')]
     representation: Vec<String>,
+    /// Seed of the `shuffled` and `random` representations and of a learner's training.
+    #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// A registered learner (`--representation norl`) trains this many updates on random
+    /// c-step segments of the grid before it is scored.
+    #[arg(long, default_value_t = 2000)]
     updates: usize,
+    /// Segments per update.
+    #[arg(long, default_value_t = 100)]
     batch: usize,
+    /// A setting of the registered learners, key=value (repeatable), e.g. `variant=paper`.
+    #[arg(long, value_name = "KEY=VALUE")]
     repr_set: Vec<String>,
+    /// One JSON object (the rows with V* and V^hier* per state) instead of the table.
+    #[arg(long)]
     json: bool,
+    /// Write DIR/<f>-c<c>.png per row: the optimal walk through the maze (left) and its
+    /// f(s) (right), black to yellow in time, as the paper's Figure 2 (2-D f only).
+    #[arg(long, value_name = "DIR")]
     plot: Option<PathBuf>,
 }
 

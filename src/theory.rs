@@ -67,23 +67,13 @@ impl Mdp {
         self.reward.iter().fold(0.0, |a, r| a.max(r.abs()))
     }
 
-    /// V* by value iteration, to a sup-norm change below 1e-12.
+    /// V* by value iteration.
     pub fn optimal_values(&self, gamma: f64) -> Vec<f64> {
-        let mut v = vec![0.0; self.n];
-        loop {
-            let nv: Vec<f64> = (0..self.n)
-                .map(|s| {
-                    (0..self.m)
-                        .map(|a| self.reward[s * self.m + a] + gamma * v[self.next[s * self.m + a]])
-                        .fold(f64::NEG_INFINITY, f64::max)
-                })
-                .collect();
-            let change = nv.iter().zip(&v).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
-            v = nv;
-            if change < 1e-12 {
-                return v;
-            }
-        }
+        value_iteration(self.n, |s, v| {
+            (0..self.m)
+                .map(|a| self.reward[s * self.m + a] + gamma * v[self.next[s * self.m + a]])
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
     }
 }
 
@@ -105,6 +95,20 @@ impl Mdp {
             }
         }
         path
+    }
+}
+
+/// The fixed point of a γ-contraction `backup(s, v)` over n states, from v = 0 until the
+/// sup-norm change is below 1e-12 (V* and the high level's V^hier*).
+fn value_iteration(n: usize, backup: impl Fn(usize, &[f64]) -> f64) -> Vec<f64> {
+    let mut v = vec![0.0; n];
+    loop {
+        let nv: Vec<f64> = (0..n).map(|s| backup(s, &v)).collect();
+        let change = nv.iter().zip(&v).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        v = nv;
+        if change < 1e-12 {
+            return v;
+        }
     }
 }
 
@@ -254,24 +258,14 @@ impl Hierarchy<'_> {
         }
         // V^hier*: value iteration of the high level over goals, discount γ^c per decision.
         let gc = gamma.powi(c as i32);
-        let mut v = vec![0.0; n];
-        loop {
-            let nv: Vec<f64> = (0..n)
-                .map(|s| {
-                    (0..ng)
-                        .map(|g| {
-                            let (states, r) = &psi[s * ng + g];
-                            r + gc * v[states[c - 1]]
-                        })
-                        .fold(f64::NEG_INFINITY, f64::max)
+        let v = value_iteration(n, |s, v| {
+            (0..ng)
+                .map(|g| {
+                    let (states, r) = &psi[s * ng + g];
+                    r + gc * v[states[c - 1]]
                 })
-                .collect();
-            let change = nv.iter().zip(&v).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
-            v = nv;
-            if change < 1e-12 {
-                break;
-            }
-        }
+                .fold(f64::NEG_INFINITY, f64::max)
+        });
         let subopt = v_star.iter().zip(&v).fold(f64::NEG_INFINITY, |a, (x, y)| a.max(x - y));
         // ε: over every state and action sequence, the best goal's weighted mismatch (TV of two
         // point masses is 0 or 1) and weighted KL(δ ‖ K(·|s, g)), K ∝ exp(−D(f(s′), g)).

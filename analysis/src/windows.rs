@@ -5,7 +5,6 @@
 //! goal at the end of training episodes.
 
 use polars::prelude::*;
-use std::path::Path;
 
 /// Derived: the low level's progress toward its subgoal over a meta period, initial − final
 /// distance in goal-space units (positive: it moves toward the goals it is given).
@@ -30,12 +29,6 @@ pub struct Windows {
     pub window: u64,
     pub columns: Vec<String>,
     pub rows: Vec<(u64, usize, Vec<Option<f64>>)>,
-}
-
-/// A run's metrics table: `metrics.parquet`, else `metrics.csv` (the campaign's evidence keeps the
-/// CSV only).
-pub fn read_metrics(run: &Path) -> anyhow::Result<DataFrame> {
-    crate::read_run_table(run, "metrics")
 }
 
 /// A numeric column as f64, NaN and unparsable cells as `None`.
