@@ -1,7 +1,8 @@
 #!/bin/bash
 # The campaign's progress into the repository, run before a session ends: each run's
 # config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, the
-# representation's fidelity at its checkpoint (repr_score.csv), then `goalspace analyze --partial`
+# representation's fidelity at its checkpoint (repr_score.csv) with its embedding (embedding.png,
+# the paper's Figure 2 panel at that checkpoint), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
 # figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
 # so copying while they train reads whole files.
@@ -29,13 +30,20 @@ score_repr() {
   step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
   [ -f "$f" ] || echo "step,run_started,states,affine_r2,geodesic_spearman,pairs" > "$f"
   if grep -q "^$step,$(first_start "$run")," "$f"; then return 0; fi
-  if ! s=$("$G" repr score "$run" 2>&1); then
+  if ! s=$("$G" repr score "$run" --plot "$out/embedding.tmp.png" 2>&1); then
+    rm -f "$out/embedding.tmp.png"
     echo "repr score of $run failed, not recorded: $(echo "$s" | tail -n 1)"
     return 0
   fi
   after=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
   # The run wrote a newer checkpoint while it was scored: the score's step is not known.
-  [ "$after" = "$step" ] || { echo "repr score of $run: checkpoint moved on ($step → $after), not recorded"; return 0; }
+  if [ "$after" != "$step" ] || ! echo "$s" | grep -qx "step $step"; then
+    echo "repr score of $run: checkpoint moved on ($step → $after), not recorded"
+    rm -f "$out/embedding.tmp.png"
+    return 0
+  fi
+  # Figure 2's panel of the scored checkpoint: the first deterministic episode per goal.
+  mv "$out/embedding.tmp.png" "$out/embedding.png"
   echo "$s" | awk -v step="$step" -v started="$(first_start "$run")" '
     $1 == "states" { n = $2 } $1 == "affine_r2" { r2 = $2 }
     $1 == "geodesic_spearman" { rho = $2; pairs = ($3 ~ /^\(/) ? substr($3, 2) : "" }

@@ -376,6 +376,10 @@ enum ReprCmd {
         pairs: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Also draw the first episode of each evaluation goal as the paper's Figure 2 panel
+        /// (x,y over the maze beside f(s)'s first two dims, black → yellow in time) to this PNG.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
     },
 }
 
@@ -482,13 +486,20 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
         }
         Cmd::Repr(ReprCmd::Fit(args)) => repr_fit(reg, args),
-        Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed }) => {
-            let s = repr_cmd::score(reg, &run, episodes, pairs, seed)?;
+        Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed, plot }) => {
+            let s = repr_cmd::score(reg, &run, episodes, pairs, seed, plot.as_deref())?;
+            println!("step {}", s.step);
             println!("states {}", s.states);
             println!("affine_r2 {:.4}", s.affine_r2);
             match s.geodesic_spearman {
                 Some(r) => println!("geodesic_spearman {r:.4} ({} pairs)", s.pairs),
                 None => println!("geodesic_spearman - (the env has no maze map)"),
+            }
+            if let Some(png) = &plot {
+                println!(
+                    "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",
+                    png.display()
+                );
             }
             Ok(())
         }

@@ -9,6 +9,8 @@ use rand::Rng as _;
 use std::path::Path;
 
 pub struct Score {
+    /// The step of the checkpoint scored.
+    pub step: u64,
     pub states: usize,
     pub affine_r2: f64,
     pub geodesic_spearman: Option<f64>,
@@ -16,9 +18,20 @@ pub struct Score {
 }
 
 /// Roll out the run's deterministic policies from its checkpoint (`episodes` per evaluation
-/// goal), embed every state, and score the embedding.
-pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u64) -> anyhow::Result<Score> {
-    let (_, mut p) = crate::runner::open_run(reg, run)?;
+/// goal), embed every state, and score the embedding. With `plot`, also draw the first episode
+/// of each goal as the paper's Figure 2 panel (x,y over the maze beside f(s)'s first two dims).
+pub fn score(
+    reg: &Registry,
+    run: &Path,
+    episodes: usize,
+    pairs: usize,
+    seed: u64,
+    plot: Option<&Path>,
+) -> anyhow::Result<Score> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1 (2 or more to hold states out)");
+    }
+    let (_, mut p, step) = crate::runner::open_run_at(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let gd = p.repr.goal_dim();
     let mut rng = rng_stream(seed, 77);
@@ -37,7 +50,25 @@ pub fn score(reg: &Registry, run: &Path, episodes: usize, pairs: usize, seed: u6
     let mut emb = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut emb);
     let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
+    if let Some(path) = plot {
+        let [ix, iy] = spec.obs.xy;
+        let od = spec.obs_dim();
+        let trajs: Vec<_> = (0..spec.task.eval_goals.len())
+            .map(|g| {
+                let rows: Vec<usize> = (0..n).filter(|&i| episode_of[i] == g * episodes).collect();
+                crate::figure::Trajectory {
+                    xy: rows.iter().map(|&i| (states[i * od + ix], states[i * od + iy])).collect(),
+                    emb: rows
+                        .iter()
+                        .map(|&i| (emb[i * gd], if gd > 1 { emb[i * gd + 1] } else { 0.0 }))
+                        .collect(),
+                }
+            })
+            .collect();
+        crate::figure::embedding_png(path, spec.map.as_ref(), &trajs)?;
+    }
     Ok(Score {
+        step,
         states: n,
         affine_r2: r2,
         geodesic_spearman: geodesic.map(|x| x.0),

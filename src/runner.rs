@@ -586,6 +586,11 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
 /// A finished or interrupted run, rebuilt from its `config.toml` with its last checkpoint loaded
 /// (for `repr score`, `repr fit --from`, `perturb`, `render --from`).
 pub fn open_run(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugins)> {
+    open_run_at(reg, run).map(|(cfg, p, _)| (cfg, p))
+}
+
+/// `open_run`, with the step of the checkpoint it loaded.
+pub fn open_run_at(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugins, u64)> {
     let cfg_path = run.join("config.toml");
     if !cfg_path.exists() {
         bail!("{} is not a run directory (no config.toml)", run.display());
@@ -594,8 +599,9 @@ pub fn open_run(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugin
         .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
     let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
     let mut p = build(reg, &cfg)?;
-    load_checkpoint(run, &mut p).with_context(|| format!("loading the checkpoint of {}", run.display()))?;
-    Ok((cfg, p))
+    let progress = load_checkpoint(run, &mut p)
+        .with_context(|| format!("loading the checkpoint of {}", run.display()))?;
+    Ok((cfg, p, progress.step))
 }
 
 /// A run's saved config.toml resolved again through the registry: settings added to goalspace

@@ -543,12 +543,21 @@ fn repr_score_reads_a_finished_run() {
     let o = bin()
         .args(["repr", "score"])
         .arg(run_dir(&d))
-        .args(["--episodes", "2", "--pairs", "300"])
+        .args(["--episodes", "2", "--pairs", "300", "--plot"])
+        .arg(d.join("score.png"))
         .output()
         .unwrap();
     let (out, err) = text(&o);
     assert!(o.status.success(), "{err}");
     let get = |k: &str| score_value(&out, k);
+    // It says which checkpoint it scored, and draws that checkpoint's Figure 2 panel.
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir(&d).join("checkpoint/meta.json")).unwrap()).unwrap();
+    assert_eq!(get("step ") as u64, meta["step"].as_u64().unwrap(), "{out}");
+    let png = std::fs::read(d.join("score.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert!(png.len() > 2000, "a real picture, {} bytes", png.len());
+    assert!(out.contains("score.png"), "{out}");
     // xy is the position itself: the affine fit is exact, and its distances follow the maze's
     // shortest paths (0.59 here, on the few cells two short episodes visit).
     assert!(get("affine_r2 ") > 0.999, "{out}");
