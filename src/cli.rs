@@ -808,9 +808,14 @@ fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_
 fn each_run(runs: &[PathBuf], mut each: impl FnMut(&std::path::Path) -> anyhow::Result<()>) -> Done {
     let (mut failed, mut shown) = (0, 0);
     for run in runs {
-        // A file (a run's `.lock` beside its directory) is no run: said, not counted as a failure.
+        // A file is no run: said, not counted as a failure; a run's own lock file (`seed-0.lock`
+        // beside `seed-0/`, which a glob also matches) is passed over in silence.
         if run.exists() && !run.is_dir() {
-            eprintln!("skipped {}: not a run directory", run.display());
+            let is_lock_of_a_run =
+                run.extension().is_some_and(|e| e == "lock") && run.with_extension("").is_dir();
+            if !is_lock_of_a_run {
+                eprintln!("skipped {}: not a run directory", run.display());
+            }
             continue;
         }
         if shown > 0 {

@@ -1451,11 +1451,16 @@ fn metrics_averages_a_runs_logs_per_window() {
     );
     let o = bin().arg("evals").arg(d.join("nowhere")).output().unwrap();
     assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
-    // A glob over run directories also matches their lock files: skipped, not failed.
+    // A glob over run directories also matches their lock files: passed over in silence; any
+    // other file is skipped with a word, neither fails.
     let lock = rd.with_extension("lock");
     assert!(lock.is_file());
     let o = bin().arg("evals").arg(&rd).arg(&lock).output().unwrap();
-    assert!(o.status.success() && text(&o).1.contains("not a run directory"), "{}", text(&o).1);
+    assert!(o.status.success() && !text(&o).1.contains("not a run directory"), "{}", text(&o).1);
+    let other = d.join("notes.txt");
+    std::fs::write(&other, "x").unwrap();
+    let o = bin().arg("evals").arg(&rd).arg(&other).output().unwrap();
+    assert!(o.status.success() && text(&o).1.contains("notes.txt: not a run directory"), "{}", text(&o).1);
     let o = bin().arg("evals").arg(&rd).arg(d.join("nowhere")).output().unwrap();
     let (so, se) = text(&o);
     assert_eq!(o.status.code(), Some(2), "{se}");
