@@ -13,6 +13,7 @@
 //! f(s) = μ(s).
 
 use crate::vae::{Stats, encode_mean, gaussian_nll};
+use crate::{non_negative, positive, shape};
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
@@ -72,29 +73,20 @@ impl Default for E2cConfig {
 
 impl PluginConfig for E2cConfig {
     fn validate(&self) -> Vec<(String, String)> {
-        let mut p = Vec::new();
-        for (k, v) in
-            [("goal_range", self.goal_range), ("lr", self.lr), ("meta_explore_std", self.meta_explore_std)]
-        {
-            if !(v.is_finite() && v > 0.0) {
-                p.push((k.to_string(), format!("must be > 0, got {v}")));
-            }
-        }
-        for (k, v) in [
+        let mut p = positive(&[
+            ("goal_range", self.goal_range),
+            ("lr", self.lr),
+            ("meta_explore_std", self.meta_explore_std),
+        ]);
+        p.extend(non_negative(&[
             ("reconstruction_weight", self.reconstruction_weight),
             ("prior_weight", self.prior_weight),
             ("transition_weight", self.transition_weight),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                p.push((k.to_string(), format!("must be ≥ 0, got {v}")));
-            }
-        }
-        if self.goal_dim == 0 {
-            p.push(("goal_dim".into(), "must be ≥ 1".into()));
-        }
-        if self.hidden.contains(&0) || self.transition_hidden.contains(&0) {
-            p.push(("hidden".into(), "layer widths must be ≥ 1".into()));
-        }
+        ]));
+        p.extend(shape(
+            self.goal_dim,
+            &[("hidden", &self.hidden), ("transition_hidden", &self.transition_hidden)],
+        ));
         p
     }
 }

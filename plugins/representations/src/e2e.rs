@@ -7,6 +7,7 @@
 //! for every learner. f has no loss of its own, so `update` (the per-step representation
 //! update) does nothing.
 
+use crate::{positive, shape};
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::{
     AgentHints, BoxSpace, EndToEnd, EnvSpec, Error, MetricSink, PluginConfig, RepresentationLearner, Result,
@@ -51,20 +52,12 @@ impl Default for E2eConfig {
 
 impl PluginConfig for E2eConfig {
     fn validate(&self) -> Vec<(String, String)> {
-        let mut p = Vec::new();
-        for (k, v) in
-            [("goal_range", self.goal_range), ("lr", self.lr), ("meta_explore_std", self.meta_explore_std)]
-        {
-            if !(v.is_finite() && v > 0.0) {
-                p.push((k.to_string(), format!("must be > 0, got {v}")));
-            }
-        }
-        if self.goal_dim == 0 {
-            p.push(("goal_dim".into(), "must be ≥ 1".into()));
-        }
-        if self.hidden.contains(&0) {
-            p.push(("hidden".into(), "layer widths must be ≥ 1".into()));
-        }
+        let mut p = positive(&[
+            ("goal_range", self.goal_range),
+            ("lr", self.lr),
+            ("meta_explore_std", self.meta_explore_std),
+        ]);
+        p.extend(shape(self.goal_dim, &[("hidden", &self.hidden)]));
         p
     }
 }

@@ -1,6 +1,7 @@
 //! Fixed representations: f picks observation dims (reference §3.1 hiro_xy / hiro_orig) or takes
 //! the whole observation (the paper's "Whole obs" baseline).
 
+use crate::positive;
 use goalspace_core::{AgentHints, BoxSpace, EnvSpec, Error, PluginConfig, RepresentationLearner, Result};
 use serde::{Deserialize, Serialize};
 
@@ -156,13 +157,6 @@ pub fn whole_obs(cfg: WholeObsConfig, env: &EnvSpec) -> Result<Subset> {
         BoxSpace::from_half_ranges(&half),
         AgentHints { meta_explore_std: cfg.meta_explore_std, low_zero_xy: false },
     )
-}
-
-fn positive(vals: &[(&str, f32)]) -> Vec<(String, String)> {
-    vals.iter()
-        .filter(|(_, v)| v.is_nan() || *v <= 0.0)
-        .map(|(k, v)| (k.to_string(), format!("must be > 0, got {v}")))
-        .collect()
 }
 
 #[cfg(test)]

@@ -25,6 +25,37 @@ pub enum Backend {
     Dfdx,
 }
 
+/// A problem per setting that is not finite and > 0.
+pub(crate) fn positive(vals: &[(&str, f32)]) -> Vec<(String, String)> {
+    vals.iter()
+        .filter(|(_, v)| !(v.is_finite() && *v > 0.0))
+        .map(|(k, v)| (k.to_string(), format!("must be > 0, got {v}")))
+        .collect()
+}
+
+/// A problem per setting that is not finite and ≥ 0.
+pub(crate) fn non_negative(vals: &[(&str, f32)]) -> Vec<(String, String)> {
+    vals.iter()
+        .filter(|(_, v)| !(v.is_finite() && *v >= 0.0))
+        .map(|(k, v)| (k.to_string(), format!("must be ≥ 0, got {v}")))
+        .collect()
+}
+
+/// The shape checks every network learner makes: a goal space of at least one dim, and no
+/// hidden layer of width 0 in any of its networks.
+pub(crate) fn shape(goal_dim: usize, hidden: &[(&str, &[usize])]) -> Vec<(String, String)> {
+    let mut p = Vec::new();
+    if goal_dim == 0 {
+        p.push(("goal_dim".into(), "must be ≥ 1".into()));
+    }
+    for (k, h) in hidden {
+        if h.contains(&0) {
+            p.push((k.to_string(), format!("layer widths must be ≥ 1, got {h:?}")));
+        }
+    }
+    p
+}
+
 /// Register every learner of this crate.
 pub fn register(r: &mut Registry) {
     r.add_representation::<fixed::XyConfig>(
@@ -99,4 +130,29 @@ pub fn register(r: &mut Registry) {
         "The whole observation (less time) as the goal space",
         |c, ctx| Ok(Box::new(fixed::whole_obs(c, ctx.env)?)),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn setting_checks_name_each_bad_value() {
+        let p = positive(&[
+            ("lr", 0.0),
+            ("goal_range", f32::INFINITY),
+            ("meta_explore_std", 1.0),
+            ("x", f32::NAN),
+        ]);
+        let keys: Vec<&str> = p.iter().map(|(k, _)| k.as_str()).collect();
+        assert_eq!(keys, ["lr", "goal_range", "x"]);
+        assert_eq!(p[0].1, "must be > 0, got 0");
+        let n = non_negative(&[("beta", 0.0), ("prior_weight", -1.0)]);
+        assert_eq!(n, [("prior_weight".to_string(), "must be ≥ 0, got -1".to_string())]);
+        assert!(shape(2, &[("hidden", &[300, 300]), ("transition_hidden", &[])]).is_empty());
+        let s = shape(0, &[("hidden", &[300]), ("transition_hidden", &[0])]);
+        assert_eq!(s.len(), 2);
+        assert_eq!(s[0].0, "goal_dim");
+        assert_eq!(s[1], ("transition_hidden".to_string(), "layer widths must be ≥ 1, got [0]".to_string()));
+    }
 }

@@ -9,6 +9,7 @@
 //! Σ_i m_i·½[(x̂_i − x_i)² e^(−v_i) + v_i] + β·KL(N(μ, σ²) ‖ N(0, I)), m the visible dims (the
 //! env's mask, time dropped). β = 1 is the plain VAE (`vae`), `beta_vae` defaults to β = 4.
 
+use crate::{non_negative, positive, shape};
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
 use goalspace_core::{
@@ -79,23 +80,13 @@ impl<B: BetaDefault> Default for VaeConfig<B> {
 
 impl<B: BetaDefault> PluginConfig for VaeConfig<B> {
     fn validate(&self) -> Vec<(String, String)> {
-        let mut p = Vec::new();
-        for (k, v) in
-            [("goal_range", self.goal_range), ("lr", self.lr), ("meta_explore_std", self.meta_explore_std)]
-        {
-            if !(v.is_finite() && v > 0.0) {
-                p.push((k.to_string(), format!("must be > 0, got {v}")));
-            }
-        }
-        if !(self.beta.is_finite() && self.beta >= 0.0) {
-            p.push(("beta".into(), format!("must be ≥ 0, got {}", self.beta)));
-        }
-        if self.goal_dim == 0 {
-            p.push(("goal_dim".into(), "must be ≥ 1".into()));
-        }
-        if self.hidden.contains(&0) {
-            p.push(("hidden".into(), "layer widths must be ≥ 1".into()));
-        }
+        let mut p = positive(&[
+            ("goal_range", self.goal_range),
+            ("lr", self.lr),
+            ("meta_explore_std", self.meta_explore_std),
+        ]);
+        p.extend(non_negative(&[("beta", self.beta)]));
+        p.extend(shape(self.goal_dim, &[("hidden", &self.hidden)]));
         p
     }
 }
