@@ -10,7 +10,7 @@
 
 pub use crate::Backend;
 use crate::norl::{
-    PredictorConfig, backward_pair, distance, draw_horizon, forward_pair, horizon_cdf, horizon_probs,
+    PredictorConfig, backward_pair, distance, draw_horizon, forward_psi, horizon_cdf, horizon_probs,
     predictor_nets, step_pair,
 };
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
@@ -162,8 +162,7 @@ impl Cpc {
     /// `grads` (zeroed first).
     #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, targets and scores
     fn loss_and_grads(&mut self, batch: &SegmentBatch) -> CpcLoss {
-        let (b, od, ad, gd, c) =
-            (batch.len, self.od, self.ad, self.cfg.predictor.goal_dim, self.cfg.meta_period);
+        let (b, od, gd, c) = (batch.len, self.od, self.cfg.predictor.goal_dim, self.cfg.meta_period);
         let (tau, kappa) = (self.cfg.predictor.tau, self.cfg.predictor.kappa);
         let dot = self.cfg.energy == Energy::Dot;
         // f on [starts; targets].
@@ -172,22 +171,16 @@ impl Cpc {
         for i in 0..b {
             self.f_in.extend_from_slice(batch.state_at(i, self.horizon[i]));
         }
-        self.phi_in.clear();
-        for i in 0..b {
-            self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
-            self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
-        }
-        forward_pair(
+        forward_psi(
             self.cfg.predictor.parallel,
             (&mut self.st.f, &mut self.st.phi),
+            batch,
             (&self.f_in, 2 * b),
-            (&self.phi_in, b),
+            &mut self.phi_in,
+            &mut self.psi,
         );
         self.fo.clear();
         self.fo.extend_from_slice(self.st.f.output());
-        let po = self.st.phi.output();
-        self.psi.clear();
-        self.psi.extend(self.fo[..b * gd].iter().zip(po).map(|(a, p)| a + p));
         let tg = &self.fo[b * gd..];
         // The prediction each target is scored against: ψ_b itself, or W_k ψ_b + c_k.
         self.pred.clear();

@@ -299,6 +299,31 @@ pub(crate) fn forward_pair(
     );
 }
 
+/// Eq. 6's prediction ψ = f(s_t) + φ(s_t, a_t … a_{t+c−1}) over a segment batch (shared by norl
+/// and cpc): φ's input [actions, s_t] per segment into `phi_in`, f forward on `f_in` (`f_rows`
+/// rows, the batch's s_t first) beside φ on it, and ψ into `psi`. Both networks keep their
+/// caches for `backward_pair`; f's output is every row of `f_in`.
+pub(crate) fn forward_psi(
+    parallel: bool,
+    nets: (&mut Mlp, &mut Mlp),
+    seg: &SegmentBatch,
+    f_in: (&[f32], usize),
+    phi_in: &mut Vec<f32>,
+    psi: &mut Vec<f32>,
+) {
+    let (b, od, ad, c) = (seg.len, seg.obs_dim, seg.action_dim, seg.meta_period);
+    phi_in.clear();
+    for i in 0..b {
+        phi_in.extend_from_slice(&seg.actions[i * c * ad..(i + 1) * c * ad]);
+        phi_in.extend_from_slice(&seg.start[i * od..(i + 1) * od]);
+    }
+    let (f, phi) = nets;
+    forward_pair(parallel, (&mut *f, &mut *phi), f_in, (phi_in, b));
+    let gd = phi.spec.output;
+    psi.clear();
+    psi.extend(f.output()[..b * gd].iter().zip(phi.output()).map(|(a, p)| a + p));
+}
+
 /// f's and φ's parameter gradients (zeroed first) from ∂loss/∂output through their last forward
 /// passes, side by side when `parallel`.
 pub(crate) fn backward_pair(parallel: bool, nets: (&mut Mlp, &mut Mlp), d_f: &[f32], d_phi: &[f32]) {
@@ -473,8 +498,7 @@ impl Norl {
     /// Returns (loss, close, far).
     #[allow(clippy::needless_range_loop)] // index arithmetic across ψ, targets and negatives
     fn loss(&mut self, batch: &SegmentBatch) -> (f32, f32, f32) {
-        let (b, od, ad, gd, c) =
-            (batch.len, self.obs_dim, self.action_dim, self.cfg.predictor.goal_dim, self.cfg.meta_period);
+        let (b, od, gd, c) = (batch.len, self.obs_dim, self.cfg.predictor.goal_dim, self.cfg.meta_period);
         let (tau, kappa) = (self.cfg.predictor.tau, self.cfg.predictor.kappa);
         let t = if self.weighted { c } else { 1 };
         // f rows: starts 0..B, element i's k-th target (k = 0..T) at B + i·T + k.
@@ -508,23 +532,15 @@ impl Norl {
             }
         }
         let rows = self.f_in.len() / od;
-        // φ on [actions, s_start]; ψ = f(s_start) + φ.
-        self.phi_in.clear();
-        for i in 0..b {
-            self.phi_in.extend_from_slice(&batch.actions[i * c * ad..(i + 1) * c * ad]);
-            self.phi_in.extend_from_slice(&batch.start[i * od..(i + 1) * od]);
-        }
-        forward_pair(
+        forward_psi(
             self.cfg.predictor.parallel,
             (&mut self.st.f, &mut self.st.phi),
+            batch,
             (&self.f_in, rows),
-            (&self.phi_in, b),
+            &mut self.phi_in,
+            &mut self.psi,
         );
-        let (fo, po) = (self.st.f.output(), self.st.phi.output());
-        self.psi.clear();
-        for i in 0..b * gd {
-            self.psi.push(fo[i] + po[i]);
-        }
+        let fo = self.st.f.output();
         // e2: every f row.
         self.e2.clear();
         self.e2.extend_from_slice(&fo[..rows * gd]);
@@ -644,8 +660,7 @@ impl Norl {
     /// partition (the memory as it stands, or the batch's other s_{t+k}), w_k = 1 for k < c and
     /// tail_weight at k = c.
     pub fn eq18_rewards(&mut self, seg: &SegmentBatch, k: &[usize], out: &mut [f32]) {
-        let (b, od, ad, gd, c) =
-            (seg.len, self.obs_dim, self.action_dim, self.cfg.predictor.goal_dim, self.cfg.meta_period);
+        let (b, od, gd, c) = (seg.len, self.obs_dim, self.cfg.predictor.goal_dim, self.cfg.meta_period);
         let (tau, kappa) = (self.cfg.predictor.tau, self.cfg.predictor.kappa);
         self.f_in.clear();
         self.f_in.extend_from_slice(&seg.start[..b * od]);
@@ -653,22 +668,16 @@ impl Norl {
             self.f_in.extend_from_slice(seg.state_at(i, ki));
         }
         // Scratch, no per-step allocation: e2 = [f(s_t); f(s_{t+k})], psi = ψ.
-        self.phi_in.clear();
-        for i in 0..b {
-            self.phi_in.extend_from_slice(&seg.actions[i * c * ad..(i + 1) * c * ad]);
-            self.phi_in.extend_from_slice(&seg.start[i * od..(i + 1) * od]);
-        }
-        forward_pair(
+        forward_psi(
             self.cfg.predictor.parallel,
             (&mut self.st.f, &mut self.st.phi),
+            seg,
             (&self.f_in, 2 * b),
-            (&self.phi_in, b),
+            &mut self.phi_in,
+            &mut self.psi,
         );
         self.e2.clear();
         self.e2.extend_from_slice(self.st.f.output());
-        let po = self.st.phi.output();
-        self.psi.clear();
-        self.psi.extend(self.e2[..b * gd].iter().zip(po).map(|(a, p)| a + p));
         let (f_t, f_k) = self.e2.split_at(b * gd);
         self.zbuf.resize(gd, 0.0);
         self.gbuf.resize(gd, 0.0);
