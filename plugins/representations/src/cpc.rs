@@ -10,8 +10,8 @@
 
 pub use crate::Backend;
 use crate::norl::{
-    PredictorConfig, backward_pair, distance, draw_horizon, forward_psi, horizon_cdf, horizon_probs,
-    predictor_nets, step_pair,
+    PredictorConfig, backward_pair, check_segments, distance, draw_horizon, forward_psi, horizon_cdf,
+    horizon_probs, predictor_nets, step_pair,
 };
 use goalspace_core::nn::{Adam, Mlp, MlpSpec};
 use goalspace_core::replay::SegmentBatch;
@@ -302,13 +302,7 @@ impl RepresentationLearner for Cpc {
         true
     }
     fn update(&mut self, segments: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
-        if segments.meta_period != self.cfg.meta_period || segments.action_dim != self.ad {
-            return Err(Error::Dimension {
-                what: "segments given to cpc (meta period × action dim)".into(),
-                got: segments.meta_period * segments.action_dim,
-                expected: self.cfg.meta_period * self.ad,
-            });
-        }
+        check_segments("cpc", segments, self.cfg.meta_period, self.ad)?;
         self.draw_horizons(segments.len, rng);
         let l = self.loss_and_grads(segments);
         if !l.loss.is_finite() {

@@ -299,6 +299,18 @@ pub(crate) fn forward_pair(
     );
 }
 
+/// The segments a learner of c-step segments is given have its meta period and action dim.
+pub(crate) fn check_segments(learner: &str, seg: &SegmentBatch, c: usize, ad: usize) -> Result<()> {
+    if seg.meta_period != c || seg.action_dim != ad {
+        return Err(Error::Dimension {
+            what: format!("segments given to {learner} (meta period × action dim)"),
+            got: seg.meta_period * seg.action_dim,
+            expected: c * ad,
+        });
+    }
+    Ok(())
+}
+
 /// Eq. 6's prediction ψ = f(s_t) + φ(s_t, a_t … a_{t+c−1}) over a segment batch (shared by norl
 /// and cpc): φ's input [actions, s_t] per segment into `phi_in`, f forward on `f_in` (`f_rows`
 /// rows, the batch's s_t first) beside φ on it, and ψ into `psi`. Both networks keep their
@@ -778,13 +790,7 @@ impl RepresentationLearner for Norl {
         if self.low_reward == LowReward::Paper { Some(self) } else { None }
     }
     fn update(&mut self, segments: &SegmentBatch, rng: &mut Rng, metrics: &mut dyn MetricSink) -> Result<()> {
-        if segments.meta_period != self.cfg.meta_period || segments.action_dim != self.action_dim {
-            return Err(Error::Dimension {
-                what: "segments given to norl (meta period × action dim)".into(),
-                got: segments.meta_period * segments.action_dim,
-                expected: self.cfg.meta_period * self.action_dim,
-            });
-        }
+        check_segments("norl", segments, self.cfg.meta_period, self.action_dim)?;
         self.draw_horizons(segments.len, rng);
         let loss = self.backprop(segments);
         if !loss.is_finite() {
@@ -844,6 +850,15 @@ mod tests {
 
     fn norl(rng: &mut Rng, c: usize, cfg: NorlConfig) -> Norl {
         Norl::new(NorlConfig { meta_period: c, ..cfg }, &env_spec(2 + DISTRACT), rng).unwrap()
+    }
+
+    #[test]
+    fn segments_of_another_meta_period_are_refused() {
+        let mut rng = Rng::seed_from_u64(4);
+        let mut n = norl(&mut rng, 3, NorlConfig::default());
+        let (b, _) = segments(4, 5, &mut rng);
+        let e = n.update(&b, &mut rng, &mut goalspace_core::NoMetrics).unwrap_err().to_string();
+        assert!(e.contains("segments given to norl") && e.contains("10") && e.contains("6"), "{e}");
     }
 
     #[test]
