@@ -85,6 +85,15 @@ fn commits_of(dir: &Path) -> Vec<String> {
     from_table.filter(|v| !v.is_empty()).unwrap_or_else(|| vec!["unknown (no provenance)".into()])
 }
 
+/// The matmul kernel paths a run was trained on (`avx512`, `avx2`, …; several if it moved), from
+/// its provenance: the same seed on another path gives other numbers from the first update on.
+fn kernels_of(dir: &Path) -> String {
+    let segs = crate::provenance::Provenance::read(dir).map(|p| p.segments).unwrap_or_default();
+    let mut k: Vec<&str> = segs.iter().map(|s| s.kernel.as_str()).collect();
+    k.dedup();
+    if k.is_empty() { "unknown".into() } else { k.join("+") }
+}
+
 fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("config.toml: {e}"))?;
     let t: toml::Table = text.parse().map_err(|e| format!("config.toml does not parse: {e}"))?;
@@ -172,6 +181,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let mut commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut group_seeds: BTreeMap<(String, String, String), std::collections::BTreeSet<i64>> =
         BTreeMap::new();
+    // (env, representation, seed) → kernel path(s), for the paired comparison.
+    let mut kernels: BTreeMap<(String, String, i64), String> = BTreeMap::new();
     for d in dirs {
         let (meta, sc) = match meta_of(&d) {
             Ok(m) => m,
@@ -217,6 +228,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                     .entry((meta.env.clone(), meta.representation.clone(), meta.variant.clone()))
                     .or_default()
                     .insert(meta.seed);
+                kernels.insert((meta.env.clone(), meta.representation.clone(), meta.seed), kernels_of(&d));
                 frames.push(f);
             }
             Err(why) => skipped.push(Skipped { dir: d, why: format!("eval.parquet: {why}") }),
@@ -233,7 +245,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     }
     let per_run = aggregate::concat_runs(frames)?;
     let pairs = match pair {
-        Some((a, b)) => Some(paired(&per_run, &headline, a, b, reps, seed, out)?),
+        Some((a, b)) => Some(paired(&per_run, &headline, &kernels, (a, b), reps, seed, out)?),
         None => None,
     };
     let mut summary = aggregate::summarize(per_run, reps, seed)?;
@@ -484,21 +496,37 @@ pub fn print_milestones(m: &Milestones) {
 /// The paired test of the campaign's claim (norl against xy): per env and step where both methods have
 /// a run of the same seed, success(b) − success(a) at the headline goal per seed, their mean and
 /// a 95 % percentile bootstrap interval of the mean over seeds. Written to `out/pairs.csv`.
+/// Beside it, the unpaired comparison over every seed of each method at that step: a pair whose
+/// runs were trained on different kernel paths (another machine) shares only its seed number,
+/// not its numbers, and the unpaired comparison assumes no pairing at all.
 pub struct Paired {
     pub a: String,
     pub b: String,
     /// (env, step, seed, success a, success b).
     pub rows: Vec<(String, u64, i64, f64, f64)>,
+    /// (env, seed) → (kernel path of a's run, of b's run), for the paired seeds.
+    pub kernels: BTreeMap<(String, i64), (String, String)>,
     /// (env, step) → (seeds, mean difference, low, high).
     pub summary: BTreeMap<(String, u64), (usize, f64, f64, f64)>,
+    /// (env, step) → every seed of each method at that step.
+    pub unpaired: BTreeMap<(String, u64), Unpaired>,
     pub csv: PathBuf,
+}
+
+/// mean(b) − mean(a) over every seed of each at one step, with its two-sample bootstrap interval.
+pub struct Unpaired {
+    pub seeds_a: usize,
+    pub seeds_b: usize,
+    pub difference: f64,
+    pub low: f64,
+    pub high: f64,
 }
 
 fn paired(
     per_run: &goalspace_analysis::DataFrame,
     headline: &BTreeMap<String, String>,
-    a: &str,
-    b: &str,
+    kernels: &BTreeMap<(String, String, i64), String>,
+    (a, b): (&str, &str),
     reps: usize,
     seed: u64,
     out: &Path,
@@ -525,8 +553,32 @@ fn paired(
             e.1 = Some(succ[i]);
         }
     }
+    // Every seed of each method per (env, step), paired or not.
+    let mut each: BTreeMap<(String, u64), (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for ((e, st, _), (x, y)) in &cell {
+        let v = each.entry((e.clone(), *st)).or_default();
+        v.0.extend(x);
+        v.1.extend(y);
+    }
+    let unpaired = each
+        .into_iter()
+        .filter(|(_, (x, y))| !x.is_empty() && !y.is_empty())
+        .map(|(k, (x, y))| {
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let (low, high) = aggregate::diff_interval(&x, &y, reps, seed);
+            let difference = mean(&y) - mean(&x);
+            (k, Unpaired { seeds_a: x.len(), seeds_b: y.len(), difference, low, high })
+        })
+        .collect();
     let rows: Vec<(String, u64, i64, f64, f64)> =
         cell.into_iter().filter_map(|((e, st, sd), (x, y))| Some((e, st, sd, x?, y?))).collect();
+    let kernel = |e: &str, r: &str, sd: i64| {
+        kernels.get(&(e.to_string(), r.to_string(), sd)).cloned().unwrap_or_else(|| "unknown".into())
+    };
+    let kernels: BTreeMap<(String, i64), (String, String)> = rows
+        .iter()
+        .map(|(e, _, sd, _, _)| ((e.clone(), *sd), (kernel(e, a, *sd), kernel(e, b, *sd))))
+        .collect();
     let mut by: BTreeMap<(String, u64), Vec<f64>> = BTreeMap::new();
     for (e, st, _, x, y) in &rows {
         by.entry((e.clone(), *st)).or_default().push(y - x);
@@ -540,13 +592,14 @@ fn paired(
         })
         .collect();
     let csv = out.join("pairs.csv");
-    let mut text = format!("env,step,seed,success_{a},success_{b},difference\n");
+    let mut text = format!("env,step,seed,success_{a},success_{b},difference,kernel_{a},kernel_{b}\n");
     for (e, st, sd, x, y) in &rows {
-        text += &format!("{e},{st},{sd},{x},{y},{}\n", y - x);
+        let (ka, kb) = &kernels[&(e.clone(), *sd)];
+        text += &format!("{e},{st},{sd},{x},{y},{},{ka},{kb}\n", y - x);
     }
     std::fs::create_dir_all(out)?;
     std::fs::write(&csv, text)?;
-    Ok(Paired { a: a.into(), b: b.into(), rows, summary, csv })
+    Ok(Paired { a: a.into(), b: b.into(), rows, kernels, summary, unpaired, csv })
 }
 
 /// The paired differences, per env at every step both methods reached.
@@ -562,7 +615,25 @@ pub fn print_pairs(p: &Paired) {
             .filter(|r| &r.0 == env && r.1 == *step)
             .map(|r| format!("seed {} {:+.2}", r.2, r.4 - r.3))
             .collect();
-        println!("  {env} step {step}: {} | n {n}, mean {mean:+.3} [{lo:+.3}, {hi:+.3}]", per.join(", "));
+        let mut line =
+            format!("  {env} step {step}: {} | n {n}, mean {mean:+.3} [{lo:+.3}, {hi:+.3}]", per.join(", "));
+        if let Some(u) = p.unpaired.get(&(env.clone(), *step)) {
+            line += &format!(
+                " | unpaired ({} {}, {} {}) {:+.3} [{:+.3}, {:+.3}]",
+                u.seeds_a, p.a, u.seeds_b, p.b, u.difference, u.low, u.high
+            );
+        }
+        println!("{line}");
+    }
+    // Pairs trained on different kernel paths share their seed number only.
+    for ((env, seed), (ka, kb)) in &p.kernels {
+        if ka != kb && ka != "unknown" && kb != "unknown" {
+            println!(
+                "  note: {env} seed {seed} pairs its {} run ({ka} kernel path) with its {} run ({kb}): another \
+                 machine's numbers, so the pair shares its seed number only; the unpaired column assumes no pairing",
+                p.a, p.b
+            );
+        }
     }
     println!("wrote {}", p.csv.display());
 }

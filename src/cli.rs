@@ -129,7 +129,8 @@ enum Cmd {
         #[arg(long)]
         partial: bool,
         /// `A,B`: per seed, success(B) − success(A) at the headline goal, its mean and a bootstrap
-        /// interval over seeds (e.g. `--pair xy,norl`); writes pairs.csv.
+        /// interval over seeds (e.g. `--pair xy,norl`), beside the unpaired difference over every
+        /// seed of each; writes pairs.csv (with each run's kernel path).
         #[arg(long, value_name = "A,B")]
         pair: Option<String>,
         /// Steps of the milestone table (success at the headline goal per method; milestones.csv),

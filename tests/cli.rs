@@ -1639,8 +1639,16 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
             .unwrap();
         }
     }
-    // A seed only one method has is not paired.
+    // A seed only one method has is not paired, but counts in the unpaired comparison.
     synth_run(&d.join("runs/exp/xy/seed-7"), 7, &[(100, "(0,8)", 10, 10)], true);
+    // Seed 0's two runs were trained on different kernel paths (another machine).
+    for (rep, kernel) in [("xy", "avx512"), ("norl", "avx2")] {
+        let seg = serde_json::json!({"segments": [{
+            "first_step": 0, "last_step": 100, "commit": "abc", "dirty": false, "version": "0.1.0",
+            "rustc": "rustc", "cpu": "cpu", "cpu_flags": [], "kernel": kernel, "threads": 1, "host": "h",
+            "started": "2026-12-17T00:00:00Z", "ended": "2026-12-17T00:01:00Z", "median_steps_per_s": null}]});
+        std::fs::write(d.join(format!("runs/exp/{rep}/seed-0/provenance.json")), seg.to_string()).unwrap();
+    }
     let o =
         bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy,norl", "--no-figure"]).output().unwrap();
     let (so, se) = text(&o);
@@ -1648,9 +1656,19 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
     let line = so.lines().find(|l| l.contains("point_maze step 100:")).unwrap_or_else(|| panic!("{so}"));
     assert!(line.contains("seed 0 +0.30, seed 1 +0.00, seed 2 +0.30"), "{line}");
     assert!(line.contains("n 3, mean +0.200"), "{line}");
+    // Unpaired: norl's mean 0.6 over 3 seeds against xy's 0.55 over 4 (seed 7's 1.0 included).
+    assert!(line.contains("unpaired (4 xy, 3 norl) +0.050 ["), "{line}");
+    let note = so.lines().find(|l| l.contains("note: point_maze seed 0")).unwrap_or_else(|| panic!("{so}"));
+    assert!(note.contains("avx512") && note.contains("avx2"), "{note}");
+    assert!(!so.contains("seed 1 pairs"), "{so}");
     let csv = std::fs::read_to_string(d.join("runs/pairs.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
-    assert!(csv.starts_with("env,step,seed,success_xy,success_norl,difference"), "{csv}");
+    assert!(
+        csv.starts_with("env,step,seed,success_xy,success_norl,difference,kernel_xy,kernel_norl"),
+        "{csv}"
+    );
+    assert!(csv.contains("point_maze,100,0,0.2,0.5,") && csv.contains(",avx512,avx2\n"), "{csv}");
+    assert!(csv.contains(",unknown,unknown\n"), "{csv}");
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
 }

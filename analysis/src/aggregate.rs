@@ -128,6 +128,20 @@ pub fn mean_interval(x: &[f64], reps: usize, seed: u64) -> (f64, f64) {
     (quantile_sorted(&stats, 0.025), quantile_sorted(&stats, 0.975))
 }
 
+/// The 95 % percentile bootstrap interval of mean(b) − mean(a) for two independent samples
+/// (each resampled with replacement on its own): the comparison that needs no pairing.
+pub fn diff_interval(a: &[f64], b: &[f64], reps: usize, seed: u64) -> (f64, f64) {
+    if a.is_empty() || b.is_empty() || reps == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut mean_of =
+        |x: &[f64]| (0..x.len()).map(|_| x[rng.gen_range(0..x.len())]).sum::<f64>() / x.len() as f64;
+    let mut stats: Vec<f64> = (0..reps).map(|_| mean_of(b) - mean_of(a)).collect();
+    stats.sort_by(|a, b| a.total_cmp(b));
+    (quantile_sorted(&stats, 0.025), quantile_sorted(&stats, 0.975))
+}
+
 /// The summary table: one row per (env, representation, variant, eval_goal, step) with n,
 /// median, p30, p70, mean, iqm, iqm_low, iqm_high (polars for the order statistics, the bootstrap
 /// by hand). `per_run` is the concatenation of [`run_success`] frames.
@@ -225,6 +239,18 @@ pub fn concat_runs(frames: Vec<DataFrame>) -> anyhow::Result<DataFrame> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn two_sample_interval_covers_the_difference_and_collapses_without_spread() {
+        // Constant samples: every resample gives the same difference.
+        let (lo, hi) = diff_interval(&[0.2, 0.2], &[0.5, 0.5, 0.5], 500, 1);
+        assert!((lo - 0.3).abs() < 1e-12 && (hi - 0.3).abs() < 1e-12, "[{lo}, {hi}]");
+        let (a, b) = ([0.0, 0.1, 0.2, 0.3], [0.5, 0.6, 0.7, 0.8, 0.9]);
+        let (lo, hi) = diff_interval(&a, &b, 2000, 3);
+        // mean(b) − mean(a) = 0.55; the resampled means move by at most the ranges.
+        assert!(lo < 0.55 && 0.55 < hi && lo > 0.2 && hi < 0.9, "[{lo}, {hi}]");
+        assert!(diff_interval(&[], &b, 100, 0).0.is_nan());
+    }
 
     #[test]
     fn quantiles_and_iqm_match_hand_computation() {
