@@ -263,8 +263,9 @@ pub struct Progress {
     pub steps: u64,
     /// The latest provenance segment's median steps/s.
     pub rate: Option<f64>,
-    /// For a run without a rate of its own: the median rate of the sweep's runs of the same env
-    /// and representation, else of the same env.
+    /// For a run whose latest segment has no rate yet: its own rate in an earlier segment (it
+    /// was just resumed), else the median rate of the sweep's runs of the same env and
+    /// representation, else of the same env.
     pub estimated_rate: Option<f64>,
     /// (env, representation) names.
     pub group: (String, String),
@@ -353,9 +354,10 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 "not started" => None,
                 _ => last_logged_step(&d).into_iter().chain(ck).max(),
             };
-            let rate = crate::provenance::Provenance::read(&d)
-                .ok()
-                .and_then(|p| p.segments.last().and_then(|s| s.median_steps_per_s));
+            let segments = crate::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
+            let rate = segments.last().and_then(|s| s.median_steps_per_s);
+            // Just resumed, no log of this segment yet: the run's own rate before, as an estimate.
+            let earlier = segments.iter().rev().skip(1).find_map(|s| s.median_steps_per_s);
             Progress {
                 dir: d.clone(),
                 overrides: describe_overrides(&r.overrides),
@@ -364,7 +366,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 step,
                 steps: r.train.steps,
                 rate,
-                estimated_rate: None,
+                estimated_rate: if rate.is_none() { earlier } else { None },
                 group: (r.env.name.clone(), r.representation.name.clone()),
                 headline: crate::analyze::last_headline(reg, &d),
             }
@@ -380,8 +382,8 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
     let estimates: Vec<Option<f64>> = out
         .iter()
         .map(|p| {
-            if p.rate.is_some() {
-                return None;
+            if p.rate.is_some() || p.estimated_rate.is_some() {
+                return p.estimated_rate;
             }
             rates(&|q| q.group == p.group).or_else(|| rates(&|q| q.group.0 == p.group.0))
         })

@@ -753,6 +753,15 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     std::fs::write(s7.join("checkpoint/run.bin"), b"").unwrap();
     std::fs::write(s7.join("checkpoint/meta.json"), r#"{"step": 200}"#).unwrap();
     std::fs::write(s7.join("metrics.csv"), "step,episode\n100,1\n250,2\n").unwrap();
+    // Seed 7 was resumed once and its new segment has no log yet: its rate before stands in.
+    let seg = |last: u64, rate: Option<f64>| {
+        serde_json::json!({
+            "first_step": 0, "last_step": last, "commit": "abc", "dirty": false, "version": "0.1.0",
+            "rustc": "rustc", "cpu": "cpu", "cpu_flags": [], "kernel": "avx2", "threads": 1, "host": "h",
+            "started": "2026-12-17T00:00:00Z", "ended": "2026-12-17T00:01:00Z", "median_steps_per_s": rate})
+    };
+    let prov = serde_json::json!({"segments": [seg(200, Some(48.6)), seg(250, None)]});
+    std::fs::write(s7.join("provenance.json"), prov.to_string()).unwrap();
     let o = bin()
         .args(["sweep", "status"])
         .arg(&p)
@@ -778,6 +787,7 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     );
     // The step is the last logged one, past the checkpoint's.
     assert!(line(7).starts_with("interrupted") && line(7).contains("250 / 400 (62%)"), "{out}");
+    assert!(line(7).contains("~49 "), "its own earlier rate, marked as an estimate: {out}");
     assert!(line(8).starts_with("not started") && line(8).contains("- / 400"), "{out}");
     // Without a rate of its own, a run is timed at the rate of its sweep's finished run (`~`).
     let rate4 = l4.split_whitespace().nth(5).unwrap().to_string();
