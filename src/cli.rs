@@ -381,6 +381,10 @@ enum ReprCmd {
         /// (x,y over the maze beside f(s)'s first two dims, black → yellow in time) to this PNG.
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// Also write every scored state's embedding as a table, STEM.parquet and STEM.csv
+        /// (episode, eval_goal, t, x, y, e0, e1, …), for analysis of your own.
+        #[arg(long, value_name = "STEM")]
+        table: Option<PathBuf>,
     },
 }
 
@@ -487,8 +491,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
         }
         Cmd::Repr(ReprCmd::Fit(args)) => repr_fit(reg, args),
-        Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed, plot }) => {
-            let s = repr_cmd::score(reg, &run, episodes, pairs, seed, plot.as_deref())?;
+        Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed, plot, table }) => {
+            let outputs = repr_cmd::ScoreOutputs { plot: plot.as_deref(), table: table.as_deref() };
+            let s = repr_cmd::score(reg, &run, episodes, pairs, seed, outputs)?;
             println!("step {}", s.step);
             println!("states {}", s.states);
             println!("affine_r2 {:.4}", s.affine_r2);
@@ -501,6 +506,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",
                     png.display()
                 );
+            }
+            if let Some(stem) = &table {
+                println!("embedding table: {} (and .csv)", stem.with_extension("parquet").display());
             }
             Ok(())
         }

@@ -401,32 +401,18 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     let gd = learner.goal_dim();
     let mut emb = vec![0.0; n * gd];
     learner.encode(&states, n, &mut emb);
-    let [ix, iy] = spec.obs.xy;
-    let mut cols = vec![
-        Column::new("episode", ColumnData::U64(ep_of.iter().map(|&e| e as u64).collect())),
-        Column::new("t", ColumnData::U64(t_of)),
-        Column::new("x", ColumnData::F64((0..n).map(|i| Some(states[i * od + ix] as f64)).collect())),
-        Column::new("y", ColumnData::F64((0..n).map(|i| Some(states[i * od + iy] as f64)).collect())),
-    ];
-    for j in 0..gd {
-        cols.push(Column::new(
-            format!("e{j}"),
-            ColumnData::F64((0..n).map(|i| Some(emb[i * gd + j] as f64)).collect()),
-        ));
-    }
-    write_table(&out.join("embedding"), cols)?;
+    let embedded = crate::repr_cmd::Embedded {
+        spec: &spec,
+        states: &states,
+        episode_of: &ep_of,
+        t_of: &t_of,
+        emb: &emb,
+        gd,
+    };
+    write_table(&out.join("embedding"), embedded.columns())?;
     // The Figure 2 panel of the first three held-out episodes (the first two embedding dims).
     if gd >= 2 {
-        let trajs: Vec<crate::figure::Trajectory> = (0..3.min(a.eval_episodes.max(2)))
-            .map(|e| {
-                let rows = (0..n).filter(|&i| ep_of[i] == e);
-                crate::figure::Trajectory {
-                    xy: rows.clone().map(|i| (states[i * od + ix], states[i * od + iy])).collect(),
-                    emb: rows.map(|i| (emb[i * gd], emb[i * gd + 1])).collect(),
-                }
-            })
-            .collect();
-        crate::figure::embedding_png(&out.join("embedding.png"), spec.map.as_ref(), &trajs)?;
+        embedded.figure(&out.join("embedding.png"), 0..3.min(a.eval_episodes.max(2)))?;
     }
     let (r2, geo) = crate::repr_cmd::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
     // What made this f: the schedule, the data's source, the resolved learner and the binary.

@@ -1,8 +1,9 @@
 //! `goalspace repr score RUN`: how faithful a run's learned representation is to the agent's
 //! position, on states from the trained policy (NORL issue, fidelity score).
 
-use crate::runner::eval_episode;
+use crate::runner::{eval_episode, goal_label};
 use anyhow::bail;
+use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::fidelity::{Geodesic, affine_r2, spearman};
 use goalspace_core::{Registry, rng_stream};
 use rand::Rng as _;
@@ -17,16 +18,76 @@ pub struct Score {
     pub pairs: usize,
 }
 
+/// States with their embeddings: row i is `states[i * obs_dim..]`, its episode, its time step
+/// and f(s) at `emb[i * gd..]`.
+pub struct Embedded<'a> {
+    pub spec: &'a goalspace_core::EnvSpec,
+    pub states: &'a [f32],
+    pub episode_of: &'a [usize],
+    pub t_of: &'a [u64],
+    pub emb: &'a [f32],
+    pub gd: usize,
+}
+
+impl Embedded<'_> {
+    /// The embedding table: episode, t, x, y, e0, e1, … (`repr fit` and `repr score --table`).
+    pub fn columns(&self) -> Vec<Column> {
+        let (od, n, gd) = (self.spec.obs_dim(), self.episode_of.len(), self.gd);
+        let [ix, iy] = self.spec.obs.xy;
+        let at = |i: usize, j: usize| Some(self.states[i * od + j] as f64);
+        let mut cols = vec![
+            Column::new("episode", ColumnData::U64(self.episode_of.iter().map(|&e| e as u64).collect())),
+            Column::new("t", ColumnData::U64(self.t_of.to_vec())),
+            Column::new("x", ColumnData::F64((0..n).map(|i| at(i, ix)).collect())),
+            Column::new("y", ColumnData::F64((0..n).map(|i| at(i, iy)).collect())),
+        ];
+        for j in 0..gd {
+            let e = (0..n).map(|i| Some(self.emb[i * gd + j] as f64)).collect();
+            cols.push(Column::new(format!("e{j}"), ColumnData::F64(e)));
+        }
+        cols
+    }
+
+    /// The paper's Figure 2 panel of these episodes: x,y over the maze beside f(s)'s first two
+    /// dims (a 1-D f is drawn on a line).
+    pub fn figure(&self, path: &Path, episodes: impl Iterator<Item = usize>) -> anyhow::Result<()> {
+        let (od, gd) = (self.spec.obs_dim(), self.gd);
+        let [ix, iy] = self.spec.obs.xy;
+        let trajs: Vec<_> = episodes
+            .map(|e| {
+                let rows: Vec<usize> =
+                    (0..self.episode_of.len()).filter(|&i| self.episode_of[i] == e).collect();
+                crate::figure::Trajectory {
+                    xy: rows.iter().map(|&i| (self.states[i * od + ix], self.states[i * od + iy])).collect(),
+                    emb: rows
+                        .iter()
+                        .map(|&i| (self.emb[i * gd], if gd > 1 { self.emb[i * gd + 1] } else { 0.0 }))
+                        .collect(),
+                }
+            })
+            .collect();
+        crate::figure::embedding_png(path, self.spec.map.as_ref(), &trajs)
+    }
+}
+
+/// What `score` writes besides its numbers.
+#[derive(Default)]
+pub struct ScoreOutputs<'a> {
+    /// Figure 2's panel of the first episode per evaluation goal.
+    pub plot: Option<&'a Path>,
+    /// The embedding table of every scored state (STEM.parquet and STEM.csv), with its goal.
+    pub table: Option<&'a Path>,
+}
+
 /// Roll out the run's deterministic policies from its checkpoint (`episodes` per evaluation
-/// goal), embed every state, and score the embedding. With `plot`, also draw the first episode
-/// of each goal as the paper's Figure 2 panel (x,y over the maze beside f(s)'s first two dims).
+/// goal), embed every state, and score the embedding.
 pub fn score(
     reg: &Registry,
     run: &Path,
     episodes: usize,
     pairs: usize,
     seed: u64,
-    plot: Option<&Path>,
+    outputs: ScoreOutputs,
 ) -> anyhow::Result<Score> {
     if episodes == 0 {
         bail!("--episodes must be at least 1 (2 or more to hold states out)");
@@ -35,14 +96,19 @@ pub fn score(
     let spec = p.eval_env.spec().clone();
     let gd = p.repr.goal_dim();
     let mut rng = rng_stream(seed, 77);
-    let (mut states, mut episode_of) = (Vec::new(), Vec::new());
+    let (mut states, mut episode_of, mut t_of, mut goal_of) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut e = 0usize;
     for goal in &spec.task.eval_goals {
         for _ in 0..episodes {
+            let mut t = 0u64;
             eval_episode(&mut p, goal, &mut rng, &mut |obs| {
                 states.extend_from_slice(obs);
                 episode_of.push(e);
+                t_of.push(t);
+                t += 1;
             })?;
+            goal_of.extend(std::iter::repeat_n(goal_label(goal), t as usize));
             e += 1;
         }
     }
@@ -50,22 +116,15 @@ pub fn score(
     let mut emb = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut emb);
     let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
-    if let Some(path) = plot {
-        let [ix, iy] = spec.obs.xy;
-        let od = spec.obs_dim();
-        let trajs: Vec<_> = (0..spec.task.eval_goals.len())
-            .map(|g| {
-                let rows: Vec<usize> = (0..n).filter(|&i| episode_of[i] == g * episodes).collect();
-                crate::figure::Trajectory {
-                    xy: rows.iter().map(|&i| (states[i * od + ix], states[i * od + iy])).collect(),
-                    emb: rows
-                        .iter()
-                        .map(|&i| (emb[i * gd], if gd > 1 { emb[i * gd + 1] } else { 0.0 }))
-                        .collect(),
-                }
-            })
-            .collect();
-        crate::figure::embedding_png(path, spec.map.as_ref(), &trajs)?;
+    let embedded =
+        Embedded { spec: &spec, states: &states, episode_of: &episode_of, t_of: &t_of, emb: &emb, gd };
+    if let Some(path) = outputs.plot {
+        embedded.figure(path, (0..spec.task.eval_goals.len()).map(|g| g * episodes))?;
+    }
+    if let Some(stem) = outputs.table {
+        let mut cols = embedded.columns();
+        cols.insert(1, Column::new("eval_goal", ColumnData::Str(goal_of)));
+        write_table(stem, cols)?;
     }
     Ok(Score {
         step,

@@ -545,6 +545,8 @@ fn repr_score_reads_a_finished_run() {
         .arg(run_dir(&d))
         .args(["--episodes", "2", "--pairs", "300", "--plot"])
         .arg(d.join("score.png"))
+        .arg("--table")
+        .arg(d.join("scored"))
         .output()
         .unwrap();
     let (out, err) = text(&o);
@@ -558,6 +560,21 @@ fn repr_score_reads_a_finished_run() {
     assert_eq!(&png[1..4], b"PNG");
     assert!(png.len() > 2000, "a real picture, {} bytes", png.len());
     assert!(out.contains("score.png"), "{out}");
+    // The table holds every scored state; xy's f(s) is the position itself, row for row.
+    let table = std::fs::read_to_string(d.join("scored.csv")).unwrap();
+    let mut lines = table.lines();
+    assert_eq!(lines.next(), Some("episode,eval_goal,t,x,y,e0,e1"), "{table}");
+    // episode,"(gx,gy)",t,x,y,e0,e1: the goal is quoted (it holds a comma).
+    let rows: Vec<(&str, Vec<&str>)> = lines
+        .map(|l| {
+            let (head, rest) = l.split_once("\",").unwrap_or_else(|| panic!("{l}"));
+            (head, rest.split(',').collect())
+        })
+        .collect();
+    assert_eq!(rows.len() as f64, get("states "), "{out}");
+    assert!(rows.iter().all(|(_, r)| r.len() == 5 && r[1] == r[3] && r[2] == r[4]), "e0,e1 = x,y: {table}");
+    assert!(rows.iter().any(|(h, r)| h.ends_with("\"(0,8)") && r[0] == "0"), "{table}");
+    assert!(d.join("scored.parquet").exists());
     // xy is the position itself: the affine fit is exact, and its distances follow the maze's
     // shortest paths (0.59 here, on the few cells two short episodes visit).
     assert!(get("affine_r2 ") > 0.999, "{out}");
