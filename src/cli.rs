@@ -109,6 +109,10 @@ enum Cmd {
         /// Only the last N evaluations.
         #[arg(long)]
         last: Option<usize>,
+        /// The last row gives, per goal, the first evaluation whose success reached this rate
+        /// (over all evaluations, `--last` or not): how soon each goal was learned.
+        #[arg(long, default_value_t = 0.5)]
+        threshold: f64,
     },
     /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
     /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
@@ -610,11 +614,11 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             })
         }
         Cmd::Theory(o) => theory_cmd(reg, o),
-        Cmd::Evals { runs, last } => each_run(&runs, |run| {
+        Cmd::Evals { runs, last, threshold } => each_run(&runs, |run| {
             let df = goalspace_analysis::read_run_table(run, "eval")?;
             let summary = goalspace_analysis::eval_summary(&df)
                 .map_err(|e| anyhow::anyhow!("{}: eval table: {e}", run.display()))?;
-            print_evals(run, &summary, analyze::headline_label(reg, run).as_deref(), last)
+            print_evals(run, &summary, analyze::headline_label(reg, run).as_deref(), last, threshold)
         }),
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
             Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
@@ -1005,6 +1009,7 @@ fn print_evals(
     s: &goalspace_analysis::DataFrame,
     headline: Option<&str>,
     last: Option<usize>,
+    threshold: f64,
 ) -> anyhow::Result<()> {
     let rows = goalspace_analysis::eval_rows(s)?;
     let mut names: Vec<String> = rows.iter().map(|r| r.1.clone()).collect();
@@ -1047,6 +1052,16 @@ fn print_evals(
         }
         println!("{line}");
     }
+    // Per goal, the first step at which success reached the threshold.
+    let mut line = format!("{:>8}", format!("≥ {threshold:.2}"));
+    for k in 0..names.len() {
+        let first = table.iter().find(|(_, c)| c[k].is_some_and(|(v, _)| v >= threshold)).map(|(st, _)| *st);
+        line += &format!(
+            " {:>16}",
+            first.map_or("not yet".into(), |st| format!("at {}", analyze::fmt_steps(st)))
+        );
+    }
+    println!("{line}");
     Ok(())
 }
 

@@ -1466,7 +1466,7 @@ fn metrics_averages_a_runs_logs_per_window() {
     let goals: Vec<&str> = lines[1].split_whitespace().skip(1).collect();
     assert_eq!(goals.len(), 3, "{so}");
     assert_eq!(goals[0], "(0,8)*", "{so}");
-    assert_eq!(lines.len(), 4, "two evaluations (800 and 1200): {so}");
+    assert_eq!(lines.len(), 5, "two evaluations (800 and 1200) and the first steps: {so}");
     let eval = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
     // After `step,"goal",`: episode, success, …
     let at: Vec<&str> = eval.lines().filter_map(|l| l.strip_prefix("1200,\"(0,8)\",")).collect();
@@ -1475,6 +1475,19 @@ fn metrics_averages_a_runs_logs_per_window() {
         lines[3].trim_start().starts_with("1.2k ")
             && lines[3].split_whitespace().nth(1) == Some(&format!("{rate:.2}")[..]),
         "{so}\n{eval}"
+    );
+    // The last row: per goal, the first evaluation at ≥ the threshold, over all evaluations.
+    let first: Vec<&str> = lines[4].split_whitespace().collect();
+    assert_eq!(first[..2], ["≥", "0.50"], "{so}");
+    assert_eq!(first[2..].iter().filter(|w| ["at", "not"].contains(w)).count(), 3, "{so}");
+    let o = bin().arg("evals").arg(&rd).args(["--last", "1", "--threshold", "0"]).output().unwrap();
+    let so = text(&o).0;
+    let last = so.lines().last().unwrap();
+    let first_step = eval.lines().nth(1).unwrap().split(',').next().unwrap().parse::<u64>().unwrap();
+    assert_eq!(
+        last.matches(&format!("at {}", goalspace::analyze::fmt_steps(first_step))).count(),
+        3,
+        "every goal reaches 0 at the first evaluation, before the rows --last shows: {so}"
     );
     let o = bin().arg("evals").arg(d.join("nowhere")).output().unwrap();
     assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
