@@ -1147,13 +1147,13 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
         line += &format!("; {} of one core left", hours(left));
         if estimated > 0.0 {
             line += &format!(
-                " ({} of it at rates (~) of the sweep's runs of the same env and representation, or env)",
+                " ({} of it at estimated rates (~): a run's own before its resume, or its sweep's runs' of the same env and representation, or env)",
                 hours(estimated)
             );
         }
     }
     if unknown > 0 {
-        line += &format!(", {unknown} without a rate yet");
+        line += &format!(", {unknown} without a rate yet (not in that sum)");
     }
     println!("{line}");
     Ok(())
