@@ -71,7 +71,6 @@ impl Embedded<'_> {
 }
 
 /// What `score` writes besides its numbers.
-#[derive(Default)]
 pub struct ScoreOutputs<'a> {
     /// Figure 2's panel of the first episode per evaluation goal.
     pub plot: Option<&'a Path>,
@@ -96,8 +95,7 @@ pub fn score(
     let spec = p.eval_env.spec().clone();
     let gd = p.repr.goal_dim();
     let mut rng = rng_stream(seed, 77);
-    let (mut states, mut episode_of, mut t_of, mut goal_of) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut states, mut episode_of, mut t_of) = (Vec::new(), Vec::new(), Vec::new());
     let mut e = 0usize;
     for goal in &spec.task.eval_goals {
         for _ in 0..episodes {
@@ -108,7 +106,6 @@ pub fn score(
                 t_of.push(t);
                 t += 1;
             })?;
-            goal_of.extend(std::iter::repeat_n(goal_label(goal), t as usize));
             e += 1;
         }
     }
@@ -122,6 +119,9 @@ pub fn score(
         embedded.figure(path, (0..spec.task.eval_goals.len()).map(|g| g * episodes))?;
     }
     if let Some(stem) = outputs.table {
+        // Episode e went toward evaluation goal e / episodes.
+        let goals: Vec<String> = spec.task.eval_goals.iter().map(|g| goal_label(g)).collect();
+        let goal_of = episode_of.iter().map(|&e| goals[e / episodes].clone()).collect();
         let mut cols = embedded.columns();
         cols.insert(1, Column::new("eval_goal", ColumnData::Str(goal_of)));
         write_table(stem, cols)?;

@@ -357,7 +357,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
             let segments = crate::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
             let rate = segments.last().and_then(|s| s.median_steps_per_s);
             // Just resumed, no log of this segment yet: the run's own rate before, as an estimate.
-            let earlier = segments.iter().rev().skip(1).find_map(|s| s.median_steps_per_s);
+            let earlier = || segments.iter().rev().skip(1).find_map(|s| s.median_steps_per_s);
             Progress {
                 dir: d.clone(),
                 overrides: describe_overrides(&r.overrides),
@@ -366,7 +366,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 step,
                 steps: r.train.steps,
                 rate,
-                estimated_rate: if rate.is_none() { earlier } else { None },
+                estimated_rate: if rate.is_none() { earlier() } else { None },
                 group: (r.env.name.clone(), r.representation.name.clone()),
                 headline: crate::analyze::last_headline(reg, &d),
             }
@@ -382,10 +382,12 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
     let estimates: Vec<Option<f64>> = out
         .iter()
         .map(|p| {
-            if p.rate.is_some() || p.estimated_rate.is_some() {
-                return p.estimated_rate;
+            if p.rate.is_some() {
+                return None;
             }
-            rates(&|q| q.group == p.group).or_else(|| rates(&|q| q.group.0 == p.group.0))
+            p.estimated_rate
+                .or_else(|| rates(&|q| q.group == p.group))
+                .or_else(|| rates(&|q| q.group.0 == p.group.0))
         })
         .collect();
     for (p, e) in out.iter_mut().zip(estimates) {
