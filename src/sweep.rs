@@ -376,8 +376,12 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
         v.sort_by(f64::total_cmp);
         (!v.is_empty()).then(|| goalspace_analysis::aggregate::quantile_sorted(&v, 0.5))
     };
+    // Peers' measured rates first; right after a resume no run has one, so then their own
+    // earlier segments' rates (still measured, only older).
     let rates = |same: &dyn Fn(&Progress) -> bool| {
-        median(out.iter().filter(|p| same(p)).filter_map(|p| p.rate).collect())
+        let peers = || out.iter().filter(|p| same(p));
+        median(peers().filter_map(|p| p.rate).collect())
+            .or_else(|| median(peers().filter_map(|p| p.estimated_rate).collect()))
     };
     let estimates: Vec<Option<f64>> = out
         .iter()

@@ -810,6 +810,19 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     let rate4 = l4.split_whitespace().nth(5).unwrap().to_string();
     assert!(line(8).contains(&format!("~{rate4}")), "{out}");
     assert!(out.contains("5 runs: 1 done, 1 failed, 1 running, 1 interrupted, 1 not started"), "{out}");
+    // Just after a resume no peer has a rate of this segment: a peer's earlier rate stands in.
+    let o = bin()
+        .args(["sweep", "status"])
+        .arg(&p)
+        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
+        .args(["--set", "sweep.train.seed=[7, 8]"])
+        .output()
+        .unwrap();
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}\n{err}");
+    let l8 = out.lines().find(|l| l.contains("seed-8")).unwrap_or_else(|| panic!("{out}"));
+    assert!(l8.contains("~49 "), "seed 7's earlier rate: {out}");
+    assert!(!out.contains("without a rate yet"), "{out}");
     drop(lock);
 }
 
