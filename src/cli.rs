@@ -856,6 +856,9 @@ struct TheoryArgs {
     c: Vec<usize>,
     #[arg(long, default_value_t = 0.9)]
     gamma: f64,
+    /// The probability that a move is replaced by a uniformly random one (0: deterministic).
+    #[arg(long, default_value_t = 0.0)]
+    slip: f64,
     /// `l2` or `huber` (with --kappa): D of the low-level objective.
     #[arg(long, default_value = "l2")]
     distance: String,
@@ -897,7 +900,7 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
         ),
         None => (theory::MAZE.to_string(), "the ⊃ maze".to_string()),
     };
-    let mdp = theory::Mdp::grid(&text).map_err(|e| usage(anyhow::anyhow!("{label}: {e}")))?;
+    let mdp = theory::Mdp::grid_slip(&text, a.slip).map_err(|e| usage(anyhow::anyhow!("{label}: {e}")))?;
     let distance = match a.distance.as_str() {
         "l2" => theory::Distance::L2,
         "huber" if a.kappa > 0.0 => theory::Distance::Huber(a.kappa),
@@ -922,15 +925,16 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
     }
     if !a.json {
         println!(
-            "{label}: {} states, {} actions, R_max {}, γ = {}, D = {distance:?}; goals: every state's f(s)",
+            "{label}: {} states, {} actions, slip {}, R_max {}, γ = {}, D = {distance:?}; goals: every state's f(s)",
             mdp.n,
             mdp.m,
+            a.slip,
             mdp.r_max(),
             a.gamma
         );
         println!(
-            "{:<12} {:>3} {:>10} {:>8} {:>10} {:>12} {:>6} {:>8}",
-            "f", "c", "SubOpt", "ε (TV)", "C", "bound C·ε", "holds", "ε (KL)"
+            "{:<12} {:>3} {:>10} {:>8} {:>8} {:>10} {:>12} {:>6} {:>8}",
+            "f", "c", "SubOpt", "ε (TV)", "ε*", "C", "bound C·ε*", "holds", "ε (KL)"
         );
     }
     let mut rows = Vec::new();
@@ -971,20 +975,20 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
             let r = theory::Hierarchy { mdp: &mdp, c, gamma: a.gamma, f, goals, distance }
                 .check()
                 .map_err(usage)?;
-            let bound = r.c_const * r.eps_tv;
-            let holds = r.subopt <= bound + 1e-9;
+            let (bound, holds) = (r.bound(), r.holds());
             if a.json {
                 rows.push(serde_json::json!({
                     "representation": name, "c": c, "subopt": r.subopt.max(0.0), "eps_tv": r.eps_tv,
-                    "c_const": r.c_const, "w_bar": r.w_bar, "bound": bound, "holds": holds, "eps_kl": r.eps_kl,
-                    "v_star": r.v_star, "v_hier": r.v_hier,
+                    "eps_opt": r.eps_opt, "c_const": r.c_const, "w_bar": r.w_bar, "bound": bound,
+                    "holds": holds, "eps_kl": r.eps_kl, "v_star": r.v_star, "v_hier": r.v_hier,
                 }));
                 continue;
             }
             println!(
-                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>10.4} {bound:>12.4} {:>6} {:>8.4}",
+                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>8.4} {:>10.4} {bound:>12.4} {:>6} {:>8.4}",
                 r.subopt.max(0.0),
                 r.eps_tv,
+                r.eps_opt,
                 r.c_const,
                 if holds { "yes" } else { "NO" },
                 r.eps_kl
@@ -993,12 +997,16 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
     }
     if a.json {
         let out = serde_json::json!({
-            "map": label, "states": mdp.n, "actions": mdp.m, "r_max": mdp.r_max(), "gamma": a.gamma,
+            "map": label, "states": mdp.n, "actions": mdp.m, "slip": a.slip, "r_max": mdp.r_max(), "gamma": a.gamma,
             "distance": format!("{distance:?}"), "xy": mdp.xy, "rows": rows,
         });
         println!("{}", serde_json::to_string_pretty(&out).map_err(anyhow::Error::from)?);
     } else {
         println!("C = 2γ/(1−γ^c)·R_max·W̄, W̄ = Σ_k γ^(k−1) w_k (w_k = 1 for k < c, w_c = 1/(1−γ))");
+        println!(
+            "ε (TV): sup over states and c-step action sequences; ε*: at the optimal policy's c-step segments, \
+             the ε the theorem's proof uses (holds: SubOpt ≤ C·ε*)"
+        );
     }
     Ok(())
 }

@@ -1,33 +1,54 @@
 //! `goalspace theory`: the paper's bound (§3, shared/spec/paper.md "The bound") checked exactly on
-//! small deterministic MDPs. For a representation f and a meta period c it computes the
-//! sub-optimality of the hierarchy (eq. 2: sup_s V*(s) − V^hier*(s)), where the high level picks a
-//! goal every c steps and the low level Ψ(s, g) is the c-step policy that is optimal for the
-//! low-level objective Σ_k γ^{k−1} w_k (−D(f(s_{t+k}), g)); and the bound's ε (the weighted
-//! total variation between what any c-step policy reaches and what the best goal makes Ψ reach),
-//! its constant C = 2γ/(1−γ^c) · R_max · W̄, and the ε of the main claim's KL form (uniform ρ).
+//! small grid MDPs, deterministic or slippery. For a representation f and a meta period c it
+//! computes the sub-optimality of the hierarchy (eq. 2: sup_s V*(s) − V^hier*(s)), where the high
+//! level picks a goal every c steps and the low level Ψ(s, g) is the c-step policy that is optimal
+//! for the low-level objective Σ_k γ^{k−1} w_k (−D(f(s_{t+k}), g)); the bound's ε (the weighted
+//! total variation between what a c-step policy reaches and what the best goal makes Ψ reach), its
+//! constant C = 2γ/(1−γ^c) · R_max · W̄, and the ε of the main claim's KL form (uniform ρ).
 //!
-//! Deterministic dynamics make every c-step policy from s an action sequence, so the sup over
-//! policies is a finite enumeration and every number here is exact (no sampling).
+//! Two ε. `eps_tv` is the sup over states and every c-step action sequence (open-loop policies,
+//! the form §4 learns from); with deterministic moves every deterministic c-step policy is one.
+//! `eps_opt` is the same at the optimal policy π* alone: the theorem's proof only compares the
+//! hierarchy with π*'s c-step segments, so SubOpt ≤ C·ε* already, a statement at least as strong
+//! (ε* ≤ sup over all policies). With slip, π* is closed-loop and the sup over every policy is not
+//! enumerable; ε* is still exact, and it is what the check uses. Every number is exact (no
+//! sampling): distributions over states are propagated, not simulated.
 
 use anyhow::{bail, ensure};
 
 /// Moves of the grid worlds: up, down, left, right, stay.
 const MOVES: [(i64, i64); 5] = [(0, 1), (0, -1), (-1, 0), (1, 0), (0, 0)];
 
-/// A deterministic MDP: `next[s * m + a]`, `reward[s * m + a]`, and each state's cell (x, y).
+/// A distribution over states: (state, probability), states ascending, no zero entries.
+type Dist = Vec<(usize, f64)>;
+
+/// A finite MDP whose reward is paid on arrival: `trans[s * m + a]` is P(s′ | s, a), `arrive[s′]`
+/// the reward of arriving in s′, `reward[s * m + a]` its expectation; `next[s * m + a]` is the
+/// cell the move aims at, and each state has its cell (x, y).
 pub struct Mdp {
     pub n: usize,
     pub m: usize,
     pub next: Vec<usize>,
+    pub trans: Vec<Dist>,
+    pub arrive: Vec<f64>,
     pub reward: Vec<f64>,
     pub xy: Vec<(f64, f64)>,
+    /// The probability that a move is replaced by a uniformly random one (0: deterministic).
+    pub slip: f64,
 }
 
 impl Mdp {
-    /// A grid world from rows of text, top row first: `#` a wall, `.` a free cell, `G` a goal cell.
-    /// Five actions (up, down, left, right, stay); a move into a wall stays; reward 1 for every
-    /// step that ends on a goal cell, else 0 (so R_max = 1).
+    /// A deterministic grid world, [`Mdp::grid_slip`] with slip 0.
     pub fn grid(map: &str) -> anyhow::Result<Mdp> {
+        Self::grid_slip(map, 0.0)
+    }
+
+    /// A grid world from rows of text, top row first: `#` a wall, `.` a free cell, `G` a goal cell.
+    /// Five actions (up, down, left, right, stay); a move into a wall stays; with probability
+    /// `slip` the move taken is a uniformly random one of the five instead. Reward 1 for every step
+    /// that ends on a goal cell, else 0 (so R_max = 1).
+    pub fn grid_slip(map: &str, slip: f64) -> anyhow::Result<Mdp> {
+        ensure!((0.0..=1.0).contains(&slip), "the slip probability is in [0, 1], not {slip}");
         let rows: Vec<&str> = map.lines().map(str::trim_end).filter(|l| !l.is_empty()).collect();
         let h = rows.len() as i64;
         let mut cell = std::collections::HashMap::new();
@@ -51,46 +72,102 @@ impl Mdp {
         ensure!(!xy.is_empty(), "the map has no free cell");
         ensure!(goal.iter().any(|g| *g), "the map has no goal cell `G`");
         let (n, m) = (xy.len(), MOVES.len());
-        let (mut next, mut reward) = (vec![0; n * m], vec![0.0; n * m]);
+        let arrive: Vec<f64> = goal.iter().map(|g| if *g { 1.0 } else { 0.0 }).collect();
+        let mut next = vec![0; n * m];
         for s in 0..n {
             let (x, y) = (xy[s].0 as i64, xy[s].1 as i64);
             for (a, (dx, dy)) in MOVES.iter().enumerate() {
-                let t = *cell.get(&(x + dx, y + dy)).unwrap_or(&s);
-                next[s * m + a] = t;
-                reward[s * m + a] = if goal[t] { 1.0 } else { 0.0 };
+                next[s * m + a] = *cell.get(&(x + dx, y + dy)).unwrap_or(&s);
             }
         }
-        Ok(Mdp { n, m, next, reward, xy })
+        let mut trans = Vec::with_capacity(n * m);
+        for s in 0..n {
+            for a in 0..m {
+                let mut p = std::collections::BTreeMap::new();
+                *p.entry(next[s * m + a]).or_insert(0.0) += 1.0 - slip;
+                for b in 0..m {
+                    *p.entry(next[s * m + b]).or_insert(0.0) += slip / m as f64;
+                }
+                trans.push(p.into_iter().filter(|(_, q)| *q > 0.0).collect::<Dist>());
+            }
+        }
+        let reward = trans.iter().map(|d| d.iter().map(|(t, q)| q * arrive[*t]).sum()).collect();
+        Ok(Mdp { n, m, next, trans, arrive, reward, xy, slip })
     }
 
+    /// The largest reward of one step (rewards are paid on arrival, so this bounds each step's).
     pub fn r_max(&self) -> f64 {
-        self.reward.iter().fold(0.0, |a, r| a.max(r.abs()))
+        self.arrive.iter().fold(0.0, |a, r| a.max(r.abs()))
+    }
+
+    /// Q(s, a) = R(s, a) + γ Σ_s′ P(s′ | s, a) v(s′).
+    fn q(&self, s: usize, a: usize, gamma: f64, v: &[f64]) -> f64 {
+        let i = s * self.m + a;
+        self.reward[i] + gamma * self.trans[i].iter().map(|(t, p)| p * v[*t]).sum::<f64>()
     }
 
     /// V* by value iteration.
     pub fn optimal_values(&self, gamma: f64) -> Vec<f64> {
         value_iteration(self.n, |s, v| {
-            (0..self.m)
-                .map(|a| self.reward[s * self.m + a] + gamma * v[self.next[s * self.m + a]])
-                .fold(f64::NEG_INFINITY, f64::max)
+            (0..self.m).map(|a| self.q(s, a, gamma, v)).fold(f64::NEG_INFINITY, f64::max)
         })
+    }
+
+    /// π*: in each state the lowest action within 1e-12 of the best Q* (any optimal policy serves
+    /// the proof).
+    pub fn optimal_policy(&self, gamma: f64) -> Vec<usize> {
+        let v = self.optimal_values(gamma);
+        (0..self.n)
+            .map(|s| {
+                let best = (0..self.m).map(|a| self.q(s, a, gamma, &v)).fold(f64::NEG_INFINITY, f64::max);
+                (0..self.m).find(|&a| self.q(s, a, gamma, &v) >= best - 1e-12).unwrap_or(0)
+            })
+            .collect()
+    }
+
+    /// Where one step from distribution `d` lands when state x takes action `act(x)`.
+    fn step(&self, d: &[(usize, f64)], act: impl Fn(usize) -> usize, scratch: &mut [f64]) -> Dist {
+        for &(x, p) in d {
+            for &(y, q) in &self.trans[x * self.m + act(x)] {
+                scratch[y] += p * q;
+            }
+        }
+        let mut out = Vec::new();
+        for (y, p) in scratch.iter_mut().enumerate() {
+            if *p > 0.0 {
+                out.push((y, *p));
+                *p = 0.0;
+            }
+        }
+        out
+    }
+
+    /// s′ drawn from P(· | s, a) with `u` uniform in [0, 1).
+    pub fn sample(&self, s: usize, a: usize, u: f64) -> usize {
+        let d = &self.trans[s * self.m + a];
+        let mut acc = 0.0;
+        for &(t, p) in d {
+            acc += p;
+            if u < acc {
+                return t;
+            }
+        }
+        d.last().map_or(s, |(t, _)| *t)
     }
 }
 
 impl Mdp {
     /// The optimal path from the state farthest from the goal (lowest V*) until it reaches a goal
-    /// cell: the corridor walk of the paper's Figure 2.
+    /// cell, each move landing where it aims: the corridor walk of the paper's Figure 2.
     pub fn optimal_path(&self, gamma: f64) -> Vec<usize> {
         let v = self.optimal_values(gamma);
+        let pi = self.optimal_policy(gamma);
         let mut s = (0..self.n).min_by(|a, b| v[*a].total_cmp(&v[*b])).unwrap_or(0);
         let mut path = vec![s];
         for _ in 0..self.n {
-            let q = |a: usize| self.reward[s * self.m + a] + gamma * v[self.next[s * self.m + a]];
-            let a = (0..self.m).max_by(|x, y| q(*x).total_cmp(&q(*y)).then(y.cmp(x))).unwrap_or(0);
-            let done = self.reward[s * self.m + a] > 0.0;
-            s = self.next[s * self.m + a];
+            s = self.next[s * self.m + pi[s]];
             path.push(s);
-            if done {
+            if self.arrive[s] > 0.0 {
                 break;
             }
         }
@@ -110,6 +187,34 @@ fn value_iteration(n: usize, backup: impl Fn(usize, &[f64]) -> f64) -> Vec<f64> 
             return v;
         }
     }
+}
+
+/// Total variation ½ Σ |p − q| of two distributions.
+fn tv(p: &[(usize, f64)], q: &[(usize, f64)]) -> f64 {
+    let (mut i, mut j, mut sum) = (0, 0, 0.0);
+    while i < p.len() || j < q.len() {
+        match (p.get(i), q.get(j)) {
+            (Some(a), Some(b)) if a.0 == b.0 => {
+                sum += (a.1 - b.1).abs();
+                i += 1;
+                j += 1;
+            }
+            (Some(a), Some(b)) if a.0 < b.0 => {
+                sum += a.1;
+                i += 1;
+            }
+            (Some(a), None) => {
+                sum += a.1;
+                i += 1;
+            }
+            (_, Some(b)) => {
+                sum += b.1;
+                j += 1;
+            }
+            (None, None) => break,
+        }
+    }
+    0.5 * sum
 }
 
 /// D of the low-level objective.
@@ -144,17 +249,31 @@ pub struct Report {
     pub v_hier: Vec<f64>,
     /// eq. 2: sup_s V*(s) − V^hier*(s).
     pub subopt: f64,
-    /// The weighted TV of the theorem, at its sup over states and c-step policies.
+    /// The weighted TV of the theorem, at its sup over states and c-step action sequences.
     pub eps_tv: f64,
-    /// ε of the KL claim, sqrt(8 · sup of the weighted KL(P_π ‖ K)), K ∝ exp(−D(f(s′), g)) with
-    /// uniform ρ and the best goal: how well f's K models what c-step policies reach (what the
-    /// paper's representation loss minimises). The claim bounds SubOpt by C·ε_KL for the
-    /// entropy-regularised low level, which is stochastic; Ψ here is the deterministic optimum of
-    /// the plain objective, so no bound is drawn from ε_KL.
+    /// The weighted TV at the optimal policy π*'s c-step segments, sup over states: the ε the
+    /// theorem's proof needs (SubOpt ≤ C·ε*), which `holds` checks.
+    pub eps_opt: f64,
+    /// ε of the KL claim, sqrt(8 · sup of the weighted KL(P_π ‖ K)) over action sequences,
+    /// K ∝ exp(−D(f(s′), g)) with uniform ρ and the best goal: how well f's K models what c-step
+    /// policies reach (what the paper's representation loss minimises). The claim bounds SubOpt
+    /// by C·ε_KL for the entropy-regularised low level, which is stochastic; Ψ here is the
+    /// deterministic optimum of the plain objective, so no bound is drawn from ε_KL.
     pub eps_kl: f64,
     /// C = 2γ/(1−γ^c) · R_max · W̄.
     pub c_const: f64,
     pub w_bar: f64,
+}
+
+impl Report {
+    /// C·ε*, the bound on SubOpt the theorem's proof gives.
+    pub fn bound(&self) -> f64 {
+        self.c_const * self.eps_opt
+    }
+    /// SubOpt ≤ C·ε* (to 1e-9).
+    pub fn holds(&self) -> bool {
+        self.subopt <= self.bound() + 1e-9
+    }
 }
 
 /// The hierarchy of f on an MDP: goals are points of f's space, `goals` the high level's choices.
@@ -168,6 +287,13 @@ pub struct Hierarchy<'a> {
     pub distance: Distance,
 }
 
+/// What a c-step policy does from one state: the distributions of s_1..s_c and its expected
+/// discounted env reward Σ_k γ^k R(s_k, a_k).
+struct Segment {
+    states: Vec<Dist>,
+    reward: f64,
+}
+
 impl Hierarchy<'_> {
     /// w_k γ^{k−1} for k = 1..=c: w_k = 1 for k < c, w_c = 1/(1−γ).
     fn weights(&self) -> Vec<f64> {
@@ -179,52 +305,47 @@ impl Hierarchy<'_> {
             .collect()
     }
 
-    /// The states s_1..s_c an action sequence reaches from s.
-    fn trajectory(&self, s: usize, actions: &[usize]) -> Vec<usize> {
-        let mut x = s;
-        actions
-            .iter()
-            .map(|a| {
-                x = self.mdp.next[x * self.mdp.m + a];
-                x
+    /// The c steps from s of the policy that takes `act(k, x)` in state x at step k.
+    fn segment(&self, s: usize, act: impl Fn(usize, usize) -> usize, scratch: &mut [f64]) -> Segment {
+        let mdp = self.mdp;
+        let (mut d, mut reward) = (vec![(s, 1.0)], 0.0);
+        let states = (0..self.c)
+            .map(|k| {
+                reward += self.gamma.powi(k as i32)
+                    * d.iter().map(|&(x, p)| p * mdp.reward[x * mdp.m + act(k, x)]).sum::<f64>();
+                d = mdp.step(&d, |x| act(k, x), scratch);
+                d.clone()
             })
-            .collect()
+            .collect();
+        Segment { states, reward }
     }
 
-    /// Ψ(s, g): the actions of the c-step policy that maximises Σ_k γ^{k−1} w_k (−D(f(s_k), g))
-    /// (finite-horizon dynamic programming; ties go to the lowest action).
-    fn low_policy(&self, s: usize, g: &[f64], weights: &[f64]) -> Vec<usize> {
-        let (n, m, c) = (self.mdp.n, self.mdp.m, self.c);
+    /// Ψ(·, g): the c-step policy, one action per (step, state), that maximises
+    /// E Σ_k γ^{k−1} w_k (−D(f(s_k), g)) (finite-horizon dynamic programming; ties go to the lowest
+    /// action). It does not depend on the start state.
+    fn low_policy(&self, g: &[f64], weights: &[f64]) -> Vec<Vec<usize>> {
+        let (mdp, n, m, c) = (self.mdp, self.mdp.n, self.mdp.m, self.c);
         let cost: Vec<f64> = (0..n).map(|x| self.distance.of(&self.f[x], g)).collect();
-        // u[k][x]: the best value of steps k+1..c from x at step k.
-        let mut u = vec![vec![0.0; n]; c + 1];
+        let value = |k: usize, x: usize, a: usize, u: &[f64]| -> f64 {
+            mdp.trans[x * m + a].iter().map(|&(y, p)| p * (-weights[k] * cost[y] + u[y])).sum()
+        };
+        // u: the best value of steps k+1..c from each state at step k, from k = c down.
+        let (mut u, mut policy) = (vec![0.0; n], vec![vec![0; n]; c]);
         for k in (0..c).rev() {
+            let mut nu = vec![0.0; n];
             for x in 0..n {
-                u[k][x] = (0..m)
-                    .map(|a| {
-                        let y = self.mdp.next[x * m + a];
-                        -weights[k] * cost[y] + u[k + 1][y]
-                    })
-                    .fold(f64::NEG_INFINITY, f64::max);
+                let best = (0..m).map(|a| value(k, x, a, &u)).fold(f64::NEG_INFINITY, f64::max);
+                policy[k][x] = (0..m).find(|&a| value(k, x, a, &u) >= best - 1e-12).unwrap_or(0);
+                nu[x] = best;
             }
+            u = nu;
         }
-        let mut x = s;
-        (0..c)
-            .map(|k| {
-                let value = |a: usize| {
-                    let y = self.mdp.next[x * m + a];
-                    -weights[k] * cost[y] + u[k + 1][y]
-                };
-                let a = (0..m).find(|&a| value(a) >= u[k][x] - 1e-12).unwrap_or(0);
-                x = self.mdp.next[x * m + a];
-                a
-            })
-            .collect()
+        policy
     }
 
     /// Every number of the bound for this f.
     pub fn check(&self) -> anyhow::Result<Report> {
-        let (n, m, c, gamma) = (self.mdp.n, self.mdp.m, self.c, self.gamma);
+        let (mdp, n, m, c, gamma) = (self.mdp, self.mdp.n, self.mdp.m, self.c, self.gamma);
         ensure!(c >= 1, "the meta period c is at least 1");
         ensure!(gamma > 0.0 && gamma < 1.0, "γ is in (0, 1), not {gamma}");
         ensure!(self.f.len() == n, "f has {} rows for {n} states", self.f.len());
@@ -235,25 +356,16 @@ impl Hierarchy<'_> {
         );
         let weights = self.weights();
         let w_bar: f64 = weights.iter().sum();
-        let v_star = self.mdp.optimal_values(gamma);
-        // Ψ for every (state, goal): its states, the env reward of its c steps, where it ends.
-        let (ng, mut psi) = (self.goals.len(), Vec::with_capacity(n * self.goals.len()));
+        let v_star = mdp.optimal_values(gamma);
+        let mut scratch = vec![0.0; n];
+        // Ψ for every (state, goal): where its c steps go and the env reward on the way.
+        let ng = self.goals.len();
+        let policies: Vec<Vec<Vec<usize>>> =
+            self.goals.iter().map(|g| self.low_policy(g, &weights)).collect();
+        let mut psi = Vec::with_capacity(n * ng);
         for s in 0..n {
-            for g in &self.goals {
-                let actions = self.low_policy(s, g, &weights);
-                let states = self.trajectory(s, &actions);
-                let mut x = s;
-                let reward: f64 = actions
-                    .iter()
-                    .zip(&states)
-                    .enumerate()
-                    .map(|(k, (a, y))| {
-                        let r = gamma.powi(k as i32) * self.mdp.reward[x * m + a];
-                        x = *y;
-                        r
-                    })
-                    .sum();
-                psi.push((states, reward));
+            for pol in &policies {
+                psi.push(self.segment(s, |k, x| pol[k][x], &mut scratch));
             }
         }
         // V^hier*: value iteration of the high level over goals, discount γ^c per decision.
@@ -261,14 +373,25 @@ impl Hierarchy<'_> {
         let v = value_iteration(n, |s, v| {
             (0..ng)
                 .map(|g| {
-                    let (states, r) = &psi[s * ng + g];
-                    r + gc * v[states[c - 1]]
+                    let seg = &psi[s * ng + g];
+                    seg.reward + gc * seg.states[c - 1].iter().map(|(x, p)| p * v[*x]).sum::<f64>()
                 })
                 .fold(f64::NEG_INFINITY, f64::max)
         });
         let subopt = v_star.iter().zip(&v).fold(f64::NEG_INFINITY, |a, (x, y)| a.max(x - y));
-        // ε: over every state and action sequence, the best goal's weighted mismatch (TV of two
-        // point masses is 0 or 1) and weighted KL(δ ‖ K(·|s, g)), K ∝ exp(−D(f(s′), g)).
+        // The best goal's weighted TV against a policy's segment from s.
+        let mismatch = |s: usize, states: &[Dist]| -> f64 {
+            (0..ng)
+                .map(|g| (0..c).map(|k| weights[k] * tv(&states[k], &psi[s * ng + g].states[k])).sum::<f64>())
+                .fold(f64::INFINITY, f64::min)
+                / w_bar
+        };
+        let pi = mdp.optimal_policy(gamma);
+        let eps_opt = (0..n)
+            .map(|s| mismatch(s, &self.segment(s, |_, x| pi[x], &mut scratch).states))
+            .fold(0.0f64, f64::max);
+        // ε over every state and action sequence, and the weighted KL(P ‖ K(·|s, g)),
+        // K ∝ exp(−D(f(s′), g)): Σ_x P(x) (log P(x) + D(f(x), g) + log Z_g).
         let log_z: Vec<f64> = self
             .goals
             .iter()
@@ -282,19 +405,27 @@ impl Hierarchy<'_> {
         let mut seq = vec![0usize; c];
         for s in 0..n {
             loop {
-                let states = self.trajectory(s, &seq);
-                let (mut tv, mut kl) = (f64::INFINITY, f64::INFINITY);
-                for (g, goal) in self.goals.iter().enumerate() {
-                    let reached = &psi[s * ng + g].0;
-                    let t: f64 = (0..c).filter(|&k| states[k] != reached[k]).map(|k| weights[k]).sum();
-                    let l: f64 = (0..c)
-                        .map(|k| weights[k] * (self.distance.of(&self.f[states[k]], goal) + log_z[g]))
-                        .sum();
-                    tv = tv.min(t / w_bar);
-                    kl = kl.min(l / w_bar);
-                }
-                eps_tv = eps_tv.max(tv);
-                kl_sup = kl_sup.max(kl);
+                let states = self.segment(s, |k, _| seq[k], &mut scratch).states;
+                eps_tv = eps_tv.max(mismatch(s, &states));
+                let kl = self
+                    .goals
+                    .iter()
+                    .enumerate()
+                    .map(|(g, goal)| {
+                        (0..c)
+                            .map(|k| {
+                                weights[k]
+                                    * states[k]
+                                        .iter()
+                                        .map(|&(x, p)| {
+                                            p * (p.ln() + self.distance.of(&self.f[x], goal) + log_z[g])
+                                        })
+                                        .sum::<f64>()
+                            })
+                            .sum::<f64>()
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                kl_sup = kl_sup.max(kl / w_bar);
                 // The next action sequence (odometer order).
                 let mut i = 0;
                 while i < c {
@@ -310,12 +441,13 @@ impl Hierarchy<'_> {
                 }
             }
         }
-        let c_const = 2.0 * gamma / (1.0 - gc) * self.mdp.r_max() * w_bar;
+        let c_const = 2.0 * gamma / (1.0 - gc) * mdp.r_max() * w_bar;
         Ok(Report {
             v_star,
             v_hier: v,
             subopt,
             eps_tv,
+            eps_opt,
             eps_kl: (8.0 * kl_sup.max(0.0)).sqrt(),
             c_const,
             w_bar,
@@ -397,7 +529,12 @@ pub fn learned(
                     b.states.extend_from_slice(&obs(x));
                     let a = rng.gen_range(0..mdp.m);
                     b.actions.extend_from_slice(&[MOVES[a].0 as f32, MOVES[a].1 as f32]);
-                    x = mdp.next[x * mdp.m + a];
+                    // Deterministic moves draw nothing more (the same segments as before slip).
+                    x = if mdp.slip > 0.0 {
+                        mdp.sample(x, a, rng.r#gen::<f64>())
+                    } else {
+                        mdp.next[x * mdp.m + a]
+                    };
                 }
                 b.end.extend_from_slice(&obs(x));
             }
@@ -483,20 +620,7 @@ mod tests {
         let mut rng = goalspace_core::rng_stream(7, 0);
         let mut tight = 0usize;
         for case in 0..200 {
-            let mut map = String::new();
-            let goal = (rng.gen_range(0..5), rng.gen_range(0..5));
-            for y in 0..5 {
-                for x in 0..5 {
-                    map.push(if (x, y) == goal {
-                        'G'
-                    } else if rng.gen_bool(0.25) {
-                        '#'
-                    } else {
-                        '.'
-                    });
-                }
-                map.push('\n');
-            }
+            let map = random_map(&mut rng);
             let mdp = Mdp::grid(&map).unwrap();
             let name = REPRESENTATIONS[case % REPRESENTATIONS.len()];
             let f = representation(name, &mdp, case as u64).unwrap();
@@ -507,10 +631,90 @@ mod tests {
                 r.subopt <= r.c_const * r.eps_tv + 1e-9,
                 "case {case} ({name}, c {c}, γ {gamma}):\n{map}{r:?}"
             );
+            // π*'s segments are among the sequences, so ε* ≤ ε, and the proof's bound holds too.
+            assert!(r.eps_opt <= r.eps_tv + 1e-12 && r.holds(), "case {case}:\n{map}{r:?}");
             assert!(r.eps_kl.is_finite() && r.eps_kl >= 0.0, "case {case}: {r:?}");
             tight += (r.subopt > 0.0) as usize;
         }
         assert!(tight > 40, "too few instances with SubOpt > 0 to test anything: {tight}");
+    }
+
+    /// A random 5 × 5 grid world with a quarter of its cells walls and one goal cell.
+    fn random_map(rng: &mut goalspace_core::Rng) -> String {
+        let mut map = String::new();
+        let goal = (rng.gen_range(0..5), rng.gen_range(0..5));
+        for y in 0..5 {
+            for x in 0..5 {
+                map.push(if (x, y) == goal {
+                    'G'
+                } else if rng.gen_bool(0.25) {
+                    '#'
+                } else {
+                    '.'
+                });
+            }
+            map.push('\n');
+        }
+        map
+    }
+
+    /// Slip makes every P(· | s, a) a distribution: the intended cell gets 1 − slip + slip/5.
+    #[test]
+    fn slip_spreads_each_move_over_the_five() {
+        let mdp = Mdp::grid_slip("#####\n#G..#\n#####", 0.25).unwrap();
+        for d in &mdp.trans {
+            assert!((d.iter().map(|(_, p)| p).sum::<f64>() - 1.0).abs() < 1e-12, "{d:?}");
+            assert!(d.windows(2).all(|w| w[0].0 < w[1].0), "{d:?}");
+        }
+        // The middle cell (x = 2) moving right: 0.75 + 0.05 right, 0.05 left, 0.15 stays
+        // (up, down into walls, and stay).
+        let s = mdp.xy.iter().position(|p| *p == (2.0, 1.0)).unwrap();
+        let (left, right) = (s - 1, s + 1);
+        let d = &mdp.trans[s * mdp.m + 3];
+        let p = |t: usize| d.iter().find(|(x, _)| *x == t).map_or(0.0, |(_, p)| *p);
+        assert!(
+            (p(right) - 0.8).abs() < 1e-12 && (p(left) - 0.05).abs() < 1e-12 && (p(s) - 0.15).abs() < 1e-12
+        );
+        assert!((mdp.reward[s * mdp.m + 2] - 0.8).abs() < 1e-12, "moving left onto G pays 0.8 on average");
+        assert!(Mdp::grid_slip(MAZE, 1.5).err().unwrap().to_string().contains("[0, 1]"));
+    }
+
+    /// With slip 1 no action matters: every policy reaches the same distributions, so ε = ε* = 0
+    /// and the hierarchy loses nothing, whatever f is.
+    #[test]
+    fn with_slip_1_every_policy_is_the_same() {
+        let mdp = Mdp::grid_slip(MAZE, 1.0).unwrap();
+        for name in ["xy", "constant"] {
+            let r = hierarchy(&mdp, representation(name, &mdp, 0).unwrap(), 3, 0.9);
+            assert!(r.subopt.abs() < 1e-9 && r.eps_tv < 1e-12 && r.eps_opt < 1e-12, "{name}: {r:?}");
+        }
+    }
+
+    /// The theorem on random slippery grid worlds: SubOpt ≤ C·ε* on every instance, where ε* is
+    /// the weighted TV at π*'s c-step segments. Rewards are paid on arrival and lie in [0, R_max],
+    /// so the proof's telescoping gives SubOpt ≤ R_max·W̄·ε*/(1−γ^c), which C·ε* covers for γ ≥ ½;
+    /// that tighter form is checked too.
+    #[test]
+    fn the_proofs_bound_holds_on_random_slippery_grid_worlds() {
+        let mut rng = goalspace_core::rng_stream(11, 0);
+        let mut tight = 0usize;
+        for case in 0..200 {
+            let map = random_map(&mut rng);
+            let slip = [0.1, 0.3, 0.7][case % 3];
+            let mdp = Mdp::grid_slip(&map, slip).unwrap();
+            let name = REPRESENTATIONS[case % REPRESENTATIONS.len()];
+            let f = representation(name, &mdp, case as u64).unwrap();
+            let (c, gamma) = (1 + (case / 3) % 3, [0.5, 0.8, 0.95][(case / 9) % 3]);
+            let r = hierarchy(&mdp, f, c, gamma);
+            let why = || format!("case {case} ({name}, slip {slip}, c {c}, γ {gamma}):\n{map}{r:?}");
+            assert!(r.subopt >= -1e-9, "V^hier above V*: {}", why());
+            assert!(r.holds(), "{}", why());
+            let proof = mdp.r_max() * r.w_bar * r.eps_opt / (1.0 - gamma.powi(c as i32));
+            assert!(r.subopt <= proof + 1e-9, "{proof}: {}", why());
+            assert!(r.eps_kl.is_finite() && r.eps_kl >= 0.0, "{}", why());
+            tight += (r.subopt > 1e-6) as usize;
+        }
+        assert!(tight > 60, "too few instances with SubOpt > 0 to test anything: {tight}");
     }
 
     /// On the maze the oracle's ε is the smallest: the shuffled f (one to one, so every state is

@@ -1528,7 +1528,7 @@ fn theory_checks_the_bound_on_a_grid_maze() {
     let o = bin().args(["theory", "--c", "1,5", "--representation", "xy,constant"]).output().unwrap();
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
-    assert!(so.contains("28 states, 5 actions, R_max 1"), "{so}");
+    assert!(so.contains("28 states, 5 actions, slip 0, R_max 1"), "{so}");
     let row = |name: &str, c: &str| -> Vec<String> {
         let l = so
             .lines()
@@ -1536,11 +1536,25 @@ fn theory_checks_the_bound_on_a_grid_maze() {
             .find(|t| t.len() > 2 && t[0] == name && t[1] == c);
         l.unwrap_or_else(|| panic!("{so}"))
     };
-    // f, c, SubOpt, ε, C, bound, holds, ε (KL). With c = 1 the oracle's ε is 0; C = 2γ/(1−γ)².
+    // f, c, SubOpt, ε, ε*, C, bound, holds, ε (KL). With c = 1 the oracle's ε is 0; C = 2γ/(1−γ)².
     let (xy1, xy5, constant5) = (row("xy", "1"), row("xy", "5"), row("constant", "5"));
-    assert_eq!((xy1[2].as_str(), xy1[3].as_str(), xy1[4].as_str()), ("0.0000", "0.0000", "180.0000"), "{so}");
-    assert_eq!((xy5[2].as_str(), xy5[6].as_str()), ("0.0000", "yes"), "{so}");
-    assert_eq!((constant5[2].as_str(), constant5[6].as_str()), ("10.0000", "yes"), "{so}");
+    assert_eq!((xy1[2].as_str(), xy1[3].as_str(), xy1[5].as_str()), ("0.0000", "0.0000", "180.0000"), "{so}");
+    assert_eq!((xy5[2].as_str(), xy5[7].as_str()), ("0.0000", "yes"), "{so}");
+    assert_eq!((constant5[2].as_str(), constant5[7].as_str()), ("10.0000", "yes"), "{so}");
+    // A constant f: ε* = 1 (no goal steers), so the bound is C itself.
+    assert_eq!((constant5[4].as_str(), constant5[5].as_str()), ("1.0000", constant5[6].as_str()), "{so}");
+    // --slip: moves go astray, so even the oracle loses a little (Ψ seeks distance, not reward),
+    // and the bound still holds.
+    let o = bin().args(["theory", "--json", "--slip", "0.2", "--representation", "xy"]).output().unwrap();
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", text(&o).0));
+    let r = &v["rows"][0];
+    assert_eq!((v["slip"].as_f64(), r["holds"].as_bool()), (Some(0.2), Some(true)), "{v}");
+    let (subopt, eps) = (r["subopt"].as_f64().unwrap(), r["eps_opt"].as_f64().unwrap());
+    assert!(subopt > 0.01 && eps > 0.0 && subopt <= r["bound"].as_f64().unwrap(), "{v}");
+    let o = bin().args(["theory", "--slip", "2"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("slip probability is in [0, 1]"), "{}", text(&o).1);
     // --json: the same rows with V* and V^hier* per state.
     let o = bin().args(["theory", "--json", "--c", "5", "--representation", "constant"]).output().unwrap();
     let v: serde_json::Value =
