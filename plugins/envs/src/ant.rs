@@ -112,6 +112,11 @@ pub struct AntConfig<L: AntLayout = MazeL> {
     /// Extra solver substeps for islands that hold a movable block (the blocks are 4500× lighter
     /// than the ant, which an iterative solver resolves slowly).
     pub block_solver_iterations: usize,
+    /// Contact softness, natural frequency in Hz (rapier's soft constraints); 0 keeps rapier's
+    /// defaults (30 Hz between bodies, 60 Hz against the fixed world).
+    pub contact_hz: f32,
+    /// Contact softness, damping ratio (rapier's default 10); used with `contact_hz`.
+    pub contact_damping_ratio: f32,
     #[serde(skip)]
     _layout: std::marker::PhantomData<L>,
 }
@@ -141,6 +146,8 @@ impl<L: AntLayout> Default for AntConfig<L> {
             density: 5.0,
             block_clearance: 0.05,
             block_solver_iterations: 0,
+            contact_hz: 0.0,
+            contact_damping_ratio: 10.0,
             _layout: std::marker::PhantomData,
         }
     }
@@ -156,6 +163,7 @@ impl<L: AntLayout> PluginConfig for AntConfig<L> {
             ("success_threshold", self.success_threshold),
             ("physics_dt", self.physics_dt),
             ("density", self.density),
+            ("contact_damping_ratio", self.contact_damping_ratio),
         ] {
             if !pos(v) {
                 p.push((k.into(), format!("must be a finite number > 0, got {v}")));
@@ -168,6 +176,7 @@ impl<L: AntLayout> PluginConfig for AntConfig<L> {
             ("joint_damping", self.joint_damping),
             ("friction", self.friction),
             ("block_clearance", self.block_clearance),
+            ("contact_hz", self.contact_hz),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 p.push((k.into(), format!("must be a finite number ≥ 0, got {v}")));
@@ -439,6 +448,8 @@ fn convert<L: AntLayout>(c: AntConfig<L>) -> AntConfig {
         density: c.density,
         block_clearance: c.block_clearance,
         block_solver_iterations: c.block_solver_iterations,
+        contact_hz: c.contact_hz,
+        contact_damping_ratio: c.contact_damping_ratio,
         _layout: std::marker::PhantomData,
     }
 }
@@ -587,6 +598,11 @@ fn build_world(maze: &Maze, cfg: &AntConfig, init: Option<&Init>) -> (PhysicsWor
     w.integration_parameters.dt = cfg.physics_dt;
     w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
     w.integration_parameters.num_internal_pgs_iterations = cfg.pgs_iterations;
+    if cfg.contact_hz > 0.0 {
+        let soft = rapier3d::dynamics::SpringCoefficients::new(cfg.contact_hz, cfg.contact_damping_ratio);
+        w.integration_parameters.contact_softness = soft;
+        w.integration_parameters.static_contact_softness = soft;
+    }
     let (s, h) = (cfg.scale, cfg.height);
     let off = maze.height_offset();
 
@@ -1195,9 +1211,18 @@ mod noise_probe {
     /// after 10 and 100 steps, over `trials` trials (benches/noise_probe_mujoco.py does the same
     /// in MuJoCo).
     fn probe(sd: f32, trials: usize, rng: &mut goalspace_core::Rng) -> (f64, f64) {
+        probe_with(AntConfig::<MazeL>::default, sd, trials, rng)
+    }
+
+    fn probe_with(
+        cfg: impl Fn() -> AntConfig<MazeL>,
+        sd: f32,
+        trials: usize,
+        rng: &mut goalspace_core::Rng,
+    ) -> (f64, f64) {
         let (mut d10, mut d100) = (0.0, 0.0);
         for _ in 0..trials {
-            let mut e = AntMaze::new(AntConfig::<MazeL>::default()).unwrap();
+            let mut e = AntMaze::new(cfg()).unwrap();
             let mut o = vec![0.0; 30];
             e.observe(&mut o);
             for _ in 0..10 {
@@ -1226,6 +1251,50 @@ mod noise_probe {
     /// low-level exploration) rapier's ant drifts 2–4× further over 100 steps than MuJoCo's with
     /// Ant Maze's solimp (0.8) — about as far as MuJoCo's with the block tasks' stiffer solimp
     /// (0.995): DIFFERENCES.md. That difference is asserted too, so a change to it shows.
+    /// The torso's height after `steps` zero-torque steps from the reset pose.
+    fn settled_height(cfg: AntConfig<MazeL>, steps: usize) -> f32 {
+        let mut e = AntMaze::new(cfg).unwrap();
+        let mut o = vec![0.0; 30];
+        for _ in 0..steps {
+            e.step(&[0.0; 8], &mut o);
+        }
+        o[2]
+    }
+
+    /// A measuring tool, not a check (DIFFERENCES.md, "How far action noise moves the ant"): the
+    /// noise probe under contact softness `HZ` (comma-separated, Hz) and damping ratio `ZETA`:
+    /// `HZ=0,10,2 ZETA=1 cargo test --release --workspace --lib contact_softness_probe -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn contact_softness_probe() {
+        use rand::SeedableRng;
+        let var = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.into());
+        let zeta: f32 = var("ZETA", "1").parse().unwrap();
+        for h in var("HZ", "0,10,2").split(',').map(|v| v.parse::<f32>().unwrap()) {
+            let mut rng = goalspace_core::Rng::seed_from_u64(0);
+            let cfg =
+                || AntConfig::<MazeL> { contact_hz: h, contact_damping_ratio: zeta, ..Default::default() };
+            let z = settled_height(cfg(), 30);
+            let r: Vec<_> = [1.0, 3.0, 10.0].iter().map(|&sd| probe_with(cfg, sd, 40, &mut rng)).collect();
+            println!("{h} Hz, ζ {zeta}: torso z {z:.3}; (sd, |Δxy| after 10, after 100): {r:.4?}");
+        }
+    }
+
+    /// `contact_hz` reaches rapier's solver: contacts at 1 Hz are so soft that the standing ant
+    /// sinks (0.41 against 0.55 at rapier's default stiffness), at 30 Hz it stands as before.
+    #[test]
+    fn soft_contacts_let_the_ant_sink() {
+        let soft =
+            |hz: f32| AntConfig::<MazeL> { contact_hz: hz, contact_damping_ratio: 0.5, ..Default::default() };
+        let (stiff, h30, h1) = (
+            settled_height(AntConfig::default(), 30),
+            settled_height(soft(30.0), 30),
+            settled_height(soft(1.0), 30),
+        );
+        assert!((stiff - 0.55).abs() < 0.02 && (h30 - stiff).abs() < 0.01, "{stiff} {h30}");
+        assert!(h1 < stiff - 0.08, "1 Hz contacts: {h1} against {stiff}");
+    }
+
     #[test]
     fn noise_moves_the_ant_as_far_as_in_mujoco() {
         use rand::SeedableRng;
