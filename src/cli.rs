@@ -315,6 +315,10 @@ enum SweepCmd {
         /// As `sweep` takes them (a manifest only).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Project when each run ends with this many processes (a manifest only; default: as
+        /// many as are running now, at least 1).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Cancel every job array of a Slurm sweep (finished runs stay).
     Cancel { dir: PathBuf },
@@ -516,8 +520,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
-        Cmd::Sweep { action: Some(SweepCmd::Status { dir, set }), .. } if dir.is_file() => {
-            local_status(reg, &dir, &set)
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, set, jobs }), .. } if dir.is_file() => {
+            local_status(reg, &dir, &set, jobs)
         }
         Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } if !dir.exists() => {
             Err(Failure::Usage(anyhow::anyhow!(
@@ -1096,12 +1100,15 @@ fn print_windows(run: &std::path::Path, w: &goalspace_analysis::windows::Windows
 
 /// `sweep status MANIFEST`: where each run of a local sweep stands, one line each, then the
 /// counts and the time the unfinished runs need at their own rates.
-fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
+fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs: Option<usize>) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let states = sweep::local_status(reg, &runs);
+    let running = states.iter().filter(|p| p.state == "running").count();
+    let jobs = jobs.unwrap_or(running).max(1);
+    let ends = sweep::projected_ends(&states, jobs);
     println!(
-        "{:<12} {:>22} {:>8} {:>10}  {:<22} run",
-        "state", "step / steps", "steps/s", "left", "headline (last eval)"
+        "{:<12} {:>22} {:>8} {:>10} {:>10}  {:<22} run",
+        "state", "step / steps", "steps/s", "left", "ends in", "headline (last eval)"
     );
     let hours = |s: f64| match s {
         s if s >= 3600.0 => format!("{:.1} h", s / 3600.0),
@@ -1110,7 +1117,7 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
     };
     let mut counts: Vec<(&str, usize)> = Vec::new();
     let (mut left, mut estimated, mut unknown) = (0.0, 0.0, 0usize);
-    for p in &states {
+    for (p, end) in states.iter().zip(&ends) {
         let step = match p.step {
             Some(s) => format!(
                 "{} / {} ({:.0}%)",
@@ -1138,8 +1145,12 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
             None => "-".into(),
         };
         let detail = if p.detail.is_empty() { String::new() } else { format!("  [{}]", p.detail) };
+        let end = match end {
+            Some((s, lower)) => format!("{}{}", if *lower { "≥" } else { "" }, hours(*s)),
+            None => "-".into(),
+        };
         println!(
-            "{:<12} {step:>22} {rate:>8} {:>10}  {head:<22} {}{detail}",
+            "{:<12} {step:>22} {rate:>8} {:>10} {end:>10}  {head:<22} {}{detail}",
             p.state,
             rem.map(|r| format!("{est}{}", hours(r))).unwrap_or_else(|| "-".into()),
             p.dir.display()
@@ -1164,6 +1175,15 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> D
         line += &format!(", {unknown} without a rate yet (not in that sum)");
     }
     println!("{line}");
+    if let Some((s, lower)) = ends.iter().flatten().copied().reduce(|a, b| (a.0.max(b.0), a.1 || b.1)) {
+        println!(
+            "with {jobs} process{} in the sweep's order: everything ends in {}{} (ends in: from now, at the rates above{})",
+            if jobs == 1 { "" } else { "es" },
+            if lower { "≥ " } else { "≈ " },
+            hours(s),
+            if lower { "; ≥ where a run without a rate counts as no time" } else { "" }
+        );
+    }
     Ok(())
 }
 

@@ -284,6 +284,40 @@ impl Progress {
     }
 }
 
+/// When each run ends, in seconds from now, if the sweep goes on with `jobs` processes: the
+/// running runs keep their slots (more running than `jobs` add slots), then every run still to
+/// go (interrupted or not started) takes the first slot free, in the sweep's order, as
+/// `goalspace sweep` starts them. `(seconds, lower_bound)`: a run without a rate counts as taking
+/// no time, so it and every run after it in the order get lower bounds (it may shift which slot
+/// each takes). None for runs that are done, failed or in conflict (the sweep does not train
+/// those).
+pub fn projected_ends(runs: &[Progress], jobs: usize) -> Vec<Option<(f64, bool)>> {
+    let running = runs.iter().filter(|p| p.state == "running").count();
+    // Each slot: (free at, lower bound).
+    let mut slots: Vec<(f64, bool)> = Vec::new();
+    let mut out = vec![None; runs.len()];
+    for (i, p) in runs.iter().enumerate().filter(|(_, p)| p.state == "running") {
+        let end = p.remaining_s().map_or((0.0, true), |r| (r, false));
+        slots.push(end);
+        out[i] = Some(end);
+    }
+    slots.resize(jobs.max(running).max(1), (0.0, false));
+    let mut unknown = false;
+    for (i, p) in runs.iter().enumerate() {
+        if !matches!(p.state, "interrupted" | "not started") {
+            continue;
+        }
+        let k = (0..slots.len()).min_by(|a, b| slots[*a].0.total_cmp(&slots[*b].0)).unwrap_or(0);
+        let (free, lower) = slots[k];
+        let r = p.remaining_s();
+        unknown |= r.is_none();
+        let end = (free + r.unwrap_or(0.0), lower || unknown);
+        slots[k] = end;
+        out[i] = Some(end);
+    }
+    out
+}
+
 /// The process holding a run's lock (`goalspace run` holds it for its whole life), read from
 /// /proc/locks: asking takes no lock, so it never makes a run that is starting fail.
 #[cfg(target_os = "linux")]
@@ -398,4 +432,58 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
         p.estimated_rate = e;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(state: &'static str, step: u64, steps: u64, rate: Option<f64>) -> Progress {
+        Progress {
+            dir: PathBuf::new(),
+            overrides: String::new(),
+            state,
+            detail: String::new(),
+            step: Some(step),
+            steps,
+            rate,
+            estimated_rate: None,
+            group: (String::new(), String::new()),
+            headline: None,
+        }
+    }
+
+    /// Two slots: the running runs keep theirs, the queue takes the first free in order; a run
+    /// without a rate makes itself and every later projection a lower bound.
+    #[test]
+    fn projected_ends_schedule_the_queue_on_the_free_slots() {
+        let runs = [
+            run("running", 0, 100, Some(1.0)),     // ends at 100
+            run("done", 100, 100, Some(1.0)),      // not trained
+            run("running", 0, 300, Some(1.0)),     // ends at 300
+            run("not started", 0, 50, Some(1.0)),  // slot 1 at 100 → 150
+            run("interrupted", 25, 75, Some(1.0)), // slot 1 at 150 → 200
+            run("failed", 0, 10, Some(1.0)),       // not trained
+            run("not started", 0, 500, Some(1.0)), // slot 1 at 200 → 700
+            run("not started", 0, 10, None),       // slot 2 at 300, no rate → ≥ 300
+            run("not started", 0, 20, Some(1.0)),  // slot 2 → ≥ 320
+        ];
+        let e = projected_ends(&runs, 2);
+        let want = [
+            Some((100.0, false)),
+            None,
+            Some((300.0, false)),
+            Some((150.0, false)),
+            Some((200.0, false)),
+            None,
+            Some((700.0, false)),
+            Some((300.0, true)),
+            Some((320.0, true)),
+        ];
+        assert_eq!(e, want);
+        // Asked for one process while two run: the two running keep their slots, the same.
+        assert_eq!(projected_ends(&runs, 1), want);
+        // Three processes: the first queued run starts now.
+        assert_eq!(projected_ends(&runs, 3)[3], Some((50.0, false)));
+    }
 }

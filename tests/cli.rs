@@ -810,6 +810,8 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     let rate4 = l4.split_whitespace().nth(5).unwrap().to_string();
     assert!(line(8).contains(&format!("~{rate4}")), "{out}");
     assert!(out.contains("5 runs: 1 done, 1 failed, 1 running, 1 interrupted, 1 not started"), "{out}");
+    // When everything ends with the one process running now (every run has a rate or an estimate).
+    assert!(out.contains("with 1 process in the sweep's order: everything ends in ≈ "), "{out}");
     // Just after a resume no peer has a rate of this segment: a peer's earlier rate stands in.
     let o = bin()
         .args(["sweep", "status"])
