@@ -392,13 +392,13 @@ impl Hierarchy<'_> {
             .fold(0.0f64, f64::max);
         // ε over every state and action sequence, and the weighted KL(P ‖ K(·|s, g)),
         // K ∝ exp(−D(f(s′), g)): Σ_x P(x) (log P(x) + D(f(x), g) + log Z_g).
-        let log_z: Vec<f64> = self
-            .goals
+        let dist: Vec<Vec<f64>> =
+            self.goals.iter().map(|g| (0..n).map(|x| self.distance.of(&self.f[x], g)).collect()).collect();
+        let log_z: Vec<f64> = dist
             .iter()
-            .map(|g| {
-                let d: Vec<f64> = (0..n).map(|x| -self.distance.of(&self.f[x], g)).collect();
-                let top = d.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-                top + d.iter().map(|v| (v - top).exp()).sum::<f64>().ln()
+            .map(|d| {
+                let top = d.iter().map(|v| -v).fold(f64::NEG_INFINITY, f64::max);
+                top + d.iter().map(|v| (-v - top).exp()).sum::<f64>().ln()
             })
             .collect();
         let (mut eps_tv, mut kl_sup) = (0.0f64, 0.0f64);
@@ -407,22 +407,16 @@ impl Hierarchy<'_> {
             loop {
                 let states = self.segment(s, |k, _| seq[k], &mut scratch).states;
                 eps_tv = eps_tv.max(mismatch(s, &states));
-                let kl = self
-                    .goals
-                    .iter()
-                    .enumerate()
-                    .map(|(g, goal)| {
-                        (0..c)
-                            .map(|k| {
-                                weights[k]
-                                    * states[k]
-                                        .iter()
-                                        .map(|&(x, p)| {
-                                            p * (p.ln() + self.distance.of(&self.f[x], goal) + log_z[g])
-                                        })
-                                        .sum::<f64>()
-                            })
-                            .sum::<f64>()
+                // Σ_k w_k Σ_x P ln P, the same for every goal; Σ_x P = 1 leaves W̄ log Z_g.
+                let neg_entropy: f64 = (0..c)
+                    .map(|k| weights[k] * states[k].iter().map(|&(_, p)| p * p.ln()).sum::<f64>())
+                    .sum();
+                let kl = (0..ng)
+                    .map(|g| {
+                        let expected: f64 = (0..c)
+                            .map(|k| weights[k] * states[k].iter().map(|&(x, p)| p * dist[g][x]).sum::<f64>())
+                            .sum();
+                        neg_entropy + expected + w_bar * log_z[g]
                     })
                     .fold(f64::INFINITY, f64::min);
                 kl_sup = kl_sup.max(kl / w_bar);
