@@ -191,6 +191,25 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// How far action noise moves the agent: mean ‖Δx,y‖ after 10 and 100 steps of
+    /// clip(N(0, sd²)) actions from a settled reset, per sd (the signal a low level explores
+    /// with; DIFFERENCES.md compares the ant with MuJoCo's).
+    NoiseProbe {
+        env: String,
+        /// An env setting, key=value (repeatable), e.g. `--set contact_hz=10`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Action noise stds, in action units.
+        #[arg(long, value_delimiter = ',', default_value = "1,3,10")]
+        sd: Vec<f32>,
+        /// Episodes per sd.
+        #[arg(long, default_value_t = 40)]
+        trials: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// GFLOP/s of each matrix-multiply shape of the ant step, f32 against bf16 on AMX, one thread.
     BenchKernels {
         #[arg(long)]
@@ -666,6 +685,30 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::BenchEnv { envs, steps, json } => bench_env(reg, &envs, steps, json),
+        Cmd::NoiseProbe { env, set, sd, trials, seed, json } => {
+            if trials == 0 || sd.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "--trials must be ≥ 1 and every --sd a finite number ≥ 0 (got {trials}, {sd:?})"
+                )));
+            }
+            let mut e =
+                world_cmd::build(reg, &env, &set).map_err(|e| Failure::Usage(e.context(env.clone())))?;
+            let rows = world_cmd::noise_probe(e.as_mut(), &sd, trials, seed);
+            if json {
+                let rows: Vec<_> = rows
+                    .iter()
+                    .map(|(sd, d10, d100)| serde_json::json!({"sd": sd, "after_10": d10, "after_100": d100}))
+                    .collect();
+                println!("{}", serde_json::json!({"env": env, "set": set, "trials": trials, "rows": rows}));
+            } else {
+                println!("{env} {}: mean ‖Δx,y‖ over {trials} episodes per sd", set.join(" "));
+                println!("{:>8} {:>14} {:>15}", "sd", "after 10 steps", "after 100 steps");
+                for (sd, d10, d100) in rows {
+                    println!("{sd:>8} {d10:>14.4} {d100:>15.4}");
+                }
+            }
+            Ok(())
+        }
         Cmd::BenchKernels { json } => Ok(bench::kernels(json)?),
         Cmd::Bench {
             steps,

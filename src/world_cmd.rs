@@ -197,3 +197,43 @@ pub fn bench_env(env: &mut dyn Env, steps: usize, seed: u64) -> f64 {
     run(steps, &mut obs, &mut next);
     steps as f64 / t0.elapsed().as_secs_f64()
 }
+
+/// How far action noise moves the agent, per sd: from each of `trials` resets (its own random
+/// stream), 10 zero-action steps to settle, then clip(N(0, sd²)) actions to the action bounds;
+/// the mean ‖Δx,y‖ from the settled position after 10 and after 100 of them. For the ant this is
+/// `benches/noise_probe_mujoco.py`'s measurement on the MuJoCo side.
+pub fn noise_probe(env: &mut dyn Env, sds: &[f32], trials: usize, seed: u64) -> Vec<(f32, f64, f64)> {
+    let spec = env.spec().clone();
+    let (ix, iy) = (spec.obs.xy[0], spec.obs.xy[1]);
+    let mut obs = vec![0.0; spec.obs_dim()];
+    let zero = vec![0.0; spec.action_dim()];
+    sds.iter()
+        .enumerate()
+        .map(|(k, &sd)| {
+            let mut rng = rng_stream(seed, k as u64);
+            let (mut d10, mut d100) = (0.0, 0.0);
+            for _ in 0..trials {
+                env.reset(&mut rng, &mut obs);
+                for _ in 0..10 {
+                    env.step(&zero, &mut obs);
+                }
+                let (x0, y0) = (obs[ix], obs[iy]);
+                let dist = |o: &[f32]| (((o[ix] - x0).powi(2) + (o[iy] - y0).powi(2)) as f64).sqrt();
+                for t in 0..100 {
+                    let a: Vec<f32> = (0..spec.action_dim())
+                        .map(|d| {
+                            (sd * goalspace_core::normal(&mut rng))
+                                .clamp(spec.action.low[d], spec.action.high[d])
+                        })
+                        .collect();
+                    env.step(&a, &mut obs);
+                    if t == 9 {
+                        d10 += dist(&obs);
+                    }
+                }
+                d100 += dist(&obs);
+            }
+            (sd, d10 / trials as f64, d100 / trials as f64)
+        })
+        .collect()
+}

@@ -2390,3 +2390,26 @@ fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refuse
     let segs = segment_paths(&run_dir(&cut));
     assert_eq!(segs.last().unwrap()["agent.precision"], "f32", "{segs:?}");
 }
+
+/// `goalspace noise-probe`: without noise the settled ant stays put, with σ = 10 torques it moves;
+/// a bad sd or env setting says what is wrong.
+#[test]
+fn noise_probe_measures_how_far_action_noise_moves_the_ant() {
+    let o = bin()
+        .args(["noise-probe", "ant_maze", "--sd", "0,10", "--trials", "2", "--json"])
+        .args(["--set", "reset_pos_noise=0", "--set", "reset_vel_noise=0"])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let v: serde_json::Value = serde_json::from_str(&so).unwrap_or_else(|e| panic!("{e}: {so}"));
+    let row = |i: usize, k: &str| v["rows"][i][k].as_f64().unwrap();
+    assert!(row(0, "after_10") < 0.005 && row(0, "after_100") < 0.05, "{v}");
+    assert!(row(1, "after_10") > 0.05 && row(1, "after_100") > 0.2, "{v}");
+    let o = bin().args(["noise-probe", "ant_maze", "--sd=-1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("--sd"), "{}", text(&o).1);
+    let o = bin().args(["noise-probe", "ant_maze", "--set", "contact_hz=-1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("contact_hz"), "{}", text(&o).1);
+}

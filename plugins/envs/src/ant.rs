@@ -1211,18 +1211,9 @@ mod noise_probe {
     /// after 10 and 100 steps, over `trials` trials (benches/noise_probe_mujoco.py does the same
     /// in MuJoCo).
     fn probe(sd: f32, trials: usize, rng: &mut goalspace_core::Rng) -> (f64, f64) {
-        probe_with(AntConfig::<MazeL>::default, sd, trials, rng)
-    }
-
-    fn probe_with(
-        cfg: impl Fn() -> AntConfig<MazeL>,
-        sd: f32,
-        trials: usize,
-        rng: &mut goalspace_core::Rng,
-    ) -> (f64, f64) {
         let (mut d10, mut d100) = (0.0, 0.0);
         for _ in 0..trials {
-            let mut e = AntMaze::new(cfg()).unwrap();
+            let mut e = AntMaze::new(AntConfig::<MazeL>::default()).unwrap();
             let mut o = vec![0.0; 30];
             e.observe(&mut o);
             for _ in 0..10 {
@@ -1259,25 +1250,6 @@ mod noise_probe {
             e.step(&[0.0; 8], &mut o);
         }
         o[2]
-    }
-
-    /// A measuring tool, not a check (DIFFERENCES.md, "How far action noise moves the ant"): the
-    /// noise probe under contact softness `HZ` (comma-separated, Hz) and damping ratio `ZETA`:
-    /// `HZ=0,10,2 ZETA=1 cargo test --release --workspace --lib contact_softness_probe -- --ignored --nocapture`.
-    #[test]
-    #[ignore]
-    fn contact_softness_probe() {
-        use rand::SeedableRng;
-        let var = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.into());
-        let zeta: f32 = var("ZETA", "1").parse().unwrap();
-        for h in var("HZ", "0,10,2").split(',').map(|v| v.parse::<f32>().unwrap()) {
-            let mut rng = goalspace_core::Rng::seed_from_u64(0);
-            let cfg =
-                || AntConfig::<MazeL> { contact_hz: h, contact_damping_ratio: zeta, ..Default::default() };
-            let z = settled_height(cfg(), 30);
-            let r: Vec<_> = [1.0, 3.0, 10.0].iter().map(|&sd| probe_with(cfg, sd, 40, &mut rng)).collect();
-            println!("{h} Hz, ζ {zeta}: torso z {z:.3}; (sd, |Δxy| after 10, after 100): {r:.4?}");
-        }
     }
 
     /// `contact_hz` reaches rapier's solver: contacts at 1 Hz are so soft that the standing ant
