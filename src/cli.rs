@@ -701,7 +701,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     .collect();
                 println!("{}", serde_json::json!({"env": env, "set": set, "trials": trials, "rows": rows}));
             } else {
-                println!("{env} {}: mean ‖Δx,y‖ over {trials} episodes per sd", set.join(" "));
+                let sets: String = set.iter().map(|s| format!(" {s}")).collect();
+                println!("{env}{sets}: mean ‖Δx,y‖ over {trials} episodes per sd");
                 println!("{:>8} {:>14} {:>15}", "sd", "after 10 steps", "after 100 steps");
                 for (sd, d10, d100) in rows {
                     println!("{sd:>8} {d10:>14.4} {d100:>15.4}");
