@@ -779,15 +779,20 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     };
     let prov = serde_json::json!({"segments": [seg(200, Some(48.6)), seg(250, None)]});
     std::fs::write(s7.join("provenance.json"), prov.to_string()).unwrap();
-    let o = bin()
-        .args(["sweep", "status"])
-        .arg(&p)
-        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
-        .args(["--set", "sweep.train.seed=[4, 5, 6, 7, 8]"])
-        .output()
-        .unwrap();
-    let (out, err) = text(&o);
-    assert!(o.status.success(), "{out}\n{err}");
+    // `sweep status` of the sweep over these seeds: its stdout.
+    let status = |seeds: &str| {
+        let o = bin()
+            .args(["sweep", "status"])
+            .arg(&p)
+            .args(["--set", &format!("output.dir={}", d.join("runs").display())])
+            .args(["--set", &format!("sweep.train.seed=[{seeds}]")])
+            .output()
+            .unwrap();
+        let (out, err) = text(&o);
+        assert!(o.status.success(), "{out}\n{err}");
+        out
+    };
+    let out = status("4, 5, 6, 7, 8");
     let line = |seed: u32| {
         out.lines()
             .find(|l| l.contains(&format!("seed-{seed}")))
@@ -813,15 +818,7 @@ fn a_failed_sweep_run_does_not_stop_the_others() {
     // When everything ends with the one process running now (every run has a rate or an estimate).
     assert!(out.contains("with 1 process in the sweep's order: everything ends in ≈ "), "{out}");
     // Just after a resume no peer has a rate of this segment: a peer's earlier rate stands in.
-    let o = bin()
-        .args(["sweep", "status"])
-        .arg(&p)
-        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
-        .args(["--set", "sweep.train.seed=[7, 8]"])
-        .output()
-        .unwrap();
-    let (out, err) = text(&o);
-    assert!(o.status.success(), "{out}\n{err}");
+    let out = status("7, 8");
     let l8 = out.lines().find(|l| l.contains("seed-8")).unwrap_or_else(|| panic!("{out}"));
     assert!(l8.contains("~49 "), "seed 7's earlier rate: {out}");
     assert!(!out.contains("without a rate yet"), "{out}");
