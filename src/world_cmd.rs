@@ -207,6 +207,7 @@ pub fn noise_probe(env: &mut dyn Env, sds: &[f32], trials: usize, seed: u64) -> 
     let (ix, iy) = (spec.obs.xy[0], spec.obs.xy[1]);
     let mut obs = vec![0.0; spec.obs_dim()];
     let zero = vec![0.0; spec.action_dim()];
+    let mut a = zero.clone();
     sds.iter()
         .enumerate()
         .map(|(k, &sd)| {
@@ -220,12 +221,10 @@ pub fn noise_probe(env: &mut dyn Env, sds: &[f32], trials: usize, seed: u64) -> 
                 let (x0, y0) = (obs[ix], obs[iy]);
                 let dist = |o: &[f32]| (((o[ix] - x0).powi(2) + (o[iy] - y0).powi(2)) as f64).sqrt();
                 for t in 0..100 {
-                    let a: Vec<f32> = (0..spec.action_dim())
-                        .map(|d| {
-                            (sd * goalspace_core::normal(&mut rng))
-                                .clamp(spec.action.low[d], spec.action.high[d])
-                        })
-                        .collect();
+                    for (d, v) in a.iter_mut().enumerate() {
+                        *v = (sd * goalspace_core::normal(&mut rng))
+                            .clamp(spec.action.low[d], spec.action.high[d]);
+                    }
                     env.step(&a, &mut obs);
                     if t == 9 {
                         d10 += dist(&obs);

@@ -1235,13 +1235,6 @@ mod noise_probe {
         (d10, d100)
     }
 
-    /// How far action noise moves the rapier ant against MuJoCo's on the same model
-    /// (benches/noise_probe_mujoco.json: MuJoCo 4.0.1, Ant Maze's contact settings, 5 × 20 trials).
-    /// Over one meta period (10 steps), the window the low level learns from, the two agree
-    /// within 35 % at every std; over 100 steps too for sd ≥ 3. At sd = 1 (the reference's
-    /// low-level exploration) rapier's ant drifts 2–4× further over 100 steps than MuJoCo's with
-    /// Ant Maze's solimp (0.8) — about as far as MuJoCo's with the block tasks' stiffer solimp
-    /// (0.995): DIFFERENCES.md. That difference is asserted too, so a change to it shows.
     /// The torso's height after `steps` zero-torque steps from the reset pose.
     fn settled_height(cfg: AntConfig<MazeL>, steps: usize) -> f32 {
         let mut e = AntMaze::new(cfg).unwrap();
@@ -1267,6 +1260,13 @@ mod noise_probe {
         assert!(h1 < stiff - 0.08, "1 Hz contacts: {h1} against {stiff}");
     }
 
+    /// How far action noise moves the rapier ant against MuJoCo's on the same model
+    /// (benches/noise_probe_mujoco.json: MuJoCo 4.0.1, Ant Maze's contact settings, 5 × 20 trials).
+    /// Over one meta period (10 steps), the window the low level learns from, the two agree
+    /// within 35 % at every std; over 100 steps too for sd ≥ 3. At sd = 1 (the reference's
+    /// low-level exploration) rapier's ant drifts 2–4× further over 100 steps than MuJoCo's with
+    /// Ant Maze's solimp (0.8) — about as far as MuJoCo's with the block tasks' stiffer solimp
+    /// (0.995): DIFFERENCES.md. That difference is asserted too, so a change to it shows.
     #[test]
     fn noise_moves_the_ant_as_far_as_in_mujoco() {
         use rand::SeedableRng;
