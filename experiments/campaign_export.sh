@@ -95,6 +95,21 @@ for (env, rep, var), rs in groups.items():
     commits = ", ".join(c[:7] for c in rs[0]["commits"].split())
     print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + f" | {hiro} | {commits} |")
 print()
+print("Each seed's best evaluation up to the step (HIRO's measure), median [p30, p70] over the seeds that reached it:")
+print()
+print("| task | method | goal | " + " | ".join(f"best by {name(s)}" for s in steps) + " |")
+print("|---|---|---|" + "---|" * len(steps))
+for (env, rep, var), rs in groups.items():
+    cells = []
+    for s in steps:
+        r = next((r for r in rs if int(r["step"]) == s), None)
+        if r is None or r.get("best_median", "") == "":
+            cells.append(f"not reached (0/{rs[0]['seeds']})")
+        else:
+            cells.append(f"{float(r['best_median']):.2f} [{float(r['best_p30']):.2f}, {float(r['best_p70']):.2f}] ({r['best_seeds']}/{r['seeds']})")
+    method = rep if var == "default" else f"{rep} ({var})"
+    print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + " |")
+print()
 print("Cells: median [p30, p70] over the seeds that reached the step (reached/seeds). "
       "The paper reports Figure 3 as curves only (Ours near the x,y oracle on the ant tasks, "
       "10 seeds, 10M steps); HIRO's numbers are its own goal space's best policy within 10M steps.")

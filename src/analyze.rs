@@ -244,6 +244,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         );
     }
     let per_run = aggregate::concat_runs(frames)?;
+    let series = headline_series(&per_run, &headline)?;
     let pairs = match pair {
         Some((a, b)) => Some(paired(&per_run, &headline, &kernels, (a, b), reps, seed, out)?),
         None => None,
@@ -253,7 +254,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let stem = out.join("summary");
     goalspace_analysis::write_frame(&stem, &mut summary)?;
     let rows = aggregate::rows(&summary)?;
-    let milestones = milestones(&rows, &headline, &group_seeds, &commits, at, out)?;
+    let milestones = milestones(&rows, &series, &headline, &group_seeds, &commits, at, out)?;
     let fig = if figure {
         let p = out.join("figure3.png");
         let labels: BTreeMap<String, (String, String)> = scoring
@@ -387,6 +388,75 @@ pub struct MilestoneRow {
     pub seeds: usize,
     /// The summary's row at each step, `None` where no seed reached it.
     pub cells: Vec<Option<Row>>,
+    /// HIRO's measure at each step: each seed's best evaluation up to it, over the seeds that
+    /// reached it.
+    pub best: Vec<Option<Best>>,
+}
+
+/// Median [p30, p70] over seeds of each seed's best success at the headline goal up to a step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Best {
+    pub n: usize,
+    pub median: f64,
+    pub p30: f64,
+    pub p70: f64,
+}
+
+/// One run's success at its env's headline goal at one evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeadlinePoint {
+    pub env: String,
+    pub representation: String,
+    pub variant: String,
+    pub seed: i64,
+    pub step: u64,
+    pub success: f64,
+}
+
+/// Every run's evaluations at its env's headline goal, from the per-run table.
+fn headline_series(
+    per_run: &goalspace_analysis::DataFrame,
+    headline: &BTreeMap<String, String>,
+) -> anyhow::Result<Vec<HeadlinePoint>> {
+    let s = |c: &str| -> anyhow::Result<Vec<String>> {
+        Ok(per_run.column(c)?.str()?.iter().map(|v| v.unwrap_or("").to_string()).collect())
+    };
+    let (env, rep, var, goal) = (s("env")?, s("representation")?, s("variant")?, s("eval_goal")?);
+    let step: Vec<u64> = per_run.column("step")?.u64()?.iter().map(|v| v.unwrap_or(0)).collect();
+    let seed: Vec<i64> = per_run.column("seed")?.i64()?.iter().map(|v| v.unwrap_or(-1)).collect();
+    let succ: Vec<f64> = per_run.column("success")?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect();
+    Ok((0..env.len())
+        .filter(|&i| headline.get(&env[i]) == Some(&goal[i]))
+        .map(|i| HeadlinePoint {
+            env: env[i].clone(),
+            representation: rep[i].clone(),
+            variant: var[i].clone(),
+            seed: seed[i],
+            step: step[i],
+            success: succ[i],
+        })
+        .collect())
+}
+
+/// HIRO reports "the best policy within 10M steps": per seed that reached `step`, the highest
+/// success of its evaluations up to it; then median [p30, p70] over those seeds.
+fn best_up_to(series: &[HeadlinePoint], (env, rep, var): (&str, &str, &str), step: u64) -> Option<Best> {
+    let mut per_seed: BTreeMap<i64, (u64, f64)> = BTreeMap::new();
+    for p in series.iter().filter(|p| p.env == env && p.representation == rep && p.variant == var) {
+        let e = per_seed.entry(p.seed).or_insert((0, f64::NEG_INFINITY));
+        e.0 = e.0.max(p.step);
+        if p.step <= step && !p.success.is_nan() {
+            e.1 = e.1.max(p.success);
+        }
+    }
+    let mut v: Vec<f64> =
+        per_seed.values().filter(|(last, b)| *last >= step && b.is_finite()).map(|x| x.1).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let q = |x| aggregate::quantile_sorted(&v, x);
+    Some(Best { n: v.len(), median: q(0.5), p30: q(0.3), p70: q(0.7) })
 }
 
 /// The paper reports 10M steps and this campaign stages 1M–3M first.
@@ -394,6 +464,7 @@ const DEFAULT_MILESTONES: [u64; 5] = [1_000_000, 2_000_000, 3_000_000, 5_000_000
 
 fn milestones(
     rows: &[Row],
+    series: &[HeadlinePoint],
     headline: &BTreeMap<String, String>,
     group_seeds: &BTreeMap<(String, String, String), std::collections::BTreeSet<i64>>,
     commits: &BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
@@ -404,7 +475,7 @@ fn milestones(
     let steps = at.unwrap_or_else(|| DEFAULT_MILESTONES.iter().copied().filter(|s| *s <= reached).collect());
     let mut table = Vec::new();
     let mut csv = String::from(
-        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits\n",
+        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits,best_seeds,best_median,best_p30,best_p70\n",
     );
     for ((env, rep, var), seeds) in group_seeds {
         let goal = shown_goal(headline, env);
@@ -422,6 +493,7 @@ fn milestones(
                     .cloned()
             })
             .collect();
+        let best: Vec<Option<Best>> = steps.iter().map(|s| best_up_to(series, (env, rep, var), *s)).collect();
         // The commits that trained the group's runs (provenance), space-separated.
         let key = (env.clone(), rep.clone(), var.clone());
         let trained_by =
@@ -430,15 +502,19 @@ fn milestones(
             Some((m, sd)) => (m.to_string(), sd.to_string()),
             None => (String::new(), String::new()),
         };
-        for (s, c) in steps.iter().zip(&cells) {
+        for ((s, c), b) in steps.iter().zip(&cells).zip(&best) {
             let vals = match c {
                 Some(r) => {
                     format!("{},{},{},{},{},{},{}", r.n, r.median, r.p30, r.p70, r.iqm, r.iqm_low, r.iqm_high)
                 }
                 None => "0,,,,,,".to_string(),
             };
+            let best = match b {
+                Some(b) => format!("{},{},{},{}", b.n, b.median, b.p30, b.p70),
+                None => "0,,,".to_string(),
+            };
             csv += &format!(
-                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by}\n",
+                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by},{best}\n",
                 seeds.len()
             );
         }
@@ -449,6 +525,7 @@ fn milestones(
             goal: goal.to_string(),
             seeds: seeds.len(),
             cells,
+            best,
         });
     }
     std::fs::create_dir_all(out)?;
@@ -475,7 +552,7 @@ pub fn print_milestones(m: &Milestones) {
     }
     head += "   HIRO published (best in 10M)";
     println!("{head}");
-    for MilestoneRow { env, representation: rep, variant: var, goal, seeds, cells } in &m.rows {
+    for MilestoneRow { env, representation: rep, variant: var, goal, seeds, cells, .. } in &m.rows {
         let mut line = format!("{env:<22} {rep:<14} {var:<22} {goal:<12}");
         for c in cells {
             let cell = match c {
@@ -487,6 +564,21 @@ pub fn print_milestones(m: &Milestones) {
         match published_hiro(env) {
             Some((v, sd)) => line += &format!("   {v:.2} ± {sd:.2}"),
             None => line += "   —",
+        }
+        println!("{line}");
+    }
+    println!(
+        "best evaluation up to the step (HIRO's measure): median [p30, p70] over the seeds that reached it"
+    );
+    println!("{}", head.trim_end_matches("   HIRO published (best in 10M)"));
+    for MilestoneRow { env, representation: rep, variant: var, goal, seeds, best, .. } in &m.rows {
+        let mut line = format!("{env:<22} {rep:<14} {var:<22} {goal:<12}");
+        for b in best {
+            let cell = match b {
+                Some(b) => format!("{:.2} [{:.2}, {:.2}] {}/{seeds}", b.median, b.p30, b.p70, b.n),
+                None => format!("not reached 0/{seeds}"),
+            };
+            line += &format!(" {cell:>24}");
         }
         println!("{line}");
     }
@@ -964,20 +1056,58 @@ mod tests {
         let key = |r: &str| ("ant_maze".to_string(), r.to_string(), "default".to_string());
         let seeds = BTreeMap::from([(key("xy"), [0, 1, 2].into()), (key("norl"), [0].into())]);
         let commits = BTreeMap::from([(key("xy"), ["aaaa".to_string(), "bbbb".to_string()].into())]);
-        let m = milestones(&rows, &headline, &seeds, &commits, None, &d).unwrap();
+        // Headline evaluations: xy seed 0 peaks at 1.5M and falls, seed 1 stops at 1.5M.
+        let pt = |rep: &str, seed, step, success| HeadlinePoint {
+            env: "ant_maze".into(),
+            representation: rep.into(),
+            variant: "default".into(),
+            seed,
+            step,
+            success,
+        };
+        let series = vec![
+            pt("xy", 0, 1_000_000, 0.2),
+            pt("xy", 0, 1_500_000, 0.9),
+            pt("xy", 0, 2_000_000, 0.1),
+            pt("xy", 1, 1_000_000, 0.4),
+            pt("xy", 1, 1_500_000, 0.3),
+            pt("xy", 2, 1_000_000, 0.0),
+            pt("xy", 2, 2_000_000, 0.6),
+            pt("norl", 0, 1_000_000, 0.5),
+        ];
+        let m = milestones(&rows, &series, &headline, &seeds, &commits, None, &d).unwrap();
         assert_eq!(m.steps, vec![1_000_000, 2_000_000]);
         let norl = &m.rows[0];
         assert_eq!((norl.representation.as_str(), norl.seeds), ("norl", 1));
         assert!(norl.cells[0].is_some() && norl.cells[1].is_none());
         let xy = &m.rows[1];
         assert_eq!(xy.cells[1].as_ref().map(|r| (r.n, r.median)), Some((2, 0.5)));
+        // Best up to 1M: 0.2, 0.4, 0.0 → median 0.2, p30 0.12, p70 0.28; up to 2M over the two
+        // seeds that reached it: 0.9 (seed 0's peak, not its last 0.1) and 0.6 → median 0.75.
+        let b = |x: &Option<Best>| x.as_ref().map(|b| (b.n, b.median, b.p30, b.p70));
+        let close = |a: Option<(usize, f64, f64, f64)>, e: (usize, f64, f64, f64)| {
+            a.is_some_and(|a| {
+                a.0 == e.0
+                    && (a.1 - e.1).abs() < 1e-12
+                    && (a.2 - e.2).abs() < 1e-12
+                    && (a.3 - e.3).abs() < 1e-12
+            })
+        };
+        assert!(close(b(&xy.best[0]), (3, 0.2, 0.12, 0.28)), "{:?}", xy.best);
+        assert!(close(b(&xy.best[1]), (2, 0.75, 0.69, 0.81)), "{:?}", xy.best);
+        assert!(close(b(&norl.best[0]), (1, 0.5, 0.5, 0.5)) && norl.best[1].is_none(), "{:?}", norl.best);
         let csv = std::fs::read_to_string(&m.csv).unwrap();
         assert!(
-            csv.contains("ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01,aaaa bbbb\n"),
+            csv.contains(
+                "ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01,aaaa bbbb,2,0.75,"
+            ),
             "{csv}"
         );
-        assert!(csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,\n"), "{csv}");
-        let m = milestones(&rows, &headline, &seeds, &commits, Some(vec![3_000_000]), &d).unwrap();
+        assert!(
+            csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,,0,,,\n"),
+            "{csv}"
+        );
+        let m = milestones(&rows, &series, &headline, &seeds, &commits, Some(vec![3_000_000]), &d).unwrap();
         assert_eq!(m.steps, vec![3_000_000]);
         assert!(m.rows.iter().all(|r| r.cells[0].is_none()));
         std::fs::remove_dir_all(&d).ok();

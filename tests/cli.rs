@@ -973,6 +973,11 @@ fn analyze_aggregates_known_values_and_lists_bad_runs() {
     assert!((v[5].parse::<f64>().unwrap() - 0.16).abs() < 1e-9 && v[9..11] == ["", ""], "{at200}");
     // The commits that trained the group, from provenance (the other runs have none).
     assert_eq!(v[11], "aaaa bbbb unknown (no provenance)", "{at200}");
+    // Each seed's best evaluation up to 200 (HIRO's measure): step 100 scored 0 everywhere, so the
+    // same 5 seeds, median 0 and p70 0.16.
+    assert_eq!(&v[12..15], ["5", "0", "0"], "{at200}");
+    assert!((v[15].parse::<f64>().unwrap() - 0.16).abs() < 1e-9, "{at200}");
+    assert!(so.contains("best evaluation up to the step (HIRO's measure)"), "{so}");
     assert!(csv.contains("point_maze,xy,default,\"(0,8)\",300,5,0,,"), "{csv}");
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--at", "1X", "--no-figure"]).output().unwrap();
     let (so, se) = text(&o);
@@ -1382,6 +1387,7 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
         ),
         "{table}"
     );
+    assert!(table.contains("| task | method | goal | best by 1M | best by 2M | best by 3M |"), "{table}");
     let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
     assert_eq!(eval, read(rd.join("eval.csv")));
     // f's fidelity at the checkpoint's step, one row per step however often the export runs:
