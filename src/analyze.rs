@@ -246,7 +246,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let per_run = aggregate::concat_runs(frames)?;
     let series = headline_series(&per_run, &headline)?;
     let pairs = match pair {
-        Some((a, b)) => Some(paired(&per_run, &headline, &kernels, (a, b), reps, seed, out)?),
+        Some((a, b)) => Some(paired(&series, &kernels, (a, b), reps, seed, out)?),
         None => None,
     };
     let mut summary = aggregate::summarize(per_run, reps, seed)?;
@@ -615,34 +615,22 @@ pub struct Unpaired {
 }
 
 fn paired(
-    per_run: &goalspace_analysis::DataFrame,
-    headline: &BTreeMap<String, String>,
+    series: &[HeadlinePoint],
     kernels: &BTreeMap<(String, String, i64), String>,
     (a, b): (&str, &str),
     reps: usize,
     seed: u64,
     out: &Path,
 ) -> anyhow::Result<Paired> {
-    let s = |c: &str| -> anyhow::Result<Vec<String>> {
-        Ok(per_run.column(c)?.str()?.iter().map(|v| v.unwrap_or("").to_string()).collect())
-    };
-    let (env, rep, goal) = (s("env")?, s("representation")?, s("eval_goal")?);
-    let step: Vec<u64> = per_run.column("step")?.u64()?.iter().map(|v| v.unwrap_or(0)).collect();
-    let seeds: Vec<i64> = per_run.column("seed")?.i64()?.iter().map(|v| v.unwrap_or(-1)).collect();
-    let succ: Vec<f64> = per_run.column("success")?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect();
     // (env, step, seed) → (success of a, success of b) at the env's headline goal.
     type Cell = (Option<f64>, Option<f64>);
     let mut cell: BTreeMap<(String, u64, i64), Cell> = BTreeMap::new();
-    for i in 0..env.len() {
-        let Some(h) = headline.get(&env[i]) else { continue };
-        if &goal[i] != h {
-            continue;
-        }
-        let e = cell.entry((env[i].clone(), step[i], seeds[i])).or_default();
-        if rep[i] == a {
-            e.0 = Some(succ[i]);
-        } else if rep[i] == b {
-            e.1 = Some(succ[i]);
+    for p in series {
+        let e = cell.entry((p.env.clone(), p.step, p.seed)).or_default();
+        if p.representation == a {
+            e.0 = Some(p.success);
+        } else if p.representation == b {
+            e.1 = Some(p.success);
         }
     }
     // Every seed of each method per (env, step), paired or not.
