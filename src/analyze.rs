@@ -552,35 +552,39 @@ pub fn print_milestones(m: &Milestones) {
     }
     head += "   HIRO published (best in 10M)";
     println!("{head}");
-    for MilestoneRow { env, representation: rep, variant: var, goal, seeds, cells, .. } in &m.rows {
+    // One line per method: its cells (median, p30, p70, seeds reached) after its names.
+    let line = |r: &MilestoneRow, cells: Vec<Option<(f64, f64, f64, usize)>>| {
+        let MilestoneRow { env, representation: rep, variant: var, goal, seeds, .. } = r;
         let mut line = format!("{env:<22} {rep:<14} {var:<22} {goal:<12}");
         for c in cells {
             let cell = match c {
-                Some(r) => format!("{:.2} [{:.2}, {:.2}] {}/{seeds}", r.median, r.p30, r.p70, r.n),
+                Some((m, lo, hi, n)) => format!("{m:.2} [{lo:.2}, {hi:.2}] {n}/{seeds}"),
                 None => format!("not reached 0/{seeds}"),
             };
             line += &format!(" {cell:>24}");
         }
-        match published_hiro(env) {
-            Some((v, sd)) => line += &format!("   {v:.2} ± {sd:.2}"),
-            None => line += "   —",
+        line
+    };
+    for r in &m.rows {
+        let mut l = line(
+            r,
+            r.cells.iter().map(|c| c.as_ref().map(|c| (c.median, c.p30, c.p70, c.n as usize))).collect(),
+        );
+        match published_hiro(&r.env) {
+            Some((v, sd)) => l += &format!("   {v:.2} ± {sd:.2}"),
+            None => l += "   —",
         }
-        println!("{line}");
+        println!("{l}");
     }
     println!(
         "best evaluation up to the step (HIRO's measure): median [p30, p70] over the seeds that reached it"
     );
     println!("{}", head.trim_end_matches("   HIRO published (best in 10M)"));
-    for MilestoneRow { env, representation: rep, variant: var, goal, seeds, best, .. } in &m.rows {
-        let mut line = format!("{env:<22} {rep:<14} {var:<22} {goal:<12}");
-        for b in best {
-            let cell = match b {
-                Some(b) => format!("{:.2} [{:.2}, {:.2}] {}/{seeds}", b.median, b.p30, b.p70, b.n),
-                None => format!("not reached 0/{seeds}"),
-            };
-            line += &format!(" {cell:>24}");
-        }
-        println!("{line}");
+    for r in &m.rows {
+        println!(
+            "{}",
+            line(r, r.best.iter().map(|b| b.as_ref().map(|b| (b.median, b.p30, b.p70, b.n))).collect())
+        );
     }
     println!("wrote {}", m.csv.display());
 }
