@@ -418,13 +418,11 @@ fn headline_series(
     per_run: &goalspace_analysis::DataFrame,
     headline: &BTreeMap<String, String>,
 ) -> anyhow::Result<Vec<HeadlinePoint>> {
-    let s = |c: &str| -> anyhow::Result<Vec<String>> {
-        Ok(per_run.column(c)?.str()?.iter().map(|v| v.unwrap_or("").to_string()).collect())
-    };
+    let s = |c: &str| aggregate::str_column(per_run, c);
     let (env, rep, var, goal) = (s("env")?, s("representation")?, s("variant")?, s("eval_goal")?);
-    let step: Vec<u64> = per_run.column("step")?.u64()?.iter().map(|v| v.unwrap_or(0)).collect();
+    let step = aggregate::u64_column(per_run, "step")?;
     let seed: Vec<i64> = per_run.column("seed")?.i64()?.iter().map(|v| v.unwrap_or(-1)).collect();
-    let succ: Vec<f64> = per_run.column("success")?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect();
+    let succ = aggregate::f64_column(per_run, "success")?;
     Ok((0..env.len())
         .filter(|&i| headline.get(&env[i]) == Some(&goal[i]))
         .map(|i| HeadlinePoint {

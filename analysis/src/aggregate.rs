@@ -300,17 +300,26 @@ pub struct Row {
     pub iqm_high: f64,
 }
 
+/// A string column as owned values (null → "").
+pub fn str_column(df: &DataFrame, c: &str) -> anyhow::Result<Vec<String>> {
+    Ok(df.column(c)?.str()?.iter().map(|v| v.unwrap_or("").to_string()).collect())
+}
+
+/// A u64 column (null → 0).
+pub fn u64_column(df: &DataFrame, c: &str) -> anyhow::Result<Vec<u64>> {
+    Ok(df.column(c)?.u64()?.iter().map(|v| v.unwrap_or(0)).collect())
+}
+
+/// An f64 column (null → NaN).
+pub fn f64_column(df: &DataFrame, c: &str) -> anyhow::Result<Vec<f64>> {
+    Ok(df.column(c)?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+}
+
 /// The summary table's rows, in its order.
 pub fn rows(df: &DataFrame) -> anyhow::Result<Vec<Row>> {
-    let s = |c: &str| -> anyhow::Result<Vec<String>> {
-        Ok(df.column(c)?.str()?.iter().map(|v| v.unwrap_or("").to_string()).collect())
-    };
-    let u = |c: &str| -> anyhow::Result<Vec<u64>> {
-        Ok(df.column(c)?.u64()?.iter().map(|v| v.unwrap_or(0)).collect())
-    };
-    let f = |c: &str| -> anyhow::Result<Vec<f64>> {
-        Ok(df.column(c)?.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
-    };
+    let s = |c: &str| str_column(df, c);
+    let u = |c: &str| u64_column(df, c);
+    let f = |c: &str| f64_column(df, c);
     let (env, rep, var, goal) = (s("env")?, s("representation")?, s("variant")?, s("eval_goal")?);
     let (step, n) = (u("step")?, u("n")?);
     let (med, p30, p70, mean, iq, lo, hi) =
