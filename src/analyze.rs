@@ -934,6 +934,130 @@ fn draw(
     Ok(())
 }
 
+/// A run's name on a figure: env, method and seed from its config.toml, else its directory.
+pub(crate) fn run_label(dir: &Path) -> String {
+    match meta_of(dir) {
+        Ok((m, _)) if m.variant == "default" => format!("{} {} seed {}", m.env, m.representation, m.seed),
+        Ok((m, _)) => format!("{} {} ({}) seed {}", m.env, m.representation, m.variant, m.seed),
+        Err(_) => dir.display().to_string(),
+    }
+}
+
+/// One run's line on a metrics panel: (window end, mean), `None` where the window has no value.
+type Points = Vec<(f64, Option<f64>)>;
+
+/// `goalspace metrics --plot`: one panel per metric, one line per run (its window means against
+/// steps; a window without a value breaks the line), so the diagnostics of several runs can be
+/// read side by side. Without a font the panels are drawn bare and their captions go to a `.txt`
+/// beside the PNG, as figure3's.
+pub fn metrics_png(
+    path: &Path,
+    runs: &[(String, goalspace_analysis::windows::Windows)],
+) -> anyhow::Result<()> {
+    let err = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
+    let mut columns: Vec<&str> = Vec::new();
+    for (_, w) in runs {
+        for c in &w.columns {
+            if !columns.contains(&c.as_str()) {
+                columns.push(c);
+            }
+        }
+    }
+    anyhow::ensure!(!columns.is_empty(), "nothing to plot: the runs have none of the columns");
+    let text = load_font();
+    let cols = columns.len().clamp(1, 3);
+    let nrows = columns.len().div_ceil(cols);
+    let root = BitMapBackend::new(path, (520 * cols as u32, 340 * nrows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let panels = root.split_evenly((nrows, cols));
+    let mut captions = Vec::new();
+    for (col, panel) in columns.iter().zip(panels.iter()) {
+        let series: Vec<(usize, Points)> = runs
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (_, w))| {
+                let i = w.columns.iter().position(|c| c == col)?;
+                Some((k, w.rows.iter().map(|r| (r.0 as f64, r.2[i])).collect()))
+            })
+            .collect();
+        let values = series.iter().flat_map(|(_, p)| p.iter().filter_map(|p| p.1));
+        let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        let (lo, hi) = match (lo.is_finite(), hi - lo) {
+            (false, _) => (0.0, 1.0),
+            (true, d) if d <= 1e-12 => (lo - 0.5, hi + 0.5),
+            (true, d) => (lo - 0.05 * d, hi + 0.05 * d),
+        };
+        let xmax = series.iter().flat_map(|(_, p)| p.iter().map(|p| p.0)).fold(1.0, f64::max);
+        let mut b = ChartBuilder::on(panel);
+        b.margin(8);
+        if text {
+            b.caption(col, ("sans-serif", 13)).x_label_area_size(28).y_label_area_size(48);
+        }
+        let mut c = b.build_cartesian_2d(0.0..xmax, lo..hi).map_err(|e| err(e.to_string()))?;
+        if text {
+            c.configure_mesh()
+                .x_desc(format!("environment steps (means per {}-step window)", fmt_steps(runs[0].1.window)))
+                .label_style(("sans-serif", 11))
+                .x_labels(5)
+                .x_label_formatter(&|x| fmt_steps(x.max(0.0).round() as u64))
+                .y_labels(6)
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+        captions.push(col.to_string());
+        for (k, pts) in &series {
+            let colour = PALETTE[k % PALETTE.len()];
+            let mut labelled = false;
+            for seg in pts.split(|p| p.1.is_none()).filter(|s| !s.is_empty()) {
+                let s = c
+                    .draw_series(LineSeries::new(
+                        seg.iter().map(|p| (p.0, p.1.unwrap_or(0.0))),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(|e| err(e.to_string()))?;
+                if text && !labelled {
+                    s.label(runs[*k].0.clone()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                    });
+                    labelled = true;
+                }
+            }
+            captions.push(format!("  colour {k}: {}", runs[*k].0));
+        }
+        if text {
+            // The legend goes in the corner with the fewest points under it.
+            let pts = || {
+                series
+                    .iter()
+                    .flat_map(|(_, p)| p.iter().filter_map(|p| Some((p.0 / xmax, (p.1? - lo) / (hi - lo)))))
+            };
+            let corners = [
+                (SeriesLabelPosition::UpperLeft, false, true),
+                (SeriesLabelPosition::UpperRight, true, true),
+                (SeriesLabelPosition::LowerRight, true, false),
+                (SeriesLabelPosition::LowerLeft, false, false),
+            ];
+            let under = |right: bool, upper: bool| {
+                let side = |v: f64, high: bool, at: f64| if high { v > at } else { v < 1.0 - at };
+                pts().filter(|(x, y)| side(*x, right, 0.55) && side(*y, upper, 0.6)).count()
+            };
+            let corner = corners.into_iter().min_by_key(|(_, r, u)| under(*r, *u)).map(|c| c.0);
+            c.configure_series_labels()
+                .label_font(("sans-serif", 11))
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .position(corner.unwrap_or(SeriesLabelPosition::UpperLeft))
+                .draw()
+                .map_err(|e| err(e.to_string()))?;
+        }
+    }
+    root.present().map_err(|e| err(e.to_string()))?;
+    if !text {
+        std::fs::write(path.with_extension("txt"), captions.join("\n") + "\n")?;
+    }
+    Ok(())
+}
+
 /// Synthetic finished runs (for the `analyze` benchmark): `runs` runs spread over 7 envs × 5
 /// methods × seeds, each with `evals` evaluations of `goals` × `episodes` episodes whose success
 /// probability rises with the step.

@@ -96,6 +96,10 @@ enum Cmd {
         /// Also write the table to STEM.parquet and STEM.csv (one run only).
         #[arg(long, value_name = "STEM")]
         out: Option<PathBuf>,
+        /// Also draw the window means against steps to a PNG: one panel per column, one line per
+        /// run (the runs side by side).
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
     },
     /// The paper's bound (§3) checked exactly on a small grid world: per representation, the
     /// hierarchy's sub-optimality (eq. 2), the theorem's ε (weighted TV) and its bound C·ε, and
@@ -375,8 +379,8 @@ enum RenderCmd {
         /// `random` (uniform actions) or `zero`; ignored with --from.
         #[arg(long, default_value = "random")]
         policy: String,
-        /// Draw a trained run's deterministic policy instead (one episode per evaluation goal,
-        /// joined in one path); NAME and --set are then taken from the run.
+        /// Draw a trained run's deterministic policy instead (one episode per evaluation goal, each
+        /// its own path from a blue dot to a red one); NAME and --set are then taken from the run.
         #[arg(long)]
         from: Option<PathBuf>,
         #[arg(long, default_value_t = 0)]
@@ -611,7 +615,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             Ok(())
         }
-        Cmd::Metrics { runs, window, columns, out } => {
+        Cmd::Metrics { runs, window, columns, out, plot } => {
             let window = match analyze::parse_steps(&window).as_deref() {
                 Ok([w]) => *w,
                 Ok(_) => {
@@ -625,7 +629,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     runs.len()
                 )));
             }
-            each_run(&runs, |run| {
+            let mut drawn = Vec::new();
+            let read = each_run(&runs, |run| {
                 let df = goalspace_analysis::read_run_table(run, "metrics")?;
                 let w = goalspace_analysis::windows::windows(&df, window, &columns)?;
                 print_windows(run, &w);
@@ -633,8 +638,23 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     goalspace_analysis::write_table(stem, w.columns())?;
                     println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
                 }
+                if plot.is_some() {
+                    drawn.push((analyze::run_label(run), w));
+                }
                 Ok(())
-            })
+            });
+            // The figure of the runs that could be read, even when some could not (said above).
+            if let Some(png) = &plot {
+                if drawn.is_empty() {
+                    return Err(Failure::Usage(anyhow::anyhow!(
+                        "no run could be read; {} not drawn",
+                        png.display()
+                    )));
+                }
+                analyze::metrics_png(png, &drawn)?;
+                println!("wrote {}", png.display());
+            }
+            read
         }
         Cmd::Theory(o) => theory_cmd(reg, o),
         Cmd::Evals { runs, last, threshold } => each_run(&runs, |run| {

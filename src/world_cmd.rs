@@ -84,7 +84,7 @@ pub fn render(env: &mut dyn Env, out: &Path, steps: usize, policy: &str, seed: u
     } else {
         spec.task.eval_goals.iter().map(|g| (g[0], g[1])).collect()
     };
-    draw(out, &first, &last, &traj, &goals)
+    draw(out, &first, &last, &[traj], &goals)
 }
 
 /// Roll out a trained run's deterministic policy toward each evaluation goal and draw it.
@@ -94,10 +94,12 @@ pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::
     let [ix, iy] = spec.obs.xy;
     let mut rng = rng_stream(seed, 0);
     let mut first = None;
-    let mut traj = Vec::new();
+    let mut trajs = Vec::new();
     let goals = spec.task.eval_goals.clone();
     for g in &goals {
+        let mut traj = Vec::new();
         crate::runner::eval_episode(&mut p, g, &mut rng, &mut |o| traj.push((o[ix], o[iy])))?;
+        trajs.push(traj);
         if first.is_none() {
             first = p.eval_env.scene();
         }
@@ -105,14 +107,16 @@ pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::
     let first = first.context("this env has no top-down scene to draw")?;
     let last = p.eval_env.scene().context("scene")?;
     let pts: Vec<(f32, f32)> = goals.iter().map(|g| (g[0], g[1])).collect();
-    draw(out, &first, &last, &traj, &pts)
+    draw(out, &first, &last, &trajs, &pts)
 }
 
+/// The scene, each trajectory (blue → red in its own time, from a blue dot to a red one; a run's
+/// episodes are drawn apart, not joined) and the goals (green crosses).
 fn draw(
     out: &Path,
     first: &Scene,
     last: &Scene,
-    traj: &[(f32, f32)],
+    trajs: &[Vec<(f32, f32)>],
     goals: &[(f32, f32)],
 ) -> anyhow::Result<()> {
     let err = |e: String| anyhow::anyhow!("drawing {}: {e}", out.display());
@@ -124,7 +128,7 @@ fn draw(
         x1 = x1.max(r.x1);
         y1 = y1.max(r.y1);
     }
-    for &(x, y) in traj.iter().chain(goals) {
+    for &(x, y) in trajs.iter().flatten().chain(goals) {
         x0 = x0.min(x);
         y0 = y0.min(y);
         x1 = x1.max(x);
@@ -150,17 +154,19 @@ fn draw(
         .map_err(|e| err(e.to_string()))?;
     c.draw_series(last.blocks.iter().map(|r| rect(r, RGBColor(230, 150, 60), true)))
         .map_err(|e| err(e.to_string()))?;
-    let n = traj.len().max(2);
-    c.draw_series(traj.windows(2).enumerate().map(|(t, w)| {
-        let u = t as f64 / (n - 2).max(1) as f64;
-        PathElement::new(
-            vec![w[0], w[1]],
-            RGBColor((40.0 + 200.0 * u) as u8, (80.0 * (1.0 - u)) as u8, (220.0 * (1.0 - u)) as u8)
-                .stroke_width(2),
-        )
-    }))
-    .map_err(|e| err(e.to_string()))?;
-    c.draw_series(traj.first().map(|&p| Circle::new(p, 6, BLUE.filled()))).map_err(|e| err(e.to_string()))?;
+    let colour =
+        |u: f64| RGBColor((40.0 + 200.0 * u) as u8, (80.0 * (1.0 - u)) as u8, (220.0 * (1.0 - u)) as u8);
+    for traj in trajs {
+        let n = traj.len().max(2);
+        c.draw_series(traj.windows(2).enumerate().map(|(t, w)| {
+            PathElement::new(vec![w[0], w[1]], colour(t as f64 / (n - 2).max(1) as f64).stroke_width(2))
+        }))
+        .map_err(|e| err(e.to_string()))?;
+    }
+    c.draw_series(trajs.iter().filter_map(|t| t.last()).map(|&p| Circle::new(p, 4, colour(1.0).filled())))
+        .map_err(|e| err(e.to_string()))?;
+    c.draw_series(trajs.iter().filter_map(|t| t.first()).map(|&p| Circle::new(p, 6, BLUE.filled())))
+        .map_err(|e| err(e.to_string()))?;
     c.draw_series(goals.iter().map(|&p| Cross::new(p, 9, RGBColor(0, 160, 0).stroke_width(3))))
         .map_err(|e| err(e.to_string()))?;
     root.present().map_err(|e| err(e.to_string()))?;

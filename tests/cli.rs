@@ -1466,6 +1466,28 @@ fn metrics_averages_a_runs_logs_per_window() {
     assert_eq!(row[0], "1200", "{csv}");
     let got: f64 = row[wh.iter().position(|h| *h == "low/subgoal_progress").unwrap()].parse().unwrap();
     assert!((got - want).abs() < 1e-9, "{got} vs {want}\n{csv}");
+    // `--plot`: one panel per column, one line per run; a run that cannot be read is said and
+    // counted (exit 2), and the figure of the others is still drawn.
+    let png = d.join("metrics.png");
+    let o = bin()
+        .arg("metrics")
+        .arg(&rd)
+        .arg(d.join("nowhere"))
+        .args(["--window", "400", "--columns", "low/subgoal_progress,low/q,low/critic_loss,steps_per_s"])
+        .args(["--plot", png.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{so}\n{se}");
+    assert!(se.contains("1 of 2 runs could not be read") && so.contains("wrote"), "{so}\n{se}");
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    let be = |i: usize| u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap());
+    // Four panels, three to a row: 3 × 520 by 2 × 340.
+    assert_eq!((be(16), be(20)), (1560, 680));
+    let o =
+        bin().arg("metrics").arg(d.join("nowhere")).args(["--plot", png.to_str().unwrap()]).output().unwrap();
+    assert!(text(&o).1.contains("no run could be read"), "{}", text(&o).1);
     let o = bin().arg("metrics").arg(&rd).args(["--columns", "low/nothing"]).output().unwrap();
     let (_, se) = text(&o);
     assert_eq!(o.status.code(), Some(2), "{se}");
