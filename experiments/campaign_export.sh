@@ -1,7 +1,8 @@
 #!/bin/bash
 # The campaign's progress into the repository, run before a session ends: each run's
 # config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, the
-# representation's fidelity at its checkpoint (repr_score.csv) with its embedding (embedding.png,
+# representation's fidelity at its checkpoint (repr_score.csv: affine R², geodesic ρ, and f-units
+# per maze unit, which turn f-unit diagnostics into maze units) with its embedding (embedding.png,
 # the paper's Figure 2 panel at that checkpoint), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
 # figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
@@ -28,7 +29,11 @@ score_repr() {
   local run=$1 out=$2 f=$2/repr_score.csv step s after
   [ -f "$run/checkpoint/meta.json" ] || return 0
   step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
-  [ -f "$f" ] || echo "step,run_started,states,affine_r2,geodesic_spearman,pairs" > "$f"
+  [ -f "$f" ] || echo "step,run_started,states,affine_r2,geodesic_spearman,pairs,f_per_xy_1,f_per_xy_2" > "$f"
+  # Rows scored before f's scale was recorded keep their cells, the scale left empty.
+  if [ "$(head -n 1 "$f")" = "step,run_started,states,affine_r2,geodesic_spearman,pairs" ]; then
+    awk 'NR == 1 { print $0 ",f_per_xy_1,f_per_xy_2"; next } { print $0 ",," }' "$f" > "$f.tmp" && mv "$f.tmp" "$f"
+  fi
   if grep -q "^$step,$(first_start "$run")," "$f"; then return 0; fi
   if ! s=$("$G" repr score "$run" --plot "$out/embedding.tmp.png" 2>&1); then
     rm -f "$out/embedding.tmp.png"
@@ -47,7 +52,8 @@ score_repr() {
   echo "$s" | awk -v step="$step" -v started="$(first_start "$run")" '
     $1 == "states" { n = $2 } $1 == "affine_r2" { r2 = $2 }
     $1 == "geodesic_spearman" { rho = $2; pairs = ($3 ~ /^\(/) ? substr($3, 2) : "" }
-    END { printf "%s,%s,%s,%s,%s,%s\n", step, started, n, r2, (rho == "-" ? "" : rho), pairs }' >> "$f"
+    $1 == "f_per_xy_unit" { s1 = $2; s2 = $3 }
+    END { printf "%s,%s,%s,%s,%s,%s,%s,%s\n", step, started, n, r2, (rho == "-" ? "" : rho), pairs, s1, s2 }' >> "$f"
 }
 for run in "$SRC"/*/seed-*; do
   [ -f "$run/config.toml" ] || continue

@@ -532,6 +532,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Some(r) => println!("geodesic_spearman {r:.4} ({} pairs)", s.pairs),
                 None => println!("geodesic_spearman - (the env has no maze map)"),
             }
+            let [a, b] = s.f_per_xy;
+            println!("f_per_xy_unit {a:.4} {b:.4} (the affine map x,y -> f: its singular values)");
             if let Some(png) = &plot {
                 println!(
                     "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",

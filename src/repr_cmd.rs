@@ -4,7 +4,7 @@
 use crate::runner::{eval_episode, goal_label};
 use anyhow::bail;
 use goalspace_analysis::{Column, ColumnData, write_table};
-use goalspace_core::fidelity::{Geodesic, affine_r2, spearman};
+use goalspace_core::fidelity::{Geodesic, affine_r2, spearman, xy_to_f_scale};
 use goalspace_core::{Registry, rng_stream};
 use rand::Rng as _;
 use std::path::Path;
@@ -16,6 +16,8 @@ pub struct Score {
     pub affine_r2: f64,
     pub geodesic_spearman: Option<f64>,
     pub pairs: usize,
+    /// f-units per unit of x,y: the singular values of the affine map x,y → f(s), largest first.
+    pub f_per_xy: [f64; 2],
 }
 
 /// States with their embeddings: row i is `states[i * obs_dim..]`, its episode, its time step
@@ -113,6 +115,10 @@ pub fn score(
     let mut emb = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut emb);
     let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
+    let [ix, iy] = spec.obs.xy;
+    let od = spec.obs_dim();
+    let xy: Vec<f32> = (0..n).flat_map(|i| [states[i * od + ix], states[i * od + iy]]).collect();
+    let f_per_xy = xy_to_f_scale(&emb, gd, &xy, &(0..n).collect::<Vec<_>>());
     let embedded =
         Embedded { spec: &spec, states: &states, episode_of: &episode_of, t_of: &t_of, emb: &emb, gd };
     if let Some(path) = outputs.plot {
@@ -132,6 +138,7 @@ pub fn score(
         affine_r2: r2,
         geodesic_spearman: geodesic.map(|x| x.0),
         pairs: geodesic.map(|x| x.1).unwrap_or(0),
+        f_per_xy,
     })
 }
 

@@ -578,6 +578,7 @@ fn repr_score_reads_a_finished_run() {
     // xy is the position itself: the affine fit is exact, and its distances follow the maze's
     // shortest paths (0.59 here, on the few cells two short episodes visit).
     assert!(get("affine_r2 ") > 0.999, "{out}");
+    assert!(out.contains("f_per_xy_unit 1.0000 1.0000"), "x,y is its own scale: {out}");
     let rho = get("geodesic_spearman ");
     assert!(rho > 0.45 && rho <= 1.0, "{out}");
     // A random f (norl after 50 updates) fails both thresholds (R² −1.0, ρ 0.19 here).
@@ -1395,17 +1396,32 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     let score = read(kept.join("repr_score.csv"));
     let rows: Vec<&str> = score.lines().collect();
     assert_eq!(rows.len(), 2, "{score}\n{}", text(&o).0);
-    assert!(rows[0] == "step,run_started,states,affine_r2,geodesic_spearman,pairs", "{score}");
+    assert!(
+        rows[0] == "step,run_started,states,affine_r2,geodesic_spearman,pairs,f_per_xy_1,f_per_xy_2",
+        "{score}"
+    );
     let v: Vec<&str> = rows[1].split(',').collect();
     let meta: serde_json::Value = serde_json::from_str(&read(rd.join("checkpoint/meta.json"))).unwrap();
     assert_eq!(v[0], meta["step"].to_string(), "{score}");
     assert!(v[2].parse::<usize>().unwrap() > 0 && v[3] == "1.0000", "{score}");
+    // x,y is one f-unit per maze unit along both axes.
+    assert!(v[6] == "1.0000" && v[7] == "1.0000", "{score}");
     // The same run again with newer tables: refreshed.
     let first_rows: String = metrics.lines().take(2).map(|l| format!("{l}\n")).collect();
     std::fs::write(rd.join("metrics.csv"), &first_rows).unwrap();
     assert!(export().status.success());
     assert_eq!(read(kept.join("metrics.csv")), first_rows);
     assert_eq!(read(kept.join("repr_score.csv")), score);
+    // A table of an older export, without f's scale: its rows are kept, the scale left empty.
+    let old_row = v[..6].join(",");
+    std::fs::write(
+        kept.join("repr_score.csv"),
+        format!("step,run_started,states,affine_r2,geodesic_spearman,pairs\n{old_row}\n"),
+    )
+    .unwrap();
+    assert!(export().status.success());
+    assert_eq!(read(kept.join("repr_score.csv")), format!("{}\n{old_row},,\n", rows[0]));
+    std::fs::write(kept.join("repr_score.csv"), &score).unwrap();
     // A restart in that directory: another first segment, not finished, no evaluation yet.
     let prov = read(rd.join("provenance.json"));
     let mut p: serde_json::Value = serde_json::from_str(&prov).unwrap();

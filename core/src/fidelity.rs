@@ -1,6 +1,12 @@
 //! How faithful a representation is to the agent's position (NORL issue: the fidelity score):
 //! the affine R² from embedding to true x,y, and Spearman's rank correlation.
 
+fn affine_row(features: &[f32], d: usize, i: usize) -> Vec<f64> {
+    let mut v: Vec<f64> = features[i * d..(i + 1) * d].iter().map(|x| *x as f64).collect();
+    v.push(1.0);
+    v
+}
+
 /// Least-squares fit of `targets` (n × t) from `[features, 1]` (n × d) on rows `fit`, scored as
 /// R² on rows `eval`, averaged over the t targets.
 pub fn affine_r2(
@@ -12,16 +18,46 @@ pub fn affine_r2(
     eval: &[usize],
 ) -> f64 {
     let k = d + 1;
-    let row = |i: usize| -> Vec<f64> {
-        let mut v: Vec<f64> = features[i * d..(i + 1) * d].iter().map(|x| *x as f64).collect();
-        v.push(1.0);
-        v
-    };
+    let w = affine_fit(features, d, targets, t, fit);
+    let mut total = 0.0;
+    for c in 0..t {
+        let mean = eval.iter().map(|&i| targets[i * t + c] as f64).sum::<f64>() / eval.len() as f64;
+        let (mut res, mut tot) = (0.0, 0.0);
+        for &i in eval {
+            let v = affine_row(features, d, i);
+            let pred: f64 = (0..k).map(|p| v[p] * w[p * t + c]).sum();
+            let y = targets[i * t + c] as f64;
+            res += (y - pred).powi(2);
+            tot += (y - mean).powi(2);
+        }
+        total += if tot > 0.0 { 1.0 - res / tot } else { 0.0 };
+    }
+    total / t as f64
+}
+
+/// How many units of f one unit of x,y is: the singular values, largest first, of the linear part
+/// of the least-squares affine map from x,y (n × 2) to f(s) (n × gd) on `rows`. They turn what is
+/// logged in f-units (the low level's subgoal progress, ‖g‖) into maze units.
+pub fn xy_to_f_scale(emb: &[f32], gd: usize, xy: &[f32], rows: &[usize]) -> [f64; 2] {
+    let w = affine_fit(xy, 2, emb, gd, rows);
+    // M is 2 × gd (rows: x and y); its singular values are the roots of M Mᵀ's eigenvalues.
+    let (m0, m1) = (&w[..gd], &w[gd..2 * gd]);
+    let a: f64 = m0.iter().map(|v| v * v).sum();
+    let c: f64 = m1.iter().map(|v| v * v).sum();
+    let b: f64 = m0.iter().zip(m1).map(|(p, q)| p * q).sum();
+    let (mid, r) = (0.5 * (a + c), (0.25 * (a - c).powi(2) + b * b).sqrt());
+    [(mid + r).max(0.0).sqrt(), (mid - r).max(0.0).sqrt()]
+}
+
+/// The least-squares weights of `targets` (n × t) from `[features, 1]` (n × d) on `rows`: (d + 1)
+/// × t, row-major, the constant's row last.
+pub fn affine_fit(features: &[f32], d: usize, targets: &[f32], t: usize, rows: &[usize]) -> Vec<f64> {
+    let k = d + 1;
     // Normal equations AᵀA w = Aᵀy, one right-hand side per target, with a tiny ridge.
     let mut ata = vec![0.0f64; k * k];
     let mut aty = vec![0.0f64; k * t];
-    for &i in fit {
-        let v = row(i);
+    for &i in rows {
+        let v = affine_row(features, d, i);
         for p in 0..k {
             for q in 0..k {
                 ata[p * k + q] += v[p] * v[q];
@@ -34,21 +70,7 @@ pub fn affine_r2(
     for p in 0..k {
         ata[p * k + p] += 1e-9 * (1.0 + ata[p * k + p]);
     }
-    let w = solve(&mut ata, &mut aty, k, t);
-    let mut total = 0.0;
-    for c in 0..t {
-        let mean = eval.iter().map(|&i| targets[i * t + c] as f64).sum::<f64>() / eval.len() as f64;
-        let (mut res, mut tot) = (0.0, 0.0);
-        for &i in eval {
-            let v = row(i);
-            let pred: f64 = (0..k).map(|p| v[p] * w[p * t + c]).sum();
-            let y = targets[i * t + c] as f64;
-            res += (y - pred).powi(2);
-            tot += (y - mean).powi(2);
-        }
-        total += if tot > 0.0 { 1.0 - res / tot } else { 0.0 };
-    }
-    total / t as f64
+    solve(&mut ata, &mut aty, k, t)
 }
 
 /// Gaussian elimination with partial pivoting: solves A X = B (A k×k, B k×t), returns X.
@@ -212,6 +234,17 @@ mod tests {
         assert!((affine_r2(&f, 2, &xy, 2, &fit, &eval) - 1.0).abs() < 1e-9);
         let noise: Vec<f32> = (0..2 * n).map(|i| ((i * 7919) % 101) as f32).collect();
         assert!(affine_r2(&noise, 2, &xy, 2, &fit, &eval) < 0.2);
+        // A A^T = diag(1, 4): the map stretches x,y by 2 along one axis and 1 along the other.
+        let [s1, s2] = xy_to_f_scale(&f, 2, &xy, &all);
+        assert!((s1 - 2.0).abs() < 1e-6 && (s2 - 1.0).abs() < 1e-6, "{s1} {s2}");
+        // A third f dimension that copies x adds √1 along x: singular values of a 2 × 3 map.
+        let f3: Vec<f32> = f.chunks(2).zip(xy.chunks(2)).flat_map(|(f, p)| [f[0], f[1], p[0]]).collect();
+        let [t1, t2] = xy_to_f_scale(&f3, 3, &xy, &all);
+        let m = [[0.6f64, 1.6, 1.0], [-0.8, 1.2, 0.0]];
+        let (a, c) = (m[0].iter().map(|v| v * v).sum::<f64>(), m[1].iter().map(|v| v * v).sum::<f64>());
+        let b: f64 = (0..3).map(|j| m[0][j] * m[1][j]).sum();
+        let (det, tr) = (a * c - b * b, a + c);
+        assert!(((t1 * t2).powi(2) - det).abs() < 1e-5 && (t1 * t1 + t2 * t2 - tr).abs() < 1e-5, "{t1} {t2}");
     }
 
     #[test]
