@@ -811,6 +811,43 @@ fn load_font() -> bool {
     })
 }
 
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A white PNG of `n` panels, three to a row, each 520 × `h` pixels.
+fn panel_grid(path: &Path, n: usize, h: u32) -> anyhow::Result<(Area<'_>, Vec<Area<'_>>)> {
+    let cols = n.clamp(1, 3);
+    let nrows = n.div_ceil(cols);
+    let root = BitMapBackend::new(path, (520 * cols as u32, h * nrows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
+    let panels = root.split_evenly((nrows, cols));
+    Ok((root, panels))
+}
+
+/// The legend of a panel's labelled series, at `at`.
+fn legend<'a, 'b: 'a>(c: &mut Chart<'a, 'b>, at: SeriesLabelPosition) -> Result<(), String> {
+    c.configure_series_labels()
+        .label_font(("sans-serif", 11))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(at)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+/// Write the PNG; without a font (`text` false) its captions go to a `.txt` beside it.
+fn finish(root: Area, path: &Path, text: bool, captions: &[String]) -> anyhow::Result<()> {
+    root.present().map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
+    if !text {
+        std::fs::write(path.with_extension("txt"), captions.join("\n") + "\n")?;
+    }
+    Ok(())
+}
+
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -842,11 +879,7 @@ fn draw(
         m.dedup();
         m
     };
-    let cols = envs.len().clamp(1, 3);
-    let nrows = envs.len().div_ceil(cols);
-    let root = BitMapBackend::new(path, (520 * cols as u32, 360 * nrows as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let panels = root.split_evenly((nrows, cols));
+    let (root, panels) = panel_grid(path, envs.len(), 360)?;
     let mut captions = Vec::new();
     for (env, panel) in envs.iter().zip(panels.iter()) {
         let goal = shown_goal(headline, env);
@@ -918,20 +951,10 @@ fn draw(
             captions.push(format!("  colour {k}: {label}"));
         }
         if text {
-            c.configure_series_labels()
-                .label_font(("sans-serif", 11))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperLeft)
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
+            legend(&mut c, SeriesLabelPosition::UpperLeft).map_err(err)?;
         }
     }
-    root.present().map_err(|e| err(e.to_string()))?;
-    if !text {
-        std::fs::write(path.with_extension("txt"), captions.join("\n") + "\n")?;
-    }
-    Ok(())
+    finish(root, path, text, &captions)
 }
 
 /// A run's name on a figure: env, method and seed from its config.toml, else its directory.
@@ -965,11 +988,7 @@ pub fn metrics_png(
     }
     anyhow::ensure!(!columns.is_empty(), "nothing to plot: the runs have none of the columns");
     let text = load_font();
-    let cols = columns.len().clamp(1, 3);
-    let nrows = columns.len().div_ceil(cols);
-    let root = BitMapBackend::new(path, (520 * cols as u32, 340 * nrows as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let panels = root.split_evenly((nrows, cols));
+    let (root, panels) = panel_grid(path, columns.len(), 340)?;
     let mut captions = Vec::new();
     for (col, panel) in columns.iter().zip(panels.iter()) {
         let series: Vec<(usize, Points)> = runs
@@ -1042,20 +1061,10 @@ pub fn metrics_png(
                 pts().filter(|(x, y)| side(*x, right, 0.55) && side(*y, upper, 0.6)).count()
             };
             let corner = corners.into_iter().min_by_key(|(_, r, u)| under(*r, *u)).map(|c| c.0);
-            c.configure_series_labels()
-                .label_font(("sans-serif", 11))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(corner.unwrap_or(SeriesLabelPosition::UpperLeft))
-                .draw()
-                .map_err(|e| err(e.to_string()))?;
+            legend(&mut c, corner.unwrap_or(SeriesLabelPosition::UpperLeft)).map_err(err)?;
         }
     }
-    root.present().map_err(|e| err(e.to_string()))?;
-    if !text {
-        std::fs::write(path.with_extension("txt"), captions.join("\n") + "\n")?;
-    }
-    Ok(())
+    finish(root, path, text, &captions)
 }
 
 /// Synthetic finished runs (for the `analyze` benchmark): `runs` runs spread over 7 envs × 5
