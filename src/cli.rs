@@ -172,6 +172,26 @@ enum Cmd {
         #[arg(long, default_value_t = 4.0)]
         radius: f32,
     },
+    /// What a trained run's high level asks of its low level: deterministic episodes toward a
+    /// goal from the checkpoint; per meta period the subgoal's target f(s) + g in maze units
+    /// (through the affine map f → x,y fitted on the traced states), whether it lies in a wall,
+    /// and how close the agent came to it. Reads the run's checkpoint only.
+    Trace {
+        run: PathBuf,
+        /// The goal, `x,y` (the env's goal dims); default the env's headline goal.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        goal: Option<Vec<f32>>,
+        #[arg(long, default_value_t = 5)]
+        episodes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A top-down PNG: the maze, the paths and each meta period's subgoal.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
+        /// Every meta period to STEM.parquet and STEM.csv.
+        #[arg(long, value_name = "STEM")]
+        table: Option<PathBuf>,
+    },
     /// Open a run's .rrd recordings in the Rerun viewer (or say how to install it).
     View { run: PathBuf },
     /// What an .rrd holds: per entity path, rows, timelines and 2-D points.
@@ -673,6 +693,19 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             println!("mean shift of f: ant x,y moved {:.4}, block x,y moved {:.4}", r.ant_mean, r.block_mean);
             println!("sensitivity ratio (block / ant) {:.3}", r.ratio);
             println!("wrote {} (and .csv), {}", r.table.display(), r.rrd.display());
+            Ok(())
+        }
+        Cmd::Trace { run, goal, episodes, seed, plot, table } => {
+            let t = crate::trace::trace(reg, &run, goal, episodes, seed)?;
+            t.print(&run);
+            if let Some(stem) = &table {
+                t.write(stem)?;
+                println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
+            }
+            if let Some(png) = &plot {
+                t.png(png)?;
+                println!("wrote {}", png.display());
+            }
             Ok(())
         }
         Cmd::View { run } => Ok(perturb::view(&run)?),

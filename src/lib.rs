@@ -21,6 +21,7 @@ pub mod runner;
 pub mod slurm;
 pub mod sweep;
 pub mod theory;
+pub mod trace;
 pub mod world_cmd;
 
 pub use cli::main_with;

@@ -84,7 +84,7 @@ pub fn render(env: &mut dyn Env, out: &Path, steps: usize, policy: &str, seed: u
     } else {
         spec.task.eval_goals.iter().map(|g| (g[0], g[1])).collect()
     };
-    draw(out, &first, &last, &[traj], &goals)
+    draw(out, &first, &last, &[traj], &goals, &[])
 }
 
 /// Roll out a trained run's deterministic policy toward each evaluation goal and draw it.
@@ -107,17 +107,23 @@ pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::
     let first = first.context("this env has no top-down scene to draw")?;
     let last = p.eval_env.scene().context("scene")?;
     let pts: Vec<(f32, f32)> = goals.iter().map(|g| (g[0], g[1])).collect();
-    draw(out, &first, &last, &trajs, &pts)
+    draw(out, &first, &last, &trajs, &pts, &[])
 }
 
+/// A subgoal drawn on a path: from where the agent was to the target, and whether the target is
+/// in a wall.
+pub type Ask = ((f32, f32), (f32, f32), bool);
+
 /// The scene, each trajectory (blue → red in its own time, from a blue dot to a red one; a run's
-/// episodes are drawn apart, not joined) and the goals (green crosses).
-fn draw(
+/// episodes are drawn apart, not joined), the subgoals asked on the way (`goalspace trace`:
+/// thin orange lines to an orange dot, black where it is in a wall) and the goals (green crosses).
+pub(crate) fn draw(
     out: &Path,
     first: &Scene,
     last: &Scene,
     trajs: &[Vec<(f32, f32)>],
     goals: &[(f32, f32)],
+    asks: &[Ask],
 ) -> anyhow::Result<()> {
     let err = |e: String| anyhow::anyhow!("drawing {}: {e}", out.display());
     let rects = first.walls.iter().chain(&first.chasms).chain(&first.blocks).chain(&last.blocks);
@@ -128,7 +134,7 @@ fn draw(
         x1 = x1.max(r.x1);
         y1 = y1.max(r.y1);
     }
-    for &(x, y) in trajs.iter().flatten().chain(goals) {
+    for &(x, y) in trajs.iter().flatten().chain(goals).chain(asks.iter().map(|a| &a.1)) {
         x0 = x0.min(x);
         y0 = y0.min(y);
         x1 = x1.max(x);
@@ -163,6 +169,16 @@ fn draw(
         }))
         .map_err(|e| err(e.to_string()))?;
     }
+    let orange = RGBColor(245, 150, 20);
+    c.draw_series(
+        asks.iter().map(|(from, to, _)| PathElement::new(vec![*from, *to], orange.mix(0.6).stroke_width(1))),
+    )
+    .map_err(|e| err(e.to_string()))?;
+    c.draw_series(
+        asks.iter()
+            .map(|(_, to, wall)| Circle::new(*to, 3, if *wall { BLACK.filled() } else { orange.filled() })),
+    )
+    .map_err(|e| err(e.to_string()))?;
     c.draw_series(trajs.iter().filter_map(|t| t.last()).map(|&p| Circle::new(p, 4, colour(1.0).filled())))
         .map_err(|e| err(e.to_string()))?;
     c.draw_series(trajs.iter().filter_map(|t| t.first()).map(|&p| Circle::new(p, 6, BLUE.filled())))

@@ -660,6 +660,97 @@ fn render_env_writes_a_png() {
     assert_eq!(&std::fs::read(&out).unwrap()[1..4], b"PNG");
 }
 
+/// `goalspace trace RUN`: per meta period of deterministic episodes toward the headline goal, the
+/// subgoal's target in maze units (x,y: f is x,y itself, so the map is exact), how far the agent
+/// was asked to go and how far it moved; the table's columns agree with each other; for the ant,
+/// whether it is upside down.
+#[test]
+fn trace_shows_what_the_high_level_asks() {
+    let d = tmp("trace");
+    assert!(run_small(&d, &[]).status.success());
+    let (png, stem) = (d.join("trace.png"), d.join("trace"));
+    let o = bin()
+        .arg("trace")
+        .arg(run_dir(&d))
+        .args(["--episodes", "2", "--plot", png.to_str().unwrap(), "--table", stem.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("2 episodes toward (0,8), meta period 10"), "{so}");
+    assert!(so.contains("affine R² 1.0000"), "x,y maps onto itself: {so}");
+    assert!(!so.contains("upside_down"), "the point has no orientation: {so}");
+    // The goal transition keeps a period's target fixed: the drift is rounding.
+    let drift = score_value(&so, "target_drift ");
+    assert!(drift < 1e-4, "{so}");
+    let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        head,
+        [
+            "episode",
+            "t",
+            "x",
+            "y",
+            "target_x",
+            "target_y",
+            "end_x",
+            "end_y",
+            "asked",
+            "missed_by",
+            "in_wall",
+            "moved"
+        ]
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let periods = score_value(&so, "periods ") as usize;
+    assert_eq!(rows.len(), periods, "{so}");
+    let v = |r: &Vec<&str>, i: usize| r[i].parse::<f64>().unwrap();
+    for r in &rows {
+        assert_eq!(v(r, 1) as usize % 10, 0, "periods start every 10 steps: {r:?}");
+        let asked = (v(r, 4) - v(r, 2)).hypot(v(r, 5) - v(r, 3));
+        let missed = (v(r, 4) - v(r, 6)).hypot(v(r, 5) - v(r, 7));
+        let moved = (v(r, 6) - v(r, 2)).hypot(v(r, 7) - v(r, 3));
+        assert!((asked - v(r, 8)).abs() < 1e-3 && (missed - v(r, 9)).abs() < 1e-3, "{r:?}");
+        assert!((moved - v(r, 11)).abs() < 1e-3, "{r:?}");
+        // Beyond the maze's outer wall (the ⊃ maze spans −6..14 here) is never free.
+        if v(r, 4).abs() > 20.0 || v(r, 5).abs() > 20.0 {
+            assert_eq!(r[10], "true", "{r:?}");
+        }
+    }
+    assert!(rows.iter().all(|r| ["0", "1"].contains(&r[0])), "two episodes");
+    let mean = rows.iter().map(|r| v(r, 8)).sum::<f64>() / rows.len() as f64;
+    assert!((mean - score_value(&so, "asked ")).abs() < 1e-3, "{so}");
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    // A goal of the wrong size is refused with what the env's goals are.
+    let o = bin().arg("trace").arg(run_dir(&d)).args(["--goal", "1,2,3"]).output().unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("--goal has 3 values"), "{}", text(&o).1);
+    // The ant: its orientation is in the observation, so upside-down periods are counted.
+    let body = SMALL.replace("name = \"point_maze\"", "name = \"ant_maze\"");
+    let p = write(&d, "ant.toml", &body);
+    let o = bin()
+        .arg("run")
+        .arg(&p)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
+        .args(["--set", "train.eval_every=400", "--set", "train.checkpoint_every=400"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let o = bin()
+        .arg("trace")
+        .arg(d.join("runs/ant/default/seed-3"))
+        .args(["--episodes", "1", "--table", stem.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("toward (0,16)") && so.contains("upside_down "), "{so}");
+    let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",moved,upside_down"), "{csv}");
+}
+
 /// The ant trains through the whole pipeline, Images variant included (relative goals, 105-D
 /// observations with x,y masked).
 #[test]
