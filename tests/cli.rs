@@ -660,6 +660,18 @@ fn render_env_writes_a_png() {
     assert_eq!(&std::fs::read(&out).unwrap()[1..4], b"PNG");
 }
 
+/// Train a manifest for 400 steps into `d/runs`, evaluating and checkpointing at the end.
+fn run_400(d: &Path, manifest: &Path) -> Output {
+    bin()
+        .arg("run")
+        .arg(manifest)
+        .arg("--quiet")
+        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
+        .args(["--set", "train.eval_every=400", "--set", "train.checkpoint_every=400"])
+        .output()
+        .unwrap()
+}
+
 /// `goalspace trace RUN`: per meta period of deterministic episodes toward the headline goal, the
 /// subgoal's target in maze units (x,y: f is x,y itself, so the map is exact), how far the agent
 /// was asked to go and how far it moved; the table's columns agree with each other; for the ant,
@@ -728,15 +740,7 @@ fn trace_shows_what_the_high_level_asks() {
     assert!(!o.status.success() && text(&o).1.contains("--goal has 3 values"), "{}", text(&o).1);
     // The ant: its orientation is in the observation, so upside-down periods are counted.
     let body = SMALL.replace("name = \"point_maze\"", "name = \"ant_maze\"");
-    let p = write(&d, "ant.toml", &body);
-    let o = bin()
-        .arg("run")
-        .arg(&p)
-        .arg("--quiet")
-        .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
-        .args(["--set", "train.eval_every=400", "--set", "train.checkpoint_every=400"])
-        .output()
-        .unwrap();
+    let o = run_400(&d, &write(&d, "ant.toml", &body));
     assert!(o.status.success(), "{}", text(&o).1);
     let o = bin()
         .arg("trace")
@@ -760,15 +764,7 @@ fn hiro_trains_on_the_ant_maze_images_variant() {
         let body = SMALL
             .replace("name = \"point_maze\"", "name = \"ant_maze\"\nimages = true")
             .replace("name = \"xy\"", &format!("name = \"{repr}\""));
-        let p = write(&d, "ant.toml", &body);
-        let o = bin()
-            .arg("run")
-            .arg(&p)
-            .arg("--quiet")
-            .args(["--set", &format!("output.dir={}", d.join("runs").display()), "--set", "train.steps=400"])
-            .args(["--set", "train.eval_every=400", "--set", "train.checkpoint_every=400"])
-            .output()
-            .unwrap();
+        let o = run_400(&d, &write(&d, "ant.toml", &body));
         let (out, err) = text(&o);
         assert!(o.status.success(), "{repr}: {out}\n{err}");
         let dir = d.join("runs/ant/default/seed-3");
