@@ -3,7 +3,8 @@
 # config.toml, provenance.json and eval/metrics tables under experiments/evidence/campaign/, the
 # representation's fidelity at its checkpoint (repr_score.csv: affine R², geodesic ρ, and f-units
 # per maze unit, which turn f-unit diagnostics into maze units) with its embedding (embedding.png,
-# the paper's Figure 2 panel at that checkpoint), then `goalspace analyze --partial`
+# the paper's Figure 2 panel at that checkpoint) and what its high level asks at that checkpoint
+# (trace.txt, trace.png), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
 # figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
 # so copying while they train reads whole files.
@@ -55,6 +56,23 @@ score_repr() {
     $1 == "f_per_xy_unit" { s1 = $2; s2 = $3 }
     END { printf "%s,%s,%s,%s,%s,%s,%s,%s\n", step, started, n, r2, (rho == "-" ? "" : rho), pairs, s1, s2 }' >> "$f"
 }
+# What the high level asks of the low level at the run's checkpoint (`goalspace trace`, 10
+# deterministic episodes toward the headline goal): trace.txt and trace.png, redone when the
+# checkpoint has moved on.
+trace_run() {
+  local run=$1 out=$2 step
+  [ -f "$run/checkpoint/meta.json" ] || return 0
+  step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
+  if [ -f "$out/trace.txt" ] && head -n 1 "$out/trace.txt" | grep -q "checkpoint at step $step,"; then return 0; fi
+  if "$G" trace "$run" --episodes 10 --plot "$out/trace.tmp.png" > "$out/trace.tmp.txt" 2>&1; then
+    sed "s|$HOME|~|g" "$out/trace.tmp.txt" > "$out/trace.txt"
+    mv "$out/trace.tmp.png" "$out/trace.png"
+  else
+    echo "trace of $run failed, not recorded: $(tail -n 1 "$out/trace.tmp.txt")"
+    rm -f "$out/trace.tmp.png"
+  fi
+  rm -f "$out/trace.tmp.txt"
+}
 for run in "$SRC"/*/seed-*; do
   [ -f "$run/config.toml" ] || continue
   rel=${run#"$SRC"/}
@@ -72,6 +90,7 @@ for run in "$SRC"/*/seed-*; do
     if [ -f "$run/$f" ]; then cp "$run/$f" "$DST/$rel/$f"; fi
   done
   score_repr "$run" "$DST/$rel"
+  trace_run "$run" "$DST/$rel"
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"

@@ -1493,6 +1493,10 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert!(v[2].parse::<usize>().unwrap() > 0 && v[3] == "1.0000", "{score}");
     // x,y is one f-unit per maze unit along both axes.
     assert!(v[6] == "1.0000" && v[7] == "1.0000", "{score}");
+    // The trace of the same checkpoint: its first line names the step.
+    let trace = read(kept.join("trace.txt"));
+    assert!(trace.lines().next().unwrap().contains(&format!("checkpoint at step {},", v[0])), "{trace}");
+    assert!(trace.contains("10 episodes toward") && kept.join("trace.png").exists(), "{trace}");
     // The same run again with newer tables: refreshed.
     let first_rows: String = metrics.lines().take(2).map(|l| format!("{l}\n")).collect();
     std::fs::write(rd.join("metrics.csv"), &first_rows).unwrap();
