@@ -28,6 +28,9 @@ pub struct Period {
     pub end: (f32, f32),
     /// The target lies in a wall cell or outside the maze's grid (no agent can stand there).
     pub in_wall: bool,
+    /// The high level's goal g at the period's start is at its action bound in some dim (within 1 %
+    /// of the range): it asks for more than its goal space lets it.
+    pub at_bound: bool,
     /// For bodies with an orientation in the observation (the ant's `qw, qx, qy, qz`): whether it
     /// is upside down at the period's end (its up axis below the horizontal).
     pub upside_down: Option<bool>,
@@ -102,6 +105,13 @@ pub fn trace(
         .and_then(|v| v.as_u64())
         .context("the run's agent has no meta_period: trace reads HIRO's subgoals")? as usize;
     let gd = p.repr.goal_dim();
+    let space = p.repr.goal_space().clone();
+    let at_bound = |g: &[f32]| {
+        g.iter().enumerate().any(|(i, v)| {
+            let tol = 0.01 * (space.high[i] - space.low[i]);
+            *v >= space.high[i] - tol || *v <= space.low[i] + tol
+        })
+    };
     let [ix, iy] = spec.obs.xy;
     let named = |n: &str| spec.obs.names.iter().position(|x| x == n);
     // The body's up axis in the world: its z component is 1 − 2(qx² + qy²).
@@ -178,12 +188,16 @@ pub fn trace(
         if t % c != 0 {
             continue;
         }
-        let target = to_xy(&targets[i * gd..(i + 1) * gd]);
+        let tf = &targets[i * gd..(i + 1) * gd];
+        let target = to_xy(tf);
+        // The goal emitted at the period's start: its target less f(s_t).
+        let g: Vec<f32> = tf.iter().zip(&fs[i * gd..(i + 1) * gd]).map(|(t, f)| t - f).collect();
         let last = (t + c).min(paths[e].len() - 1);
         // flips[e][k] is the state after step k, so the period's last state is k = last − 1.
         let upside_down = flips[e][last - 1];
         let (start, end) = (paths[e][t], paths[e][last]);
-        periods.push(Period { episode: e, t, start, target, end, in_wall: in_wall(target), upside_down });
+        let (in_wall, at_bound) = (in_wall(target), at_bound(&g));
+        periods.push(Period { episode: e, t, start, target, end, in_wall, at_bound, upside_down });
     }
     let scenes = first_scene.zip(p.eval_env.scene());
     Ok(Trace { step, goal, meta_period: c, map_r2, periods, paths, final_distance, target_drift, scenes })
@@ -210,6 +224,7 @@ impl Trace {
                 Column::new("missed_by", f(&|x| x.missed_by())),
                 Column::new("in_wall", ColumnData::Bool(p.iter().map(|x| x.in_wall).collect())),
                 Column::new("moved", f(&|x| x.moved())),
+                Column::new("at_bound", ColumnData::Bool(p.iter().map(|x| x.at_bound).collect())),
             ]
             .into_iter()
             .chain(p.first().and_then(|x| x.upside_down).map(|_| {
@@ -253,6 +268,11 @@ impl Trace {
         println!(
             "target_drift {:.2e} (largest change of a target within its period, f-units)",
             self.target_drift
+        );
+        let bound = self.periods.iter().filter(|p| p.at_bound).count();
+        println!(
+            "at_bound {bound} of {} goals (at the high level's action bound in some dim)",
+            self.periods.len()
         );
         let still = self.periods.iter().filter(|p| p.moved() < 0.1).count();
         println!("still {still} of {} periods (moved less than 0.1 in the period)", self.periods.len());

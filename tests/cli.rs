@@ -712,7 +712,8 @@ fn trace_shows_what_the_high_level_asks() {
             "asked",
             "missed_by",
             "in_wall",
-            "moved"
+            "moved",
+            "at_bound"
         ]
     );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
@@ -732,6 +733,10 @@ fn trace_shows_what_the_high_level_asks() {
         }
     }
     assert!(rows.iter().all(|r| ["0", "1"].contains(&r[0])), "two episodes");
+    // xy's goals are bounded by ±10 (reference §2): no target is farther than 10√2 from its start.
+    assert!(rows.iter().all(|r| v(r, 8) <= 10.0 * 2f64.sqrt() + 1e-3), "a goal beyond the action bound");
+    let bound = rows.iter().filter(|r| r[12] == "true").count();
+    assert_eq!(bound, score_value(&so, "at_bound ") as usize, "{so}");
     let mean = rows.iter().map(|r| v(r, 8)).sum::<f64>() / rows.len() as f64;
     assert!((mean - score_value(&so, "asked ")).abs() < 1e-3, "{so}");
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
@@ -752,7 +757,7 @@ fn trace_shows_what_the_high_level_asks() {
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("toward (0,16)") && so.contains("upside_down "), "{so}");
     let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
-    assert!(csv.lines().next().unwrap().ends_with(",moved,upside_down"), "{csv}");
+    assert!(csv.lines().next().unwrap().ends_with(",moved,at_bound,upside_down"), "{csv}");
 }
 
 /// The ant trains through the whole pipeline, Images variant included (relative goals, 105-D
