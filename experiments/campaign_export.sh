@@ -27,15 +27,20 @@ except Exception: print("none")' "$1"
 # true x,y and Spearman's ρ against shortest-path distances, on the trained policy's states),
 # one row per checkpoint step in repr_score.csv, kept across exports: how f evolves over a run.
 score_repr() {
-  local run=$1 out=$2 f=$2/repr_score.csv step s after
+  local run=$1 out=$2 f=$2/repr_score.csv step s after started
   [ -f "$run/checkpoint/meta.json" ] || return 0
   step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
   [ -f "$f" ] || echo "step,run_started,states,affine_r2,geodesic_spearman,pairs,f_per_xy_1,f_per_xy_2" > "$f"
-  # Rows scored before f's scale was recorded keep their cells, the scale left empty.
+  # Tables from before f's scale was recorded: two more columns, empty in the old rows.
   if [ "$(head -n 1 "$f")" = "step,run_started,states,affine_r2,geodesic_spearman,pairs" ]; then
     awk 'NR == 1 { print $0 ",f_per_xy_1,f_per_xy_2"; next } { print $0 ",," }' "$f" > "$f.tmp" && mv "$f.tmp" "$f"
   fi
-  if grep -q "^$step,$(first_start "$run")," "$f"; then return 0; fi
+  started=$(first_start "$run")
+  if grep -q "^$step,$started," "$f"; then
+    # Scored before f's scale was recorded (its last two cells empty): scored again below.
+    if grep -qE "^$step,$started,.*,[^,]+,[^,]+$" "$f"; then return 0; fi
+    grep -v "^$step,$started," "$f" > "$f.tmp" && mv "$f.tmp" "$f"
+  fi
   if ! s=$("$G" repr score "$run" --plot "$out/embedding.tmp.png" 2>&1); then
     rm -f "$out/embedding.tmp.png"
     echo "repr score of $run failed, not recorded: $(echo "$s" | tail -n 1)"
@@ -55,6 +60,8 @@ score_repr() {
     $1 == "geodesic_spearman" { rho = $2; pairs = ($3 ~ /^\(/) ? substr($3, 2) : "" }
     $1 == "f_per_xy_unit" { s1 = $2; s2 = $3 }
     END { printf "%s,%s,%s,%s,%s,%s,%s,%s\n", step, started, n, r2, (rho == "-" ? "" : rho), pairs, s1, s2 }' >> "$f"
+  # Rows in step order (a row scored again is appended last).
+  { head -n 1 "$f"; tail -n +2 "$f" | sort -t, -k1,1n; } > "$f.tmp" && mv "$f.tmp" "$f"
 }
 # What the high level asks of the low level at the run's checkpoint (`goalspace trace`, 10
 # deterministic episodes toward the headline goal): trace.txt and trace.png, redone when the

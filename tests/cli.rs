@@ -1508,15 +1508,20 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert!(export().status.success());
     assert_eq!(read(kept.join("metrics.csv")), first_rows);
     assert_eq!(read(kept.join("repr_score.csv")), score);
-    // A table of an older export, without f's scale: its rows are kept, the scale left empty.
+    // A table of an older export, without f's scale: the two columns are added, an older step's
+    // row keeps its cells with the scale empty, and the checkpoint's step is scored again.
     let old_row = v[..6].join(",");
     std::fs::write(
         kept.join("repr_score.csv"),
-        format!("step,run_started,states,affine_r2,geodesic_spearman,pairs\n{old_row}\n"),
+        format!(
+            "step,run_started,states,affine_r2,geodesic_spearman,pairs\n{old_row}\n7,{}\n",
+            v[1..6].join(",")
+        ),
     )
     .unwrap();
     assert!(export().status.success());
-    assert_eq!(read(kept.join("repr_score.csv")), format!("{}\n{old_row},,\n", rows[0]));
+    let upgraded = format!("{}\n7,{},,\n{}\n", rows[0], v[1..6].join(","), rows[1]);
+    assert_eq!(read(kept.join("repr_score.csv")), upgraded);
     std::fs::write(kept.join("repr_score.csv"), &score).unwrap();
     // A restart in that directory: another first segment, not finished, no evaluation yet.
     let prov = read(rd.join("provenance.json"));
