@@ -72,7 +72,7 @@ trace_run() {
   step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
   if [ -f "$out/trace.txt" ] && head -n 1 "$out/trace.txt" | grep -q "checkpoint at step $step,"; then return 0; fi
   if "$G" trace "$run" --episodes 10 --plot "$out/trace.tmp.png" > "$out/trace.tmp.txt" 2>&1; then
-    sed "s|$HOME|~|g" "$out/trace.tmp.txt" > "$out/trace.txt"
+    grep -v '^wrote ' "$out/trace.tmp.txt" | sed "s|$HOME|~|g" > "$out/trace.txt"
     mv "$out/trace.tmp.png" "$out/trace.png"
   else
     echo "trace of $run failed, not recorded: $(tail -n 1 "$out/trace.tmp.txt")"

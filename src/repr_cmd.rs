@@ -115,10 +115,7 @@ pub fn score(
     let mut emb = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut emb);
     let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
-    let [ix, iy] = spec.obs.xy;
-    let od = spec.obs_dim();
-    let xy: Vec<f32> = (0..n).flat_map(|i| [states[i * od + ix], states[i * od + iy]]).collect();
-    let f_per_xy = xy_to_f_scale(&emb, gd, &xy, &(0..n).collect::<Vec<_>>());
+    let f_per_xy = xy_to_f_scale(&emb, gd, &positions(&spec, &states), &(0..n).collect::<Vec<_>>());
     let embedded =
         Embedded { spec: &spec, states: &states, episode_of: &episode_of, t_of: &t_of, emb: &emb, gd };
     if let Some(path) = outputs.plot {
@@ -142,6 +139,12 @@ pub fn score(
     })
 }
 
+/// The agent's x,y of each state (rows × obs_dim), as rows × 2.
+fn positions(spec: &goalspace_core::EnvSpec, states: &[f32]) -> Vec<f32> {
+    let [ix, iy] = spec.obs.xy;
+    states.chunks(spec.obs_dim()).flat_map(|s| [s[ix], s[iy]]).collect()
+}
+
 /// Affine R² from the embedding to the true x,y (fit on even episodes, scored on the odd ones)
 /// and, for mazes, Spearman's ρ between embedding distances and shortest-path distances over
 /// `pairs` random state pairs (with the number of pairs used).
@@ -154,10 +157,8 @@ pub fn fidelity(
     pairs: usize,
     rng: &mut goalspace_core::Rng,
 ) -> anyhow::Result<(f64, Option<(f64, usize)>)> {
-    let od = spec.obs_dim();
     let n = episode_of.len();
-    let [ix, iy] = spec.obs.xy;
-    let xy: Vec<f32> = (0..n).flat_map(|i| [states[i * od + ix], states[i * od + iy]]).collect();
+    let xy = positions(spec, states);
     // Fit on even episodes, score on odd ones (held-out states).
     let (fit, eval): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| episode_of[i].is_multiple_of(2));
     if fit.is_empty() || eval.is_empty() {

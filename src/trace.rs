@@ -12,7 +12,7 @@ use crate::rollout::{Actors, Episode, Goal, Rollout};
 use crate::runner::goal_label;
 use anyhow::{Context, bail, ensure};
 use goalspace_analysis::{Column, ColumnData, write_table};
-use goalspace_core::fidelity::{affine_fit, affine_r2};
+use goalspace_core::fidelity::{affine_fit, affine_predict, affine_r2};
 use goalspace_core::{Mode, Registry, Scene, rng_stream};
 use std::path::Path;
 
@@ -142,8 +142,9 @@ pub fn trace(
         let mut d = f32::NAN;
         for t in 0..spec.episode_len {
             let (x, y) = (ep.obs[ix], ep.obs[iy]);
-            let mut f = vec![0.0; gd];
-            a.repr.encode(&ep.obs, 1, &mut f);
+            fs.resize(fs.len() + gd, 0.0);
+            let f_now = fs.len() - gd;
+            a.repr.encode(&ep.obs, 1, &mut fs[f_now..]);
             d = -rollout.step(&mut a, &mut rng, &mut ep).context("in a traced episode")?.reward;
             a.repr.encode(&ep.obs, 1, &mut f_next);
             let target: Vec<f32> =
@@ -159,7 +160,6 @@ pub fn trace(
             path.push((x, y));
             flipped.push(upside_down(&ep.obs));
             xy.extend([x, y]);
-            fs.extend(f);
             targets.extend(target);
             at.push((e, t));
         }
@@ -173,12 +173,7 @@ pub fn trace(
     let rows: Vec<usize> = (0..n).collect();
     let w = affine_fit(&fs, gd, &xy, 2, &rows);
     let map_r2 = affine_r2(&fs, gd, &xy, 2, &rows, &rows);
-    let to_xy = |f: &[f32]| {
-        let v = |k: usize| {
-            f.iter().enumerate().map(|(j, x)| *x as f64 * w[j * 2 + k]).sum::<f64>() + w[gd * 2 + k]
-        };
-        (v(0) as f32, v(1) as f32)
-    };
+    let to_xy = |f: &[f32]| (affine_predict(&w, 2, f, 0) as f32, affine_predict(&w, 2, f, 1) as f32);
     let in_wall = |(x, y): (f32, f32)| match &spec.map {
         Some(m) => m.cell_of(x, y).is_none_or(|(r, c)| m.is_blocked(r, c)),
         None => false,
@@ -205,7 +200,7 @@ pub fn trace(
 
 impl Trace {
     /// Every meta period as a table: episode, t, x, y, target_x, target_y, end_x, end_y, asked,
-    /// missed_by, in_wall.
+    /// missed_by, in_wall, moved, at_bound, and upside_down where the body has an orientation.
     pub fn write(&self, stem: &Path) -> anyhow::Result<()> {
         let p = &self.periods;
         let f = |g: &dyn Fn(&Period) -> f32| ColumnData::F64(p.iter().map(|x| Some(g(x) as f64)).collect());

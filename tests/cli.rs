@@ -1502,6 +1502,7 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     let trace = read(kept.join("trace.txt"));
     assert!(trace.lines().next().unwrap().contains(&format!("checkpoint at step {},", v[0])), "{trace}");
     assert!(trace.contains("10 episodes toward") && kept.join("trace.png").exists(), "{trace}");
+    assert!(!trace.contains("trace.tmp"), "the temporary file's name is not kept: {trace}");
     // The same run again with newer tables: refreshed.
     let first_rows: String = metrics.lines().take(2).map(|l| format!("{l}\n")).collect();
     std::fs::write(rd.join("metrics.csv"), &first_rows).unwrap();

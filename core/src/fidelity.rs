@@ -17,15 +17,13 @@ pub fn affine_r2(
     fit: &[usize],
     eval: &[usize],
 ) -> f64 {
-    let k = d + 1;
     let w = affine_fit(features, d, targets, t, fit);
     let mut total = 0.0;
     for c in 0..t {
         let mean = eval.iter().map(|&i| targets[i * t + c] as f64).sum::<f64>() / eval.len() as f64;
         let (mut res, mut tot) = (0.0, 0.0);
         for &i in eval {
-            let v = affine_row(features, d, i);
-            let pred: f64 = (0..k).map(|p| v[p] * w[p * t + c]).sum();
+            let pred = affine_predict(&w, t, &features[i * d..(i + 1) * d], c);
             let y = targets[i * t + c] as f64;
             res += (y - pred).powi(2);
             tot += (y - mean).powi(2);
@@ -33,6 +31,12 @@ pub fn affine_r2(
         total += if tot > 0.0 { 1.0 - res / tot } else { 0.0 };
     }
     total / t as f64
+}
+
+/// Target `c` of the affine map `w` (from [`affine_fit`], t targets) at one row of features.
+pub fn affine_predict(w: &[f64], t: usize, row: &[f32], c: usize) -> f64 {
+    let d = row.len();
+    (0..d).map(|p| row[p] as f64 * w[p * t + c]).sum::<f64>() + w[d * t + c]
 }
 
 /// How many units of f one unit of x,y is: the singular values, largest first, of the linear part
