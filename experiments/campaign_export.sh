@@ -6,6 +6,7 @@
 # the paper's Figure 2 panel at that checkpoint) and what its high level asks at that checkpoint
 # (trace.txt, trace.png), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
+# learned_by.csv (the step each run first reached 0.5 at each goal),
 # figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
 # so copying while they train reads whole files.
 #

@@ -37,6 +37,8 @@ pub struct Report {
     pub milestones: Milestones,
     /// Per (env, representation, variant), how many seeds (runs) the group has.
     pub seeds: BTreeMap<(String, String, String), usize>,
+    /// Per run and evaluation goal, the first evaluation at which the goal was learned.
+    pub learned: LearnedBy,
 }
 
 fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
@@ -167,10 +169,12 @@ pub struct Options<'a> {
     /// The steps of the milestone table; `None`: the paper's 1M, 2M, 3M, 5M and 10M, those that
     /// some run has reached.
     pub at: Option<Vec<u64>>,
+    /// The success rate that counts a goal as learned (the steps-until table, learned_by.csv).
+    pub threshold: f64,
 }
 
 pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Options) -> anyhow::Result<Report> {
-    let Options { reps, seed, figure, partial, pair, at } = o;
+    let Options { reps, seed, figure, partial, pair, at, threshold } = o;
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
     let mut skipped = Vec::new();
@@ -181,8 +185,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let mut commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut group_seeds: BTreeMap<(String, String, String), std::collections::BTreeSet<i64>> =
         BTreeMap::new();
-    // (env, representation, seed) → kernel path(s), for the paired comparison.
-    let mut kernels: BTreeMap<(String, String, i64), String> = BTreeMap::new();
+    // (env, representation, variant, seed) → kernel path(s), for the paired comparison.
+    let mut kernels: BTreeMap<(String, String, String, i64), String> = BTreeMap::new();
     for d in dirs {
         let (meta, sc) = match meta_of(&d) {
             Ok(m) => m,
@@ -228,7 +232,10 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                     .entry((meta.env.clone(), meta.representation.clone(), meta.variant.clone()))
                     .or_default()
                     .insert(meta.seed);
-                kernels.insert((meta.env.clone(), meta.representation.clone(), meta.seed), kernels_of(&d));
+                kernels.insert(
+                    (meta.env.clone(), meta.representation.clone(), meta.variant.clone(), meta.seed),
+                    kernels_of(&d),
+                );
                 frames.push(f);
             }
             Err(why) => skipped.push(Skipped { dir: d, why: format!("eval.parquet: {why}") }),
@@ -245,6 +252,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     }
     let per_run = aggregate::concat_runs(frames)?;
     let series = headline_series(&per_run, &headline)?;
+    let learned = learned_by(&per_run, &headline, threshold, pair, reps, seed, out)?;
     let pairs = match pair {
         Some((a, b)) => Some(paired(&series, &kernels, (a, b), reps, seed, out)?),
         None => None,
@@ -285,6 +293,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         figure: fig,
         milestones,
         seeds: group_seeds.iter().map(|(k, v)| (k.clone(), v.len())).collect(),
+        learned,
     })
 }
 
@@ -596,14 +605,15 @@ pub fn print_milestones(m: &Milestones) {
 pub struct Paired {
     pub a: String,
     pub b: String,
-    /// (env, step, seed, success a, success b).
-    pub rows: Vec<(String, u64, i64, f64, f64)>,
-    /// (env, seed) → (kernel path of a's run, of b's run), for the paired seeds.
-    pub kernels: BTreeMap<(String, i64), (String, String)>,
-    /// (env, step) → (seeds, mean difference, low, high).
-    pub summary: BTreeMap<(String, u64), (usize, f64, f64, f64)>,
-    /// (env, step) → every seed of each method at that step.
-    pub unpaired: BTreeMap<(String, u64), Unpaired>,
+    /// (env, variant, step, seed, success a, success b): a run pairs with the other method's run
+    /// of the same env, variant and seed (Point Maze's norl `paper` variant has no xy partner).
+    pub rows: Vec<PairRow>,
+    /// (env, variant, seed) → (kernel path of a's run, of b's run), for the paired seeds.
+    pub kernels: BTreeMap<(String, String, i64), (String, String)>,
+    /// (env, variant, step) → (seeds, mean difference, low, high).
+    pub summary: BTreeMap<PairAt, MeanCi>,
+    /// (env, variant, step) → every seed of each method at that step.
+    pub unpaired: BTreeMap<PairAt, Unpaired>,
     pub csv: PathBuf,
 }
 
@@ -616,29 +626,45 @@ pub struct Unpaired {
     pub high: f64,
 }
 
+/// One seed's pair: env, variant, step, seed, success of a, success of b.
+pub type PairRow = (String, String, u64, i64, f64, f64);
+/// (env, variant, step): where a pair's seeds are compared.
+pub type PairAt = (String, String, u64);
+/// (seeds, mean, low, high): a mean over seeds with its 95 % bootstrap interval.
+pub type MeanCi = (usize, f64, f64, f64);
+/// A run's (first step at which it learned a goal, if it has, its last evaluation's step).
+pub type Censored = (Option<u64>, u64);
+/// (env, representation, variant, goal).
+pub type GoalOf = (String, String, String, String);
+
+/// An env's label, with its variant where that is not the default (`ant_maze [tau=1]`).
+fn env_variant(env: &str, variant: &str) -> String {
+    if variant == "default" { env.to_string() } else { format!("{env} [{variant}]") }
+}
+
 fn paired(
     series: &[HeadlinePoint],
-    kernels: &BTreeMap<(String, String, i64), String>,
+    kernels: &BTreeMap<(String, String, String, i64), String>,
     (a, b): (&str, &str),
     reps: usize,
     seed: u64,
     out: &Path,
 ) -> anyhow::Result<Paired> {
-    // (env, step, seed) → (success of a, success of b) at the env's headline goal.
+    // (env, variant, step, seed) → (success of a, success of b) at the env's headline goal.
     type Cell = (Option<f64>, Option<f64>);
-    let mut cell: BTreeMap<(String, u64, i64), Cell> = BTreeMap::new();
+    let mut cell: BTreeMap<(String, String, u64, i64), Cell> = BTreeMap::new();
     for p in series {
-        let e = cell.entry((p.env.clone(), p.step, p.seed)).or_default();
+        let e = cell.entry((p.env.clone(), p.variant.clone(), p.step, p.seed)).or_default();
         if p.representation == a {
             e.0 = Some(p.success);
         } else if p.representation == b {
             e.1 = Some(p.success);
         }
     }
-    // Every seed of each method per (env, step), paired or not.
-    let mut each: BTreeMap<(String, u64), (Vec<f64>, Vec<f64>)> = BTreeMap::new();
-    for ((e, st, _), (x, y)) in &cell {
-        let v = each.entry((e.clone(), *st)).or_default();
+    // Every seed of each method per (env, variant, step), paired or not.
+    let mut each: BTreeMap<PairAt, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for ((e, var, st, _), (x, y)) in &cell {
+        let v = each.entry((e.clone(), var.clone(), *st)).or_default();
         v.0.extend(x);
         v.1.extend(y);
     }
@@ -652,18 +678,23 @@ fn paired(
             (k, Unpaired { seeds_a: x.len(), seeds_b: y.len(), difference, low, high })
         })
         .collect();
-    let rows: Vec<(String, u64, i64, f64, f64)> =
-        cell.into_iter().filter_map(|((e, st, sd), (x, y))| Some((e, st, sd, x?, y?))).collect();
-    let kernel = |e: &str, r: &str, sd: i64| {
-        kernels.get(&(e.to_string(), r.to_string(), sd)).cloned().unwrap_or_else(|| "unknown".into())
+    let rows: Vec<PairRow> =
+        cell.into_iter().filter_map(|((e, var, st, sd), (x, y))| Some((e, var, st, sd, x?, y?))).collect();
+    let kernel = |e: &str, var: &str, r: &str, sd: i64| {
+        kernels
+            .get(&(e.to_string(), r.to_string(), var.to_string(), sd))
+            .cloned()
+            .unwrap_or_else(|| "unknown".into())
     };
-    let kernels: BTreeMap<(String, i64), (String, String)> = rows
+    let kernels: BTreeMap<(String, String, i64), (String, String)> = rows
         .iter()
-        .map(|(e, _, sd, _, _)| ((e.clone(), *sd), (kernel(e, a, *sd), kernel(e, b, *sd))))
+        .map(|(e, var, _, sd, _, _)| {
+            ((e.clone(), var.clone(), *sd), (kernel(e, var, a, *sd), kernel(e, var, b, *sd)))
+        })
         .collect();
-    let mut by: BTreeMap<(String, u64), Vec<f64>> = BTreeMap::new();
-    for (e, st, _, x, y) in &rows {
-        by.entry((e.clone(), *st)).or_default().push(y - x);
+    let mut by: BTreeMap<PairAt, Vec<f64>> = BTreeMap::new();
+    for (e, var, st, _, x, y) in &rows {
+        by.entry((e.clone(), var.clone(), *st)).or_default().push(y - x);
     }
     let summary = by
         .into_iter()
@@ -674,14 +705,229 @@ fn paired(
         })
         .collect();
     let csv = out.join("pairs.csv");
-    let mut text = format!("env,step,seed,success_{a},success_{b},difference,kernel_{a},kernel_{b}\n");
-    for (e, st, sd, x, y) in &rows {
-        let (ka, kb) = &kernels[&(e.clone(), *sd)];
-        text += &format!("{e},{st},{sd},{x},{y},{},{ka},{kb}\n", y - x);
+    let mut text =
+        format!("env,variant,step,seed,success_{a},success_{b},difference,kernel_{a},kernel_{b}\n");
+    for (e, var, st, sd, x, y) in &rows {
+        let (ka, kb) = &kernels[&(e.clone(), var.clone(), *sd)];
+        text += &format!("{e},\"{var}\",{st},{sd},{x},{y},{},{ka},{kb}\n", y - x);
     }
     std::fs::create_dir_all(out)?;
     std::fs::write(&csv, text)?;
     Ok(Paired { a: a.into(), b: b.into(), rows, kernels, summary, unpaired, csv })
+}
+
+/// How soon each goal was learned: per run and evaluation goal, the first evaluation whose
+/// success reached `threshold`. A fixed step's success swings between evaluations (norl seed 0
+/// scored 0.38, 0.24, 0.74 at 2.7–2.9M), while the step a goal is first learned compares the
+/// methods' sample efficiency at every goal, the easy ones included. A run that has not learned a
+/// goal is censored at its last evaluation: it is only known to need more.
+pub struct LearnedBy {
+    pub threshold: f64,
+    /// (env, representation, variant, goal) → seed → (first step at ≥ threshold, last step).
+    pub runs: BTreeMap<GoalOf, BTreeMap<i64, Censored>>,
+    pub headline: BTreeMap<String, String>,
+    /// `--pair a,b`: per (env, goal), per seed both methods have, steps(b) − steps(a).
+    pub pairs: Option<LearnedPairs>,
+    pub csv: PathBuf,
+}
+
+/// The paired steps-until differences b − a.
+pub struct LearnedPairs {
+    pub a: String,
+    pub b: String,
+    /// (env, variant, goal) → seed → the difference.
+    pub rows: BTreeMap<(String, String, String), BTreeMap<i64, StepDiff>>,
+    /// (env, variant, goal) → (seeds, mean, low, high) where every paired seed's difference is known.
+    pub summary: BTreeMap<(String, String, String), MeanCi>,
+}
+
+/// steps(b) − steps(a) for one seed, where censoring may leave only a bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepDiff {
+    Exact(i64),
+    /// b has not learned by its last evaluation: the difference exceeds this.
+    Above(i64),
+    /// a has not learned by its last evaluation, b has: the difference is below this.
+    Below(i64),
+    /// Neither bound says anything (both censored, or a censored bound on the wrong side).
+    Unknown,
+}
+
+impl StepDiff {
+    fn of(a: Censored, b: Censored) -> Self {
+        match (a, b) {
+            ((Some(x), _), (Some(y), _)) => StepDiff::Exact(y as i64 - x as i64),
+            // b > last_b, so b − x > last_b − x.
+            ((Some(x), _), (None, lb)) => StepDiff::Above(lb as i64 - x as i64),
+            // a > last_a, so y − a < y − last_a.
+            ((None, la), (Some(y), _)) => StepDiff::Below(y as i64 - la as i64),
+            _ => StepDiff::Unknown,
+        }
+    }
+
+    pub fn label(&self) -> String {
+        match self {
+            StepDiff::Exact(d) => fmt_signed_steps(*d),
+            StepDiff::Above(d) => format!(">{}", fmt_signed_steps(*d)),
+            StepDiff::Below(d) => format!("<{}", fmt_signed_steps(*d)),
+            StepDiff::Unknown => "?".into(),
+        }
+    }
+}
+
+/// +400k, −1.2M, +0.
+pub fn fmt_signed_steps(d: i64) -> String {
+    let sign = if d < 0 { "−" } else { "+" };
+    format!("{sign}{}", fmt_steps(d.unsigned_abs()))
+}
+
+/// The median over seeds of a censored sample ((learned at, last step) per seed), `Some` only
+/// where the censoring cannot move it: the median with each censored value at its bound equals
+/// the median with it at infinity.
+pub fn censored_median(v: &[Censored]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let median = |at: &dyn Fn(u64) -> f64| {
+        let mut x: Vec<f64> = v.iter().map(|(s, last)| s.map_or(at(*last), |s| s as f64)).collect();
+        x.sort_by(f64::total_cmp);
+        let n = x.len();
+        if n % 2 == 1 { x[n / 2] } else { (x[n / 2 - 1] + x[n / 2]) / 2.0 }
+    };
+    // Just above the bound (a censored run learns after its last evaluation, if ever).
+    let (low, high) = (median(&|last| last as f64 + 0.5), median(&|_| f64::INFINITY));
+    (high.is_finite() && low == high).then_some(high)
+}
+
+fn learned_by(
+    per_run: &goalspace_analysis::DataFrame,
+    headline: &BTreeMap<String, String>,
+    threshold: f64,
+    pair: Option<(&str, &str)>,
+    reps: usize,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<LearnedBy> {
+    let s = |c: &str| aggregate::str_column(per_run, c);
+    let (env, rep, var, goal) = (s("env")?, s("representation")?, s("variant")?, s("eval_goal")?);
+    let step = aggregate::u64_column(per_run, "step")?;
+    let seeds: Vec<i64> = per_run.column("seed")?.i64()?.iter().map(|v| v.unwrap_or(-1)).collect();
+    let succ = aggregate::f64_column(per_run, "success")?;
+    // The last evaluation of each run, over all its goals.
+    let mut last: BTreeMap<(String, String, String, i64), u64> = BTreeMap::new();
+    for i in 0..env.len() {
+        let e = last.entry((env[i].clone(), rep[i].clone(), var[i].clone(), seeds[i])).or_default();
+        *e = (*e).max(step[i]);
+    }
+    let mut runs: BTreeMap<GoalOf, BTreeMap<i64, Censored>> = BTreeMap::new();
+    // The goals one by one: "all" pools their episodes, which is no goal to learn.
+    for i in (0..env.len()).filter(|&i| goal[i] != "all") {
+        let l = last[&(env[i].clone(), rep[i].clone(), var[i].clone(), seeds[i])];
+        let e = runs
+            .entry((env[i].clone(), rep[i].clone(), var[i].clone(), goal[i].clone()))
+            .or_default()
+            .entry(seeds[i])
+            .or_insert((None, l));
+        if succ[i] >= threshold && e.0.is_none_or(|s| step[i] < s) {
+            e.0 = Some(step[i]);
+        }
+    }
+    let pairs = pair.map(|(a, b)| {
+        let mut rows: BTreeMap<(String, String, String), BTreeMap<i64, StepDiff>> = BTreeMap::new();
+        for ((e, r, v, g), per_seed) in &runs {
+            // A run pairs with the other method's run of the same env, variant and seed.
+            if r != a {
+                continue;
+            }
+            let Some(other) = runs.get(&(e.clone(), b.to_string(), v.clone(), g.clone())) else { continue };
+            for (sd, x) in per_seed {
+                if let Some(y) = other.get(sd) {
+                    rows.entry((e.clone(), v.clone(), g.clone()))
+                        .or_default()
+                        .insert(*sd, StepDiff::of(*x, *y));
+                }
+            }
+        }
+        let summary = rows
+            .iter()
+            .filter_map(|(k, per)| {
+                let d: Vec<f64> = per
+                    .values()
+                    .map(|d| match d {
+                        StepDiff::Exact(d) => Some(*d as f64),
+                        _ => None,
+                    })
+                    .collect::<Option<_>>()?;
+                let mean = d.iter().sum::<f64>() / d.len() as f64;
+                let (lo, hi) = aggregate::mean_interval(&d, reps, seed);
+                Some((k.clone(), (d.len(), mean, lo, hi)))
+            })
+            .collect();
+        LearnedPairs { a: a.into(), b: b.into(), rows, summary }
+    });
+    let mut csv =
+        String::from("env,representation,variant,goal,headline,seed,threshold,learned_at,last_step\n");
+    for ((e, r, v, g), per_seed) in &runs {
+        let head = headline.get(e) == Some(g);
+        for (sd, (at, l)) in per_seed {
+            let at = at.map(|s| s.to_string()).unwrap_or_default();
+            csv += &format!("{e},{r},{v},\"{g}\",{head},{sd},{threshold},{at},{l}\n");
+        }
+    }
+    std::fs::create_dir_all(out)?;
+    let path = out.join("learned_by.csv");
+    std::fs::write(&path, csv)?;
+    Ok(LearnedBy { threshold, runs, headline: headline.clone(), pairs, csv: path })
+}
+
+/// The steps-until table: per method and goal (the headline first), the median over seeds and
+/// each seed's step; then, with `--pair`, the paired differences per seed.
+pub fn print_learned(l: &LearnedBy) {
+    println!(
+        "steps until success ≥ {:.2} per evaluation goal (* the headline goal): median over seeds, \
+         then per seed; >L: not learned by its last evaluation L; — : the median waits on such a run",
+        l.threshold
+    );
+    // The headline goal first within each method, then the others in name order.
+    let mut keys: Vec<&GoalOf> = l.runs.keys().collect();
+    keys.sort_by_key(|(e, r, v, g)| (e, r, v, l.headline.get(e) != Some(g), g));
+    for k in keys {
+        let (e, r, v, g) = k;
+        let per = &l.runs[k];
+        let star = if l.headline.get(e) == Some(g) { "*" } else { "" };
+        let v_: Vec<Censored> = per.values().copied().collect();
+        let median = censored_median(&v_).map(|m| fmt_steps(m.round() as u64)).unwrap_or_else(|| "—".into());
+        let seeds: Vec<String> = per
+            .iter()
+            .map(|(sd, (at, last))| match at {
+                Some(s) => format!("seed {sd} {}", fmt_steps(*s)),
+                None => format!("seed {sd} >{}", fmt_steps(*last)),
+            })
+            .collect();
+        println!(
+            "  {e:<22} {r:<14} {v:<22} {:<12} median {median:>6} | {}",
+            format!("{g}{star}"),
+            seeds.join(", ")
+        );
+    }
+    if let Some(p) = &l.pairs {
+        println!(
+            "paired steps until success ≥ {:.2}, {} − {}, per seed (>x, <x: bounds where a run has not \
+             learned the goal yet; mean and 95% bootstrap CI where every seed's difference is known):",
+            l.threshold, p.b, p.a
+        );
+        for ((e, v, g), per) in &p.rows {
+            let star = if l.headline.get(e) == Some(g) { "*" } else { "" };
+            let seeds: Vec<String> = per.iter().map(|(sd, d)| format!("seed {sd} {}", d.label())).collect();
+            let mut line = format!("  {} {g}{star}: {}", env_variant(e, v), seeds.join(", "));
+            if let Some((n, mean, lo, hi)) = p.summary.get(&(e.clone(), v.clone(), g.clone())) {
+                let f = |x: f64| fmt_signed_steps(x.round() as i64);
+                line += &format!(" | n {n}, mean {} [{}, {}]", f(*mean), f(*lo), f(*hi));
+            }
+            println!("{line}");
+        }
+    }
+    println!("wrote {}", l.csv.display());
 }
 
 /// The paired differences, per env at every step both methods reached.
@@ -690,16 +936,19 @@ pub fn print_pairs(p: &Paired) {
         "paired difference {} − {} at the headline goal, per seed (mean, 95% bootstrap CI over seeds):",
         p.b, p.a
     );
-    for ((env, step), (n, mean, lo, hi)) in &p.summary {
+    for ((env, var, step), (n, mean, lo, hi)) in &p.summary {
         let per: Vec<String> = p
             .rows
             .iter()
-            .filter(|r| &r.0 == env && r.1 == *step)
-            .map(|r| format!("seed {} {:+.2}", r.2, r.4 - r.3))
+            .filter(|r| &r.0 == env && &r.1 == var && r.2 == *step)
+            .map(|r| format!("seed {} {:+.2}", r.3, r.5 - r.4))
             .collect();
-        let mut line =
-            format!("  {env} step {step}: {} | n {n}, mean {mean:+.3} [{lo:+.3}, {hi:+.3}]", per.join(", "));
-        if let Some(u) = p.unpaired.get(&(env.clone(), *step)) {
+        let mut line = format!(
+            "  {} step {step}: {} | n {n}, mean {mean:+.3} [{lo:+.3}, {hi:+.3}]",
+            env_variant(env, var),
+            per.join(", ")
+        );
+        if let Some(u) = p.unpaired.get(&(env.clone(), var.clone(), *step)) {
             line += &format!(
                 " | unpaired ({} {}, {} {}) {:+.3} [{:+.3}, {:+.3}]",
                 u.seeds_a, p.a, u.seeds_b, p.b, u.difference, u.low, u.high
@@ -708,8 +957,9 @@ pub fn print_pairs(p: &Paired) {
         println!("{line}");
     }
     // Pairs trained on different kernel paths share their seed number only.
-    for ((env, seed), (ka, kb)) in &p.kernels {
+    for ((env, var, seed), (ka, kb)) in &p.kernels {
         if ka != kb && ka != "unknown" && kb != "unknown" {
+            let env = env_variant(env, var);
             println!(
                 "  note: {env} seed {seed} pairs its {} run ({ka} kernel path) with its {} run ({kb}): another \
                  machine's numbers, so the pair shares its seed number only; the unpaired column assumes no pairing",
@@ -1234,6 +1484,24 @@ mod tests {
         assert_eq!(m.steps, vec![3_000_000]);
         assert!(m.rows.iter().all(|r| r.cells[0].is_none()));
         std::fs::remove_dir_all(&d).ok();
+    }
+
+    /// A censored median is known only where the runs that have not learned cannot move it.
+    #[test]
+    fn censored_median_is_given_only_where_censoring_cannot_move_it() {
+        assert_eq!(censored_median(&[(Some(300), 300), (Some(100), 300), (Some(200), 300)]), Some(200.0));
+        assert_eq!(censored_median(&[(Some(100), 300), (Some(200), 200), (None, 300)]), Some(200.0));
+        // The censored run stopped at 150: it may yet learn at 160 and be the median.
+        assert_eq!(censored_median(&[(Some(100), 300), (Some(200), 200), (None, 150)]), None);
+        assert_eq!(censored_median(&[(Some(100), 300), (Some(300), 300)]), Some(200.0));
+        assert_eq!(censored_median(&[(Some(100), 300), (None, 900)]), None);
+        assert_eq!(censored_median(&[]), None);
+        assert_eq!(StepDiff::of((Some(100), 300), (Some(400), 500)), StepDiff::Exact(300));
+        assert_eq!(StepDiff::of((Some(100), 300), (None, 600)), StepDiff::Above(500));
+        assert_eq!(StepDiff::of((None, 300), (Some(200), 600)), StepDiff::Below(-100));
+        assert_eq!(StepDiff::of((None, 300), (None, 600)), StepDiff::Unknown);
+        assert_eq!(StepDiff::Below(-1_500_000).label(), "<−1.5M");
+        assert_eq!(StepDiff::Above(0).label(), ">+0");
     }
 
     #[test]

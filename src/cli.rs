@@ -145,6 +145,10 @@ enum Cmd {
         /// e.g. `1M,2M,3M`; default: whichever of 1M, 2M, 3M, 5M and 10M some run has reached.
         #[arg(long, value_name = "STEPS")]
         at: Option<String>,
+        /// The success rate that counts a goal as learned: per run and evaluation goal, the first
+        /// evaluation that reached it (learned_by.csv; with `--pair`, the paired differences).
+        #[arg(long, default_value_t = 0.5)]
+        threshold: f64,
     },
     /// Write synthetic finished runs for benchmarking `analyze` (hidden).
     #[command(hide = true)]
@@ -597,7 +601,12 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
             }
         }
-        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair, at } => {
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair, at, threshold } => {
+            if !(0.0..=1.0).contains(&threshold) {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "--threshold {threshold}: a success rate, between 0 and 1"
+                )));
+            }
             let out = out.unwrap_or_else(|| dir.clone());
             let pair = match pair.as_deref().map(|p| p.split_once(',')) {
                 None => None,
@@ -613,7 +622,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Some(Ok(v)) => Some(v),
                 Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--at: {e}"))),
             };
-            let opts = analyze::Options { reps: bootstrap, seed, figure: !no_figure, partial, pair, at };
+            let opts =
+                analyze::Options { reps: bootstrap, seed, figure: !no_figure, partial, pair, at, threshold };
             let rep = analyze::analyze(reg, &dir, &out, opts)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
             for s in &rep.skipped {
@@ -628,6 +638,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             if let Some(p) = &rep.pairs {
                 analyze::print_pairs(p);
             }
+            analyze::print_learned(&rep.learned);
             println!("wrote {} (and .csv)", rep.summary.display());
             if let Some(m) = bench::peak_rss_mib() {
                 println!("peak resident memory {m:.0} MiB");

@@ -1853,6 +1853,17 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
     }
     // A seed only one method has is not paired, but counts in the unpaired comparison.
     synth_run(&d.join("runs/exp/xy/seed-7"), 7, &[(100, "(0,8)", 10, 10)], true);
+    // norl's `paper` variant, seed 0: no xy run of that variant, so it pairs with nothing and
+    // never stands in for the default variant's seed 0.
+    let paper = d.join("runs/exp/norl-paper/seed-0");
+    synth_run(&paper, 0, &[(100, "(0,8)", 10, 10)], true);
+    let cfg = std::fs::read_to_string(paper.join("config.toml")).unwrap();
+    let cfg = cfg.replace("name = \"xy\"", "name = \"norl\"");
+    std::fs::write(
+        paper.join("config.toml"),
+        cfg.replace("variant = \"default\"", "variant = \"representation.variant=paper\""),
+    )
+    .unwrap();
     // Seed 0's two runs were trained on different kernel paths (another machine).
     for (rep, kernel) in [("xy", "avx512"), ("norl", "avx2")] {
         let seg = serde_json::json!({"segments": [{
@@ -1873,16 +1884,98 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
     let note = so.lines().find(|l| l.contains("note: point_maze seed 0")).unwrap_or_else(|| panic!("{so}"));
     assert!(note.contains("avx512") && note.contains("avx2"), "{note}");
     assert!(!so.contains("seed 1 pairs"), "{so}");
+    assert!(!so.contains("variant=paper] step"), "{so}");
     let csv = std::fs::read_to_string(d.join("runs/pairs.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
     assert!(
-        csv.starts_with("env,step,seed,success_xy,success_norl,difference,kernel_xy,kernel_norl"),
+        csv.starts_with("env,variant,step,seed,success_xy,success_norl,difference,kernel_xy,kernel_norl"),
         "{csv}"
     );
-    assert!(csv.contains("point_maze,100,0,0.2,0.5,") && csv.contains(",avx512,avx2\n"), "{csv}");
+    assert!(csv.contains("point_maze,\"default\",100,0,0.2,0.5,") && csv.contains(",avx512,avx2\n"), "{csv}");
     assert!(csv.contains(",unknown,unknown\n"), "{csv}");
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+}
+
+/// `analyze`: per run and evaluation goal, the first evaluation whose success reached the
+/// threshold; the median over seeds only where the runs that have not learned yet cannot move
+/// it; with `--pair`, steps(norl) − steps(xy) per seed, as a bound where one has not learned.
+#[test]
+fn analyze_tells_how_soon_each_goal_was_learned_per_seed() {
+    let d = tmp("learned-by");
+    // (step, [successes of 10 at (0,8), at (8,0)]) per evaluation.
+    type Evals<'a> = &'a [(u64, [usize; 2])];
+    let runs: [(&str, i64, Evals); 6] = [
+        ("xy", 0, &[(100, [2, 10]), (200, [6, 10]), (300, [9, 10])]),
+        ("xy", 1, &[(100, [5, 10]), (200, [9, 10]), (300, [9, 10])]),
+        ("xy", 2, &[(100, [0, 10]), (200, [4, 10]), (300, [7, 10])]),
+        // (0,8) at 300, (8,0) at 100.
+        ("norl", 0, &[(100, [0, 6]), (200, [0, 9]), (300, [8, 9])]),
+        // Stopped at 200: (0,8) not learned (>200), (8,0) at 200.
+        ("norl", 1, &[(100, [1, 2]), (200, [1, 7])]),
+        // (0,8) at 100 (and lost again: the first evaluation counts), (8,0) never (>300).
+        ("norl", 2, &[(100, [9, 0]), (200, [3, 0]), (300, [3, 4])]),
+    ];
+    for (rep, seed, evals) in runs {
+        let rows: Vec<(u64, &str, usize, usize)> =
+            evals.iter().flat_map(|(st, k)| [(*st, "(0,8)", 10, k[0]), (*st, "(8,0)", 10, k[1])]).collect();
+        let run = d.join(format!("runs/exp/{rep}/seed-{seed}"));
+        synth_run(&run, seed, &rows, true);
+        let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        std::fs::write(run.join("config.toml"), cfg.replace("name = \"xy\"", &format!("name = \"{rep}\"")))
+            .unwrap();
+    }
+    let o =
+        bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy,norl", "--no-figure"]).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let line = |rep: &str, goal: &str| {
+        so.lines()
+            .find(|l| l.starts_with("  point_maze") && l.contains(&format!(" {rep} ")) && l.contains(goal))
+            .unwrap_or_else(|| panic!("{rep} {goal}: {so}"))
+            .to_string()
+    };
+    // The headline goal (0,8) is starred. xy: 200, 100, 300 → median 200.
+    let l = line("xy", "(0,8)*");
+    assert!(l.contains("median    200 | seed 0 200, seed 1 100, seed 2 300"), "{l}");
+    assert!(line("xy", "(8,0)").contains("median    100 |"), "{so}");
+    // norl (0,8): 300, >200, 100: the median is 200 < m ≤ 300, not known yet.
+    let l = line("norl", "(0,8)*");
+    assert!(l.contains("median      — | seed 0 300, seed 1 >200, seed 2 100"), "{l}");
+    // norl (8,0): 100, 200, >300: whatever seed 2 does, the median is 200.
+    let l = line("norl", "(8,0)");
+    assert!(l.contains("median    200 | seed 0 100, seed 1 200, seed 2 >300"), "{l}");
+    assert!(!so.lines().any(|l| l.starts_with("  point_maze") && l.contains(" all ")), "{so}");
+    // Paired norl − xy: (0,8) +100, > 200 − 100, 100 − 300; (8,0) all known but seed 2's.
+    let p = |goal: &str| {
+        so.lines()
+            .find(|l| l.starts_with(&format!("  point_maze {goal}")))
+            .unwrap_or_else(|| panic!("{goal}: {so}"))
+            .to_string()
+    };
+    assert_eq!(p("(0,8)*:"), "  point_maze (0,8)*: seed 0 +100, seed 1 >+100, seed 2 −200");
+    assert_eq!(p("(8,0):"), "  point_maze (8,0): seed 0 +0, seed 1 +100, seed 2 >+200");
+    let csv = std::fs::read_to_string(d.join("runs/learned_by.csv")).unwrap();
+    assert!(
+        csv.starts_with("env,representation,variant,goal,headline,seed,threshold,learned_at,last_step\n")
+    );
+    assert_eq!(csv.lines().count(), 1 + 6 * 2, "{csv}");
+    assert!(csv.contains("point_maze,norl,default,\"(0,8)\",true,1,0.5,,200\n"), "{csv}");
+    assert!(csv.contains("point_maze,norl,default,\"(8,0)\",false,0,0.5,100,300\n"), "{csv}");
+    // A higher threshold: xy's (0,8) at 300, 200, and never for seed 2 (0.7 < 0.8).
+    let o = bin()
+        .arg("analyze")
+        .arg(d.join("runs"))
+        .args(["--threshold", "0.8", "--no-figure", "--out"])
+        .arg(d.join("t8"))
+        .output()
+        .unwrap();
+    let so = text(&o).0;
+    let l = so.lines().find(|l| l.contains(" xy ") && l.contains("(0,8)*")).unwrap_or_else(|| panic!("{so}"));
+    assert!(l.contains("seed 0 300, seed 1 200, seed 2 >300"), "{l}");
+    let o = bin().arg("analyze").arg(d.join("runs")).args(["--threshold", "1.5"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("--threshold 1.5: a success rate, between 0 and 1"), "{}", text(&o).1);
 }
 
 /// `describe agent|representation NAME` and `describe env NAME --settings`: every setting of
