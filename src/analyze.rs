@@ -1187,11 +1187,13 @@ fn draw(
             let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
             let reach = reach_label(&pts.iter().map(|r| (r.step, r.n)).collect::<Vec<_>>());
             let label = format!("{name}: {reach}");
+            // A curve of one evaluation is a point: a line through it would draw nothing.
+            let dot = if pts.len() == 1 { 4 } else { 0 };
             let s = c
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|r| (r.step as f64, r.median)),
-                    colour.stroke_width(2),
-                ))
+                .draw_series(
+                    LineSeries::new(pts.iter().map(|r| (r.step as f64, r.median)), colour.stroke_width(2))
+                        .point_size(dot),
+                )
                 .map_err(|e| err(e.to_string()))?;
             if text {
                 s.label(label.clone()).legend(move |(x, y)| {
