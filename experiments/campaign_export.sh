@@ -110,6 +110,8 @@ import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 steps = sorted({int(r["step"]) for r in rows})
 name = lambda s: f"{s // 1_000_000}M" if s % 1_000_000 == 0 else f"{s / 1e6:g}M"
+# Any step count, as analyze writes it: 550k, 2.9M.
+name_k = lambda s: f"{s / 1e6:g}M" if s >= 1_000_000 else f"{s / 1e3:g}k"
 print("| task | method | goal | " + " | ".join(name(s) for s in steps) + " | HIRO published (best in 10M) | commits |")
 print("|---|---|---|" + "---|" * len(steps) + "---|---|")
 groups = {}
@@ -146,6 +148,27 @@ print()
 print("Cells: median [p30, p70] over the seeds that reached the step (reached/seeds). "
       "The paper reports Figure 3 as curves only (Ours near the x,y oracle on the ant tasks, "
       "10 seeds, 10M steps); HIRO's numbers are its own goal space's best policy within 10M steps.")
+print()
+# How soon each goal was learned, from learned_by.csv (analyze: the first evaluation at ≥ 0.5).
+learned = list(csv.DictReader(open(sys.argv[1].replace("milestones.csv", "learned_by.csv"))))
+if learned:
+    print("Steps until success ≥ 0.5 at each evaluation goal (* the headline goal): the median over seeds, "
+          "then each seed (>L: not learned by its last evaluation L; —: a run that has not learned yet could still move the median):")
+    print()
+    print("| task | method | goal | median | per seed |")
+    print("|---|---|---|---|---|")
+    by = {}
+    for r in learned:
+        by.setdefault((r["env"], r["representation"], r["variant"], r["goal"]), []).append(r)
+    order = sorted(by, key=lambda k: (k[0], k[1], k[2], by[k][0]["headline"] != "true", k[3]))
+    for key in order:
+        rs = by[key]
+        env, rep, var, goal = key
+        star = "*" if rs[0]["headline"] == "true" else ""
+        med = name_k(float(rs[0]["median_over_seeds"])) if rs[0]["median_over_seeds"] else "—"
+        seeds = ", ".join(f"seed {r['seed']} " + (name_k(int(r["learned_at"])) if r["learned_at"] else f">{name_k(int(r['last_step']))}") for r in rs)
+        method = rep if var == "default" else f"{rep} ({var})"
+        print(f"| {env} | {method} | {goal}{star} | {med} | {seeds} |")
 PY
 echo "wrote $DST/table.md"
 # Where every run of the manifest stands (state, steps, steps/s, time left), for the campaign's

@@ -865,13 +865,19 @@ fn learned_by(
             .collect();
         LearnedPairs { a: a.into(), b: b.into(), rows, summary }
     });
-    let mut csv =
-        String::from("env,representation,variant,goal,headline,seed,threshold,learned_at,last_step\n");
+    // One row per run and goal; the group's censored median repeats on each of its rows (empty
+    // where a run that has not learned yet could still move it).
+    let mut csv = String::from(
+        "env,representation,variant,goal,headline,seed,threshold,learned_at,last_step,median_over_seeds\n",
+    );
     for ((e, r, v, g), per_seed) in &runs {
         let head = headline.get(e) == Some(g);
+        let median = censored_median(&per_seed.values().copied().collect::<Vec<_>>())
+            .map(|m| m.to_string())
+            .unwrap_or_default();
         for (sd, (at, l)) in per_seed {
             let at = at.map(|s| s.to_string()).unwrap_or_default();
-            csv += &format!("{e},{r},{v},\"{g}\",{head},{sd},{threshold},{at},{l}\n");
+            csv += &format!("{e},{r},\"{v}\",\"{g}\",{head},{sd},{threshold},{at},{l},{median}\n");
         }
     }
     std::fs::create_dir_all(out)?;

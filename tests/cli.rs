@@ -1956,12 +1956,13 @@ fn analyze_tells_how_soon_each_goal_was_learned_per_seed() {
     assert_eq!(p("(0,8)*:"), "  point_maze (0,8)*: seed 0 +100, seed 1 >+100, seed 2 −200");
     assert_eq!(p("(8,0):"), "  point_maze (8,0): seed 0 +0, seed 1 +100, seed 2 >+200");
     let csv = std::fs::read_to_string(d.join("runs/learned_by.csv")).unwrap();
-    assert!(
-        csv.starts_with("env,representation,variant,goal,headline,seed,threshold,learned_at,last_step\n")
-    );
+    assert!(csv.starts_with(
+        "env,representation,variant,goal,headline,seed,threshold,learned_at,last_step,median_over_seeds\n"
+    ));
     assert_eq!(csv.lines().count(), 1 + 6 * 2, "{csv}");
-    assert!(csv.contains("point_maze,norl,default,\"(0,8)\",true,1,0.5,,200\n"), "{csv}");
-    assert!(csv.contains("point_maze,norl,default,\"(8,0)\",false,0,0.5,100,300\n"), "{csv}");
+    assert!(csv.contains("point_maze,norl,\"default\",\"(0,8)\",true,1,0.5,,200,\n"), "{csv}");
+    assert!(csv.contains("point_maze,norl,\"default\",\"(8,0)\",false,0,0.5,100,300,200\n"), "{csv}");
+    assert!(csv.contains("point_maze,xy,\"default\",\"(0,8)\",true,2,0.5,300,300,200\n"), "{csv}");
     // A higher threshold: xy's (0,8) at 300, 200, and never for seed 2 (0.7 < 0.8).
     let o = bin()
         .arg("analyze")
