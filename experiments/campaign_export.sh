@@ -109,9 +109,9 @@ python3 - "$DST/milestones.csv" > "$DST/table.md" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 steps = sorted({int(r["step"]) for r in rows})
-name = lambda s: f"{s // 1_000_000}M" if s % 1_000_000 == 0 else f"{s / 1e6:g}M"
-# Any step count, as analyze writes it: 550k, 2.9M.
+# A step count as analyze writes it: 550k, 1M, 2.9M.
 name_k = lambda s: f"{s / 1e6:g}M" if s >= 1_000_000 else f"{s / 1e3:g}k"
+name = name_k
 print("| task | method | goal | " + " | ".join(name(s) for s in steps) + " | HIRO published (best in 10M) | commits |")
 print("|---|---|---|" + "---|" * len(steps) + "---|---|")
 groups = {}
@@ -121,7 +121,10 @@ for (env, rep, var), rs in groups.items():
     cells = []
     for s in steps:
         r = next((r for r in rs if int(r["step"]) == s), None)
-        if r is None or r["median"] == "":
+        planned = rs[0].get("planned_steps", "")
+        if (r is None or r["median"] == "") and planned and int(planned) < s:
+            cells.append(f"— (runs end at {name_k(int(planned))})")
+        elif r is None or r["median"] == "":
             cells.append(f"not reached (0/{rs[0]['seeds']})")
         else:
             cells.append(f"{float(r['median']):.2f} [{float(r['p30']):.2f}, {float(r['p70']):.2f}] ({r['seeds_reached']}/{r['seeds']})")
@@ -138,7 +141,10 @@ for (env, rep, var), rs in groups.items():
     cells = []
     for s in steps:
         r = next((r for r in rs if int(r["step"]) == s), None)
-        if r is None or r.get("best_median", "") == "":
+        planned = rs[0].get("planned_steps", "")
+        if (r is None or r.get("best_median", "") == "") and planned and int(planned) < s:
+            cells.append(f"— (runs end at {name_k(int(planned))})")
+        elif r is None or r.get("best_median", "") == "":
             cells.append(f"not reached (0/{rs[0]['seeds']})")
         else:
             cells.append(f"{float(r['best_median']):.2f} [{float(r['best_p30']):.2f}, {float(r['best_p70']):.2f}] ({r['best_seeds']}/{r['seeds']})")

@@ -13,6 +13,8 @@ struct Scoring {
     rule: String,
     threshold: f64,
     scale: Option<f64>,
+    /// `train.steps`: how far the run is meant to go.
+    steps: Option<u64>,
 }
 
 /// A run directory left out of the aggregates, and why.
@@ -127,6 +129,7 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
         rule: s("env", "success_rule").unwrap_or_else(|_| "final".into()),
         threshold: num(get("env", "success_threshold")).unwrap_or(f64::NAN),
         scale: num(get("env", "scale")),
+        steps: get("train", "steps").and_then(|v| v.as_integer()).and_then(|v| u64::try_from(v).ok()),
     };
     Ok((meta, scoring))
 }
@@ -185,6 +188,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let mut commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut group_seeds: BTreeMap<(String, String, String), std::collections::BTreeSet<i64>> =
         BTreeMap::new();
+    // Per group, the most steps any of its runs is meant to train (`train.steps`).
+    let mut planned: BTreeMap<(String, String, String), u64> = BTreeMap::new();
     // (env, representation, variant, seed) → kernel path(s), for the paired comparison.
     let mut kernels: BTreeMap<(String, String, String, i64), String> = BTreeMap::new();
     for d in dirs {
@@ -208,6 +213,12 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         }
         match aggregate::run_success(&meta) {
             Ok(f) => {
+                if let Some(n) = sc.steps {
+                    let e = planned
+                        .entry((meta.env.clone(), meta.representation.clone(), meta.variant.clone()))
+                        .or_default();
+                    *e = (*e).max(n);
+                }
                 let e = scoring.entry(meta.env.clone()).or_insert((sc, Default::default()));
                 e.1.insert(meta.seed);
                 match headline_of(reg, &d) {
@@ -262,7 +273,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let stem = out.join("summary");
     goalspace_analysis::write_frame(&stem, &mut summary)?;
     let rows = aggregate::rows(&summary)?;
-    let milestones = milestones(&rows, &series, &headline, &group_seeds, &commits, at, out)?;
+    let groups = Groups { seeds: &group_seeds, commits: &commits, planned: &planned };
+    let milestones = milestones(&rows, &series, &headline, &groups, at, out)?;
     let fig = if figure {
         let p = out.join("figure3.png");
         let labels: BTreeMap<String, (String, String)> = scoring
@@ -400,6 +412,8 @@ pub struct MilestoneRow {
     /// HIRO's measure at each step: each seed's best evaluation up to it, over the seeds that
     /// reached it.
     pub best: Vec<Option<Best>>,
+    /// The most steps the group's runs are meant to train: a milestone past it is never reached.
+    pub planned: Option<u64>,
 }
 
 /// Median [p30, p70] over seeds of each seed's best success at the headline goal up to a step.
@@ -469,20 +483,28 @@ fn best_up_to(series: &[HeadlinePoint], (env, rep, var): (&str, &str, &str), ste
 /// The paper reports 10M steps and this campaign stages 1M–3M first.
 const DEFAULT_MILESTONES: [u64; 5] = [1_000_000, 2_000_000, 3_000_000, 5_000_000, 10_000_000];
 
+/// What the milestone table knows of each (env, representation, variant): its seeds, the commits
+/// that trained it, and the most steps its runs are meant to train.
+struct Groups<'a> {
+    seeds: &'a BTreeMap<(String, String, String), std::collections::BTreeSet<i64>>,
+    commits: &'a BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
+    planned: &'a BTreeMap<(String, String, String), u64>,
+}
+
 fn milestones(
     rows: &[Row],
     series: &[HeadlinePoint],
     headline: &BTreeMap<String, String>,
-    group_seeds: &BTreeMap<(String, String, String), std::collections::BTreeSet<i64>>,
-    commits: &BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
+    groups: &Groups,
     at: Option<Vec<u64>>,
     out: &Path,
 ) -> anyhow::Result<Milestones> {
+    let &Groups { seeds: group_seeds, commits, planned } = groups;
     let reached = rows.iter().map(|r| r.step).max().unwrap_or(0);
     let steps = at.unwrap_or_else(|| DEFAULT_MILESTONES.iter().copied().filter(|s| *s <= reached).collect());
     let mut table = Vec::new();
     let mut csv = String::from(
-        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits,best_seeds,best_median,best_p30,best_p70\n",
+        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits,best_seeds,best_median,best_p30,best_p70,planned_steps\n",
     );
     for ((env, rep, var), seeds) in group_seeds {
         let goal = shown_goal(headline, env);
@@ -509,6 +531,8 @@ fn milestones(
             Some((m, sd)) => (m.to_string(), sd.to_string()),
             None => (String::new(), String::new()),
         };
+        let planned = planned.get(&key).copied();
+        let planned_cell = planned.map(|p| p.to_string()).unwrap_or_default();
         for ((s, c), b) in steps.iter().zip(&cells).zip(&best) {
             let vals = match c {
                 Some(r) => {
@@ -521,7 +545,7 @@ fn milestones(
                 None => "0,,,".to_string(),
             };
             csv += &format!(
-                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by},{best}\n",
+                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by},{best},{planned_cell}\n",
                 seeds.len()
             );
         }
@@ -533,6 +557,7 @@ fn milestones(
             seeds: seeds.len(),
             cells,
             best,
+            planned,
         });
     }
     std::fs::create_dir_all(out)?;
@@ -561,12 +586,14 @@ pub fn print_milestones(m: &Milestones) {
     println!("{head}");
     // One line per method: its cells (median, p30, p70, seeds reached) after its names.
     let line = |r: &MilestoneRow, cells: Vec<Option<(f64, f64, f64, usize)>>| {
-        let MilestoneRow { env, representation: rep, variant: var, goal, seeds, .. } = r;
+        let MilestoneRow { env, representation: rep, variant: var, goal, seeds, planned, .. } = r;
         let mut line = format!("{env:<22} {rep:<14} {var:<22} {goal:<12}");
-        for c in cells {
-            let cell = match c {
-                Some((m, lo, hi, n)) => format!("{m:.2} [{lo:.2}, {hi:.2}] {n}/{seeds}"),
-                None => format!("not reached 0/{seeds}"),
+        for (c, s) in cells.into_iter().zip(&m.steps) {
+            let cell = match (c, planned) {
+                (Some((m, lo, hi, n)), _) => format!("{m:.2} [{lo:.2}, {hi:.2}] {n}/{seeds}"),
+                // Point Maze's runs stop at 1M: its 2M is no step they fell short of.
+                (None, Some(p)) if p < s => format!("— (runs end at {})", fmt_steps(*p)),
+                (None, _) => format!("not reached 0/{seeds}"),
             };
             line += &format!(" {cell:>24}");
         }
@@ -1456,7 +1483,9 @@ mod tests {
             pt("xy", 2, 2_000_000, 0.6),
             pt("norl", 0, 1_000_000, 0.5),
         ];
-        let m = milestones(&rows, &series, &headline, &seeds, &commits, None, &d).unwrap();
+        let planned = BTreeMap::from([(key("norl"), 1_500_000)]);
+        let groups = Groups { seeds: &seeds, commits: &commits, planned: &planned };
+        let m = milestones(&rows, &series, &headline, &groups, None, &d).unwrap();
         assert_eq!(m.steps, vec![1_000_000, 2_000_000]);
         let norl = &m.rows[0];
         assert_eq!((norl.representation.as_str(), norl.seeds), ("norl", 1));
@@ -1485,10 +1514,11 @@ mod tests {
             "{csv}"
         );
         assert!(
-            csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,,0,,,\n"),
+            csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,,0,,,,1500000\n"),
             "{csv}"
         );
-        let m = milestones(&rows, &series, &headline, &seeds, &commits, Some(vec![3_000_000]), &d).unwrap();
+        assert_eq!((norl.planned, xy.planned), (Some(1_500_000), None));
+        let m = milestones(&rows, &series, &headline, &groups, Some(vec![3_000_000]), &d).unwrap();
         assert_eq!(m.steps, vec![3_000_000]);
         assert!(m.rows.iter().all(|r| r.cells[0].is_none()));
         std::fs::remove_dir_all(&d).ok();
