@@ -1472,14 +1472,23 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert!(o.status.success(), "{}", text(&o).1);
     let (rd, kept) = (run_dir(&d), ev.join("default/seed-3"));
     assert!(kept.join("done").exists() && ev.join("summary.csv").exists(), "{}", text(&o).0);
-    // The campaign's table: the headline goal at 1M, 2M and 3M, which this 1200-step run has not reached.
+    // The campaign's table: the headline goal at 1M, 2M and 3M, past this 1200-step run's end.
     let table = read(ev.join("table.md"));
+    let past = "— (runs end at 1.2k)";
     assert!(
-        table.contains(
-            "| point_maze | xy | (0,8) | not reached (0/1) | not reached (0/1) | not reached (0/1) | — |"
-        ),
+        table.contains(&format!("| point_maze | xy | (0,8) | {past} | {past} | {past} | — |")),
         "{table}"
     );
+    // How soon each goal was learned: every goal of the one seed, the headline goal first.
+    let learned = table
+        .split("| task | method | goal | median | per seed |")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{table}"));
+    assert!(
+        learned.trim_start().lines().nth(1).is_some_and(|l| l.starts_with("| point_maze | xy | (0,8)* |")),
+        "{table}"
+    );
+    assert_eq!(learned.lines().filter(|l| l.starts_with("| point_maze | xy |")).count(), 3, "{table}");
     assert!(table.contains("| task | method | goal | best by 1M | best by 2M | best by 3M |"), "{table}");
     let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
     assert_eq!(eval, read(rd.join("eval.csv")));
