@@ -1806,13 +1806,13 @@ fn a_frozen_representation_from_another_run_trains_hiro_on_the_reflected_maze() 
     assert!(text(&o).1.contains("must be the same learner"), "{}", text(&o).1);
 }
 
-/// The campaign's committed f (norl seed 0 at 3M, experiments/evidence/campaign/f/) stays a
+/// The campaign's committed f (norl seed 0 at 3M, experiments/evidence/transfer_source/) stays a
 /// transfer source for HEAD's code: it loads into a frozen norl on the reflected maze with the
 /// hash it had when the campaign's binary saved it, and stays there.
 #[test]
 fn the_committed_campaign_f_loads_as_a_transfer_source() {
     let d = tmp("committed-f");
-    let src = root().join("experiments/evidence/campaign/f/ant_maze-norl-seed0-3M");
+    let src = root().join("experiments/evidence/transfer_source/ant_maze-norl-seed0-3M");
     let body = format!(
         "[env]\nname = \"ant_maze_reflected\"\n[agent]\nname = \"hiro\"\n[representation]\nname = \"norl\"\n\
          from_run = {:?}\ntrainable = false\n[train]\nsteps = 200\nseed = 0\neval_every = 200\n\
