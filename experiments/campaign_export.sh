@@ -6,7 +6,8 @@
 # the paper's Figure 2 panel at that checkpoint) and what its high level asks at that checkpoint
 # (trace.txt, trace.png), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
-# learned_by.csv (the step each run first reached 0.5 at each goal),
+# learned_by.csv (the step each run first reached 0.5 at each goal; learned_by_smooth3.csv: on the
+# mean of its last 3 evaluations),
 # figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
 # so copying while they train reads whole files.
 #
@@ -103,6 +104,14 @@ for run in "$SRC"/*/seed-*; do
 done
 echo "copied $n runs from $SRC"
 "$G" analyze "$DST" --partial --pair xy,norl --at "${CAMPAIGN_AT:-1M,2M,3M}" --out "$DST" | tee "$DST/analyze.txt"
+# The same steps-until tables on the mean success of the last 3 evaluations (learned_by_smooth3.csv):
+# one evaluation's success swings (norl seed 1 scored 0.68 at 1.7M, 0.00 at 1.8M), three in a row
+# less so.
+sm=$(mktemp -d)
+"$G" analyze "$DST" --partial --pair xy,norl --at "${CAMPAIGN_AT:-1M,2M,3M}" --smooth 3 --no-figure --out "$sm" > "$sm/analyze.txt"
+cp "$sm/learned_by.csv" "$DST/learned_by_smooth3.csv"
+sed -n '/^steps until/,/^wrote /p' "$sm/analyze.txt" | grep -v '^wrote ' | tee -a "$DST/analyze.txt"
+rm -rf "$sm"
 # The campaign's table (issue 14) as markdown, from milestones.csv: per task and method, success at
 # the headline goal at each milestone, next to HIRO's published best.
 python3 - "$DST/milestones.csv" > "$DST/table.md" <<'PY'
@@ -155,10 +164,16 @@ print("Cells: median [p30, p70] over the seeds that reached the step (reached/se
       "The paper reports Figure 3 as curves only (Ours near the x,y oracle on the ant tasks, "
       "10 seeds, 10M steps); HIRO's numbers are its own goal space's best policy within 10M steps.")
 print()
-# How soon each goal was learned, from learned_by.csv (analyze: the first evaluation at ≥ 0.5).
-learned = list(csv.DictReader(open(sys.argv[1].replace("milestones.csv", "learned_by.csv"))))
-if learned:
-    print("Steps until success ≥ 0.5 at each evaluation goal (* the headline goal): the median over seeds, "
+# How soon each goal was learned, from learned_by.csv (analyze: the first evaluation at ≥ 0.5) and
+# learned_by_smooth3.csv (the first whose mean with the two before it is ≥ 0.5).
+for name_csv, what in (("learned_by.csv", "success ≥ 0.5"),
+                       ("learned_by_smooth3.csv", "the mean success of the last 3 evaluations ≥ 0.5")):
+  try:
+    learned = list(csv.DictReader(open(sys.argv[1].replace("milestones.csv", name_csv))))
+  except FileNotFoundError:
+    learned = []
+  if learned:
+    print(f"Steps until {what} at each evaluation goal (* the headline goal): the median over seeds, "
           "then each seed (>L: not learned by its last evaluation L; —: a run that has not learned yet could still move the median):")
     print()
     print("| task | method | goal | median | per seed |")
@@ -175,6 +190,7 @@ if learned:
         seeds = ", ".join(f"seed {r['seed']} " + (name_k(int(r["learned_at"])) if r["learned_at"] else f">{name_k(int(r['last_step']))}") for r in rs)
         method = rep if var == "default" else f"{rep} ({var})"
         print(f"| {env} | {method} | {goal}{star} | {med} | {seeds} |")
+    print()
 PY
 echo "wrote $DST/table.md"
 # Where every run of the manifest stands (state, steps, steps/s, time left), for the campaign's

@@ -174,10 +174,12 @@ pub struct Options<'a> {
     pub at: Option<Vec<u64>>,
     /// The success rate that counts a goal as learned (the steps-until table, learned_by.csv).
     pub threshold: f64,
+    /// Judge `threshold` on the mean success of the last `smooth` evaluations (1: each alone).
+    pub smooth: usize,
 }
 
 pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Options) -> anyhow::Result<Report> {
-    let Options { reps, seed, figure, partial, pair, at, threshold } = o;
+    let Options { reps, seed, figure, partial, pair, at, threshold, smooth } = o;
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
     let mut skipped = Vec::new();
@@ -263,7 +265,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     }
     let per_run = aggregate::concat_runs(frames)?;
     let series = headline_series(&per_run, &headline)?;
-    let learned = learned_by(&per_run, &headline, threshold, pair, reps, seed, out)?;
+    let learned = learned_by(&per_run, &headline, threshold, smooth, pair, reps, seed, out)?;
     let pairs = match pair {
         Some((a, b)) => Some(paired(&series, &kernels, (a, b), reps, seed, out)?),
         None => None,
@@ -750,12 +752,25 @@ fn paired(
 /// goal is censored at its last evaluation: it is only known to need more.
 pub struct LearnedBy {
     pub threshold: f64,
+    /// Success is the mean over this many evaluations (the one judged and those before it).
+    pub smooth: usize,
     /// (env, representation, variant, goal) → seed → (first step at ≥ threshold, last step).
     pub runs: BTreeMap<GoalOf, BTreeMap<i64, Censored>>,
     pub headline: BTreeMap<String, String>,
     /// `--pair a,b`: per (env, goal), per seed both methods have, steps(b) − steps(a).
     pub pairs: Option<LearnedPairs>,
     pub csv: PathBuf,
+}
+
+impl LearnedBy {
+    /// What counts as learned: `success ≥ 0.50`, or with smoothing `the mean success of the last 3
+    /// evaluations ≥ 0.50`.
+    pub fn criterion(&self) -> String {
+        match self.smooth {
+            1 => format!("success ≥ {:.2}", self.threshold),
+            k => format!("the mean success of the last {k} evaluations ≥ {:.2}", self.threshold),
+        }
+    }
 }
 
 /// The paired steps-until differences b − a.
@@ -826,10 +841,12 @@ pub fn censored_median(v: &[Censored]) -> Option<f64> {
     (high.is_finite() && low == high).then_some(high)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn learned_by(
     per_run: &goalspace_analysis::DataFrame,
     headline: &BTreeMap<String, String>,
     threshold: f64,
+    smooth: usize,
     pair: Option<(&str, &str)>,
     reps: usize,
     seed: u64,
@@ -846,18 +863,28 @@ fn learned_by(
         let e = last.entry((env[i].clone(), rep[i].clone(), var[i].clone(), seeds[i])).or_default();
         *e = (*e).max(step[i]);
     }
-    let mut runs: BTreeMap<GoalOf, BTreeMap<i64, Censored>> = BTreeMap::new();
     // The goals one by one: "all" pools their episodes, which is no goal to learn.
+    let mut series: BTreeMap<(GoalOf, i64), Vec<(u64, f64)>> = BTreeMap::new();
     for i in (0..env.len()).filter(|&i| goal[i] != "all") {
-        let l = last[&(env[i].clone(), rep[i].clone(), var[i].clone(), seeds[i])];
-        let e = runs
-            .entry((env[i].clone(), rep[i].clone(), var[i].clone(), goal[i].clone()))
+        series
+            .entry(((env[i].clone(), rep[i].clone(), var[i].clone(), goal[i].clone()), seeds[i]))
             .or_default()
-            .entry(seeds[i])
-            .or_insert((None, l));
-        if succ[i] >= threshold && e.0.is_none_or(|s| step[i] < s) {
-            e.0 = Some(step[i]);
-        }
+            .push((step[i], succ[i]));
+    }
+    let mut runs: BTreeMap<GoalOf, BTreeMap<i64, Censored>> = BTreeMap::new();
+    for ((g, sd), mut evals) in series {
+        evals.sort_by_key(|e| e.0);
+        let l = last[&(g.0.clone(), g.1.clone(), g.2.clone(), sd)];
+        // Learned at the first evaluation whose mean over it and the `smooth − 1` before it
+        // (fewer at the run's start) reaches the threshold: causal, so a run's later evaluations
+        // never move it, and one lucky evaluation between failures does not count when smooth > 1.
+        let at = (0..evals.len())
+            .find(|&j| {
+                let w = &evals[j + 1 - smooth.min(j + 1)..=j];
+                w.iter().map(|e| e.1).sum::<f64>() / w.len() as f64 >= threshold
+            })
+            .map(|j| evals[j].0);
+        runs.entry(g).or_default().insert(sd, (at, l));
     }
     let pairs = pair.map(|(a, b)| {
         let mut rows: BTreeMap<(String, String, String), BTreeMap<i64, StepDiff>> = BTreeMap::new();
@@ -895,7 +922,7 @@ fn learned_by(
     // One row per run and goal; the group's censored median repeats on each of its rows (empty
     // where a run that has not learned yet could still move it).
     let mut csv = String::from(
-        "env,representation,variant,goal,headline,seed,threshold,learned_at,last_step,median_over_seeds\n",
+        "env,representation,variant,goal,headline,seed,threshold,smooth,learned_at,last_step,median_over_seeds\n",
     );
     for ((e, r, v, g), per_seed) in &runs {
         let head = headline.get(e) == Some(g);
@@ -904,22 +931,22 @@ fn learned_by(
             .unwrap_or_default();
         for (sd, (at, l)) in per_seed {
             let at = at.map(|s| s.to_string()).unwrap_or_default();
-            csv += &format!("{e},{r},\"{v}\",\"{g}\",{head},{sd},{threshold},{at},{l},{median}\n");
+            csv += &format!("{e},{r},\"{v}\",\"{g}\",{head},{sd},{threshold},{smooth},{at},{l},{median}\n");
         }
     }
     std::fs::create_dir_all(out)?;
     let path = out.join("learned_by.csv");
     std::fs::write(&path, csv)?;
-    Ok(LearnedBy { threshold, runs, headline: headline.clone(), pairs, csv: path })
+    Ok(LearnedBy { threshold, smooth, runs, headline: headline.clone(), pairs, csv: path })
 }
 
 /// The steps-until table: per method and goal (the headline first), the median over seeds and
 /// each seed's step; then, with `--pair`, the paired differences per seed.
 pub fn print_learned(l: &LearnedBy) {
     println!(
-        "steps until success ≥ {:.2} per evaluation goal (* the headline goal): median over seeds, \
+        "steps until {} per evaluation goal (* the headline goal): median over seeds, \
          then per seed; >L: not learned by its last evaluation L; — : the median waits on such a run",
-        l.threshold
+        l.criterion()
     );
     // The headline goal first within each method, then the others in name order.
     let mut keys: Vec<&GoalOf> = l.runs.keys().collect();
@@ -945,9 +972,11 @@ pub fn print_learned(l: &LearnedBy) {
     }
     if let Some(p) = &l.pairs {
         println!(
-            "paired steps until success ≥ {:.2}, {} − {}, per seed (>x, <x: bounds where a run has not \
+            "paired steps until {}, {} − {}, per seed (>x, <x: bounds where a run has not \
              learned the goal yet; mean and 95% bootstrap CI where every seed's difference is known):",
-            l.threshold, p.b, p.a
+            l.criterion(),
+            p.b,
+            p.a
         );
         for ((e, v, g), per) in &p.rows {
             let star = if l.headline.get(e) == Some(g) { "*" } else { "" };

@@ -149,6 +149,11 @@ enum Cmd {
         /// evaluation that reached it (learned_by.csv; with `--pair`, the paired differences).
         #[arg(long, default_value_t = 0.5)]
         threshold: f64,
+        /// Judge the threshold on the mean success of the last K evaluations (the one judged and
+        /// the K − 1 before it): one good evaluation between failures then does not count as
+        /// learned. 1: each evaluation alone.
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        smooth: usize,
     },
     /// Write synthetic finished runs for benchmarking `analyze` (hidden).
     #[command(hide = true)]
@@ -601,10 +606,15 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
             }
         }
-        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair, at, threshold } => {
+        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair, at, threshold, smooth } => {
             if !(0.0..=1.0).contains(&threshold) {
                 return Err(Failure::Usage(anyhow::anyhow!(
                     "--threshold {threshold}: a success rate, between 0 and 1"
+                )));
+            }
+            if smooth == 0 {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "--smooth 0: a number of evaluations, 1 (each alone) or more"
                 )));
             }
             let out = out.unwrap_or_else(|| dir.clone());
@@ -622,8 +632,16 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Some(Ok(v)) => Some(v),
                 Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--at: {e}"))),
             };
-            let opts =
-                analyze::Options { reps: bootstrap, seed, figure: !no_figure, partial, pair, at, threshold };
+            let opts = analyze::Options {
+                reps: bootstrap,
+                seed,
+                figure: !no_figure,
+                partial,
+                pair,
+                at,
+                threshold,
+                smooth,
+            };
             let rep = analyze::analyze(reg, &dir, &out, opts)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
             for s in &rep.skipped {

@@ -1489,6 +1489,11 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
         "{table}"
     );
     assert_eq!(learned.lines().filter(|l| l.starts_with("| point_maze | xy |")).count(), 3, "{table}");
+    // And on the mean of the last 3 evaluations: its own table and learned_by_smooth3.csv.
+    assert!(table.contains("Steps until the mean success of the last 3 evaluations ≥ 0.5"), "{table}");
+    assert_eq!(table.matches("| task | method | goal | median | per seed |").count(), 2, "{table}");
+    assert!(read(ev.join("learned_by_smooth3.csv")).contains(",0.5,3,"), "{}", text(&o).0);
+    assert!(read(ev.join("analyze.txt")).contains("the mean success of the last 3 evaluations ≥ 0.50"));
     assert!(table.contains("| task | method | goal | best by 1M | best by 2M | best by 3M |"), "{table}");
     let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
     assert_eq!(eval, read(rd.join("eval.csv")));
@@ -1992,12 +1997,12 @@ fn analyze_tells_how_soon_each_goal_was_learned_per_seed() {
     assert_eq!(p("(8,0):"), "  point_maze (8,0): seed 0 +0, seed 1 +100, seed 2 >+200");
     let csv = std::fs::read_to_string(d.join("runs/learned_by.csv")).unwrap();
     assert!(csv.starts_with(
-        "env,representation,variant,goal,headline,seed,threshold,learned_at,last_step,median_over_seeds\n"
+        "env,representation,variant,goal,headline,seed,threshold,smooth,learned_at,last_step,median_over_seeds\n"
     ));
     assert_eq!(csv.lines().count(), 1 + 6 * 2, "{csv}");
-    assert!(csv.contains("point_maze,norl,\"default\",\"(0,8)\",true,1,0.5,,200,\n"), "{csv}");
-    assert!(csv.contains("point_maze,norl,\"default\",\"(8,0)\",false,0,0.5,100,300,200\n"), "{csv}");
-    assert!(csv.contains("point_maze,xy,\"default\",\"(0,8)\",true,2,0.5,300,300,200\n"), "{csv}");
+    assert!(csv.contains("point_maze,norl,\"default\",\"(0,8)\",true,1,0.5,1,,200,\n"), "{csv}");
+    assert!(csv.contains("point_maze,norl,\"default\",\"(8,0)\",false,0,0.5,1,100,300,200\n"), "{csv}");
+    assert!(csv.contains("point_maze,xy,\"default\",\"(0,8)\",true,2,0.5,1,300,300,200\n"), "{csv}");
     // A higher threshold: xy's (0,8) at 300, 200, and never for seed 2 (0.7 < 0.8).
     let o = bin()
         .arg("analyze")
@@ -2012,6 +2017,35 @@ fn analyze_tells_how_soon_each_goal_was_learned_per_seed() {
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--threshold", "1.5"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("--threshold 1.5: a success rate, between 0 and 1"), "{}", text(&o).1);
+    // --smooth 2: the mean of each evaluation and the one before it (a run's first evaluation is
+    // its own mean).
+    let o = bin()
+        .arg("analyze")
+        .arg(d.join("runs"))
+        .args(["--smooth", "2", "--pair", "xy,norl", "--no-figure", "--out"])
+        .arg(d.join("s2"))
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    assert!(so.contains("steps until the mean success of the last 2 evaluations ≥ 0.50"), "{so}");
+    let l = |rep: &str, goal: &str| {
+        so.lines()
+            .find(|l| l.starts_with("  point_maze") && l.contains(&format!(" {rep} ")) && l.contains(goal))
+            .unwrap_or_else(|| panic!("{rep} {goal}: {so}"))
+            .to_string()
+    };
+    // xy (0,8): seed 0 (0.2, 0.6, 0.9) → 0.2, 0.4, 0.75: 300; seed 1 0.5: 100; seed 2 (0, 0.4,
+    // 0.7) → 0, 0.2, 0.55: 300.
+    assert!(l("xy", "(0,8)*").contains("median    300 | seed 0 300, seed 1 100, seed 2 300"), "{so}");
+    // norl (0,8): seed 0 (0, 0, 0.8) → 0, 0, 0.4: >300 (300 alone); seed 1 >200; seed 2 0.9: 100.
+    assert!(l("norl", "(0,8)*").contains("median      — | seed 0 >300, seed 1 >200, seed 2 100"), "{so}");
+    assert!(so.contains("  point_maze (0,8)*: seed 0 >+0, seed 1 >+100, seed 2 −200"), "{so}");
+    let csv = std::fs::read_to_string(d.join("s2/learned_by.csv")).unwrap();
+    assert!(csv.contains("point_maze,norl,\"default\",\"(0,8)\",true,0,0.5,2,,300,\n"), "{csv}");
+    let o = bin().arg("analyze").arg(d.join("runs")).args(["--smooth", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("--smooth 0: a number of evaluations"), "{}", text(&o).1);
 }
 
 /// `describe agent|representation NAME` and `describe env NAME --settings`: every setting of
