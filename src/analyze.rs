@@ -841,6 +841,19 @@ pub fn censored_median(v: &[Censored]) -> Option<f64> {
     (high.is_finite() && low == high).then_some(high)
 }
 
+/// The step of the first evaluation (of `evals`, (step, success) in step order) whose mean
+/// success over it and the `smooth − 1` before it (fewer at the run's start) reaches `threshold`.
+/// Causal: a run's later evaluations never move it; with smooth > 1, one lucky evaluation between
+/// failures does not count as learned.
+pub fn first_learned(evals: &[(u64, f64)], threshold: f64, smooth: usize) -> Option<u64> {
+    (0..evals.len())
+        .find(|&j| {
+            let w = &evals[j + 1 - smooth.clamp(1, j + 1)..=j];
+            w.iter().map(|e| e.1).sum::<f64>() / w.len() as f64 >= threshold
+        })
+        .map(|j| evals[j].0)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn learned_by(
     per_run: &goalspace_analysis::DataFrame,
@@ -875,16 +888,7 @@ fn learned_by(
     for ((g, sd), mut evals) in series {
         evals.sort_by_key(|e| e.0);
         let l = last[&(g.0.clone(), g.1.clone(), g.2.clone(), sd)];
-        // Learned at the first evaluation whose mean over it and the `smooth − 1` before it
-        // (fewer at the run's start) reaches the threshold: causal, so a run's later evaluations
-        // never move it, and one lucky evaluation between failures does not count when smooth > 1.
-        let at = (0..evals.len())
-            .find(|&j| {
-                let w = &evals[j + 1 - smooth.min(j + 1)..=j];
-                w.iter().map(|e| e.1).sum::<f64>() / w.len() as f64 >= threshold
-            })
-            .map(|j| evals[j].0);
-        runs.entry(g).or_default().insert(sd, (at, l));
+        runs.entry(g).or_default().insert(sd, (first_learned(&evals, threshold, smooth), l));
     }
     let pairs = pair.map(|(a, b)| {
         let mut rows: BTreeMap<(String, String, String), BTreeMap<i64, StepDiff>> = BTreeMap::new();
@@ -1554,6 +1558,19 @@ mod tests {
     }
 
     /// A censored median is known only where the runs that have not learned cannot move it.
+    #[test]
+    fn first_learned_judges_the_mean_of_the_last_evaluations() {
+        let e = [(100, 0.0), (200, 0.7), (300, 0.1), (400, 0.6), (500, 0.6)];
+        assert_eq!(first_learned(&e, 0.5, 1), Some(200));
+        // Means of two: 0, 0.35, 0.4, 0.35, 0.6.
+        assert_eq!(first_learned(&e, 0.5, 2), Some(500));
+        // Means of three: 0, 0.35, 0.27, 0.47, 0.43.
+        assert_eq!(first_learned(&e, 0.5, 3), None);
+        // A run's first evaluations average over fewer.
+        assert_eq!(first_learned(&[(100, 0.9), (200, 0.0)], 0.5, 3), Some(100));
+        assert_eq!(first_learned(&[], 0.5, 3), None);
+    }
+
     #[test]
     fn censored_median_is_given_only_where_censoring_cannot_move_it() {
         assert_eq!(censored_median(&[(Some(300), 300), (Some(100), 300), (Some(200), 300)]), Some(200.0));

@@ -117,6 +117,10 @@ enum Cmd {
         /// (over all evaluations, `--last` or not): how soon each goal was learned.
         #[arg(long, default_value_t = 0.5)]
         threshold: f64,
+        /// Judge the threshold on the mean success of the last K evaluations (as `analyze
+        /// --smooth`). 1: each evaluation alone.
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        smooth: usize,
     },
     /// Success across seeds for every run under DIR: summary.{parquet,csv}, a table at the final
     /// and the best step, figure3.png. Incomplete, corrupt or foreign runs are listed, not used.
@@ -708,12 +712,20 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             read
         }
         Cmd::Theory(o) => theory_cmd(reg, o),
-        Cmd::Evals { runs, last, threshold } => each_run(&runs, |run| {
-            let df = goalspace_analysis::read_run_table(run, "eval")?;
-            let summary = goalspace_analysis::eval_summary(&df)
-                .map_err(|e| anyhow::anyhow!("{}: eval table: {e}", run.display()))?;
-            print_evals(run, &summary, analyze::headline_label(reg, run).as_deref(), last, threshold)
-        }),
+        Cmd::Evals { runs, last, threshold, smooth } => {
+            if smooth == 0 {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "--smooth 0: a number of evaluations, 1 (each alone) or more"
+                )));
+            }
+            each_run(&runs, |run| {
+                let df = goalspace_analysis::read_run_table(run, "eval")?;
+                let summary = goalspace_analysis::eval_summary(&df)
+                    .map_err(|e| anyhow::anyhow!("{}: eval table: {e}", run.display()))?;
+                let headline = analyze::headline_label(reg, run);
+                print_evals(run, &summary, headline.as_deref(), last, (threshold, smooth))
+            })
+        }
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
             Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
         }
@@ -1149,7 +1161,7 @@ fn print_evals(
     s: &goalspace_analysis::DataFrame,
     headline: Option<&str>,
     last: Option<usize>,
-    threshold: f64,
+    (threshold, smooth): (f64, usize),
 ) -> anyhow::Result<()> {
     let rows = goalspace_analysis::eval_rows(s)?;
     let mut names: Vec<String> = rows.iter().map(|r| r.1.clone()).collect();
@@ -1192,16 +1204,21 @@ fn print_evals(
         }
         println!("{line}");
     }
-    // Per goal, the first step at which success reached the threshold.
+    // Per goal, the first step at which success (the mean of the last `smooth` evaluations)
+    // reached the threshold.
     let mut line = format!("{:>8}", format!("≥ {threshold:.2}"));
     for k in 0..names.len() {
-        let first = table.iter().find(|(_, c)| c[k].is_some_and(|(v, _)| v >= threshold)).map(|(st, _)| *st);
+        let evals: Vec<(u64, f64)> = table.iter().filter_map(|(st, c)| c[k].map(|(v, _)| (*st, v))).collect();
+        let first = analyze::first_learned(&evals, threshold, smooth);
         line += &format!(
             " {:>16}",
             first.map_or("not yet".into(), |st| format!("at {}", analyze::fmt_steps(st)))
         );
     }
     println!("{line}");
+    if smooth > 1 {
+        println!("{:>8} (≥ {threshold:.2}: the mean success of the last {smooth} evaluations)", "");
+    }
     Ok(())
 }
 

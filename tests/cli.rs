@@ -1661,6 +1661,21 @@ fn metrics_averages_a_runs_logs_per_window() {
         3,
         "every goal reaches 0 at the first evaluation, before the rows --last shows: {so}"
     );
+    // --smooth: the same as analyze's (a mean over the whole run's first evaluations, fewer at
+    // its start): a threshold of 0 is reached at once, and the rule is said.
+    let o = bin()
+        .arg("evals")
+        .arg(&rd)
+        .args(["--last", "1", "--threshold", "0", "--smooth", "3"])
+        .output()
+        .unwrap();
+    let so = text(&o).0;
+    let rows: Vec<&str> = so.lines().collect();
+    assert_eq!(rows[rows.len() - 2], last, "{so}");
+    assert!(rows[rows.len() - 1].contains("(≥ 0.00: the mean success of the last 3 evaluations)"), "{so}");
+    let o = bin().arg("evals").arg(&rd).args(["--smooth", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("--smooth 0: a number of evaluations"), "{}", text(&o).1);
     let o = bin().arg("evals").arg(d.join("nowhere")).output().unwrap();
     assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
     // A glob over run directories also matches their lock files: passed over in silence; any
