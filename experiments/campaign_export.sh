@@ -8,7 +8,8 @@
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
 # learned_by.csv (the step each run first reached 0.5 at each goal; learned_by_smooth3.csv: on the
 # mean of its last 3 evaluations),
-# figure3.png and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
+# figure3.png, distance.csv and figure3_distance.png (the median final distance to the headline
+# goal: how near the runs come where success is still 0) and the printed tables in analyze.txt). Tables are replaced atomically by the runs,
 # so copying while they train reads whole files.
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign

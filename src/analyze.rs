@@ -35,6 +35,10 @@ pub struct Report {
     pub commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
     pub summary: PathBuf,
     pub figure: Option<PathBuf>,
+    /// distance.csv: per method and step, the median over seeds of each run's median final
+    /// distance to the headline goal (with p30, p70); `figure_distance` draws it.
+    pub distances: PathBuf,
+    pub figure_distance: Option<PathBuf>,
     /// Success at the headline goal at chosen steps (`--at`), per method.
     pub milestones: Milestones,
     /// Per (env, representation, variant), how many seeds (runs) the group has.
@@ -194,6 +198,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let mut planned: BTreeMap<(String, String, String), u64> = BTreeMap::new();
     // (env, representation, variant, seed) → kernel path(s), for the paired comparison.
     let mut kernels: BTreeMap<(String, String, String, i64), String> = BTreeMap::new();
+    // Per run, its evaluations' median final distance per goal (for distance.csv).
+    let mut distances: Vec<RunDistances> = Vec::new();
     for d in dirs {
         let (meta, sc) = match meta_of(&d) {
             Ok(m) => m,
@@ -250,6 +256,16 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                     kernels_of(&d),
                 );
                 frames.push(f);
+                let rows = goalspace_analysis::read_run_table(&d, "eval")
+                    .and_then(|df| goalspace_analysis::eval_summary(&df))
+                    .and_then(|t| goalspace_analysis::eval_rows(&t));
+                match rows {
+                    Ok(rows) => distances.push((
+                        (meta.env.clone(), meta.representation.clone(), meta.variant.clone()),
+                        rows.into_iter().map(|(st, g, _, dist, _)| (st, g, dist)).collect(),
+                    )),
+                    Err(e) => eprintln!("warning: {}: no final distances: {e}", d.display()),
+                }
             }
             Err(why) => skipped.push(Skipped { dir: d, why: format!("eval.parquet: {why}") }),
         }
@@ -277,6 +293,17 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let rows = aggregate::rows(&summary)?;
     let groups = Groups { seeds: &group_seeds, commits: &commits, planned: &planned };
     let milestones = milestones(&rows, &series, &headline, &groups, at, out)?;
+    let dist_rows = distance_rows(&distances, &headline);
+    let dist_csv = out.join("distance.csv");
+    let mut text = String::from("env,representation,variant,eval_goal,step,seeds,median,p30,p70\n");
+    for r in &dist_rows {
+        text += &format!(
+            "{},{},\"{}\",\"{}\",{},{},{},{},{}\n",
+            r.env, r.representation, r.variant, r.eval_goal, r.step, r.n, r.median, r.p30, r.p70
+        );
+    }
+    std::fs::write(&dist_csv, text)?;
+    let mut fig_distance = None;
     let fig = if figure {
         let p = out.join("figure3.png");
         let labels: BTreeMap<String, (String, String)> = scoring
@@ -291,7 +318,14 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                 )
             })
             .collect();
-        draw(&p, &rows, &labels, &headline)?;
+        draw(&p, &rows, &labels, &headline, &YAxis::success())?;
+        if !dist_rows.is_empty() {
+            let pd = out.join("figure3_distance.png");
+            let radius: BTreeMap<String, f64> =
+                scoring.iter().map(|(env, (s, _))| (env.clone(), s.threshold)).collect();
+            draw(&pd, &dist_rows, &labels, &headline, &YAxis::distance(&radius))?;
+            fig_distance = Some(pd);
+        }
         Some(p)
     } else {
         None
@@ -305,6 +339,8 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         pairs,
         summary: stem.with_extension("parquet"),
         figure: fig,
+        distances: dist_csv,
+        figure_distance: fig_distance,
         milestones,
         seeds: group_seeds.iter().map(|(k, v)| (k.clone(), v.len())).collect(),
         learned,
@@ -436,6 +472,47 @@ pub struct HeadlinePoint {
     pub seed: i64,
     pub step: u64,
     pub success: f64,
+}
+
+/// One run's (env, representation, variant) and per evaluation (step, goal, median final distance).
+type RunDistances = ((String, String, String), Vec<(u64, String, f64)>);
+
+/// Per method and step, the median and p30/p70 over seeds of each run's median final distance to
+/// its env's headline goal: where success (a threshold on that distance) is 0 or 1, this still
+/// shows how near the runs come. In the shape of the summary's rows (`mean` is the mean, `iqm`
+/// the interquartile mean, no interval), for `draw`.
+fn distance_rows(runs: &[RunDistances], headline: &BTreeMap<String, String>) -> Vec<Row> {
+    let mut groups: BTreeMap<(String, String, String, u64), Vec<f64>> = BTreeMap::new();
+    for ((env, rep, var), evals) in runs {
+        let Some(h) = headline.get(env) else { continue };
+        for (st, g, d) in evals {
+            if g == h && d.is_finite() {
+                groups.entry((env.clone(), rep.clone(), var.clone(), *st)).or_default().push(*d);
+            }
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((env, representation, variant, step), mut v)| {
+            v.sort_by(f64::total_cmp);
+            let q = |p: f64| aggregate::quantile_sorted(&v, p);
+            Row {
+                eval_goal: headline[&env].clone(),
+                env,
+                representation,
+                variant,
+                step,
+                n: v.len() as u64,
+                median: q(0.5),
+                p30: q(0.3),
+                p70: q(0.7),
+                mean: v.iter().sum::<f64>() / v.len() as f64,
+                iqm: aggregate::iqm(&v),
+                iqm_low: f64::NAN,
+                iqm_high: f64::NAN,
+            }
+        })
+        .collect()
 }
 
 /// Every run's evaluations at its env's headline goal, from the per-run table.
@@ -1180,11 +1257,36 @@ const PALETTE: [RGBColor; 8] = [
 /// the x axis; each legend entry says how many seeds the curve has and how far each got. Text
 /// (titles, the success rule, threshold, maze scale, legend) needs a font; without one the
 /// panels are drawn bare and the captions are written to `figure3.txt` beside the PNG.
+/// What a Figure-3 panel plots: success in [0, 1], or the final distance from 0 to a bit above
+/// the highest p70 of the panel, with the env's success radius drawn across.
+struct YAxis<'a> {
+    desc: &'static str,
+    top: Option<f64>,
+    radius: Option<&'a BTreeMap<String, f64>>,
+    /// Where the curves are not: success starts low, distance high, at the left.
+    legend: SeriesLabelPosition,
+}
+
+impl<'a> YAxis<'a> {
+    fn success() -> Self {
+        YAxis { desc: "success", top: Some(1.0), radius: None, legend: SeriesLabelPosition::UpperLeft }
+    }
+    fn distance(radius: &'a BTreeMap<String, f64>) -> Self {
+        YAxis {
+            desc: "median final distance to the goal",
+            top: None,
+            radius: Some(radius),
+            legend: SeriesLabelPosition::LowerLeft,
+        }
+    }
+}
+
 fn draw(
     path: &Path,
     rows: &[Row],
     labels: &BTreeMap<String, (String, String)>,
     headline: &BTreeMap<String, String>,
+    y: &YAxis,
 ) -> anyhow::Result<()> {
     let err = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
     let text = load_font();
@@ -1209,11 +1311,16 @@ fn draw(
                 .x_label_area_size(28)
                 .y_label_area_size(34);
         }
-        let mut c = b.build_cartesian_2d(0.0..xmax, 0.0..1.0).map_err(|e| err(e.to_string()))?;
+        let radius = y.radius.and_then(|r| r.get(env)).copied().filter(|r| r.is_finite());
+        let ymax = y.top.unwrap_or_else(|| {
+            let top = rs.iter().map(|r| r.p70.max(r.median)).chain(radius).fold(0.0, f64::max);
+            if top > 0.0 { top * 1.05 } else { 1.0 }
+        });
+        let mut c = b.build_cartesian_2d(0.0..xmax, 0.0..ymax).map_err(|e| err(e.to_string()))?;
         if text {
             c.configure_mesh()
                 .x_desc(format!("environment steps ({rule})"))
-                .y_desc("success")
+                .y_desc(y.desc)
                 .label_style(("sans-serif", 11))
                 .x_labels(5)
                 .x_label_formatter(&|x| fmt_steps(x.max(0.0).round() as u64))
@@ -1222,6 +1329,11 @@ fn draw(
                 .map_err(|e| err(e.to_string()))?;
         }
         captions.push(format!("{env}, goal {goal}{part}; {rule}"));
+        if let Some(r) = radius {
+            // The success radius: a run below this line at an evaluation succeeded in half of it.
+            c.draw_series(LineSeries::new([(0.0, r), (xmax, r)], BLACK.mix(0.4).stroke_width(1)))
+                .map_err(|e| err(e.to_string()))?;
+        }
         // Colours follow the methods' order on every panel; the shorter curves are drawn last,
         // so that one that stops early is not hidden under a longer one at the same values.
         let mut order: Vec<(usize, Vec<&Row>)> = methods
@@ -1269,7 +1381,7 @@ fn draw(
             captions.push(format!("  colour {k}: {label}"));
         }
         if text {
-            legend(&mut c, SeriesLabelPosition::UpperLeft).map_err(err)?;
+            legend(&mut c, y.legend.clone()).map_err(err)?;
         }
     }
     finish(root, path, text, &captions)
@@ -1558,6 +1670,28 @@ mod tests {
     }
 
     /// A censored median is known only where the runs that have not learned cannot move it.
+    #[test]
+    fn distance_rows_take_quantiles_over_seeds_at_the_headline_goal() {
+        let k = |rep: &str| ("point_maze".to_string(), rep.to_string(), "default".to_string());
+        let ev = |d: &[(u64, &str, f64)]| d.iter().map(|(s, g, x)| (*s, g.to_string(), *x)).collect();
+        let runs: Vec<RunDistances> = vec![
+            (k("xy"), ev(&[(100, "(0,8)", 2.0), (100, "(8,0)", 0.5), (200, "(0,8)", 1.0)])),
+            (k("xy"), ev(&[(100, "(0,8)", 4.0), (200, "(0,8)", f64::NAN)])),
+            (k("xy"), ev(&[(100, "(0,8)", 9.0)])),
+            (("ant_maze".into(), "xy".into(), "default".into()), ev(&[(100, "(0,16)", 3.0)])),
+        ];
+        let headline: BTreeMap<String, String> = [("point_maze".to_string(), "(0,8)".to_string())].into();
+        let r = distance_rows(&runs, &headline);
+        // Only the headline goal of an env that has one; a NaN distance is no seed's value.
+        assert_eq!(r.len(), 2);
+        let (a, b) = (&r[0], &r[1]);
+        assert_eq!((a.step, a.n, a.eval_goal.as_str()), (100, 3, "(0,8)"));
+        // [2, 4, 9]: linear quantiles 3.2, 4, 6.
+        assert!((a.p30 - 3.2).abs() < 1e-12 && a.median == 4.0 && (a.p70 - 6.0).abs() < 1e-12);
+        assert!((a.mean - 5.0).abs() < 1e-12);
+        assert_eq!((b.step, b.n, b.median), (200, 1, 1.0));
+    }
+
     #[test]
     fn first_learned_judges_the_mean_of_the_last_evaluations() {
         let e = [(100, 0.0), (200, 0.7), (300, 0.1), (400, 0.6), (500, 0.6)];

@@ -668,6 +668,10 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             if let Some(f) = rep.figure {
                 println!("wrote {}", f.display());
             }
+            println!("wrote {}", rep.distances.display());
+            if let Some(f) = rep.figure_distance {
+                println!("wrote {}", f.display());
+            }
             Ok(())
         }
         Cmd::Metrics { runs, window, columns, out, plot } => {

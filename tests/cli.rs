@@ -1494,6 +1494,29 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert_eq!(table.matches("| task | method | goal | median | per seed |").count(), 2, "{table}");
     assert!(read(ev.join("learned_by_smooth3.csv")).contains(",0.5,3,"), "{}", text(&o).0);
     assert!(read(ev.join("analyze.txt")).contains("the mean success of the last 3 evaluations ≥ 0.50"));
+    // The final distance at the headline goal, per evaluation: one seed, so its own median of
+    // the evaluation's episodes.
+    assert!(ev.join("figure3_distance.png").exists(), "{}", text(&o).0);
+    let dist = read(ev.join("distance.csv"));
+    assert!(dist.starts_with("env,representation,variant,eval_goal,step,seeds,median,p30,p70\n"), "{dist}");
+    let rows = csv_rows(&rd.join("eval.csv"));
+    let cell = |r: &[(String, String)], c: &str| r.iter().find(|(k, _)| k == c).unwrap().1.clone();
+    let last_step = rows.iter().map(|r| cell(r, "step").parse::<u64>().unwrap()).max().unwrap();
+    let mut d: Vec<f64> = rows
+        .iter()
+        .filter(|r| cell(r, "step") == last_step.to_string() && cell(r, "eval_goal") == "(0,8)")
+        .map(|r| cell(r, "final_distance").parse().unwrap())
+        .collect();
+    assert!(!d.is_empty(), "no (0,8) episodes at {last_step}");
+    d.sort_by(f64::total_cmp);
+    let median = if d.len() % 2 == 1 { d[d.len() / 2] } else { (d[d.len() / 2 - 1] + d[d.len() / 2]) / 2.0 };
+    let row = dist
+        .lines()
+        .find(|l| l.contains(&format!(",\"(0,8)\",{last_step},1,")))
+        .unwrap_or_else(|| panic!("{dist}"));
+    // median, p30, p70 are the last three cells.
+    let got: f64 = row.rsplit(',').nth(2).unwrap().parse().unwrap();
+    assert!((got - median).abs() < 1e-4 * median.max(1.0), "{row} vs {median} of {d:?}");
     assert!(table.contains("| task | method | goal | best by 1M | best by 2M | best by 3M |"), "{table}");
     let (eval, metrics) = (read(kept.join("eval.csv")), read(kept.join("metrics.csv")));
     assert_eq!(eval, read(rd.join("eval.csv")));
