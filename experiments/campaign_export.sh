@@ -5,7 +5,8 @@
 # per maze unit, which turn f-unit diagnostics into maze units) with its embedding (embedding.png,
 # the paper's Figure 2 panel at that checkpoint) and what its high level asks at that checkpoint
 # (trace.txt, trace.png), then `goalspace analyze --partial`
-# over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv,
+# over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv and
+# pairs_distance.csv (the paired norl − xy in success and in median final distance),
 # learned_by.csv (the step each run first reached 0.5 at each goal; learned_by_smooth3.csv: on the
 # mean of its last 3 evaluations),
 # figure3.png, distance.csv and figure3_distance.png (the median final distance to the headline

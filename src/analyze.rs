@@ -31,6 +31,8 @@ pub struct Report {
     pub headline: BTreeMap<String, String>,
     /// `--pair a,b`: the paired differences b − a per seed.
     pub pairs: Option<Paired>,
+    /// The same in the median final distance to the headline goal (pairs_distance.csv).
+    pub pairs_distance: Option<Paired>,
     /// Per (env, representation, variant), the commits that trained its runs.
     pub commits: BTreeMap<(String, String, String), std::collections::BTreeSet<String>>,
     pub summary: PathBuf,
@@ -262,6 +264,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
                 match rows {
                     Ok(rows) => distances.push((
                         (meta.env.clone(), meta.representation.clone(), meta.variant.clone()),
+                        meta.seed,
                         rows.into_iter().map(|(st, g, _, dist, _)| (st, g, dist)).collect(),
                     )),
                     Err(e) => eprintln!("warning: {}: no final distances: {e}", d.display()),
@@ -283,7 +286,14 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     let series = headline_series(&per_run, &headline)?;
     let learned = learned_by(&per_run, &headline, threshold, smooth, pair, reps, seed, out)?;
     let pairs = match pair {
-        Some((a, b)) => Some(paired(&series, &kernels, (a, b), reps, seed, out)?),
+        Some((a, b)) => Some(paired(&series, &kernels, (a, b), reps, seed, out, Measure::Success)?),
+        None => None,
+    };
+    let pairs_distance = match pair {
+        Some((a, b)) => {
+            let d = distance_series(&distances, &headline);
+            Some(paired(&d, &kernels, (a, b), reps, seed, out, Measure::Distance)?)
+        }
         None => None,
     };
     let mut summary = aggregate::summarize(per_run, reps, seed)?;
@@ -337,6 +347,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         headline,
         commits,
         pairs,
+        pairs_distance,
         summary: stem.with_extension("parquet"),
         figure: fig,
         distances: dist_csv,
@@ -474,8 +485,29 @@ pub struct HeadlinePoint {
     pub success: f64,
 }
 
-/// One run's (env, representation, variant) and per evaluation (step, goal, median final distance).
-type RunDistances = ((String, String, String), Vec<(u64, String, f64)>);
+/// One run's (env, representation, variant), seed, and per evaluation (step, goal, median final
+/// distance).
+type RunDistances = ((String, String, String), i64, Vec<(u64, String, f64)>);
+
+/// Every run's median final distance at its env's headline goal, per evaluation, in the shape of
+/// the success series (for `paired`).
+fn distance_series(runs: &[RunDistances], headline: &BTreeMap<String, String>) -> Vec<HeadlinePoint> {
+    let mut out = Vec::new();
+    for ((env, rep, var), sd, evals) in runs {
+        let Some(h) = headline.get(env) else { continue };
+        for (st, _, d) in evals.iter().filter(|(_, g, d)| g == h && d.is_finite()) {
+            out.push(HeadlinePoint {
+                env: env.clone(),
+                representation: rep.clone(),
+                variant: var.clone(),
+                seed: *sd,
+                step: *st,
+                success: *d,
+            });
+        }
+    }
+    out
+}
 
 /// Per method and step, the median and p30/p70 over seeds of each run's median final distance to
 /// its env's headline goal: where success (a threshold on that distance) is 0 or 1, this still
@@ -483,7 +515,7 @@ type RunDistances = ((String, String, String), Vec<(u64, String, f64)>);
 /// the interquartile mean, no interval), for `draw`.
 fn distance_rows(runs: &[RunDistances], headline: &BTreeMap<String, String>) -> Vec<Row> {
     let mut groups: BTreeMap<(String, String, String, u64), Vec<f64>> = BTreeMap::new();
-    for ((env, rep, var), evals) in runs {
+    for ((env, rep, var), _, evals) in runs {
         let Some(h) = headline.get(env) else { continue };
         for (st, g, d) in evals {
             if g == h && d.is_finite() {
@@ -711,6 +743,7 @@ pub fn print_milestones(m: &Milestones) {
 pub struct Paired {
     pub a: String,
     pub b: String,
+    pub measure: Measure,
     /// (env, variant, step, seed, success a, success b): a run pairs with the other method's run
     /// of the same env, variant and seed (Point Maze's norl `paper` variant has no xy partner).
     pub rows: Vec<PairRow>,
@@ -748,6 +781,35 @@ fn env_variant(env: &str, variant: &str) -> String {
     if variant == "default" { env.to_string() } else { format!("{env} [{variant}]") }
 }
 
+/// What `paired` compares: success, or the median final distance (where success is a threshold
+/// on it, and near 0 or 1 says little).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Measure {
+    Success,
+    Distance,
+}
+
+impl Measure {
+    fn column(self) -> &'static str {
+        match self {
+            Measure::Success => "success",
+            Measure::Distance => "distance",
+        }
+    }
+    fn file(self) -> &'static str {
+        match self {
+            Measure::Success => "pairs.csv",
+            Measure::Distance => "pairs_distance.csv",
+        }
+    }
+    fn what(self) -> &'static str {
+        match self {
+            Measure::Success => "success",
+            Measure::Distance => "median final distance (negative: b ends nearer the goal)",
+        }
+    }
+}
+
 fn paired(
     series: &[HeadlinePoint],
     kernels: &BTreeMap<(String, String, String, i64), String>,
@@ -755,6 +817,7 @@ fn paired(
     reps: usize,
     seed: u64,
     out: &Path,
+    measure: Measure,
 ) -> anyhow::Result<Paired> {
     // (env, variant, step, seed) → (success of a, success of b) at the env's headline goal.
     type Cell = (Option<f64>, Option<f64>);
@@ -810,16 +873,16 @@ fn paired(
             (k, (d.len(), mean, lo, hi))
         })
         .collect();
-    let csv = out.join("pairs.csv");
-    let mut text =
-        format!("env,variant,step,seed,success_{a},success_{b},difference,kernel_{a},kernel_{b}\n");
+    let csv = out.join(measure.file());
+    let m = measure.column();
+    let mut text = format!("env,variant,step,seed,{m}_{a},{m}_{b},difference,kernel_{a},kernel_{b}\n");
     for (e, var, st, sd, x, y) in &rows {
         let (ka, kb) = &kernels[&(e.clone(), var.clone(), *sd)];
         text += &format!("{e},\"{var}\",{st},{sd},{x},{y},{},{ka},{kb}\n", y - x);
     }
     std::fs::create_dir_all(out)?;
     std::fs::write(&csv, text)?;
-    Ok(Paired { a: a.into(), b: b.into(), rows, kernels, summary, unpaired, csv })
+    Ok(Paired { a: a.into(), b: b.into(), measure, rows, kernels, summary, unpaired, csv })
 }
 
 /// How soon each goal was learned: per run and evaluation goal, the first evaluation whose
@@ -1076,8 +1139,10 @@ pub fn print_learned(l: &LearnedBy) {
 /// The paired differences, per env at every step both methods reached.
 pub fn print_pairs(p: &Paired) {
     println!(
-        "paired difference {} − {} at the headline goal, per seed (mean, 95% bootstrap CI over seeds):",
-        p.b, p.a
+        "paired difference {} − {} in {} at the headline goal, per seed (mean, 95% bootstrap CI over seeds):",
+        p.b,
+        p.a,
+        p.measure.what().replace("b ends", &format!("{} ends", p.b))
     );
     for ((env, var, step), (n, mean, lo, hi)) in &p.summary {
         let per: Vec<String> = p
@@ -1099,8 +1164,9 @@ pub fn print_pairs(p: &Paired) {
         }
         println!("{line}");
     }
-    // Pairs trained on different kernel paths share their seed number only.
-    for ((env, var, seed), (ka, kb)) in &p.kernels {
+    // Pairs trained on different kernel paths share their seed number only (said once, with
+    // the success pairs).
+    for ((env, var, seed), (ka, kb)) in p.kernels.iter().filter(|_| p.measure == Measure::Success) {
         if ka != kb && ka != "unknown" && kb != "unknown" {
             let env = env_variant(env, var);
             println!(
@@ -1675,10 +1741,10 @@ mod tests {
         let k = |rep: &str| ("point_maze".to_string(), rep.to_string(), "default".to_string());
         let ev = |d: &[(u64, &str, f64)]| d.iter().map(|(s, g, x)| (*s, g.to_string(), *x)).collect();
         let runs: Vec<RunDistances> = vec![
-            (k("xy"), ev(&[(100, "(0,8)", 2.0), (100, "(8,0)", 0.5), (200, "(0,8)", 1.0)])),
-            (k("xy"), ev(&[(100, "(0,8)", 4.0), (200, "(0,8)", f64::NAN)])),
-            (k("xy"), ev(&[(100, "(0,8)", 9.0)])),
-            (("ant_maze".into(), "xy".into(), "default".into()), ev(&[(100, "(0,16)", 3.0)])),
+            (k("xy"), 0, ev(&[(100, "(0,8)", 2.0), (100, "(8,0)", 0.5), (200, "(0,8)", 1.0)])),
+            (k("xy"), 1, ev(&[(100, "(0,8)", 4.0), (200, "(0,8)", f64::NAN)])),
+            (k("xy"), 2, ev(&[(100, "(0,8)", 9.0)])),
+            (("ant_maze".into(), "xy".into(), "default".into()), 0, ev(&[(100, "(0,16)", 3.0)])),
         ];
         let headline: BTreeMap<String, String> = [("point_maze".to_string(), "(0,8)".to_string())].into();
         let r = distance_rows(&runs, &headline);
@@ -1690,6 +1756,22 @@ mod tests {
         assert!((a.p30 - 3.2).abs() < 1e-12 && a.median == 4.0 && (a.p70 - 6.0).abs() < 1e-12);
         assert!((a.mean - 5.0).abs() < 1e-12);
         assert_eq!((b.step, b.n, b.median), (200, 1, 1.0));
+        // The paired distance norl − xy: seeds 0 and 2 have both at 100 (3 − 2, 5 − 9), seed 1
+        // only xy; at 200 seed 0's pair is 0.5 − 1.
+        let mut runs = runs;
+        runs.push((k("norl"), 0, ev(&[(100, "(0,8)", 3.0), (200, "(0,8)", 0.5)])));
+        runs.push((k("norl"), 2, ev(&[(100, "(0,8)", 5.0)])));
+        let series = distance_series(&runs, &headline);
+        assert_eq!(series.len(), 3 + 1 + 3, "the NaN and the goals that are not the headline are left out");
+        let out = std::env::temp_dir().join(format!("goalspace-pairs-distance-{}", std::process::id()));
+        let p = paired(&series, &BTreeMap::new(), ("xy", "norl"), 200, 1, &out, Measure::Distance).unwrap();
+        let at = |st: u64| p.summary[&("point_maze".to_string(), "default".to_string(), st)];
+        assert_eq!((at(100).0, at(100).1), (2, -1.5));
+        assert_eq!((at(200).0, at(200).1), (1, -0.5));
+        let csv = std::fs::read_to_string(out.join("pairs_distance.csv")).unwrap();
+        assert!(csv.starts_with("env,variant,step,seed,distance_xy,distance_norl,difference,"), "{csv}");
+        assert!(csv.contains("point_maze,\"default\",100,2,9,5,-4,unknown,unknown\n"), "{csv}");
+        std::fs::remove_dir_all(&out).ok();
     }
 
     #[test]

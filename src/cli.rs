@@ -660,6 +660,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             if let Some(p) = &rep.pairs {
                 analyze::print_pairs(p);
             }
+            if let Some(p) = &rep.pairs_distance {
+                analyze::print_pairs(p);
+            }
             analyze::print_learned(&rep.learned);
             println!("wrote {} (and .csv)", rep.summary.display());
             if let Some(m) = bench::peak_rss_mib() {

@@ -1971,6 +1971,17 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
     );
     assert!(csv.contains("point_maze,\"default\",100,0,0.2,0.5,") && csv.contains(",avx512,avx2\n"), "{csv}");
     assert!(csv.contains(",unknown,unknown\n"), "{csv}");
+    // The same pairs in the median final distance (every synthetic episode ends 1.0 away): the
+    // kernel note is said once, with the success pairs.
+    let csv = std::fs::read_to_string(d.join("runs/pairs_distance.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 3, "{csv}");
+    assert!(csv.starts_with("env,variant,step,seed,distance_xy,distance_norl,difference,"), "{csv}");
+    assert!(csv.contains("point_maze,\"default\",100,0,1,1,0,avx512,avx2\n"), "{csv}");
+    assert!(
+        so.contains("paired difference norl − xy in median final distance (negative: norl ends nearer"),
+        "{so}"
+    );
+    assert_eq!(so.matches("note: point_maze seed 0").count(), 1, "{so}");
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--pair", "xy"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
 }
