@@ -1431,13 +1431,17 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     let runs: Vec<&str> = so.lines().filter(|l| l.starts_with("run ")).collect();
-    assert_eq!(runs.len(), 3 + 3 + 6 + 1 + 4, "{so}");
-    // xy seeds 0 and 1 finished on the lost first machine: re-run last (campaign.toml, item 1b).
-    assert!(runs[0].contains("env.name=ant_maze,representation.name=xy/seed-2"), "{so}");
-    assert!(runs[1].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
-    assert!(runs[10].contains("representation.variant=paper/seed-0"), "{so}");
-    assert!(runs[15].contains("env.name=ant_maze,representation.name=xy/seed-0"), "{so}");
-    assert!(runs[16].contains("env.name=ant_maze,representation.name=xy/seed-1"), "{so}");
+    assert_eq!(runs.len(), 1 + 2 + 1 + 1 + 4 + 4 + 3 + 1, "{so}");
+    // The unfinished norl seeds first (seed 2 behind Point Maze's seed 0), the finished Ant Maze
+    // runs of the lost machines last (campaign.toml, items 1b and 2b).
+    assert!(runs[0].contains("env.name=ant_maze,representation.name=norl/seed-1"), "{so}");
+    assert!(runs[1].contains("env.name=point_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[3].contains("representation.variant=paper/seed-0"), "{so}");
+    assert!(runs[4].contains("env.name=ant_maze,representation.name=norl/seed-2"), "{so}");
+    for (i, seed) in [(13, 0), (14, 1), (15, 2)] {
+        assert!(runs[i].contains(&format!("env.name=ant_maze,representation.name=xy/seed-{seed}")), "{so}");
+    }
+    assert!(runs[16].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
     assert!(runs.iter().all(|l| l.contains(": start")), "{so}");
     let dirs: Vec<&str> = runs.iter().map(|l| l.split(" -> ").nth(1).unwrap()).collect();
     assert!(dirs.iter().all(|p| !p.contains("train.steps")), "{so}");
