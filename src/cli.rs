@@ -1171,6 +1171,11 @@ fn print_evals(
     (threshold, smooth): (f64, usize),
 ) -> anyhow::Result<()> {
     let rows = goalspace_analysis::eval_rows(s)?;
+    if rows.is_empty() {
+        // A run that has trained but not reached its first evaluation (train.eval_every).
+        println!("{}: no evaluation yet", run.display());
+        return Ok(());
+    }
     let mut names: Vec<String> = rows.iter().map(|r| r.1.clone()).collect();
     names.sort();
     names.dedup();

@@ -1705,6 +1705,14 @@ fn metrics_averages_a_runs_logs_per_window() {
     assert!(text(&o).1.contains("--smooth 0: a number of evaluations"), "{}", text(&o).1);
     let o = bin().arg("evals").arg(d.join("nowhere")).output().unwrap();
     assert!(text(&o).1.contains("no eval.parquet or eval.csv"), "{}", text(&o).1);
+    // A run before its first evaluation (its eval table has a header only) says so.
+    let early = d.join("early");
+    std::fs::create_dir_all(&early).unwrap();
+    std::fs::copy(rd.join("config.toml"), early.join("config.toml")).unwrap();
+    std::fs::write(early.join("eval.csv"), format!("{}\n", eval.lines().next().unwrap())).unwrap();
+    let o = bin().arg("evals").arg(&early).output().unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success() && so.trim_end().ends_with("early: no evaluation yet"), "{so}\n{se}");
     // A glob over run directories also matches their lock files: passed over in silence; any
     // other file is skipped with a word, neither fails.
     let lock = rd.with_extension("lock");
