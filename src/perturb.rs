@@ -1,5 +1,6 @@
 //! `goalspace perturb RUN` (the paper's Figure 4), `goalspace view RUN` and `goalspace rrd-info`.
 
+use crate::rr::rerun;
 use crate::runner::eval_episode;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
@@ -195,7 +196,7 @@ pub fn rrd_info(path: &Path) -> anyhow::Result<BTreeMap<String, EntityInfo>> {
             if desc.component.as_str().ends_with("positions") {
                 // The flattened values of the component's list column: one per point.
                 if let Some(values) = chunk.raw_component_array(desc.component) {
-                    use rerun::external::arrow::array::Array as _;
+                    use rerun::arrow::array::Array as _;
                     e.2 += values.len();
                 }
             }

@@ -8,6 +8,15 @@ use goalspace_core::GridMap;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// The Rerun SDK under one name: the recording stream, the 2-D archetypes, colours and the
+/// blueprint API, as the `rerun` facade crate re-exports them.
+pub mod rerun {
+    pub use re_sdk::external::arrow;
+    pub use re_sdk::{RecordingStream, RecordingStreamBuilder, blueprint};
+    pub use re_sdk_types::archetypes::{Boxes2D, LineStrips2D, Points2D, Scalars};
+    pub use re_sdk_types::components::Color;
+}
+
 /// Where the recording goes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]

@@ -2600,6 +2600,16 @@ fn slurm_requeued_task_resumes_and_matches_an_uninterrupted_run() {
     );
 }
 
+/// The time-limit test's manifest for a run of `steps` steps (evaluations, checkpoints and logs
+/// at fixed fractions of it, so that its time per step does not depend on `steps`).
+fn time_limit_body(steps: u64) -> String {
+    SMALL
+        .replace("steps = 1200", &format!("steps = {steps}"))
+        .replace("eval_every = 400", &format!("eval_every = {}", steps / 4))
+        .replace("checkpoint_every = 600", &format!("checkpoint_every = {}", steps / 8))
+        .replace("log_every = 100", &format!("log_every = {}", steps / 40))
+}
+
 /// A time limit shorter than the run: the warning signal makes it checkpoint and requeue its
 /// task, and it finishes over several allocations.
 #[test]
@@ -2609,13 +2619,18 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
     }
     let d = tmp("slurm-limit");
     let out = d.join("runs");
-    let body = SMALL
-        // ≈ 130 s of training here: longer than a 2-minute task, which is warned 30–90 s in.
-        .replace("steps = 1200", "steps = 2000000")
-        .replace("eval_every = 400", "eval_every = 500000")
-        .replace("checkpoint_every = 600", "checkpoint_every = 250000")
-        .replace("log_every = 100", "log_every = 50000");
-    let p = write(&d, "tl.toml", &body);
+    // A 2-minute task is warned 65–85 s in (Slurm may signal up to 60 s before the lead). The run
+    // trains about 150 s at this machine's speed, timed on a short run of the same manifest
+    // (start-up included, so it errs short): two allocations, three or more if the machine is
+    // busier under Slurm. A fixed step count took 130 s on one machine and 530 s on another.
+    let cal = 24_000;
+    let t0 = std::time::Instant::now();
+    let o = run_manifest(bin(), &write(&d, "cal.toml", &time_limit_body(cal)), &d.join("cal"), &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let rate = cal as f64 / t0.elapsed().as_secs_f64();
+    let steps = ((rate * 150.0 / 4000.0).ceil() as u64).max(10) * 4000;
+    eprintln!("time-limit run: {steps} steps ({rate:.0} steps/s on the calibration run)");
+    let p = write(&d, "tl.toml", &time_limit_body(steps));
     let (so, _) = slurm_submit(&p, &out, &["--time", "2", "--signal-lead-s", "30"]);
     assert!(so.contains("submitted 1 run(s)"), "{so}");
     let exp = out.join("tl");
@@ -2627,7 +2642,7 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
     let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
     assert!(log.contains("stopped by SIGUSR1") && log.contains("its Slurm task is requeued"), "{log}");
     let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
-    assert_eq!(csv.lines().filter(|l| l.starts_with("2000000,")).count(), 6, "{csv}");
+    assert_eq!(csv.lines().filter(|l| l.starts_with(&format!("{steps},"))).count(), 6, "{csv}");
 }
 
 /// Bad Slurm settings are refused before anything is submitted, with the key named.
