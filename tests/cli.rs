@@ -2618,31 +2618,43 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
         return;
     }
     let d = tmp("slurm-limit");
-    let out = d.join("runs");
     // A 2-minute task is warned 65–85 s in (Slurm may signal up to 60 s before the lead). The run
-    // trains about 150 s at this machine's speed, timed on a short run of the same manifest
-    // (start-up included, so it errs short): two allocations, three or more if the machine is
-    // busier under Slurm. A fixed step count took 130 s on one machine and 530 s on another.
+    // should train about 120 s, two allocations: its steps come from a short run of the same
+    // manifest timed here (a fixed count took 130 s on one machine and 530 s on another). Other
+    // tests' Slurm jobs can slow that short run more than the real one, which then ends before
+    // its warning; it is then run again with twice the steps.
     let cal = 24_000;
     let t0 = std::time::Instant::now();
     let o = run_manifest(bin(), &write(&d, "cal.toml", &time_limit_body(cal)), &d.join("cal"), &[]);
     assert!(o.status.success(), "{}", text(&o).1);
     let rate = cal as f64 / t0.elapsed().as_secs_f64();
-    let steps = ((rate * 150.0 / 4000.0).ceil() as u64).max(10) * 4000;
-    eprintln!("time-limit run: {steps} steps ({rate:.0} steps/s on the calibration run)");
-    let p = write(&d, "tl.toml", &time_limit_body(steps));
-    let (so, _) = slurm_submit(&p, &out, &["--time", "2", "--signal-lead-s", "30"]);
-    assert!(so.contains("submitted 1 run(s)"), "{so}");
-    let exp = out.join("tl");
-    wait_status(&exp, 900, |s| s.starts_with("done"));
-    let rd = exp.join("default/seed-3");
-    let prov: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
-    assert!(prov["segments"].as_array().unwrap().len() >= 2, "{prov}");
-    let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
-    assert!(log.contains("stopped by SIGUSR1") && log.contains("its Slurm task is requeued"), "{log}");
-    let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
-    assert_eq!(csv.lines().filter(|l| l.starts_with(&format!("{steps},"))).count(), 6, "{csv}");
+    let mut steps = ((rate * 120.0 / 4000.0).ceil() as u64).max(10) * 4000;
+    for attempt in 0..4 {
+        eprintln!("time-limit run {attempt}: {steps} steps ({rate:.0} steps/s on the calibration run)");
+        let out = d.join(format!("runs-{attempt}"));
+        let p = write(&d, "tl.toml", &time_limit_body(steps));
+        let (so, _) = slurm_submit(&p, &out, &["--time", "2", "--signal-lead-s", "30"]);
+        assert!(so.contains("submitted 1 run(s)"), "{so}");
+        let exp = out.join("tl");
+        wait_status(&exp, 900, |s| s.starts_with("done"));
+        let rd = exp.join("default/seed-3");
+        let prov: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
+        let segments = prov["segments"].as_array().unwrap().len();
+        if segments == 1 {
+            eprintln!("it trained in one allocation, before Slurm's warning: again with twice the steps");
+            steps *= 2;
+            continue;
+        }
+        let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
+        assert!(log.contains("stopped by SIGUSR1") && log.contains("its Slurm task is requeued"), "{log}");
+        // Every segment but the last ended on the warning, at a checkpoint.
+        assert_eq!(log.matches("stopped by SIGUSR1").count(), segments - 1, "{log}\n{prov}");
+        let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
+        assert_eq!(csv.lines().filter(|l| l.starts_with(&format!("{steps},"))).count(), 6, "{csv}");
+        return;
+    }
+    panic!("four runs, the last of {} steps, each trained in one allocation", steps / 2);
 }
 
 /// Bad Slurm settings are refused before anything is submitted, with the key named.
