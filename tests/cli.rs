@@ -2622,7 +2622,7 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
     // should train about 120 s, two allocations: its steps come from a short run of the same
     // manifest timed here (a fixed count took 130 s on one machine and 530 s on another). Other
     // tests' Slurm jobs can slow that short run more than the real one, which then ends before
-    // its warning; it is then run again with twice the steps.
+    // its warning; it is then run again, sized from the rate it trained at under Slurm.
     let cal = 24_000;
     let t0 = std::time::Instant::now();
     let o = run_manifest(bin(), &write(&d, "cal.toml", &time_limit_body(cal)), &d.join("cal"), &[]);
@@ -2642,8 +2642,12 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
             serde_json::from_str(&std::fs::read_to_string(rd.join("provenance.json")).unwrap()).unwrap();
         let segments = prov["segments"].as_array().unwrap().len();
         if segments == 1 {
-            eprintln!("it trained in one allocation, before Slurm's warning: again with twice the steps");
-            steps *= 2;
+            // Sized again from the rate it trained at under Slurm.
+            let slurm_rate = prov["segments"][0]["median_steps_per_s"].as_f64().unwrap_or(0.0);
+            eprintln!(
+                "it trained in one allocation ({slurm_rate:.0} steps/s), before Slurm's warning: again"
+            );
+            steps = (2 * steps).max(((slurm_rate * 120.0 / 4000.0).ceil() as u64) * 4000);
             continue;
         }
         let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
@@ -2654,7 +2658,7 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
         assert_eq!(csv.lines().filter(|l| l.starts_with(&format!("{steps},"))).count(), 6, "{csv}");
         return;
     }
-    panic!("four runs, the last of {} steps, each trained in one allocation", steps / 2);
+    panic!("four runs, each longer than the one before, trained in one allocation");
 }
 
 /// Bad Slurm settings are refused before anything is submitted, with the key named.
