@@ -2628,7 +2628,9 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
     let o = run_manifest(bin(), &write(&d, "cal.toml", &time_limit_body(cal)), &d.join("cal"), &[]);
     assert!(o.status.success(), "{}", text(&o).1);
     let rate = cal as f64 / t0.elapsed().as_secs_f64();
-    let mut steps = ((rate * 120.0 / 4000.0).ceil() as u64).max(10) * 4000;
+    // About 120 s of training at `rate`, in multiples of 4000 (the fractions above stay whole).
+    let sized = |rate: f64| ((rate * 120.0 / 4000.0).ceil() as u64).max(10) * 4000;
+    let mut steps = sized(rate);
     for attempt in 0..4 {
         eprintln!("time-limit run {attempt}: {steps} steps ({rate:.0} steps/s on the calibration run)");
         let out = d.join(format!("runs-{attempt}"));
@@ -2647,7 +2649,7 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
             eprintln!(
                 "it trained in one allocation ({slurm_rate:.0} steps/s), before Slurm's warning: again"
             );
-            steps = (2 * steps).max(((slurm_rate * 120.0 / 4000.0).ceil() as u64) * 4000);
+            steps = (2 * steps).max(sized(slurm_rate));
             continue;
         }
         let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
