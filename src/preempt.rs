@@ -41,6 +41,25 @@ pub fn name(sig: i32) -> &'static str {
     }
 }
 
+/// Run `cmd` to its end with SIGTERM ignored in it. `scontrol requeue` of the job it runs in
+/// makes Slurm send SIGTERM to every process of the job, scontrol's own included, often before
+/// scontrol has returned: a default SIGTERM would then report a requeue that took place as a
+/// failure. An ignored signal stays ignored across exec; Slurm's SIGKILL after KillWait still ends it.
+pub fn status_ignoring_sigterm(cmd: &mut std::process::Command) -> std::io::Result<std::process::ExitStatus> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: between fork and exec only `signal`, which is async-signal-safe, is called.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::signal(libc::SIGTERM, libc::SIG_IGN);
+                Ok(())
+            });
+        }
+    }
+    cmd.status()
+}
+
 /// A run that stopped on a signal after writing its checkpoint.
 #[derive(Debug)]
 pub struct Preempted {
@@ -65,3 +84,20 @@ impl std::fmt::Display for Preempted {
 }
 
 impl std::error::Error for Preempted {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A command sent SIGTERM while it runs (as scontrol is by the requeue it asks for) still
+    /// runs to its own exit status; without the guard the same command dies of the signal.
+    #[cfg(unix)]
+    #[test]
+    fn a_command_sent_sigterm_runs_to_its_end() {
+        let script = "kill -TERM $$; sleep 0.1; exit 3";
+        let guarded = status_ignoring_sigterm(std::process::Command::new("sh").args(["-c", script])).unwrap();
+        assert_eq!(guarded.code(), Some(3), "{guarded}");
+        let plain = std::process::Command::new("sh").args(["-c", script]).status().unwrap();
+        assert_eq!(plain.code(), None, "{plain}");
+    }
+}

@@ -898,7 +898,9 @@ fn stop_on_signal(run: &mut Training, signal: i32, opts: RunOptions) -> anyhow::
         && signal == libc::SIGUSR1
         && let Ok(job) = std::env::var("SLURM_JOB_ID")
     {
-        match std::process::Command::new("scontrol").args(["requeue", &job]).status() {
+        match crate::preempt::status_ignoring_sigterm(
+            std::process::Command::new("scontrol").args(["requeue", &job]),
+        ) {
             Ok(s) if s.success() => requeued = true,
             Ok(s) => {
                 eprintln!("warning: `scontrol requeue {job}` exited with {s}; resubmit the sweep to continue")
