@@ -2631,8 +2631,9 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
     // About 120 s of training at `rate`, in multiples of 4000 (the fractions above stay whole).
     let sized = |rate: f64| ((rate * 120.0 / 4000.0).ceil() as u64).max(10) * 4000;
     let mut steps = sized(rate);
+    let mut basis = format!("{rate:.0} steps/s on the calibration run");
     for attempt in 0..4 {
-        eprintln!("time-limit run {attempt}: {steps} steps ({rate:.0} steps/s on the calibration run)");
+        eprintln!("time-limit run {attempt}: {steps} steps ({basis})");
         let out = d.join(format!("runs-{attempt}"));
         let p = write(&d, "tl.toml", &time_limit_body(steps));
         let (so, _) = slurm_submit(&p, &out, &["--time", "2", "--signal-lead-s", "30"]);
@@ -2650,6 +2651,7 @@ fn slurm_time_limit_checkpoints_on_the_warning_requeues_and_finishes() {
                 "it trained in one allocation ({slurm_rate:.0} steps/s), before Slurm's warning: again"
             );
             steps = (2 * steps).max(sized(slurm_rate));
+            basis = format!("{slurm_rate:.0} steps/s under Slurm, or twice the last run");
             continue;
         }
         let log = std::fs::read_to_string(exp.join(".slurm/submit-0/logs/array-0/task-0.log")).unwrap();
