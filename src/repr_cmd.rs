@@ -18,6 +18,9 @@ pub struct Score {
     pub pairs: usize,
     /// f-units per unit of x,y: the singular values of the affine map x,y → f(s), largest first.
     pub f_per_xy: [f64; 2],
+    /// What f responds to: per observation entry the networks see, mean ‖f(s + σ_j e_j) − f(s)‖
+    /// over the scored states, σ_j that entry's std over them; largest first, (name, ‖Δf‖, σ_j).
+    pub sensitivity: Vec<(String, f64, f64)>,
 }
 
 /// States with their embeddings: row i is `states[i * obs_dim..]`, its episode, its time step
@@ -116,6 +119,7 @@ pub fn score(
     p.repr.encode(&states, n, &mut emb);
     let (r2, geodesic) = fidelity(&spec, &states, &episode_of, &emb, gd, pairs, &mut rng)?;
     let f_per_xy = xy_to_f_scale(&emb, gd, &positions(&spec, &states), &(0..n).collect::<Vec<_>>());
+    let sensitivity = sensitivity(&mut *p.repr, &spec, &states, &emb);
     let embedded =
         Embedded { spec: &spec, states: &states, episode_of: &episode_of, t_of: &t_of, emb: &emb, gd };
     if let Some(path) = outputs.plot {
@@ -136,7 +140,49 @@ pub fn score(
         geodesic_spearman: geodesic.map(|x| x.0),
         pairs: geodesic.map(|x| x.1).unwrap_or(0),
         f_per_xy,
+        sensitivity,
     })
+}
+
+/// Each unmasked observation entry j moved by its std σ_j over `states` (the rest of each state
+/// kept): the mean distance f moves, i.e. how much of what f encodes is that entry. A constant
+/// entry (σ_j = 0) is left out.
+fn sensitivity(
+    repr: &mut dyn goalspace_core::RepresentationLearner,
+    spec: &goalspace_core::EnvSpec,
+    states: &[f32],
+    emb: &[f32],
+) -> Vec<(String, f64, f64)> {
+    let od = spec.obs_dim();
+    let n = states.len() / od;
+    let gd = emb.len() / n.max(1);
+    let mut out = Vec::new();
+    let mut moved = states.to_vec();
+    let mut emb2 = vec![0.0; emb.len()];
+    for j in (0..od).filter(|&j| spec.obs.mask[j] != 0.0) {
+        let col = (0..n).map(|i| states[i * od + j] as f64);
+        let mean = col.clone().sum::<f64>() / n as f64;
+        let sd = (col.map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        if n == 0 || sd == 0.0 {
+            continue;
+        }
+        for i in 0..n {
+            moved[i * od + j] = states[i * od + j] + sd as f32;
+        }
+        repr.encode(&moved, n, &mut emb2);
+        let d: f64 = (0..n)
+            .map(|i| {
+                let (a, b) = (&emb[i * gd..(i + 1) * gd], &emb2[i * gd..(i + 1) * gd]);
+                a.iter().zip(b).map(|(x, y)| ((y - x) as f64).powi(2)).sum::<f64>().sqrt()
+            })
+            .sum();
+        for i in 0..n {
+            moved[i * od + j] = states[i * od + j];
+        }
+        out.push((spec.obs.names[j].clone(), d / n as f64, sd));
+    }
+    out.sort_by(|a, b| b.1.total_cmp(&a.1));
+    out
 }
 
 /// The agent's x,y of each state (rows × obs_dim), as rows × 2.

@@ -579,6 +579,20 @@ fn repr_score_reads_a_finished_run() {
     // shortest paths (0.59 here, on the few cells two short episodes visit).
     assert!(get("affine_r2 ") > 0.999, "{out}");
     assert!(out.contains("f_per_xy_unit 1.0000 1.0000"), "x,y is its own scale: {out}");
+    // f = (x, y) moves by exactly the std of x (of y) when x (y) moves by it, and for nothing else.
+    let sens: Vec<(&str, f64, f64)> = out
+        .lines()
+        .filter_map(|l| {
+            let w: Vec<&str> = l.strip_prefix("sensitivity ")?.split_whitespace().collect();
+            Some((w[0], w[1].parse().ok()?, w.get(3)?.trim_end_matches(')').parse().ok()?))
+        })
+        .collect();
+    assert!(sens.len() >= 4, "{out}");
+    let mut top: Vec<&str> = sens[..2].iter().map(|s| s.0).collect();
+    top.sort();
+    assert_eq!(top, ["x", "y"], "{out}");
+    assert!(sens[..2].iter().all(|s| s.2 > 0.0 && (s.1 - s.2).abs() < 1e-3 * s.2), "{out}");
+    assert!(sens[2..].iter().all(|s| s.1 == 0.0), "{out}");
     let rho = get("geodesic_spearman ");
     assert!(rho > 0.45 && rho <= 1.0, "{out}");
     // A random f (norl after 50 updates) fails both thresholds (R² −1.0, ρ 0.19 here).
