@@ -66,6 +66,13 @@ score_repr() {
     END { printf "%s,%s,%s,%s,%s,%s,%s,%s\n", step, started, n, r2, (rho == "-" ? "" : rho), pairs, s1, s2 }' >> "$f"
   # Rows in step order (a row scored again is appended last).
   { head -n 1 "$f"; tail -n +2 "$f" | sort -t, -k1,1n; } > "$f.tmp" && mv "$f.tmp" "$f"
+  # What f encodes at that checkpoint (`sensitivity` lines: how far f moves when one observation
+  # entry moves by its std, its 8 largest), in repr_sensitivity.csv, kept across exports too.
+  local sf=$out/repr_sensitivity.csv
+  [ -f "$sf" ] || echo "step,run_started,entry,f_moves,entry_std" > "$sf"
+  grep -v "^$step,$started," "$sf" > "$sf.tmp" && mv "$sf.tmp" "$sf"
+  echo "$s" | awk -v step="$step" -v started="$started" '
+    $1 == "sensitivity" && $4 == "(std" { sub(/\)$/, "", $5); printf "%s,%s,%s,%s,%s\n", step, started, $2, $3, $5 }' >> "$sf"
 }
 # What the high level asks of the low level at the run's checkpoint (`goalspace trace`, 10
 # deterministic episodes toward the headline goal): trace.txt and trace.png, redone when the
