@@ -873,6 +873,23 @@ fn describe_settings(reg: &Registry, kind: Kind, name: &str) -> Done {
 /// The fully resolved manifest, or a sweep's runs and each one's resolved manifest.
 fn check(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
     let (sweep, runs) = load_runs(manifest, set, reg)?;
+    // What only building the plugins finds (a setting that depends on the env, e.g. an
+    // observation entry named in representation.hide): each run is built once, nothing written.
+    let problems: Vec<String> = runs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| {
+            let e = runner::build(reg, r).err()?;
+            Some(if sweep {
+                format!("run {i} ({}): {e:#}", describe_overrides(&r.overrides))
+            } else {
+                format!("{e:#}")
+            })
+        })
+        .collect();
+    if !problems.is_empty() {
+        return Err(Failure::Problems(format!("{}: {}", manifest.display(), problems.join("\n"))));
+    }
     if !sweep {
         print!("{}", runs[0].to_toml_string());
         return Ok(());

@@ -171,6 +171,17 @@ fn sweep_expands_to_the_cartesian_product() {
     let o = bin().arg("check").arg(&p).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("agent.relabel"));
+    // So is one that only building the run finds: an observation entry the env does not have.
+    let p = write(
+        &d,
+        "s3.toml",
+        "[env]\nname = \"point_maze\"\n[representation]\nname = \"norl\"\n[sweep]\n\"representation.hide\" = [[\"theta\"], [\"heading\"]]\n",
+    );
+    let o = bin().arg("check").arg(&p).output().unwrap();
+    let err = text(&o).1;
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("run 1 (") && err.contains("`heading`") && err.contains("x, y, theta"), "{err}");
+    assert!(!err.contains("run 0 ("), "{err}");
 }
 
 /// `exe run MANIFEST --quiet --set output.dir=OUT` plus `extra`.

@@ -107,7 +107,7 @@ pub struct Cpc {
 impl Cpc {
     pub fn new(cfg: CpcConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
         let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.predictor.goal_dim, cfg.meta_period);
-        let (f, phi) = predictor_nets(env, gd, c, &cfg.predictor.f_hidden, &cfg.predictor.phi_hidden, rng);
+        let (f, phi) = predictor_nets(env, c, &cfg.predictor, rng)?;
         let mut w = Mlp::new(MlpSpec::new(gd, &[], c * gd), rng);
         // W_k = I, c_k = 0 (weights row-major in × out).
         w.params.fill(0.0);

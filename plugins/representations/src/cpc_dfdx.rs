@@ -29,7 +29,7 @@ pub fn build(cfg: CpcConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Autodiff<Cp
     }
     let p = &cfg.predictor;
     let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), p.goal_dim, cfg.meta_period);
-    let (f, phi) = predictor_nets(env, gd, c, &p.f_hidden, &p.phi_hidden, rng);
+    let (f, phi) = predictor_nets(env, c, p, rng)?;
     let _w = goalspace_core::nn::Mlp::new(goalspace_core::nn::MlpSpec::new(gd, &[], c * gd), rng);
     let widths = |i: usize, h: &[usize]| [&[i][..], h, &[gd]].concat();
     let net = |m: &goalspace_core::nn::Mlp, w: Vec<usize>| {

@@ -101,6 +101,10 @@ pub struct PredictorConfig {
     /// Number format of the networks' matrix multiplies: `"f32"`, or `"bf16"` (AMX tiles, f32
     /// sums, f32 master weights and Adam; f32 where the CPU has no AMX).
     pub precision: Precision,
+    /// Observation entries f does not see, by name (`goalspace check` lists an env's), zeroed in
+    /// its input as the reference zeroes time. Not in the paper or the reference (none hidden):
+    /// a diagnostic, e.g. `["theta"]` on Point Maze, whose f otherwise tracks the heading.
+    pub hide: Vec<String>,
 }
 
 impl Default for PredictorConfig {
@@ -118,6 +122,7 @@ impl Default for PredictorConfig {
             phi_hidden: vec![400, 300],
             parallel: true,
             precision: Precision::F32,
+            hide: Vec::new(),
         }
     }
 }
@@ -259,17 +264,29 @@ pub fn paper_weights(c: usize, gamma: f64) -> (Vec<f64>, f64) {
 
 /// f = obs → f_hidden → d and φ = [c actions, s_start] → phi_hidden → d (reference §4): f sees
 /// the observation with time zeroed and the env's mask (x,y hidden with images); φ keeps x,y
-/// even with images but not time. Shared by norl and cpc.
+/// even with images but not time, nor the entries of `hide`. Shared by norl and cpc.
 pub(crate) fn predictor_nets(
     env: &EnvSpec,
-    gd: usize,
     c: usize,
-    f_hidden: &[usize],
-    phi_hidden: &[usize],
+    cfg: &PredictorConfig,
     rng: &mut Rng,
-) -> (Mlp, Mlp) {
-    let (od, ad) = (env.obs_dim(), env.action_dim());
-    let f_mask = env.obs.representation_mask();
+) -> Result<(Mlp, Mlp)> {
+    let (od, ad, gd) = (env.obs_dim(), env.action_dim(), cfg.goal_dim);
+    let (f_hidden, phi_hidden) = (&cfg.f_hidden, &cfg.phi_hidden);
+    let mut f_mask = env.obs.representation_mask();
+    for name in &cfg.hide {
+        let Some(j) = env.obs.names.iter().position(|n| n == name) else {
+            return Err(Error::config(
+                "representation.hide",
+                format!(
+                    "`{name}` is not an entry of {}'s observation; its entries are {}",
+                    env.name,
+                    env.obs.names.join(", ")
+                ),
+            ));
+        };
+        f_mask[j] = 0.0;
+    }
     let mut phi_mask = vec![1.0; c * ad + od];
     if let Some(t) = env.obs.time_index {
         phi_mask[c * ad + t] = 0.0;
@@ -277,7 +294,7 @@ pub(crate) fn predictor_nets(
     let f = Mlp::new(MlpSpec::new(od, f_hidden, gd).with_mask(Some(f_mask)), rng);
     let phi = Mlp::new(MlpSpec::new(c * ad + od, phi_hidden, gd).with_mask(Some(phi_mask)), rng);
     // (The owner sets their precision: `set_precision`.)
-    (f, phi)
+    Ok((f, phi))
 }
 
 /// f and φ forward on their inputs, side by side when `parallel` (shared by norl and cpc).
@@ -428,8 +445,7 @@ pub struct Norl {
 impl Norl {
     pub fn new(cfg: NorlConfig, env: &EnvSpec, rng: &mut Rng) -> Result<Self> {
         let (od, ad, gd, c) = (env.obs_dim(), env.action_dim(), cfg.predictor.goal_dim, cfg.meta_period);
-        let (mut f, mut phi) =
-            predictor_nets(env, gd, c, &cfg.predictor.f_hidden, &cfg.predictor.phi_hidden, rng);
+        let (mut f, mut phi) = predictor_nets(env, c, &cfg.predictor, rng)?;
         f.set_precision(cfg.predictor.precision);
         phi.set_precision(cfg.predictor.precision);
         let p = horizon_probs(c, cfg.predictor.horizon_discount, cfg.predictor.tail_weight);
@@ -850,6 +866,36 @@ mod tests {
 
     fn norl(rng: &mut Rng, c: usize, cfg: NorlConfig) -> Norl {
         Norl::new(NorlConfig { meta_period: c, ..cfg }, &env_spec(2 + DISTRACT), rng).unwrap()
+    }
+
+    #[test]
+    fn hidden_entries_do_not_move_f_and_unknown_ones_are_refused() {
+        let mut rng = Rng::seed_from_u64(6);
+        let env = env_spec(2 + DISTRACT);
+        let hide = |names: &[&str]| NorlConfig {
+            meta_period: 3,
+            predictor: PredictorConfig {
+                hide: names.iter().map(|s| s.to_string()).collect(),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut n = Norl::new(hide(&["o2"]), &env, &mut rng).unwrap();
+        let od = env.obs_dim();
+        let s: Vec<f32> = (0..od).map(|j| 0.1 * j as f32).collect();
+        let f_of = |n: &mut Norl, s: &[f32]| {
+            let mut out = vec![0.0; 2];
+            n.encode(s, 1, &mut out);
+            out
+        };
+        let base = f_of(&mut n, &s);
+        let (mut hid, mut seen) = (s.clone(), s.clone());
+        hid[2] += 5.0;
+        seen[3] += 5.0;
+        assert_eq!(f_of(&mut n, &hid), base, "o2 is hidden");
+        assert_ne!(f_of(&mut n, &seen), base, "o3 is seen");
+        let e = Norl::new(hide(&["theta"]), &env, &mut rng).err().expect("refused").to_string();
+        assert!(e.contains("representation.hide") && e.contains("`theta`") && e.contains("o0, o1"), "{e}");
     }
 
     #[test]
