@@ -30,6 +30,11 @@ pub struct PointMazeConfig {
     pub reset_pos_noise: f32,
     /// Std of the Gaussian noise on every velocity at reset (reference: 0.1).
     pub reset_vel_noise: f32,
+    /// vx, vy are multiplied by this every step. 1 (the default): the reset velocities stay, as
+    /// goalspace has always modelled the reference; in MuJoCo the floor contact's friction takes
+    /// them to ≈ 0 in 20–30 steps, which 0.82 approximates (DIFFERENCES.md, measured). vθ stays
+    /// either way, as in MuJoCo.
+    pub velocity_decay: f32,
     /// The Images variant: the 5×5×3 top-down view appended (82-D), x,y masked out of the
     /// networks, goals relative to the point (reference §1.4).
     pub images: bool,
@@ -49,6 +54,7 @@ impl Default for PointMazeConfig {
             success_threshold: 5.0,
             reset_pos_noise: 0.1,
             reset_vel_noise: 0.1,
+            velocity_decay: 1.0,
             images: false,
             view: ViewMode::Reference,
             channels: ChannelOrder::Reference,
@@ -70,6 +76,9 @@ impl PluginConfig for PointMazeConfig {
         }
         if self.success_threshold.is_nan() || self.success_threshold <= 0.0 {
             p.push(("success_threshold".into(), "must be > 0".into()));
+        }
+        if !(0.0..=1.0).contains(&self.velocity_decay) {
+            p.push(("velocity_decay".into(), format!("must lie in [0, 1], got {}", self.velocity_decay)));
         }
         if self.reset_pos_noise < 0.0 || self.reset_vel_noise < 0.0 {
             p.push(("reset_pos_noise".into(), "noise must be ≥ 0".into()));
@@ -202,7 +211,13 @@ impl Env for PointMaze {
         let th = theta + a1;
         let mut x = (x0 + th.cos() * a0).clamp(-100.0, 100.0);
         let mut y = (y0 + th.sin() * a0).clamp(-100.0, 100.0);
-        // The physics step: constant velocities over dt.
+        // The physics step: velocities over dt, vx and vy first slowed by the floor's friction
+        // where `velocity_decay` < 1 (constant otherwise).
+        let k = self.cfg.velocity_decay;
+        if k != 1.0 {
+            self.state.qvel[0] *= k;
+            self.state.qvel[1] *= k;
+        }
         let [vx, vy, vt] = self.state.qvel;
         x += vx * DT;
         y += vy * DT;
@@ -258,6 +273,34 @@ mod tests {
 
     fn env() -> PointMaze {
         PointMaze::new(PointMazeConfig::default()).unwrap()
+    }
+
+    /// vx, vy stay by default; with velocity_decay = 0.82 they fall as MuJoCo's did (12 % of the
+    /// reset value after 10 steps, 0.4 % after 30: experiments/evidence/point_mujoco); vθ stays.
+    #[test]
+    fn velocity_decay_slows_vx_vy_as_mujoco_did_and_keeps_vtheta() {
+        for (k, after10, after30) in
+            [(1.0f32, (0.999, 1.001), (0.999, 1.001)), (0.82, (0.08, 0.2), (0.0, 0.01))]
+        {
+            let mut e = PointMaze::new(PointMazeConfig { velocity_decay: k, ..Default::default() }).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let mut o = [0.0f32; 7];
+            e.reset(&mut rng, &mut o);
+            let v0 = [o[3], o[4], o[5]];
+            for t in 1..=30 {
+                e.step(&[0.0, 0.0], &mut o);
+                let r: Vec<f32> = (0..3).map(|i| o[3 + i] / v0[i]).collect();
+                let want = match t {
+                    10 => after10,
+                    30 => after30,
+                    _ => continue,
+                };
+                assert!(r[0] >= want.0 as f32 && r[0] <= want.1 as f32, "k {k}, step {t}: {r:?}");
+                assert!((r[0] - r[1]).abs() < 1e-5 && r[2] == 1.0, "k {k}, step {t}: {r:?}");
+            }
+        }
+        let bad = PointMazeConfig { velocity_decay: 1.5, ..Default::default() };
+        assert!(bad.validate().iter().any(|(k, _)| k == "velocity_decay"));
     }
 
     #[test]
