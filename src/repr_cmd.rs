@@ -155,15 +155,18 @@ fn sensitivity(
 ) -> Vec<(String, f64, f64)> {
     let od = spec.obs_dim();
     let n = states.len() / od;
-    let gd = emb.len() / n.max(1);
     let mut out = Vec::new();
+    if n == 0 {
+        return out;
+    }
+    let gd = emb.len() / n;
     let mut moved = states.to_vec();
     let mut emb2 = vec![0.0; emb.len()];
     for j in (0..od).filter(|&j| spec.obs.mask[j] != 0.0) {
         let col = (0..n).map(|i| states[i * od + j] as f64);
         let mean = col.clone().sum::<f64>() / n as f64;
         let sd = (col.map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-        if n == 0 || sd == 0.0 {
+        if sd == 0.0 {
             continue;
         }
         for i in 0..n {

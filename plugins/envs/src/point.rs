@@ -212,12 +212,9 @@ impl Env for PointMaze {
         let mut x = (x0 + th.cos() * a0).clamp(-100.0, 100.0);
         let mut y = (y0 + th.sin() * a0).clamp(-100.0, 100.0);
         // The physics step: velocities over dt, vx and vy first slowed by the floor's friction
-        // where `velocity_decay` < 1 (constant otherwise).
-        let k = self.cfg.velocity_decay;
-        if k != 1.0 {
-            self.state.qvel[0] *= k;
-            self.state.qvel[1] *= k;
-        }
+        // (`velocity_decay`; × 1.0 is exact, so the default keeps them bit for bit).
+        self.state.qvel[0] *= self.cfg.velocity_decay;
+        self.state.qvel[1] *= self.cfg.velocity_decay;
         let [vx, vy, vt] = self.state.qvel;
         x += vx * DT;
         y += vy * DT;
