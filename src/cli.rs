@@ -515,7 +515,7 @@ fn load_runs(
     set: &[String],
     reg: &Registry,
 ) -> Result<(bool, Vec<crate::manifest::RunConfig>), Failure> {
-    Manifest::load(manifest, set)
+    Manifest::load_any(reg, manifest, set)
         .and_then(|m| m.runs(reg).map(|r| (m.is_sweep(), r)))
         .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))
 }
@@ -964,7 +964,7 @@ fn sweep_cmd(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs: u
 
 /// `sweep --backend slurm`: validate everything, then submit the runs that are not done.
 fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_run: bool) -> Done {
-    let m = Manifest::load(manifest, set)
+    let m = Manifest::load_any(reg, manifest, set)
         .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
     let cfg = m.slurm().map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
     let runs = m.runs(reg).map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;

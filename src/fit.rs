@@ -263,7 +263,7 @@ fn projection(data: &EnvSpec, learner: &EnvSpec, from: &Path) -> anyhow::Result<
 }
 
 pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
-    let m = Manifest::load(&a.manifest, &a.set).map_err(|p| anyhow::anyhow!("{p}"))?;
+    let m = Manifest::load_any(reg, &a.manifest, &a.set).map_err(|p| anyhow::anyhow!("{p}"))?;
     let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{p}"))?.remove(0);
     let mut env = reg.build_env(&cfg.env.name, cfg.env.settings.clone())?;
     let spec = env.spec().clone();

@@ -201,6 +201,27 @@ pub fn parse_set(raw: &str) -> Result<(String, toml::Value), String> {
     Ok((k.to_string(), value))
 }
 
+/// `--set` entries for `load_saved`: each plugin's saved default the file does not name.
+fn saved_default_sets(reg: &Registry, path: &Path) -> Vec<String> {
+    let Some(raw) = std::fs::read_to_string(path).ok().and_then(|t| t.parse::<toml::Table>().ok()) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for kind in [Kind::Env, Kind::Agent, Kind::Representation] {
+        let section = raw.get(kind.section()).and_then(|v| v.as_table());
+        let Some(name) = section.and_then(|t| t.get("name")).and_then(|v| v.as_str()) else { continue };
+        for (key, value) in reg.saved_defaults(kind, name) {
+            if section.is_some_and(|t| t.contains_key(key)) {
+                continue;
+            }
+            if let Ok(v) = toml::Value::try_from(&value) {
+                out.push(format!("{}.{key}={v}", kind.section()));
+            }
+        }
+    }
+    out
+}
+
 fn to_fvalue(v: &toml::Value) -> FValue {
     FValue::serialize(v).expect("toml values serialize")
 }
@@ -216,6 +237,23 @@ pub struct Manifest {
 }
 
 impl Manifest {
+    /// A run's saved config.toml: a key that a plugin's `PluginConfig::saved_defaults` names and
+    /// the file lacks reads as the value the run ran with, not as today's default (a saved
+    /// config names every setting its binary had, so the key came later). `sets` apply after.
+    pub fn load_saved(reg: &Registry, path: &Path, sets: &[String]) -> Result<Manifest, Problems> {
+        let mut all = saved_default_sets(reg, path);
+        all.extend_from_slice(sets);
+        Manifest::load(path, &all)
+    }
+
+    /// `load`, or `load_saved` where the manifest is a run's own config.toml (a run directory's:
+    /// provenance.json beside it), as `goalspace run RUN/config.toml --resume` gives it.
+    pub fn load_any(reg: &Registry, path: &Path, sets: &[String]) -> Result<Manifest, Problems> {
+        let is_run = path.file_name().is_some_and(|n| n == "config.toml")
+            && path.parent().is_some_and(|d| d.join("provenance.json").is_file());
+        if is_run { Manifest::load_saved(reg, path, sets) } else { Manifest::load(path, sets) }
+    }
+
     /// Layer the manifest file, the `GOALSPACE_*` environment and `--set` arguments.
     pub fn load(path: &Path, sets: &[String]) -> Result<Manifest, Problems> {
         let file = path.display().to_string();

@@ -54,7 +54,7 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
     if !src.join("config.toml").is_file() {
         bail!("{what} is not a run directory (no config.toml there)");
     }
-    let m = crate::manifest::Manifest::load(&src.join("config.toml"), &[])
+    let m = crate::manifest::Manifest::load_saved(reg, &src.join("config.toml"), &[])
         .map_err(|p| anyhow::anyhow!("{what}: its config.toml: {p}"))?;
     let scfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{what}: its config.toml: {p}"))?.remove(0);
     if scfg.representation.name != cfg.representation.name {
@@ -595,7 +595,7 @@ pub fn open_run_at(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plu
     if !cfg_path.exists() {
         bail!("{} is not a run directory (no config.toml)", run.display());
     }
-    let m = crate::manifest::Manifest::load(&cfg_path, &[])
+    let m = crate::manifest::Manifest::load_saved(reg, &cfg_path, &[])
         .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
     let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
     let mut p = build(reg, &cfg)?;
@@ -609,7 +609,7 @@ pub fn open_run_at(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plu
 /// read as today's (an unset choice once written as "" is "auto"), so it compares with a fresh
 /// resolution of the manifest.
 fn resolve_saved(reg: &Registry, path: &Path) -> anyhow::Result<toml::Table> {
-    let m = crate::manifest::Manifest::load(path, &[]).map_err(|p| anyhow::anyhow!("{p}"))?;
+    let m = crate::manifest::Manifest::load_saved(reg, path, &[]).map_err(|p| anyhow::anyhow!("{p}"))?;
     Ok(m.runs(reg).map_err(|p| anyhow::anyhow!("{p}"))?.remove(0).to_toml())
 }
 

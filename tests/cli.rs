@@ -1456,17 +1456,18 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     let runs: Vec<&str> = so.lines().filter(|l| l.starts_with("run ")).collect();
-    assert_eq!(runs.len(), 1 + 2 + 1 + 1 + 4 + 4 + 3 + 1, "{so}");
-    // The unfinished norl seeds first (seed 2 behind Point Maze's seed 0), the finished Ant Maze
-    // runs of the lost machines last (campaign.toml, items 1b and 2b).
+    assert_eq!(runs.len(), 1 + 1 + 1 + 1 + 4 + 4 + 3 + 1 + 1, "{so}");
+    // The unfinished runs first (norl seed 2 behind Point Maze's seed 0), the finished runs of
+    // the lost machines last (campaign.toml, items 1b and 2b, and Point Maze norl seed 0).
     assert!(runs[0].contains("env.name=ant_maze,representation.name=norl/seed-1"), "{so}");
-    assert!(runs[1].contains("env.name=point_maze,representation.name=norl/seed-0"), "{so}");
-    assert!(runs[3].contains("representation.variant=paper/seed-0"), "{so}");
-    assert!(runs[4].contains("env.name=ant_maze,representation.name=norl/seed-2"), "{so}");
-    for (i, seed) in [(13, 0), (14, 1), (15, 2)] {
+    assert!(runs[1].contains("env.name=point_maze,representation.name=xy/seed-0"), "{so}");
+    assert!(runs[2].contains("representation.variant=paper/seed-0"), "{so}");
+    assert!(runs[3].contains("env.name=ant_maze,representation.name=norl/seed-2"), "{so}");
+    for (i, seed) in [(12, 0), (13, 1), (14, 2)] {
         assert!(runs[i].contains(&format!("env.name=ant_maze,representation.name=xy/seed-{seed}")), "{so}");
     }
-    assert!(runs[16].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[15].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[16].contains("env.name=point_maze,representation.name=norl/seed-0"), "{so}");
     assert!(runs.iter().all(|l| l.contains(": start")), "{so}");
     let dirs: Vec<&str> = runs.iter().map(|l| l.split(" -> ").nth(1).unwrap()).collect();
     assert!(dirs.iter().all(|p| !p.contains("train.steps")), "{so}");
@@ -2256,6 +2257,9 @@ const GOLDEN_NORL: [&str; 6] = [
     "representation.phi_hidden=[16]",
 ];
 
+/// The golden runs were made before point_maze's velocity_decay became MuJoCo's 0.82: with 1.
+const GOLDEN_ENV: &[&str] = &["--set", "env.velocity_decay=1.0"];
+
 /// The golden runs of this machine's matmul path (`tests/golden/<kernel>/<v>`); each path gives
 /// its own bits by design, so each has its own set. None for a path without one (said on stderr).
 fn golden_for(v: &str, kernel: &str) -> Option<PathBuf> {
@@ -2306,7 +2310,7 @@ fn a_committed_checkpoint_continues_bit_identically() {
             }
         }
         let extra: Vec<&str> = if v == "norl" { GOLDEN_NORL.to_vec() } else { vec![] };
-        let o = run_small(&d, &[&extra[..], &["--resume"]].concat());
+        let o = run_small(&d, &[&extra[..], GOLDEN_ENV, &["--resume"]].concat());
         assert!(o.status.success(), "{v}: {}", text(&o).1);
         assert_eq!(run_kernel(&rd), kernel, "{v}");
         let csv = std::fs::read_to_string(rd.join("eval.csv")).unwrap();
@@ -2318,6 +2322,33 @@ fn a_committed_checkpoint_continues_bit_identically() {
     eprintln!("{compared} golden runs compared on {kernel}");
 }
 
+/// A setting whose default changed (point_maze's velocity_decay: 1 before, MuJoCo's 0.82 now)
+/// reads, in a run saved before the setting existed, as the value that run had: a manifest that
+/// means today's default is refused by name, and the run's own config.toml resumes it as it began.
+#[test]
+fn a_run_saved_before_a_default_changed_keeps_its_value() {
+    let d = tmp("saved-default");
+    assert!(!run_small(&d, &[GOLDEN_ENV, &["--crash-after-checkpoint"]].concat()).status.success());
+    let rd = run_dir(&d);
+    let cfg = std::fs::read_to_string(rd.join("config.toml")).unwrap();
+    assert!(cfg.contains("\nvelocity_decay = 1.0\n"), "{cfg}");
+    // As a binary without the setting saved it.
+    let old: String =
+        cfg.lines().filter(|l| !l.starts_with("velocity_decay")).map(|l| format!("{l}\n")).collect();
+    std::fs::write(rd.join("config.toml"), &old).unwrap();
+    // The manifest (SMALL, not naming it) means today's default.
+    let o = run_small(&d, &["--resume"]);
+    let err = text(&o).1;
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("env.velocity_decay: saved 1.0 → now 0.82"), "{err}");
+    let o = bin().arg("run").arg(rd.join("config.toml")).args(["--quiet", "--resume"]).output().unwrap();
+    let err = text(&o).1;
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("resuming with env.velocity_decay = 1.0"), "{err}");
+    assert!(std::fs::read_to_string(rd.join("config.toml")).unwrap().contains("\nvelocity_decay = 1.0\n"));
+    assert!(std::fs::read_to_string(rd.join("eval.csv")).unwrap().contains("\n1200,"));
+}
+
 /// A fresh run gives the numbers the golden runs' binary gave: no refactor changes a number.
 #[test]
 fn fresh_small_runs_give_the_committed_numbers() {
@@ -2326,7 +2357,7 @@ fn fresh_small_runs_give_the_committed_numbers() {
         let Some(golden) = golden_for(v, kernel) else { continue };
         let d = tmp(&format!("golden-fresh-{v}"));
         let extra: Vec<&str> = if v == "norl" { GOLDEN_NORL.to_vec() } else { vec![] };
-        let o = run_small(&d, &extra);
+        let o = run_small(&d, &[&extra[..], GOLDEN_ENV].concat());
         assert!(o.status.success(), "{v}: {}", text(&o).1);
         assert_eq!(run_kernel(&run_dir(&d)), kernel, "{v}");
         assert_same_table(&run_dir(&d).join("eval.csv"), &golden.join("expected/eval.csv"));

@@ -16,6 +16,14 @@ pub trait PluginConfig: Serialize + DeserializeOwned + Default + schemars::JsonS
     fn validate(&self) -> Vec<(String, String)> {
         Vec::new()
     }
+
+    /// Settings whose default changed after runs were saved with the old behaviour: (key, the
+    /// value a run's saved config.toml that does not name the key ran with). A saved config names
+    /// every setting its binary had, so a key it lacks was added later, and the run behaved as
+    /// this value says, not as today's default.
+    fn saved_defaults() -> Vec<(&'static str, Value)> {
+        Vec::new()
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,6 +55,8 @@ pub struct Plugin<B> {
     resolve: Resolve,
     /// The settings' JSON Schema: each one's type, default and doc comment.
     schema: fn() -> Value,
+    /// `PluginConfig::saved_defaults`.
+    saved_defaults: fn() -> Vec<(&'static str, Value)>,
     build: B,
 }
 
@@ -130,6 +140,7 @@ impl Registry {
             summary,
             resolve: resolve::<C>,
             schema: schema_of::<C>,
+            saved_defaults: C::saved_defaults,
             build: Box::new(move |v| build(parse_config::<C>("env", v).map_err(first)?)),
         });
     }
@@ -145,6 +156,7 @@ impl Registry {
             summary,
             resolve: resolve::<C>,
             schema: schema_of::<C>,
+            saved_defaults: C::saved_defaults,
             build: Box::new(move |v, ctx| build(parse_config::<C>("representation", v).map_err(first)?, ctx)),
         });
     }
@@ -160,6 +172,7 @@ impl Registry {
             summary,
             resolve: resolve::<C>,
             schema: schema_of::<C>,
+            saved_defaults: C::saved_defaults,
             build: Box::new(move |v, ctx| build(parse_config::<C>("agent", v).map_err(first)?, ctx)),
         });
     }
@@ -200,6 +213,16 @@ impl Registry {
             Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
         };
         found.map(|(s, f)| (s, f())).ok_or_else(|| self.unknown(kind, name))
+    }
+
+    /// The plugin's `PluginConfig::saved_defaults` (empty for an unknown name).
+    pub fn saved_defaults(&self, kind: Kind, name: &str) -> Vec<(&'static str, Value)> {
+        let f = match kind {
+            Kind::Env => self.envs.iter().find(|p| p.name == name).map(|p| p.saved_defaults),
+            Kind::Agent => self.agents.iter().find(|p| p.name == name).map(|p| p.saved_defaults),
+            Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| p.saved_defaults),
+        };
+        f.map_or_else(Vec::new, |f| f())
     }
 
     pub fn resolve(&self, kind: Kind, name: &str, settings: Value) -> std::result::Result<Value, Vec<Error>> {

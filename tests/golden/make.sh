@@ -8,9 +8,10 @@ set -euo pipefail
 cd "$(dirname "$0")"
 B=${GOALSPACE:-../../target/release/goalspace}
 T=$(mktemp -d)
+ENVSET=(--set env.velocity_decay=1.0)  # made before the default became 0.82
 NORL=(--set representation.name=norl --set 'representation.f_hidden=[16]' --set 'representation.phi_hidden=[16]')
 for v in xy norl; do
-  sets=(); [ "$v" = norl ] && sets=("${NORL[@]}")
+  sets=("${ENVSET[@]}"); [ "$v" = norl ] && sets+=("${NORL[@]}")
   "$B" run small.toml --quiet --set output.dir="$T/$v-full" "${sets[@]}" > /dev/null
   "$B" run small.toml --quiet --set output.dir="$T/$v-cut" --crash-after-checkpoint "${sets[@]}" > /dev/null 2>&1 || true
   cut="$T/$v-cut/small/default/seed-3"

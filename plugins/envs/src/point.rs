@@ -30,10 +30,10 @@ pub struct PointMazeConfig {
     pub reset_pos_noise: f32,
     /// Std of the Gaussian noise on every velocity at reset (reference: 0.1).
     pub reset_vel_noise: f32,
-    /// vx, vy are multiplied by this every step. 1 (the default): the reset velocities stay, as
-    /// goalspace has always modelled the reference; in MuJoCo the floor contact's friction takes
-    /// them to ≈ 0 in 20–30 steps, which 0.82 approximates (DIFFERENCES.md, measured). vθ stays
-    /// either way, as in MuJoCo.
+    /// vx, vy are multiplied by this every step: in MuJoCo the floor contact's friction takes
+    /// them to ≈ 0 in 20–30 steps, which 0.82 (the default) approximates (DIFFERENCES.md,
+    /// measured); 1 keeps the reset velocities for the whole episode, as goalspace did before
+    /// (runs saved then resume with 1). vθ stays either way, as in MuJoCo.
     pub velocity_decay: f32,
     /// The Images variant: the 5×5×3 top-down view appended (82-D), x,y masked out of the
     /// networks, goals relative to the point (reference §1.4).
@@ -54,7 +54,7 @@ impl Default for PointMazeConfig {
             success_threshold: 5.0,
             reset_pos_noise: 0.1,
             reset_vel_noise: 0.1,
-            velocity_decay: 1.0,
+            velocity_decay: 0.82,
             images: false,
             view: ViewMode::Reference,
             channels: ChannelOrder::Reference,
@@ -84,6 +84,11 @@ impl PluginConfig for PointMazeConfig {
             p.push(("reset_pos_noise".into(), "noise must be ≥ 0".into()));
         }
         p
+    }
+
+    /// Runs saved before `velocity_decay` existed kept vx, vy constant.
+    fn saved_defaults() -> Vec<(&'static str, serde_json::Value)> {
+        vec![("velocity_decay", serde_json::json!(1.0))]
     }
 }
 
@@ -272,8 +277,9 @@ mod tests {
         PointMaze::new(PointMazeConfig::default()).unwrap()
     }
 
-    /// vx, vy stay by default; with velocity_decay = 0.82 they fall as MuJoCo's did (12 % of the
-    /// reset value after 10 steps, 0.4 % after 30: experiments/evidence/point_mujoco); vθ stays.
+    /// With velocity_decay = 0.82 (the default) vx, vy fall as MuJoCo's did (12 % of the reset
+    /// value after 10 steps, 0.4 % after 30: experiments/evidence/point_mujoco); with 1 they stay;
+    /// vθ stays either way.
     #[test]
     fn velocity_decay_slows_vx_vy_as_mujoco_did_and_keeps_vtheta() {
         for (k, after10, after30) in
@@ -296,6 +302,7 @@ mod tests {
                 assert!((r[0] - r[1]).abs() < 1e-5 && r[2] == 1.0, "k {k}, step {t}: {r:?}");
             }
         }
+        assert_eq!(PointMazeConfig::default().velocity_decay, 0.82);
         let bad = PointMazeConfig { velocity_decay: 1.5, ..Default::default() };
         assert!(bad.validate().iter().any(|(k, _)| k == "velocity_decay"));
     }
