@@ -60,6 +60,14 @@ pub struct Plugin<B> {
     build: B,
 }
 
+/// What `Registry::meta` gives of a plugin: every part but its build function.
+struct Meta {
+    summary: &'static str,
+    resolve: Resolve,
+    schema: fn() -> Value,
+    saved_defaults: fn() -> Vec<(&'static str, Value)>,
+}
+
 fn schema_of<C: PluginConfig>() -> Value {
     serde_json::to_value(schemars::schema_for!(C)).expect("a schema serializes")
 }
@@ -204,36 +212,37 @@ impl Registry {
         )
     }
 
+    /// The named plugin's build-independent parts, whatever its kind.
+    fn meta(&self, kind: Kind, name: &str) -> Option<Meta> {
+        fn of<B>(ps: &[Plugin<B>], name: &str) -> Option<Meta> {
+            ps.iter().find(|p| p.name == name).map(|p| Meta {
+                summary: p.summary,
+                resolve: p.resolve,
+                schema: p.schema,
+                saved_defaults: p.saved_defaults,
+            })
+        }
+        match kind {
+            Kind::Env => of(&self.envs, name),
+            Kind::Agent => of(&self.agents, name),
+            Kind::Representation => of(&self.reprs, name),
+        }
+    }
+
     /// The plugin's settings with every default filled in, or every problem found.
     /// A plugin's summary and its settings' JSON Schema (type, default and doc of each).
     pub fn settings_schema(&self, kind: Kind, name: &str) -> Result<(&'static str, Value)> {
-        let found = match kind {
-            Kind::Env => self.envs.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
-            Kind::Agent => self.agents.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
-            Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| (p.summary, p.schema)),
-        };
-        found.map(|(s, f)| (s, f())).ok_or_else(|| self.unknown(kind, name))
+        self.meta(kind, name).map(|m| (m.summary, (m.schema)())).ok_or_else(|| self.unknown(kind, name))
     }
 
     /// The plugin's `PluginConfig::saved_defaults` (empty for an unknown name).
     pub fn saved_defaults(&self, kind: Kind, name: &str) -> Vec<(&'static str, Value)> {
-        let f = match kind {
-            Kind::Env => self.envs.iter().find(|p| p.name == name).map(|p| p.saved_defaults),
-            Kind::Agent => self.agents.iter().find(|p| p.name == name).map(|p| p.saved_defaults),
-            Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| p.saved_defaults),
-        };
-        f.map_or_else(Vec::new, |f| f())
+        self.meta(kind, name).map_or_else(Vec::new, |m| (m.saved_defaults)())
     }
 
     pub fn resolve(&self, kind: Kind, name: &str, settings: Value) -> std::result::Result<Value, Vec<Error>> {
-        let s = kind.section();
-        let r = match kind {
-            Kind::Env => self.envs.iter().find(|p| p.name == name).map(|p| p.resolve),
-            Kind::Agent => self.agents.iter().find(|p| p.name == name).map(|p| p.resolve),
-            Kind::Representation => self.reprs.iter().find(|p| p.name == name).map(|p| p.resolve),
-        };
-        match r {
-            Some(f) => f(s, settings),
+        match self.meta(kind, name) {
+            Some(m) => (m.resolve)(kind.section(), settings),
             None => Err(vec![self.unknown(kind, name)]),
         }
     }
