@@ -567,15 +567,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             }
             let [a, b] = s.f_per_xy;
             println!("f_per_xy_unit {a:.4} {b:.4} (the affine map x,y -> f: its singular values)");
-            // What f encodes: the entries f moves most for, a line each (the rest summed).
-            println!("sensitivity: mean |f(s + std_j e_j) - f(s)| per observation entry j, largest first");
-            for (name, d, sd) in s.sensitivity.iter().take(8) {
-                println!("sensitivity {name} {d:.4} (std {sd:.4})");
-            }
-            if s.sensitivity.len() > 8 {
-                let rest: f64 = s.sensitivity[8..].iter().map(|x| x.1).sum();
-                println!("sensitivity the other {} entries {rest:.4} in all", s.sensitivity.len() - 8);
-            }
+            print_sensitivity(&s.sensitivity);
             if let Some(png) = &plot {
                 println!(
                     "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",
@@ -940,8 +932,21 @@ fn repr_fit(reg: &Registry, args: fit::FitArgs) -> Done {
         Some((rho, n)) => println!("geodesic_spearman {rho:.4} ({n} pairs)"),
         None => println!("geodesic_spearman - (the env has no maze map)"),
     }
+    print_sensitivity(&r.sensitivity);
     println!("wrote {}", r.out.display());
     Ok(())
+}
+
+/// What f encodes: the entries f moves most for, a line each (the rest summed).
+fn print_sensitivity(s: &[(String, f64, f64)]) {
+    println!("sensitivity: mean |f(s + std_j e_j) - f(s)| per observation entry j, largest first");
+    for (name, d, sd) in s.iter().take(8) {
+        println!("sensitivity {name} {d:.4} (std {sd:.4})");
+    }
+    if s.len() > 8 {
+        let rest: f64 = s[8..].iter().map(|x| x.1).sum();
+        println!("sensitivity the other {} entries {rest:.4} in all", s.len() - 8);
+    }
 }
 
 /// A sweep's runs, `jobs` at a time; one line per run at the end, exit 1 if any failed or

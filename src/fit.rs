@@ -69,6 +69,8 @@ pub struct FitReport {
     pub states: usize,
     pub affine_r2: f64,
     pub geodesic: Option<(f64, usize)>,
+    /// What the fitted f responds to on the held-out states (as `repr score`'s).
+    pub sensitivity: Vec<(String, f64, f64)>,
 }
 
 /// Running mean of `repr/loss` between reads.
@@ -415,6 +417,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         embedded.figure(&out.join("embedding.png"), 0..3.min(a.eval_episodes.max(2)))?;
     }
     let (r2, geo) = crate::repr_cmd::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
+    let sensitivity = crate::repr_cmd::sensitivity(learner.as_mut(), &spec, &states, &emb);
     // What made this f: the schedule, the data's source, the resolved learner and the binary.
     let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or(p.to_path_buf()).display().to_string();
     let schedule = serde_json::json!({
@@ -446,5 +449,6 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         states: n,
         affine_r2: r2,
         geodesic: geo,
+        sensitivity,
     })
 }

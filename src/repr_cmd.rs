@@ -147,7 +147,7 @@ pub fn score(
 /// Each unmasked observation entry j moved by its std σ_j over `states` (the rest of each state
 /// kept): the mean distance f moves, i.e. how much of what f encodes is that entry. A constant
 /// entry (σ_j = 0) is left out.
-fn sensitivity(
+pub fn sensitivity(
     repr: &mut dyn goalspace_core::RepresentationLearner,
     spec: &goalspace_core::EnvSpec,
     states: &[f32],

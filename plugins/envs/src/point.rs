@@ -1,9 +1,9 @@
 //! Point Maze (reference §1.2, §1.3 with S = 4, §2 point_maze row).
 //!
 //! The point is kinematic: a[0] pushes along the heading, a[1] turns it. The reference then runs
-//! one MuJoCo step with the velocities it kept; nothing acts on them (slide joints, no actuator,
-//! no z dof so no normal load, hence no friction), so they stay at their reset values and move
-//! the point by qvel·dt. We integrate that exactly (constant velocity over dt = 0.02).
+//! one MuJoCo step with the velocities it kept, which move the point by qvel·dt; the floor
+//! contact's friction slows vx, vy (`velocity_decay`, 0.82 a step as measured in MuJoCo; 1 keeps
+//! them constant, as goalspace's first version did) and leaves vθ.
 
 use crate::maze::{Cell, Maze, MazeLayout};
 use crate::view::{self, ChannelOrder, Class, ViewMode};
@@ -35,6 +35,9 @@ pub struct PointMazeConfig {
     /// measured); 1 keeps the reset velocities for the whole episode, as goalspace did before
     /// (runs saved then resume with 1). vθ stays either way, as in MuJoCo.
     pub velocity_decay: f32,
+    /// The heading θ in the observation: `unwrapped` (the reference: qpos as MuJoCo keeps it, a
+    /// running sum of the turns) or `wrapped` to (−π, π]. The dynamics are the same either way.
+    pub heading: Heading,
     /// The Images variant: the 5×5×3 top-down view appended (82-D), x,y masked out of the
     /// networks, goals relative to the point (reference §1.4).
     pub images: bool,
@@ -55,6 +58,7 @@ impl Default for PointMazeConfig {
             reset_pos_noise: 0.1,
             reset_vel_noise: 0.1,
             velocity_decay: 0.82,
+            heading: Heading::Unwrapped,
             images: false,
             view: ViewMode::Reference,
             channels: ChannelOrder::Reference,
@@ -90,6 +94,25 @@ impl PluginConfig for PointMazeConfig {
     fn saved_defaults() -> Vec<(&'static str, serde_json::Value)> {
         vec![("velocity_decay", serde_json::json!(1.0))]
     }
+}
+
+/// How the observation gives the heading.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Heading {
+    /// θ as MuJoCo's hinge keeps it, unbounded (reference §1.2).
+    #[default]
+    Unwrapped,
+    /// θ wrapped to (−π, π].
+    Wrapped,
+}
+
+/// θ in (−π, π].
+fn wrap_angle(t: f32) -> f32 {
+    use std::f32::consts::{PI, TAU};
+    let w = t - TAU * ((t + PI) / TAU).floor();
+    // floor puts −π in [−π, π); move it to +π.
+    if w <= -PI { w + TAU } else { w }
 }
 
 /// Physics timestep of the point model (reference §1.2).
@@ -168,6 +191,9 @@ impl PointMaze {
 
     fn write_obs(&self, obs: &mut [f32]) {
         obs[..3].copy_from_slice(&self.state.qpos);
+        if self.cfg.heading == Heading::Wrapped {
+            obs[2] = wrap_angle(obs[2]);
+        }
         obs[3..6].copy_from_slice(&self.state.qvel);
         let mut i = 6;
         if self.cfg.images {
@@ -305,6 +331,34 @@ mod tests {
         assert_eq!(PointMazeConfig::default().velocity_decay, 0.82);
         let bad = PointMazeConfig { velocity_decay: 1.5, ..Default::default() };
         assert!(bad.validate().iter().any(|(k, _)| k == "velocity_decay"));
+    }
+
+    /// Turning one way for 100 steps: the unwrapped heading is the running sum of the turns (25
+    /// rad), the wrapped one the same angle in (−π, π]; x, y are the same either way.
+    #[test]
+    fn wrapped_heading_is_the_same_angle_in_minus_pi_to_pi() {
+        let run = |heading| {
+            let mut e = PointMaze::new(PointMazeConfig { heading, ..Default::default() }).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let mut o = [0.0f32; 7];
+            e.reset(&mut rng, &mut o);
+            let mut seen = Vec::new();
+            for _ in 0..100 {
+                e.step(&[0.3, 0.25], &mut o);
+                seen.push(o);
+            }
+            seen
+        };
+        let (u, w) = (run(Heading::Unwrapped), run(Heading::Wrapped));
+        assert!(u[99][2] > 24.0, "{}", u[99][2]);
+        for (a, b) in u.iter().zip(&w) {
+            assert!(b[2] > -std::f32::consts::PI && b[2] <= std::f32::consts::PI, "{}", b[2]);
+            let d = (a[2] - b[2]) / std::f32::consts::TAU;
+            assert!((d - d.round()).abs() < 1e-4, "{} vs {}", a[2], b[2]);
+            assert_eq!((a[0], a[1], a[3], a[4]), (b[0], b[1], b[3], b[4]));
+        }
+        assert_eq!(wrap_angle(-std::f32::consts::PI), std::f32::consts::PI);
+        assert_eq!(wrap_angle(0.5), 0.5);
     }
 
     #[test]
