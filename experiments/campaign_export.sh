@@ -107,6 +107,8 @@ for run in "$SRC"/*/seed-*; do
   for f in config.toml provenance.json eval.parquet eval.csv metrics.csv done; do
     if [ -f "$run/$f" ]; then cp "$run/$f" "$DST/$rel/$f"; fi
   done
+  # A finished run resumed for more steps (a later stage) is unfinished again.
+  [ -f "$run/done" ] || rm -f "$DST/$rel/done"
   score_repr "$run" "$DST/$rel"
   trace_run "$run" "$DST/$rel"
   n=$((n + 1))

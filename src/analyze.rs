@@ -104,6 +104,21 @@ fn kernels_of(dir: &Path) -> String {
     if k.is_empty() { "unknown".into() } else { k.join("+") }
 }
 
+/// The variant a run is compared under: its `output.variant` less what names the env and the
+/// method, which have their own columns. That is the sweep's `env.name=`, `env.images=` and
+/// `representation.name=` keys, and a hand-named variant's leading `<method>_` (`norl_wrapped`
+/// and `xy_wrapped` are one variant of two methods: their directories must differ, their
+/// comparison must pair).
+fn variant_label(variant: &str, representation: &str) -> String {
+    let rest: Vec<&str> = variant
+        .split(',')
+        .filter(|p| !["env.name=", "env.images=", "representation.name="].iter().any(|k| p.starts_with(k)))
+        .map(|p| p.strip_prefix(representation).and_then(|r| r.strip_prefix('_')).unwrap_or(p))
+        .filter(|p| !p.is_empty() && *p != representation)
+        .collect();
+    if rest.is_empty() { "default".to_string() } else { rest.join(",") }
+}
+
 fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("config.toml: {e}"))?;
     let t: toml::Table = text.parse().map_err(|e| format!("config.toml does not parse: {e}"))?;
@@ -118,16 +133,13 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     // the env and the method are already in those columns, so the variant keeps the rest.
     let images = get("env", "images").and_then(|v| v.as_bool()).unwrap_or(false);
     let env = crate::runner::env_label(&s("env", "name")?, images);
-    let variant = s("output", "variant").unwrap_or_else(|_| "default".into());
-    let rest: Vec<&str> = variant
-        .split(',')
-        .filter(|p| !["env.name=", "env.images=", "representation.name="].iter().any(|k| p.starts_with(k)))
-        .collect();
-    let variant = if rest.is_empty() { "default".to_string() } else { rest.join(",") };
+    let representation = s("representation", "name")?;
+    let variant =
+        variant_label(&s("output", "variant").unwrap_or_else(|_| "default".into()), &representation);
     let meta = RunMeta {
         dir: dir.to_path_buf(),
         env,
-        representation: s("representation", "name")?,
+        representation,
         variant,
         seed: get("train", "seed").and_then(|v| v.as_integer()).ok_or("config.toml lacks train.seed")?,
     };
@@ -1645,6 +1657,26 @@ mod tests {
             iqm_low: 0.0,
             iqm_high: 0.0,
         }
+    }
+
+    /// Two methods' runs of one hand-named variant pair: the method's own name leaves the label.
+    #[test]
+    fn a_variant_named_after_its_method_is_one_variant_of_both() {
+        let l = variant_label;
+        assert_eq!(
+            l("norl_velocity_decay_0.82_wrapped_heading", "norl"),
+            "velocity_decay_0.82_wrapped_heading"
+        );
+        assert_eq!(l("xy_velocity_decay_0.82_wrapped_heading", "xy"), "velocity_decay_0.82_wrapped_heading");
+        assert_eq!(
+            l("env.name=point_maze,representation.name=norl,representation.variant=paper", "norl"),
+            "representation.variant=paper"
+        );
+        assert_eq!(l("env.name=ant_maze,representation.name=xy", "xy"), "default");
+        assert_eq!(l("norl", "norl"), "default");
+        // Another method's name, or the name not followed by `_`, stays.
+        assert_eq!(l("xy_wrapped", "norl"), "xy_wrapped");
+        assert_eq!(l("norlish", "norl"), "norlish");
     }
 
     /// A curve's legend says how many seeds stand behind it and how far each got, from the
