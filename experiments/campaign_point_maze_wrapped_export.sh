@@ -1,0 +1,17 @@
+#!/bin/bash
+# The Point Maze wrapped-heading panel (experiments/campaign_point_maze_wrapped.toml) into
+# experiments/evidence/campaign_point_maze_wrapped/: campaign_export.sh over its two variants
+# only (the norl runs live among the session-17 diagnostics, whose other variants stay out).
+#
+#   experiments/campaign_point_maze_wrapped_export.sh      # GOALSPACE=BIN as campaign_export.sh
+set -euo pipefail
+src=$(mktemp -d)
+trap 'rm -rf "$src"' EXIT
+for v in norl xy; do
+  d=$HOME/goalspace-campaign/diagnostics/point_maze/${v}_velocity_decay_0.82_wrapped_heading
+  if [ -d "$d" ]; then ln -s "$d" "$src/"; fi
+done
+CAMPAIGN_EVIDENCE=experiments/evidence/campaign_point_maze_wrapped \
+  CAMPAIGN_MANIFEST=experiments/campaign_point_maze_wrapped.toml \
+  CAMPAIGN_AT=${CAMPAIGN_AT:-200k,400k,1M} \
+  experiments/campaign_export.sh "$src"
