@@ -15,7 +15,8 @@
 #
 #   experiments/campaign_export.sh [CAMPAIGN_DIR]     # default ~/goalspace-campaign/campaign
 #   (CAMPAIGN_EVIDENCE=DIR writes elsewhere than experiments/evidence/campaign, GOALSPACE=BIN;
-#   status.txt: `sweep status` of experiments/campaign.toml, or of CAMPAIGN_MANIFEST;
+#   status.txt: `sweep status` of experiments/campaign.toml, or of CAMPAIGN_MANIFEST, with
+#   CAMPAIGN_STATUS_ARGS;
 #   CAMPAIGN_AT=1M,2M,3M,5M,10M: the milestones of the later stages)
 set -euo pipefail
 SRC=${1:-$HOME/goalspace-campaign/campaign}
@@ -209,5 +210,6 @@ echo "wrote $DST/table.md"
 MANIFEST=${CAMPAIGN_MANIFEST:-}
 [ -n "$MANIFEST" ] || [ $# -gt 0 ] || MANIFEST=experiments/campaign.toml
 if [ -n "$MANIFEST" ]; then
-  "$G" sweep status "$MANIFEST" | sed "s|$HOME|~|g" | tee "$DST/status.txt"
+  # shellcheck disable=SC2086  # CAMPAIGN_STATUS_ARGS: e.g. a stage's `--set train.steps=N`
+  "$G" sweep status "$MANIFEST" ${CAMPAIGN_STATUS_ARGS:-} | sed "s|$HOME|~|g" | tee "$DST/status.txt"
 fi

@@ -4,6 +4,7 @@
 # only (the norl runs live among the session-17 diagnostics, whose other variants stay out).
 #
 #   experiments/campaign_point_maze_wrapped_export.sh      # GOALSPACE=BIN as campaign_export.sh
+#   (STAGE_STEPS: the steps the sweep runs to now, for status.txt; 400000 in stage 1)
 set -euo pipefail
 src=$(mktemp -d)
 trap 'rm -rf "$src"' EXIT
@@ -14,4 +15,5 @@ done
 CAMPAIGN_EVIDENCE=experiments/evidence/campaign_point_maze_wrapped \
   CAMPAIGN_MANIFEST=experiments/campaign_point_maze_wrapped.toml \
   CAMPAIGN_AT=${CAMPAIGN_AT:-200k,400k,1M} \
+  CAMPAIGN_STATUS_ARGS="--set train.steps=${STAGE_STEPS:-400000}" \
   experiments/campaign_export.sh "$src"
