@@ -1591,6 +1591,13 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     let upgraded = format!("{}\n7,{},,\n{}\n", rows[0], v[1..6].join(","), rows[1]);
     assert_eq!(read(kept.join("repr_score.csv")), upgraded);
     std::fs::write(kept.join("repr_score.csv"), &score).unwrap();
+    // The same run resumed for more steps (a later stage): unfinished again in the evidence.
+    std::fs::rename(rd.join("done"), src.join("done.saved")).unwrap();
+    assert!(export().status.success());
+    assert!(!kept.join("done").exists(), "a resumed run's evidence still says finished");
+    std::fs::rename(src.join("done.saved"), rd.join("done")).unwrap();
+    assert!(export().status.success());
+    assert!(kept.join("done").exists());
     // A restart in that directory: another first segment, not finished, no evaluation yet.
     let prov = read(rd.join("provenance.json"));
     let mut p: serde_json::Value = serde_json::from_str(&prov).unwrap();
