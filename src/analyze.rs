@@ -1289,11 +1289,11 @@ type Chart<'a, 'b> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
-/// A white PNG of `n` panels, three to a row, each 520 × `h` pixels.
-fn panel_grid(path: &Path, n: usize, h: u32) -> anyhow::Result<(Area<'_>, Vec<Area<'_>>)> {
+/// A white PNG of `n` panels, three to a row, each `w` × `h` pixels.
+fn panel_grid(path: &Path, n: usize, w: u32, h: u32) -> anyhow::Result<(Area<'_>, Vec<Area<'_>>)> {
     let cols = n.clamp(1, 3);
     let nrows = n.div_ceil(cols);
-    let root = BitMapBackend::new(path, (520 * cols as u32, h * nrows as u32)).into_drawing_area();
+    let root = BitMapBackend::new(path, (w * cols as u32, h * nrows as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
     let panels = root.split_evenly((nrows, cols));
     Ok((root, panels))
@@ -1375,7 +1375,27 @@ fn draw(
         m.dedup();
         m
     };
-    let (root, panels) = panel_grid(path, envs.len(), 360)?;
+    // A panel is wide enough for its longest legend entry (11 px text, ≈ 6.5 px a character,
+    // beside the axis, the margins and the entry's line): hand-named variants make long ones.
+    let longest = envs
+        .iter()
+        .flat_map(|env| {
+            let goal = shown_goal(headline, env);
+            methods.iter().map(move |m| {
+                let pts: Vec<&Row> = rows
+                    .iter()
+                    .filter(|r| {
+                        &r.env == env
+                            && r.eval_goal == goal
+                            && (&r.representation, &r.variant) == (&m.0, &m.1)
+                    })
+                    .collect();
+                if pts.is_empty() { 0 } else { curve_label(m, &pts).chars().count() }
+            })
+        })
+        .max()
+        .unwrap_or(0);
+    let (root, panels) = panel_grid(path, envs.len(), 520.max(100 + (longest as f64 * 6.5) as u32), 360)?;
     let mut captions = Vec::new();
     for (env, panel) in envs.iter().zip(panels.iter()) {
         let goal = shown_goal(headline, env);
@@ -1440,9 +1460,7 @@ fn draw(
                 c.draw_series(std::iter::once(Polygon::new(band, colour.mix(0.2).filled())))
                     .map_err(|e| err(e.to_string()))?;
             }
-            let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
-            let reach = reach_label(&pts.iter().map(|r| (r.step, r.n)).collect::<Vec<_>>());
-            let label = format!("{name}: {reach}");
+            let label = curve_label(m, &pts);
             // A curve of one evaluation is a point: a line through it would draw nothing.
             let dot = if pts.len() == 1 { 4 } else { 0 };
             let s = c
@@ -1463,6 +1481,15 @@ fn draw(
         }
     }
     finish(root, path, text, &captions)
+}
+
+/// A curve's legend entry: its method (and variant) and how far its seeds got, from its points
+/// in step order.
+fn curve_label(m: &(String, String), pts: &[&Row]) -> String {
+    let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
+    let mut reach: Vec<(u64, u64)> = pts.iter().map(|r| (r.step, r.n)).collect();
+    reach.sort();
+    format!("{name}: {}", reach_label(&reach))
 }
 
 /// A run's name on a figure: env, method and seed from its config.toml, else its directory.
@@ -1496,7 +1523,7 @@ pub fn metrics_png(
     }
     anyhow::ensure!(!columns.is_empty(), "nothing to plot: the runs have none of the columns");
     let text = load_font();
-    let (root, panels) = panel_grid(path, columns.len(), 340)?;
+    let (root, panels) = panel_grid(path, columns.len(), 520, 340)?;
     let mut captions = Vec::new();
     for (col, panel) in columns.iter().zip(panels.iter()) {
         let series: Vec<(usize, Points)> = runs
@@ -1657,6 +1684,28 @@ mod tests {
             iqm_low: 0.0,
             iqm_high: 0.0,
         }
+    }
+
+    /// A panel widens to its longest legend entry: a hand-named variant's label is not cut off.
+    #[test]
+    fn a_long_legend_entry_widens_the_panel() {
+        let d = std::env::temp_dir().join(format!("gs-legend-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let labels = BTreeMap::from([("ant_maze".to_string(), (String::new(), "final < 5".to_string()))]);
+        let headline = BTreeMap::from([("ant_maze".to_string(), "(0,16)".to_string())]);
+        let width = |variant: &str| {
+            let mut rows = vec![row("norl", 100_000, 1), row("norl", 200_000, 1)];
+            rows.iter_mut().for_each(|r| r.variant = variant.into());
+            let path = d.join("f.png");
+            draw(&path, &rows, &labels, &headline, &YAxis::success()).unwrap();
+            let png = std::fs::read(&path).unwrap();
+            u32::from_be_bytes(png[16..20].try_into().unwrap())
+        };
+        assert_eq!(width("default"), 520);
+        let long = "velocity_decay_0.82_wrapped_heading_and_a_much_longer_name";
+        let label = format!("norl ({long}): 1 seed to 200k (no band)");
+        assert!(width(long) as f64 >= 6.5 * label.chars().count() as f64, "{label}");
+        std::fs::remove_dir_all(&d).ok();
     }
 
     /// Two methods' runs of one hand-named variant pair: the method's own name leaves the label.
