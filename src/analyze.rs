@@ -1375,29 +1375,19 @@ fn draw(
         m.dedup();
         m
     };
+    let curves: Vec<Vec<(usize, Vec<&Row>)>> =
+        envs.iter().map(|env| panel_curves(rows, env, shown_goal(headline, env), &methods)).collect();
     // A panel is wide enough for its longest legend entry (11 px text, ≈ 6.5 px a character,
     // beside the axis, the margins and the entry's line): hand-named variants make long ones.
-    let longest = envs
+    let longest = curves
         .iter()
-        .flat_map(|env| {
-            let goal = shown_goal(headline, env);
-            methods.iter().map(move |m| {
-                let pts: Vec<&Row> = rows
-                    .iter()
-                    .filter(|r| {
-                        &r.env == env
-                            && r.eval_goal == goal
-                            && (&r.representation, &r.variant) == (&m.0, &m.1)
-                    })
-                    .collect();
-                if pts.is_empty() { 0 } else { curve_label(m, &pts).chars().count() }
-            })
-        })
+        .flatten()
+        .map(|(k, pts)| curve_label(&methods[*k], pts).chars().count())
         .max()
         .unwrap_or(0);
     let (root, panels) = panel_grid(path, envs.len(), 520.max(100 + (longest as f64 * 6.5) as u32), 360)?;
     let mut captions = Vec::new();
-    for (env, panel) in envs.iter().zip(panels.iter()) {
+    for ((env, panel), mut order) in envs.iter().zip(panels.iter()).zip(curves) {
         let goal = shown_goal(headline, env);
         let (part, rule) = &labels[env];
         let rs: Vec<&Row> = rows.iter().filter(|r| &r.env == env && r.eval_goal == goal).collect();
@@ -1434,17 +1424,6 @@ fn draw(
         }
         // Colours follow the methods' order on every panel; the shorter curves are drawn last,
         // so that one that stops early is not hidden under a longer one at the same values.
-        let mut order: Vec<(usize, Vec<&Row>)> = methods
-            .iter()
-            .enumerate()
-            .map(|(k, m)| {
-                let mut pts: Vec<&Row> =
-                    rs.iter().copied().filter(|r| (&r.representation, &r.variant) == (&m.0, &m.1)).collect();
-                pts.sort_by_key(|r| r.step);
-                (k, pts)
-            })
-            .filter(|(_, pts)| !pts.is_empty())
-            .collect();
         order.sort_by_key(|(k, pts)| (std::cmp::Reverse(pts.last().map(|r| r.step)), *k));
         for (k, pts) in order {
             let m = &methods[k];
@@ -1483,13 +1462,35 @@ fn draw(
     finish(root, path, text, &captions)
 }
 
-/// A curve's legend entry: its method (and variant) and how far its seeds got, from its points
-/// in step order.
+/// The curves of one panel: per method (its index in `methods`) with rows of `env` at `goal`,
+/// those rows in step order.
+fn panel_curves<'r>(
+    rows: &'r [Row],
+    env: &str,
+    goal: &str,
+    methods: &[(String, String)],
+) -> Vec<(usize, Vec<&'r Row>)> {
+    methods
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let mut pts: Vec<&Row> = rows
+                .iter()
+                .filter(|r| {
+                    r.env == env && r.eval_goal == goal && (&r.representation, &r.variant) == (&m.0, &m.1)
+                })
+                .collect();
+            pts.sort_by_key(|r| r.step);
+            (k, pts)
+        })
+        .filter(|(_, pts)| !pts.is_empty())
+        .collect()
+}
+
+/// A curve's legend entry: its method (and variant) and how far its seeds got.
 fn curve_label(m: &(String, String), pts: &[&Row]) -> String {
     let name = if m.1 == "default" { m.0.clone() } else { format!("{} ({})", m.0, m.1) };
-    let mut reach: Vec<(u64, u64)> = pts.iter().map(|r| (r.step, r.n)).collect();
-    reach.sort();
-    format!("{name}: {}", reach_label(&reach))
+    format!("{name}: {}", reach_label(&pts.iter().map(|r| (r.step, r.n)).collect::<Vec<_>>()))
 }
 
 /// A run's name on a figure: env, method and seed from its config.toml, else its directory.
