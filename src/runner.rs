@@ -679,6 +679,9 @@ pub struct Saved {
     pub differences: Option<String>,
     /// `key = value` for every setting the saved file does not name (added to goalspace since).
     pub added: Vec<String>,
+    /// Settings differ, and the saved file names none of them: the run was made by a goalspace
+    /// without them, so they differ by a default changed since, not by the manifest.
+    pub differences_unnamed: bool,
 }
 
 /// `ignore_precision`: precision settings may differ (`--allow-precision-change`).
@@ -686,15 +689,29 @@ pub fn compare_saved(reg: &Registry, cfg: &RunConfig, ignore_precision: bool) ->
     let path = cfg.run_dir().join("config.toml");
     let resolved = resolve_saved(reg, &path).with_context(|| format!("reading {}", path.display()))?;
     let (was, now) = (comparable(&resolved, ignore_precision), comparable(&cfg.to_toml(), ignore_precision));
-    let differences = (was != now).then(|| {
-        let mut diffs = Vec::new();
-        table_diffs("", &was, &now, &mut diffs);
-        diffs.join(", ")
-    });
+    let mut diffs = Vec::new();
+    table_diffs("", &was, &now, &mut diffs);
+    let differences = (was != now).then(|| diffs.join(", "));
     let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&path)?)?;
     let mut added = Vec::new();
     missing_keys("", &raw, &now, &mut added);
-    Ok(Saved { resolved, differences, added })
+    let names = |t: &toml::Table, key: &str| {
+        let mut v: Option<&toml::Value> = None;
+        for part in key.split('.') {
+            v = match v {
+                None => t.get(part),
+                Some(toml::Value::Table(inner)) => inner.get(part),
+                Some(_) => None,
+            };
+            if v.is_none() {
+                return false;
+            }
+        }
+        true
+    };
+    let differences_unnamed = differences.is_some()
+        && diffs.iter().all(|d| d.split_once(':').is_some_and(|(key, _)| !names(&raw, key)));
+    Ok(Saved { resolved, differences, added, differences_unnamed })
 }
 
 /// Run (or resume) one configuration to completion.
@@ -719,8 +736,15 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
         // setting is refused by name, and more steps need --resume.
         let saved = compare_saved(reg, cfg, false)?;
         if let Some(diffs) = &saved.differences {
+            // A default changed since the run's binary: the saved values, set, take it as it is.
+            let older = if saved.differences_unnamed {
+                "; it was made by a goalspace without these settings (its config.toml does not name them): \
+                 --set them to the saved values to take it as it is"
+            } else {
+                ""
+            };
             bail!(
-                "{} is a finished run made by other settings than this manifest resolves to: {diffs}; \
+                "{} is a finished run made by other settings than this manifest resolves to: {diffs}{older}; \
                  its result is kept: give this run another output.variant, or use --overwrite to replace it",
                 dir.display()
             );

@@ -37,12 +37,30 @@ pub(crate) enum Start {
     Overwrite,
 }
 
+/// Why a finished run is not this manifest's answer. Where every difference is a setting the
+/// run's config.toml does not name, the run was made by a goalspace without it, under the old
+/// behaviour: that binary (provenance.json names it) takes the run as done; this one cannot.
+fn conflict_reason(d: &Path, s: &crate::runner::Saved) -> String {
+    let diffs = s.differences.as_deref().unwrap_or_default();
+    if !s.differences_unnamed {
+        return format!("finished with other settings: {diffs}");
+    }
+    let by = crate::provenance::Provenance::read(d)
+        .ok()
+        .and_then(|p| p.segments.last().map(|g| g.commit.chars().take(7).collect::<String>()))
+        .unwrap_or_else(|| "?".into());
+    format!(
+        "finished by a goalspace without these settings (commit {by}, provenance.json; its config.toml \
+         does not name them): {diffs}; that binary takes it as done, this one with them --set to the saved values"
+    )
+}
+
 pub(crate) fn plan(reg: &goalspace_core::Registry, r: &RunConfig) -> Start {
     let d = r.run_dir();
     if d.join("done").exists() {
-        match crate::runner::compare_saved(reg, r, false).map(|s| s.differences) {
-            Ok(None) => {}
-            Ok(Some(diffs)) => return Start::Conflict(format!("finished with other settings: {diffs}")),
+        match crate::runner::compare_saved(reg, r, false) {
+            Ok(s) if s.differences.is_none() => {}
+            Ok(s) => return Start::Conflict(conflict_reason(&d, &s)),
             Err(e) => {
                 return Start::Conflict(format!("finished, but its config.toml cannot be compared: {e:#}"));
             }

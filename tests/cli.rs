@@ -305,6 +305,38 @@ fn a_run_writes_every_promised_file_and_prints_the_table() {
     let o = run_small(&d, &[]);
     assert!(o.status.success(), "{}", text(&o).1);
     assert!(text(&o).0.contains("done already") && text(&o).1.contains("critic_action"), "{}", text(&o).1);
+    // One whose missing setting ran under an old behaviour (point_maze without velocity_decay
+    // kept vx, vy: 1.0, against today's default 0.82) differs by a default, not by the manifest:
+    // refused, saying so and how to take it as it is; `sweep status` names the run's commit.
+    let older: String =
+        saved.lines().filter(|l| !l.starts_with("velocity_decay")).map(|l| format!("{l}\n")).collect();
+    assert_ne!(older, saved);
+    std::fs::write(&cfg_path, older).unwrap();
+    let o = run_small(&d, &[]);
+    let se = text(&o).1;
+    assert!(!o.status.success());
+    assert!(
+        se.contains("env.velocity_decay: saved 1.0 → now 0.82")
+            && se.contains("made by a goalspace without these settings")
+            && se.contains("--set them to the saved values"),
+        "{se}"
+    );
+    let o = run_small(&d, &["--set", "env.velocity_decay=1.0"]);
+    assert!(o.status.success() && text(&o).0.contains("done already"), "{}", text(&o).1);
+    let o = bin()
+        .args(["sweep", "status"])
+        .arg(d.join("small.toml"))
+        .args(["--set", &format!("output.dir={}", d.join("runs").display())])
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{se}");
+    assert!(
+        so.contains("conflict")
+            && so.contains(&format!("commit {}", &commit_label(seg)[..7]))
+            && so.contains("that binary takes it as done"),
+        "{so}"
+    );
     std::fs::write(&cfg_path, saved).unwrap();
     // Starting over on an unfinished directory needs --resume or --overwrite.
     std::fs::remove_file(rd.join("done")).unwrap();
