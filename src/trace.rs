@@ -28,6 +28,9 @@ pub struct Period {
     pub end: (f32, f32),
     /// The target lies in a wall cell or outside the maze's grid (no agent can stand there).
     pub in_wall: bool,
+    /// The straight line from the start to the target touches a wall cell or leaves the maze
+    /// (in_wall included): the target is reachable, if at all, only around a wall.
+    pub line_blocked: bool,
     /// The high level's goal g at the period's start is at its action bound in some dim (within 1 %
     /// of the range): it asks for more than its goal space lets it.
     pub at_bound: bool,
@@ -174,10 +177,8 @@ pub fn trace(
     let w = affine_fit(&fs, gd, &xy, 2, &rows);
     let map_r2 = affine_r2(&fs, gd, &xy, 2, &rows, &rows);
     let to_xy = |f: &[f32]| (affine_predict(&w, 2, f, 0) as f32, affine_predict(&w, 2, f, 1) as f32);
-    let in_wall = |(x, y): (f32, f32)| match &spec.map {
-        Some(m) => m.cell_of(x, y).is_none_or(|(r, c)| m.is_blocked(r, c)),
-        None => false,
-    };
+    let in_wall = |(x, y): (f32, f32)| spec.map.as_ref().is_some_and(|m| m.is_wall(x, y));
+    let line_blocked = |a, b| spec.map.as_ref().is_some_and(|m| m.line_blocked(a, b));
     let mut periods = Vec::new();
     for (i, &(e, t)) in at.iter().enumerate() {
         if t % c != 0 {
@@ -192,7 +193,18 @@ pub fn trace(
         let upside_down = flips[e][last - 1];
         let (start, end) = (paths[e][t], paths[e][last]);
         let (in_wall, at_bound) = (in_wall(target), at_bound(&g));
-        periods.push(Period { episode: e, t, start, target, end, in_wall, at_bound, upside_down });
+        let line_blocked = line_blocked(start, target);
+        periods.push(Period {
+            episode: e,
+            t,
+            start,
+            target,
+            end,
+            in_wall,
+            line_blocked,
+            at_bound,
+            upside_down,
+        });
     }
     let scenes = first_scene.zip(p.eval_env.scene());
     Ok(Trace { step, goal, meta_period: c, map_r2, periods, paths, final_distance, target_drift, scenes })
@@ -200,7 +212,8 @@ pub fn trace(
 
 impl Trace {
     /// Every meta period as a table: episode, t, x, y, target_x, target_y, end_x, end_y, asked,
-    /// missed_by, in_wall, moved, at_bound, and upside_down where the body has an orientation.
+    /// missed_by, in_wall, moved, at_bound, line_blocked, and upside_down where the body has an
+    /// orientation.
     pub fn write(&self, stem: &Path) -> anyhow::Result<()> {
         let p = &self.periods;
         let f = |g: &dyn Fn(&Period) -> f32| ColumnData::F64(p.iter().map(|x| Some(g(x) as f64)).collect());
@@ -220,6 +233,7 @@ impl Trace {
                 Column::new("in_wall", ColumnData::Bool(p.iter().map(|x| x.in_wall).collect())),
                 Column::new("moved", f(&|x| x.moved())),
                 Column::new("at_bound", ColumnData::Bool(p.iter().map(|x| x.at_bound).collect())),
+                Column::new("line_blocked", ColumnData::Bool(p.iter().map(|x| x.line_blocked).collect())),
             ]
             .into_iter()
             .chain(p.first().and_then(|x| x.upside_down).map(|_| {
@@ -271,6 +285,15 @@ impl Trace {
         );
         let still = self.periods.iter().filter(|p| p.moved() < 0.1).count();
         println!("still {still} of {} periods (moved less than 0.1 in the period)", self.periods.len());
+        // A low level that heads straight for its target and meets a wall stays put (the
+        // point's collision undoes the whole step): how many still periods are that.
+        let blocked = self.periods.iter().filter(|p| p.line_blocked).count();
+        let both = self.periods.iter().filter(|p| p.line_blocked && p.moved() < 0.1).count();
+        println!(
+            "line_blocked {blocked} of {} targets, {both} of the {still} still periods \
+             (the straight line to the target crosses a wall or leaves the maze)",
+            self.periods.len()
+        );
         if self.periods.iter().any(|p| p.upside_down.is_some()) {
             let down = self.periods.iter().filter(|p| p.upside_down == Some(true)).count();
             println!(
@@ -295,6 +318,9 @@ impl Trace {
             let mut how = String::new();
             if let Some(t) = stuck {
                 how += &format!(", still from step {t}");
+                if mine.last().is_some_and(|p| p.line_blocked) {
+                    how += " with a wall on the straight line to its target";
+                }
             }
             if let Some(t) = mine.iter().find(|p| p.upside_down == Some(true)).map(|p| p.t) {
                 how += &format!(", upside down in the period from step {t}");

@@ -770,7 +770,8 @@ fn trace_shows_what_the_high_level_asks() {
             "missed_by",
             "in_wall",
             "moved",
-            "at_bound"
+            "at_bound",
+            "line_blocked"
         ]
     );
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
@@ -787,6 +788,28 @@ fn trace_shows_what_the_high_level_asks() {
         // Beyond the maze's outer wall (the ⊃ maze spans −6..14 here) is never free.
         if v(r, 4).abs() > 20.0 || v(r, 5).abs() > 20.0 {
             assert_eq!(r[10], "true", "{r:?}");
+        }
+        // A target in a wall is behind one too.
+        assert!(r[10] != "true" || r[13] == "true", "{r:?}");
+    }
+    let blocked = rows.iter().filter(|r| r[13] == "true").count();
+    let blocked_still = rows.iter().filter(|r| r[13] == "true" && v(r, 11) < 0.1).count();
+    let still = rows.iter().filter(|r| v(r, 11) < 0.1).count();
+    assert!(
+        so.contains(&format!(
+            "line_blocked {blocked} of {} targets, {blocked_still} of the {still} still periods",
+            rows.len()
+        )),
+        "{so}"
+    );
+    // The first period starts at the start cell: a target straight above it behind the inner
+    // wall (x in −2..6, y in 2..6) is blocked, one down the corridor to (8,0) is not.
+    for r in rows.iter().filter(|r| v(r, 2).abs() < 1.0 && v(r, 3).abs() < 1.0) {
+        if v(r, 4).abs() < 1.0 && v(r, 5) > 7.0 && v(r, 5) < 9.0 {
+            assert_eq!(r[13], "true", "{r:?}");
+        }
+        if v(r, 5).abs() < 0.5 && v(r, 4) > 1.0 && v(r, 4) < 9.0 {
+            assert_eq!(r[13], "false", "{r:?}");
         }
     }
     assert!(rows.iter().all(|r| ["0", "1"].contains(&r[0])), "two episodes");
@@ -814,7 +837,7 @@ fn trace_shows_what_the_high_level_asks() {
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("toward (0,16)") && so.contains("upside_down "), "{so}");
     let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
-    assert!(csv.lines().next().unwrap().ends_with(",moved,at_bound,upside_down"), "{csv}");
+    assert!(csv.lines().next().unwrap().ends_with(",moved,at_bound,line_blocked,upside_down"), "{csv}");
 }
 
 /// The ant trains through the whole pipeline, Images variant included (relative goals, 105-D

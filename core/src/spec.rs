@@ -192,6 +192,21 @@ impl GridMap {
     pub fn is_blocked(&self, r: usize, c: usize) -> bool {
         self.blocked[r * self.cols + c]
     }
+    /// Whether (x, y) is in a wall cell or outside the grid: no body can stand there.
+    pub fn is_wall(&self, x: f32, y: f32) -> bool {
+        self.cell_of(x, y).is_none_or(|(r, c)| self.is_blocked(r, c))
+    }
+    /// Whether the straight line from `a` to `b` touches a wall cell or leaves the grid (sampled
+    /// every 1/64 of a cell, ends included): a body that heads straight for `b` meets a wall, and
+    /// reaches it, if at all, only around one.
+    pub fn line_blocked(&self, a: (f32, f32), b: (f32, f32)) -> bool {
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let n = ((len / self.cell * 64.0).ceil() as usize).max(1);
+        (0..=n).any(|i| {
+            let s = i as f32 / n as f32;
+            self.is_wall(a.0 + s * (b.0 - a.0), a.1 + s * (b.1 - a.1))
+        })
+    }
 }
 
 /// An axis-aligned rectangle in world x, y.

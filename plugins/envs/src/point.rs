@@ -430,6 +430,34 @@ mod tests {
         }
     }
 
+    /// The manual collision undoes a step that ends in a wall whole (no sliding, reference §1.2):
+    /// beside the inner wall's end, a point heading for a target over the wall's corner does not
+    /// move at all, and one heading up first goes round. This is where the campaign's Point Maze
+    /// policies stop short of (0,8) (`goalspace trace`: `line_blocked` and still).
+    #[test]
+    fn a_step_into_a_wall_is_undone_whole_so_the_point_sticks_beside_it() {
+        let mut e = env();
+        let map = e.spec().map.clone().unwrap();
+        let (at, target) = ((6.05, 5.4), (5.5, 6.3));
+        assert!(!map.is_wall(at.0, at.1) && !map.is_wall(target.0, target.1));
+        assert!(map.line_blocked(at, target), "the straight line cuts the corner at (6, 6)");
+        assert!(!map.line_blocked(at, (6.5, 7.0)) && !map.line_blocked((8.0, 0.0), (8.0, 8.0)));
+        assert!(map.line_blocked((0.0, 0.0), (0.0, 8.0)), "the inner wall lies between");
+        assert!(map.line_blocked((8.0, 0.0), (30.0, 0.0)), "outside the maze");
+        let heading = (target.1 - at.1).atan2(target.0 - at.0);
+        e.set_pose(at.0, at.1, heading);
+        let mut o = [0.0; 7];
+        for _ in 0..50 {
+            e.step(&[1.0, 0.0], &mut o);
+            assert_eq!((o[0], o[1]), at, "a step into the wall moved the point");
+        }
+        e.set_pose(at.0, at.1, std::f32::consts::FRAC_PI_2);
+        for _ in 0..5 {
+            e.step(&[1.0, 0.0], &mut o);
+        }
+        assert!(o[1] > 6.0 && !map.line_blocked((o[0], o[1]), target), "({}, {})", o[0], o[1]);
+    }
+
     #[test]
     fn corridor_leads_around_to_the_far_goal() {
         // Drive the ⊃ corridor by hand: right, up, left. Reaching (0, 8) proves the free cells connect.
