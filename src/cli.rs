@@ -187,8 +187,8 @@ enum Cmd {
     },
     /// What a trained run's high level asks of its low level: deterministic episodes toward a
     /// goal from the checkpoint; per meta period the subgoal's target f(s) + g in maze units
-    /// (through the affine map f → x,y fitted on the traced states), whether it lies in a wall,
-    /// and how close the agent came to it. Reads the run's checkpoint only.
+    /// (through the affine map f → x,y fitted on the traced states), whether it lies in a wall
+    /// or behind one (a wall on the straight line to it), and how close the agent came to it. Reads the run's checkpoint only.
     Trace {
         run: PathBuf,
         /// The goal, `x,y` (the env's goal dims); default the env's headline goal.
