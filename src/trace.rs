@@ -73,6 +73,8 @@ pub struct Trace {
     pub target_drift: f32,
     /// The world at the first episode's start and at the last one's end (for the picture).
     pub scenes: Option<(Scene, Scene)>,
+    /// The maze's grid, where the env has one.
+    pub map: Option<goalspace_core::GridMap>,
 }
 
 /// Trace `episodes` deterministic episodes toward `goal` (default: the env's headline goal).
@@ -207,7 +209,19 @@ pub fn trace(
         });
     }
     let scenes = first_scene.zip(p.eval_env.scene());
-    Ok(Trace { step, goal, meta_period: c, map_r2, periods, paths, final_distance, target_drift, scenes })
+    let map = spec.map.clone();
+    Ok(Trace {
+        step,
+        goal,
+        meta_period: c,
+        map_r2,
+        periods,
+        paths,
+        final_distance,
+        target_drift,
+        scenes,
+        map,
+    })
 }
 
 impl Trace {
@@ -312,6 +326,11 @@ impl Trace {
                 .map(|p| format!("({:.1},{:.1})", p.target.0, p.target.1))
                 .collect();
             let end = path.last().copied().unwrap_or_default();
+            // How near the body ends to a wall (the ant's legs reach ≈ 1.2 from its centre).
+            let beside = match &self.map {
+                Some(m) => format!(", {:.1} from a wall", m.wall_distance(end.0, end.1)),
+                None => String::new(),
+            };
             let mine: Vec<&Period> = self.periods.iter().filter(|p| p.episode == e).collect();
             // From which step on the agent stayed put (every later period moved < 0.1).
             let stuck = mine.iter().rev().take_while(|p| p.moved() < 0.1).last().map(|p| p.t);
@@ -326,7 +345,7 @@ impl Trace {
                 how += &format!(", upside down in the period from step {t}");
             }
             println!(
-                "episode {e}: ends at ({:.1},{:.1}){how}; its last targets {}",
+                "episode {e}: ends at ({:.1},{:.1}){beside}{how}; its last targets {}",
                 end.0,
                 end.1,
                 last.join(" ")

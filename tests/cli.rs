@@ -836,6 +836,11 @@ fn trace_shows_what_the_high_level_asks() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("toward (0,16)") && so.contains("upside_down "), "{so}");
+    // Where each episode ends, how near a wall (the ant's start cell is 8 wide: at most 4).
+    let ep0 = so.lines().find(|l| l.starts_with("episode 0: ends at (")).unwrap_or_else(|| panic!("{so}"));
+    let before = ep0.split(" from a wall").next().unwrap();
+    let d: f32 = before.rsplit(", ").next().unwrap().parse().unwrap_or_else(|_| panic!("{ep0}"));
+    assert!((0.0..=4.0).contains(&d), "{so}");
     let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
     assert!(csv.lines().next().unwrap().ends_with(",moved,at_bound,line_blocked,upside_down"), "{csv}");
 }

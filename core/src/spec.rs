@@ -196,6 +196,26 @@ impl GridMap {
     pub fn is_wall(&self, x: f32, y: f32) -> bool {
         self.cell_of(x, y).is_none_or(|(r, c)| self.is_blocked(r, c))
     }
+    /// How far (x, y) is from the nearest wall cell or the grid's edge (0 in a wall or outside).
+    pub fn wall_distance(&self, x: f32, y: f32) -> f32 {
+        if self.is_wall(x, y) {
+            return 0.0;
+        }
+        let h = self.cell / 2.0;
+        let (left, bottom) = (self.x0 - h, self.y0 - h);
+        let (right, top) = (left + self.cols as f32 * self.cell, bottom + self.rows as f32 * self.cell);
+        let edge = (x - left).min(right - x).min(y - bottom).min(top - y);
+        (0..self.rows * self.cols)
+            .filter(|&i| self.blocked[i])
+            .map(|i| {
+                let cx = self.x0 + (i % self.cols) as f32 * self.cell;
+                let cy = self.y0 + (i / self.cols) as f32 * self.cell;
+                let dx = ((x - cx).abs() - h).max(0.0);
+                let dy = ((y - cy).abs() - h).max(0.0);
+                dx.hypot(dy)
+            })
+            .fold(edge, f32::min)
+    }
     /// Whether the straight line from `a` to `b` touches a wall cell or leaves the grid (sampled
     /// every 1/64 of a cell, ends included): a body that heads straight for `b` meets a wall, and
     /// reaches it, if at all, only around one.

@@ -444,6 +444,9 @@ mod tests {
         assert!(!map.line_blocked(at, (6.5, 7.0)) && !map.line_blocked((8.0, 0.0), (8.0, 8.0)));
         assert!(map.line_blocked((0.0, 0.0), (0.0, 8.0)), "the inner wall lies between");
         assert!(map.line_blocked((8.0, 0.0), (30.0, 0.0)), "outside the maze");
+        assert!((map.wall_distance(at.0, at.1) - 0.05).abs() < 1e-5, "the inner wall's end face x = 6");
+        assert_eq!((map.wall_distance(8.0, 0.0), map.wall_distance(0.0, 1.5)), (2.0, 0.5));
+        assert_eq!((map.wall_distance(5.0, 5.0), map.wall_distance(40.0, 0.0)), (0.0, 0.0));
         let heading = (target.1 - at.1).atan2(target.0 - at.0);
         e.set_pose(at.0, at.1, heading);
         let mut o = [0.0; 7];
