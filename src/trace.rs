@@ -326,7 +326,7 @@ impl Trace {
                 .map(|p| format!("({:.1},{:.1})", p.target.0, p.target.1))
                 .collect();
             let end = path.last().copied().unwrap_or_default();
-            // How near the body ends to a wall (the ant's legs reach ≈ 1.2 from its centre).
+            // How near the body ends to a wall (the ant's feet reach up to ≈ 1.1 from its centre).
             let beside = match &self.map {
                 Some(m) => format!(", {:.1} from a wall", m.wall_distance(end.0, end.1)),
                 None => String::new(),
