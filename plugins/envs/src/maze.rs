@@ -143,6 +143,38 @@ impl Maze {
             (x - cx).abs() <= hs && (y - cy).abs() <= hs
         })
     }
+    /// The point's wall contact beyond the manual collision (`wall_push_out`, DIFFERENCES.md):
+    /// (x, y) inside a wall cell's square by at most `depth` from one of its faces that borders a
+    /// free cell is put just outside the nearest such face, as MuJoCo's contact pushes a sphere
+    /// that a step has moved a little into a wall back out along the face; None where it lies
+    /// deeper (the manual collision then undoes the step) or would land in another wall.
+    pub fn push_out(&self, x: f32, y: f32, depth: f32) -> Option<(f32, f32)> {
+        let hs = self.scale / 2.0;
+        let (rows, cols) = (self.rows() as isize, self.cols() as isize);
+        let free = |i: isize, j: isize| {
+            (0..rows).contains(&i)
+                && (0..cols).contains(&j)
+                && self.grid[i as usize][j as usize] != Cell::Wall
+        };
+        let (mut px, mut py) = (x, y);
+        for (i, j) in self.cells(|c| c == Cell::Wall) {
+            let (cx, cy) = self.cell_center(i, j);
+            if (px - cx).abs() > hs || (py - cy).abs() > hs {
+                continue;
+            }
+            let (i, j) = (i as isize, j as isize);
+            // (borders a free cell, depth below the face, the point just outside it)
+            let faces = [
+                (free(i, j + 1), cx + hs - px, ((cx + hs).next_up(), py)),
+                (free(i, j - 1), px - (cx - hs), ((cx - hs).next_down(), py)),
+                (free(i + 1, j), cy + hs - py, (px, (cy + hs).next_up())),
+                (free(i - 1, j), py - (cy - hs), (px, (cy - hs).next_down())),
+            ];
+            let nearest = faces.iter().filter(|f| f.0 && f.1 <= depth).min_by(|a, b| a.1.total_cmp(&b.1))?;
+            (px, py) = nearest.2;
+        }
+        (!self.in_wall(px, py)).then_some((px, py))
+    }
     /// The grid as the core contract describes it (walls block; chasms block the point too).
     pub fn grid_map(&self) -> goalspace_core::GridMap {
         let (x0, y0) = self.cell_center(0, 0);

@@ -35,6 +35,11 @@ pub struct PointMazeConfig {
     /// measured); 1 keeps the reset velocities for the whole episode, as goalspace did before
     /// (runs saved then resume with 1). vθ stays either way, as in MuJoCo.
     pub velocity_decay: f32,
+    /// Wall contact: a step that ends inside a wall's square by at most this much from a free
+    /// face is put just outside that face (the point slides along the wall, as MuJoCo's sphere
+    /// contact lets it) instead of being undone. 0 (the default) is the manual collision alone,
+    /// as goalspace had it; 0.05 matches MuJoCo best beside a wall's end (DIFFERENCES.md, measured).
+    pub wall_push_out: f32,
     /// The heading θ in the observation: `unwrapped` (the reference: qpos as MuJoCo keeps it, a
     /// running sum of the turns) or `wrapped` to (−π, π]. The dynamics are the same either way.
     pub heading: Heading,
@@ -58,6 +63,7 @@ impl Default for PointMazeConfig {
             reset_pos_noise: 0.1,
             reset_vel_noise: 0.1,
             velocity_decay: 0.82,
+            wall_push_out: 0.0,
             heading: Heading::Unwrapped,
             images: false,
             view: ViewMode::Reference,
@@ -83,6 +89,12 @@ impl PluginConfig for PointMazeConfig {
         }
         if !(0.0..=1.0).contains(&self.velocity_decay) {
             p.push(("velocity_decay".into(), format!("must lie in [0, 1], got {}", self.velocity_decay)));
+        }
+        if !(0.0..=self.scale / 2.0).contains(&self.wall_push_out) {
+            p.push((
+                "wall_push_out".into(),
+                format!("must lie in [0, scale / 2 = {}], got {}", self.scale / 2.0, self.wall_push_out),
+            ));
         }
         if self.reset_pos_noise < 0.0 || self.reset_vel_noise < 0.0 {
             p.push(("reset_pos_noise".into(), "noise must be ≥ 0".into()));
@@ -250,10 +262,14 @@ impl Env for PointMaze {
         x += vx * DT;
         y += vy * DT;
         let th = th + vt * DT;
-        // Manual collision: a step that ends inside a wall square keeps the old x, y.
+        // Manual collision: a step that ends inside a wall square keeps the old x, y — unless it
+        // is only `wall_push_out` deep, when it is put back out along the face (the contact).
         if self.maze.in_wall(x, y) {
-            x = x0;
-            y = y0;
+            let out = self.cfg.wall_push_out;
+            match (out > 0.0).then(|| self.maze.push_out(x, y, out)).flatten() {
+                Some(p) => (x, y) = p,
+                None => (x, y) = (x0, y0),
+            }
         }
         self.state.qpos = [x, y, th];
         self.state.t += 1;
@@ -459,6 +475,63 @@ mod tests {
             e.step(&[1.0, 0.0], &mut o);
         }
         assert!(o[1] > 6.0 && !map.line_blocked((o[0], o[1]), target), "({}, {})", o[0], o[1]);
+    }
+
+    /// With `wall_push_out` a step a little into a wall slides along it, as MuJoCo's point does
+    /// beside the inner wall's end at a shallow heading (104°: over the corner in 20 steps; the
+    /// manual collision alone stops it at the face); a steep one (161°) is still undone, as in
+    /// MuJoCo; and no step ever ends inside a wall.
+    #[test]
+    fn wall_push_out_slides_along_a_face_and_never_ends_in_a_wall() {
+        let run = |out: f32, deg: f32| {
+            let mut e = PointMaze::new(PointMazeConfig { wall_push_out: out, ..Default::default() }).unwrap();
+            e.set_pose(6.05, 5.4, deg.to_radians());
+            let mut o = [0.0; 7];
+            for _ in 0..20 {
+                e.step(&[1.0, 0.0], &mut o);
+                assert!(!e.maze.in_wall(o[0], o[1]), "inside a wall at ({}, {})", o[0], o[1]);
+            }
+            (o[0], o[1])
+        };
+        let (x, y) = run(0.05, 104.0);
+        assert!(y > 6.5 && x < 6.0, "slid over the corner: ({x}, {y})");
+        let (x, y) = run(0.0, 104.0);
+        assert!(y < 6.0 && x >= 6.0, "the manual collision alone stops at the face: ({x}, {y})");
+        assert_eq!(run(0.05, 161.0), (6.05, 5.4), "a steep step is undone");
+        // Along the bar's top face from above, a push into it slides (x moves, y stays on the face).
+        let mut e = PointMaze::new(PointMazeConfig { wall_push_out: 0.05, ..Default::default() }).unwrap();
+        e.set_pose(2.0, 6.01, -(10f32.to_radians()));
+        let mut o = [0.0; 7];
+        for _ in 0..10 {
+            e.step(&[1.0, 0.0], &mut o);
+        }
+        assert!(o[0] > 3.5 && (o[1] - 6.0).abs() < 0.02, "({}, {})", o[0], o[1]);
+        // experiments/evidence/point_mujoco/point_walls.py's 441 starts beside the inner wall's end
+        // (its mirror of this rule gives 104, 68, 30 still; MuJoCo 50): the same counts here.
+        let still = |out: f32| {
+            let mut n = 0;
+            for a in 0..7 {
+                for b in 0..7 {
+                    for c in 0..9 {
+                        let (x0, y0) = (6.02 + 0.08 * a as f32, 4.6 + 1.3 / 6.0 * b as f32);
+                        let deg = 95.0 + 75.0 / 8.0 * c as f32;
+                        let mut e =
+                            PointMaze::new(PointMazeConfig { wall_push_out: out, ..Default::default() })
+                                .unwrap();
+                        e.set_pose(x0, y0, deg.to_radians());
+                        let mut o = [0.0; 7];
+                        for _ in 0..20 {
+                            e.step(&[1.0, 0.0], &mut o);
+                        }
+                        n += usize::from((o[0] - x0).hypot(o[1] - y0) < 0.1);
+                    }
+                }
+            }
+            n
+        };
+        assert_eq!((still(0.0), still(0.05), still(0.1)), (104, 68, 30));
+        let bad = PointMazeConfig { wall_push_out: 2.5, ..Default::default() };
+        assert!(bad.validate().iter().any(|(k, _)| k == "wall_push_out"));
     }
 
     #[test]
