@@ -14,7 +14,10 @@ Prints four things:
 - 441 starts beside the inner wall's end (x 6.02–6.5, y 4.6–5.9, headings 95°–170°), 20 steps of
   full push each: how many stay put (moved < 0.1) in MuJoCo and in goalspace's point with
   `wall_push_out` 0 (the manual collision alone), 0.05 and 0.1 (the same rule as
-  plugins/envs/src/maze.rs `push_out`), and how often each agrees with MuJoCo on which stay put.
+  plugins/envs/src/maze.rs `push_out`), and how often each agrees with MuJoCo on which stay put;
+- where the campaign's Point Maze policies stop short of (0,8) (x 6.0–6.1, y 5.1–5.4, `goalspace
+  trace`), headings 110°, 120°, 130°: how many of the 12 get over the corner (x < 6, y > 6) in 20
+  steps, in MuJoCo and in goalspace with each `wall_push_out`.
 Usage: python3 point_walls.py
 """
 import mujoco
@@ -134,3 +137,17 @@ print(f"{len(starts)} starts beside the inner wall's end, 20 steps of full push:
 for depth in [0.0, 0.05, 0.1]:
     ours = still([goalspace_point(x, y, np.deg2rad(g), 20, depth) for x, y, g in starts])
     print(f"  goalspace wall_push_out = {depth}: stays put in {ours.sum()}, agrees with MuJoCo on {np.mean(ours == mj):.2f} of starts")
+
+stops = [(6.0, 5.4), (6.05, 5.3), (6.1, 5.2), (6.02, 5.1)]
+over = lambda x, y: x < 6.0 and y > 6.0
+n = {"MuJoCo": 0, 0.0: 0, 0.05: 0, 0.1: 0}
+for x0, y0 in stops:
+    for g in (110, 120, 130):
+        reset(x0 + 1e-3, y0, np.deg2rad(g))
+        for _ in range(20):
+            step(1.0, 0.0)
+        n["MuJoCo"] += over(d.qpos[0], d.qpos[1])
+        for depth in (0.0, 0.05, 0.1):
+            n[depth] += over(*goalspace_point(x0 + 1e-3, y0, np.deg2rad(g), 20, depth))
+print("where the campaign's policies stop (12 starts): over the corner in 20 steps: "
+      + ", ".join(f"{k if k == 'MuJoCo' else 'wall_push_out = ' + str(k)} {v}" for k, v in n.items()))

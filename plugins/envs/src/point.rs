@@ -38,7 +38,7 @@ pub struct PointMazeConfig {
     /// Wall contact: a step that ends inside a wall's square by at most this much from a free
     /// face is put just outside that face (the point slides along the wall, as MuJoCo's sphere
     /// contact lets it) instead of being undone. 0 (the default) is the manual collision alone,
-    /// as goalspace had it; 0.05 matches MuJoCo best beside a wall's end (DIFFERENCES.md, measured).
+    /// as goalspace had it; 0.05–0.1 match MuJoCo beside a wall's end (DIFFERENCES.md, measured).
     pub wall_push_out: f32,
     /// The heading θ in the observation: `unwrapped` (the reference: qpos as MuJoCo keeps it, a
     /// running sum of the turns) or `wrapped` to (−π, π]. The dynamics are the same either way.
