@@ -188,7 +188,8 @@ enum Cmd {
     /// What a trained run's high level asks of its low level: deterministic episodes toward a
     /// goal from the checkpoint; per meta period the subgoal's target f(s) + g in maze units
     /// (through the affine map f → x,y fitted on the traced states), whether it lies in a wall
-    /// or behind one (a wall on the straight line to it), and how close the agent came to it. Reads the run's checkpoint only.
+    /// or behind one (a wall on the straight line to it), and how close the agent came to it.
+    /// Reads the run's checkpoint only; `--set env.KEY=VALUE` puts the same policy in a changed env.
     Trace {
         run: PathBuf,
         /// The goal, `x,y` (the env's goal dims); default the env's headline goal.
@@ -204,6 +205,10 @@ enum Cmd {
         /// Every meta period to STEM.parquet and STEM.csv.
         #[arg(long, value_name = "STEM")]
         table: Option<PathBuf>,
+        /// Change an env setting for the trace (repeatable), e.g. `--set env.wall_push_out=0.1`:
+        /// what the run's policy does there. A last line names the changes.
+        #[arg(long = "set", value_name = "env.KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Open a run's .rrd recordings in the Rerun viewer (or say how to install it).
     View { run: PathBuf },
@@ -744,9 +749,12 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             println!("wrote {} (and .csv), {}", r.table.display(), r.rrd.display());
             Ok(())
         }
-        Cmd::Trace { run, goal, episodes, seed, plot, table } => {
-            let t = crate::trace::trace(reg, &run, goal, episodes, seed)?;
+        Cmd::Trace { run, goal, episodes, seed, plot, table, sets } => {
+            let t = crate::trace::trace(reg, &run, goal, episodes, seed, &sets)?;
             t.print(&run);
+            if !sets.is_empty() {
+                println!("env changed from the run's: {}", sets.join(" "));
+            }
             if let Some(stem) = &table {
                 t.write(stem)?;
                 println!("wrote {} (and .csv)", stem.with_extension("parquet").display());

@@ -591,11 +591,21 @@ pub fn open_run(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugin
 
 /// `open_run`, with the step of the checkpoint it loaded.
 pub fn open_run_at(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugins, u64)> {
+    open_run_with(reg, run, &[])
+}
+
+/// `open_run_at` with `--set`-style changes to the run's saved settings (`trace --set env.…`:
+/// the same policy in a changed env).
+pub fn open_run_with(
+    reg: &Registry,
+    run: &Path,
+    sets: &[String],
+) -> anyhow::Result<(RunConfig, Plugins, u64)> {
     let cfg_path = run.join("config.toml");
     if !cfg_path.exists() {
         bail!("{} is not a run directory (no config.toml)", run.display());
     }
-    let m = crate::manifest::Manifest::load_saved(reg, &cfg_path, &[])
+    let m = crate::manifest::Manifest::load_saved(reg, &cfg_path, sets)
         .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
     let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
     let mut p = build(reg, &cfg)?;

@@ -84,9 +84,16 @@ pub fn trace(
     goal: Option<Vec<f32>>,
     episodes: usize,
     seed: u64,
+    env_sets: &[String],
 ) -> anyhow::Result<Trace> {
     ensure!(episodes >= 1, "--episodes must be at least 1");
-    let (cfg, mut p, step) = crate::runner::open_run_at(reg, run)?;
+    // Only the env may change: the policy and f are the checkpoint's.
+    if let Some(bad) = env_sets.iter().find(|s| !s.starts_with("env.") || s.starts_with("env.name=")) {
+        bail!(
+            "--set {bad}: trace changes env settings only (env.KEY=VALUE, not env.name): the policy and f are the run's"
+        );
+    }
+    let (cfg, mut p, step) = crate::runner::open_run_with(reg, run, env_sets)?;
     let spec = p.eval_env.spec().clone();
     let goals = &spec.task.eval_goals;
     let goal = match goal {

@@ -823,6 +823,33 @@ fn trace_shows_what_the_high_level_asks() {
     // A goal of the wrong size is refused with what the env's goals are.
     let o = bin().arg("trace").arg(run_dir(&d)).args(["--goal", "1,2,3"]).output().unwrap();
     assert!(!o.status.success() && text(&o).1.contains("--goal has 3 values"), "{}", text(&o).1);
+    // The same policy in a changed env: named in a last line; the same env gives the same trace,
+    // another (the reset noise) another; only env settings may change.
+    let tr = |sets: &[&str]| {
+        let mut c = bin();
+        c.arg("trace").arg(run_dir(&d)).args(["--episodes", "2"]);
+        for s in sets {
+            c.args(["--set", s]);
+        }
+        let o = c.output().unwrap();
+        (o.status.success(), text(&o).0, text(&o).1)
+    };
+    let same = tr(&["env.reset_pos_noise=0.1"]);
+    assert!(
+        same.0 && same.1.ends_with("env changed from the run's: env.reset_pos_noise=0.1\n"),
+        "{}",
+        same.1
+    );
+    let final_line = |s: &str| s.lines().find(|l| l.starts_with("final distance")).unwrap().to_string();
+    assert_eq!(final_line(&same.1), final_line(&so), "the run's own value changes nothing");
+    let moved = tr(&["env.reset_pos_noise=1.5"]);
+    assert!(moved.0 && final_line(&moved.1) != final_line(&so), "{}", moved.1);
+    for bad in ["agent.batch_size=8", "env.name=ant_maze"] {
+        let (ok, _, err) = tr(&[bad]);
+        assert!(!ok && err.contains("trace changes env settings only"), "{err}");
+    }
+    let (ok, _, err) = tr(&["env.wall_push_out=9"]);
+    assert!(!ok && err.contains("wall_push_out"), "{err}");
     // The ant: its orientation is in the observation, so upside-down periods are counted.
     let body = SMALL.replace("name = \"point_maze\"", "name = \"ant_maze\"");
     let o = run_400(&d, &write(&d, "ant.toml", &body));
@@ -2324,8 +2351,9 @@ const GOLDEN_NORL: [&str; 6] = [
     "representation.phi_hidden=[16]",
 ];
 
-/// The golden runs were made before point_maze's velocity_decay became MuJoCo's 0.82: with 1.
-const GOLDEN_ENV: &[&str] = &["--set", "env.velocity_decay=1.0"];
+/// The golden runs were made before point_maze's velocity_decay became MuJoCo's 0.82 (with 1)
+/// and before its wall_push_out (with 0).
+const GOLDEN_ENV: &[&str] = &["--set", "env.velocity_decay=1.0", "--set", "env.wall_push_out=0"];
 
 /// The golden runs of this machine's matmul path (`tests/golden/<kernel>/<v>`); each path gives
 /// its own bits by design, so each has its own set. None for a path without one (said on stderr).

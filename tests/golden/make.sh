@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 B=${GOALSPACE:-../../target/release/goalspace}
 T=$(mktemp -d)
-ENVSET=(--set env.velocity_decay=1.0)  # made before the default became 0.82
+ENVSET=(--set env.velocity_decay=1.0 --set env.wall_push_out=0)  # made before the defaults became 0.82, 0.1
 NORL=(--set representation.name=norl --set 'representation.f_hidden=[16]' --set 'representation.phi_hidden=[16]')
 for v in xy norl; do
   sets=("${ENVSET[@]}"); [ "$v" = norl ] && sets+=("${NORL[@]}")

@@ -4,7 +4,7 @@ point.xml is §1.2's model; the walls are §1.3's (cell size S = 4, boxes of hal
 z = 1, contype = conaffinity = 1, so the point's sphere, contype 1, collides with them). Each step
 is the reference's: heading += a1, x,y += 0.2·a0 along the new heading, qpos written back with the
 old qvel, one physics step, then the manual collision (§1.2: a new x,y inside the closed square of
-a wall cell puts x,y back). goalspace's point has the manual collision only.
+a wall cell puts x,y back). goalspace's point had the manual collision only before `wall_push_out`.
 
 Prints four things:
 - a point heading straight for a wall face: where its centre stops;

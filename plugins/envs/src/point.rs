@@ -37,8 +37,9 @@ pub struct PointMazeConfig {
     pub velocity_decay: f32,
     /// Wall contact: a step that ends inside a wall's square by at most this much from a free
     /// face is put just outside that face (the point slides along the wall, as MuJoCo's sphere
-    /// contact lets it) instead of being undone. 0 (the default) is the manual collision alone,
-    /// as goalspace had it; 0.05–0.1 match MuJoCo beside a wall's end (DIFFERENCES.md, measured).
+    /// contact lets it) instead of being undone. 0.1 (the default) matches MuJoCo beside a
+    /// wall's end (DIFFERENCES.md, measured); 0 is the manual collision alone, as goalspace had
+    /// it before (runs saved then resume with 0).
     pub wall_push_out: f32,
     /// The heading θ in the observation: `unwrapped` (the reference: qpos as MuJoCo keeps it, a
     /// running sum of the turns) or `wrapped` to (−π, π]. The dynamics are the same either way.
@@ -63,7 +64,7 @@ impl Default for PointMazeConfig {
             reset_pos_noise: 0.1,
             reset_vel_noise: 0.1,
             velocity_decay: 0.82,
-            wall_push_out: 0.0,
+            wall_push_out: 0.1,
             heading: Heading::Unwrapped,
             images: false,
             view: ViewMode::Reference,
@@ -102,9 +103,10 @@ impl PluginConfig for PointMazeConfig {
         p
     }
 
-    /// Runs saved before `velocity_decay` existed kept vx, vy constant.
+    /// Runs saved before `velocity_decay` existed kept vx, vy constant; before `wall_push_out`,
+    /// a step into a wall was undone whole.
     fn saved_defaults() -> Vec<(&'static str, serde_json::Value)> {
-        vec![("velocity_decay", serde_json::json!(1.0))]
+        vec![("velocity_decay", serde_json::json!(1.0)), ("wall_push_out", serde_json::json!(0.0))]
     }
 }
 
@@ -446,13 +448,14 @@ mod tests {
         }
     }
 
-    /// The manual collision undoes a step that ends in a wall whole (no sliding, reference §1.2):
+    /// The manual collision alone (`wall_push_out = 0`, goalspace's point before 2026-12-21)
+    /// undoes a step that ends in a wall whole (no sliding, reference §1.2):
     /// beside the inner wall's end, a point heading for a target over the wall's corner does not
     /// move at all, and one heading up first goes round. This is where the campaign's Point Maze
     /// policies stop short of (0,8) (`goalspace trace`: `line_blocked` and still).
     #[test]
     fn a_step_into_a_wall_is_undone_whole_so_the_point_sticks_beside_it() {
-        let mut e = env();
+        let mut e = PointMaze::new(PointMazeConfig { wall_push_out: 0.0, ..Default::default() }).unwrap();
         let map = e.spec().map.clone().unwrap();
         let (at, target) = ((6.05, 5.4), (5.5, 6.3));
         assert!(!map.is_wall(at.0, at.1) && !map.is_wall(target.0, target.1));
@@ -530,6 +533,7 @@ mod tests {
             n
         };
         assert_eq!((still(0.0), still(0.05), still(0.1)), (104, 68, 30));
+        assert_eq!(PointMazeConfig::default().wall_push_out, 0.1);
         let bad = PointMazeConfig { wall_push_out: 2.5, ..Default::default() };
         assert!(bad.validate().iter().any(|(k, _)| k == "wall_push_out"));
     }
