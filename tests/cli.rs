@@ -2428,18 +2428,23 @@ fn a_run_saved_before_a_default_changed_keeps_its_value() {
     let cfg = std::fs::read_to_string(rd.join("config.toml")).unwrap();
     assert!(cfg.contains("\nvelocity_decay = 1.0\n"), "{cfg}");
     // As a binary without the setting saved it.
-    let old: String =
-        cfg.lines().filter(|l| !l.starts_with("velocity_decay")).map(|l| format!("{l}\n")).collect();
+    let old: String = cfg
+        .lines()
+        .filter(|l| !l.starts_with("velocity_decay") && !l.starts_with("wall_push_out"))
+        .map(|l| format!("{l}\n"))
+        .collect();
     std::fs::write(rd.join("config.toml"), &old).unwrap();
-    // The manifest (SMALL, not naming it) means today's default.
+    // The manifest (SMALL, not naming them) means today's defaults.
     let o = run_small(&d, &["--resume"]);
     let err = text(&o).1;
     assert!(!o.status.success(), "{err}");
     assert!(err.contains("env.velocity_decay: saved 1.0 → now 0.82"), "{err}");
+    assert!(err.contains("env.wall_push_out: saved 0.0 → now 0.1"), "{err}");
     let o = bin().arg("run").arg(rd.join("config.toml")).args(["--quiet", "--resume"]).output().unwrap();
     let err = text(&o).1;
     assert!(o.status.success(), "{err}");
     assert!(err.contains("resuming with env.velocity_decay = 1.0"), "{err}");
+    assert!(err.contains("env.wall_push_out = 0.0"), "{err}");
     assert!(std::fs::read_to_string(rd.join("config.toml")).unwrap().contains("\nvelocity_decay = 1.0\n"));
     assert!(std::fs::read_to_string(rd.join("eval.csv")).unwrap().contains("\n1200,"));
 }
