@@ -138,9 +138,15 @@ impl Maze {
     /// reference §1.2).
     pub fn in_wall(&self, x: f32, y: f32) -> bool {
         let hs = self.scale / 2.0;
-        self.cells(|c| c == Cell::Wall).into_iter().any(|(i, j)| {
+        self.walls().any(|(i, j)| {
             let (cx, cy) = self.cell_center(i, j);
             (x - cx).abs() <= hs && (y - cy).abs() <= hs
+        })
+    }
+    /// The wall cells in row-major order, without allocating (the point's every step asks).
+    fn walls(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.grid.iter().enumerate().flat_map(|(i, r)| {
+            r.iter().enumerate().filter(|(_, c)| **c == Cell::Wall).map(move |(j, _)| (i, j))
         })
     }
     /// The point's wall contact beyond the manual collision (`wall_push_out`, DIFFERENCES.md):
@@ -157,7 +163,7 @@ impl Maze {
                 && self.grid[i as usize][j as usize] != Cell::Wall
         };
         let (mut px, mut py) = (x, y);
-        for (i, j) in self.cells(|c| c == Cell::Wall) {
+        for (i, j) in self.walls() {
             let (cx, cy) = self.cell_center(i, j);
             if (px - cx).abs() > hs || (py - cy).abs() > hs {
                 continue;
