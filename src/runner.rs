@@ -705,22 +705,15 @@ pub fn compare_saved(reg: &Registry, cfg: &RunConfig, ignore_precision: bool) ->
     let raw: toml::Table = toml::from_str(&std::fs::read_to_string(&path)?)?;
     let mut added = Vec::new();
     missing_keys("", &raw, &now, &mut added);
-    let names = |t: &toml::Table, key: &str| {
-        let mut v: Option<&toml::Value> = None;
-        for part in key.split('.') {
-            v = match v {
-                None => t.get(part),
-                Some(toml::Value::Table(inner)) => inner.get(part),
-                Some(_) => None,
-            };
-            if v.is_none() {
-                return false;
-            }
-        }
-        true
+    // A difference is unnamed where its key (or a table above it) is one of `added`'s.
+    let unnamed = |key: &str| {
+        added
+            .iter()
+            .filter_map(|a| a.split_once(" = "))
+            .any(|(k, _)| key == k || key.strip_prefix(k).is_some_and(|rest| rest.starts_with('.')))
     };
-    let differences_unnamed = differences.is_some()
-        && diffs.iter().all(|d| d.split_once(':').is_some_and(|(key, _)| !names(&raw, key)));
+    let differences_unnamed =
+        differences.is_some() && diffs.iter().all(|d| d.split_once(':').is_some_and(|(key, _)| unnamed(key)));
     Ok(Saved { resolved, differences, added, differences_unnamed })
 }
 

@@ -268,10 +268,8 @@ impl Env for PointMaze {
         // is only `wall_push_out` deep, when it is put back out along the face (the contact).
         if self.maze.in_wall(x, y) {
             let out = self.cfg.wall_push_out;
-            match (out > 0.0).then(|| self.maze.push_out(x, y, out)).flatten() {
-                Some(p) => (x, y) = p,
-                None => (x, y) = (x0, y0),
-            }
+            let pushed = if out > 0.0 { self.maze.push_out(x, y, out) } else { None };
+            (x, y) = pushed.unwrap_or((x0, y0));
         }
         self.state.qpos = [x, y, th];
         self.state.t += 1;
