@@ -85,7 +85,7 @@ pub fn now() -> String {
 }
 
 /// One start or resume of a run.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Segment {
     pub first_step: u64,
     pub last_step: u64,

@@ -279,7 +279,8 @@ pub struct Progress {
     /// The last step logged (metrics.csv) or checkpointed.
     pub step: Option<u64>,
     pub steps: u64,
-    /// The latest provenance segment's median steps/s.
+    /// A running run's latest provenance segment's median steps/s; for any other run the
+    /// steps-weighted median over its segments.
     pub rate: Option<f64>,
     /// For a run whose latest segment has no rate yet: its own rate in an earlier segment (it
     /// was just resumed), else the median rate of the sweep's runs of the same env and
@@ -375,6 +376,25 @@ fn last_logged_step(dir: &Path) -> Option<u64> {
     text.lines().rev().find(|l| !l.trim().is_empty())?.split(',').next()?.parse().ok()
 }
 
+/// The median of the segments' rates, each weighted by the steps it trained: the rate most of
+/// the run's steps went at.
+fn steps_weighted_rate(segments: &[crate::provenance::Segment]) -> Option<f64> {
+    let mut v: Vec<(f64, u64)> = segments
+        .iter()
+        .filter_map(|s| Some((s.median_steps_per_s?, s.last_step.saturating_sub(s.first_step))))
+        .filter(|(_, n)| *n > 0)
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let half = v.iter().map(|(_, n)| n).sum::<u64>() as f64 / 2.0;
+    let mut acc = 0.0;
+    v.into_iter()
+        .find(|(_, n)| {
+            acc += *n as f64;
+            acc >= half
+        })
+        .map(|(r, _)| r)
+}
+
 /// Where each run of a local sweep stands: its state, how far it got, its rate and its last
 /// evaluation at the headline goal. Reads the run directories only.
 pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<Progress> {
@@ -407,9 +427,15 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 _ => last_logged_step(&d).into_iter().chain(ck).max(),
             };
             let segments = crate::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
-            let rate = segments.last().and_then(|s| s.median_steps_per_s);
+            // A running run's rate is its current segment's; a stopped one's is typical of its
+            // whole history, so one slow segment (cores shared for a while) does not stand for
+            // the run in its peers' estimates.
+            let rate = match state {
+                "running" => segments.last().and_then(|s| s.median_steps_per_s),
+                _ => steps_weighted_rate(&segments),
+            };
             // Just resumed, no log of this segment yet: the run's own rate before, as an estimate.
-            let earlier = || segments.iter().rev().skip(1).find_map(|s| s.median_steps_per_s);
+            let earlier = || steps_weighted_rate(&segments[..segments.len().saturating_sub(1)]);
             Progress {
                 dir: d.clone(),
                 overrides: describe_overrides(&r.overrides),
@@ -469,6 +495,34 @@ mod tests {
             group: (String::new(), String::new()),
             headline: None,
         }
+    }
+
+    fn segment(first: u64, last: u64, rate: Option<f64>) -> crate::provenance::Segment {
+        crate::provenance::Segment {
+            first_step: first,
+            last_step: last,
+            median_steps_per_s: rate,
+            ..Default::default()
+        }
+    }
+
+    /// A run that trained 900k steps at 154/s and its last 100k at 42/s (shared cores) is a
+    /// 154/s run; a segment without a rate or without steps does not count.
+    #[test]
+    fn a_stopped_runs_rate_is_the_one_most_of_its_steps_went_at() {
+        let s = [
+            segment(0, 900_000, Some(154.0)),
+            segment(900_000, 1_000_000, Some(42.0)),
+            segment(1_000_000, 1_000_000, Some(5.0)),
+            segment(1_000_000, 1_200_000, None),
+        ];
+        assert_eq!(steps_weighted_rate(&s), Some(154.0));
+        assert_eq!(
+            steps_weighted_rate(&[segment(0, 100, Some(10.0)), segment(100, 400, Some(30.0))]),
+            Some(30.0)
+        );
+        assert_eq!(steps_weighted_rate(&s[2..]), None);
+        assert_eq!(steps_weighted_rate(&[]), None);
     }
 
     /// Two slots: the running runs keep theirs, the queue takes the first free in order; a run
