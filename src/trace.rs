@@ -4,7 +4,9 @@
 //! by the goal transition, so the target is the same at every step of the period). The target is
 //! mapped into the maze by the least-squares affine map f → x,y fitted on the traced states
 //! (exact for `xy`). The record says whether the target lies in a wall or outside the maze, and
-//! how near the agent came to it when the period ended. Issue 14's gate asks these questions of a
+//! how near the agent came to it when the period ended, and where each episode ends, how far
+//! random actions move the agent from there (a still agent held by a wall's corner or lying on
+//! its back moves less than from the start; one that only its policy holds, as much). Issue 14's gate asks these questions of a
 //! method that does not learn: are the high level's goals reachable in c steps, and does the low
 //! level follow them?
 
@@ -75,6 +77,42 @@ pub struct Trace {
     pub scenes: Option<(Scene, Scene)>,
     /// The maze's grid, where the env has one.
     pub map: Option<goalspace_core::GridMap>,
+    /// Per episode, how far random actions move the agent from where the episode ended, and
+    /// the same from the first episode's start ([`mobility`]): whether a still agent is held
+    /// by the world (a jam, a flip) or by its policy.
+    pub mobility: Vec<f64>,
+    pub start_mobility: f64,
+}
+
+/// Tries and steps of the mobility probe.
+pub const MOBILITY_TRIES: usize = 8;
+pub const MOBILITY_STEPS: usize = 100;
+
+/// The mean ‖Δx,y‖ from `here` (the agent's x,y now) after [`MOBILITY_STEPS`] steps of actions
+/// drawn uniformly within the action bounds (the strongest undirected push the agent has), over
+/// [`MOBILITY_TRIES`] tries, each from the env's current state; the env is left in that state.
+pub fn mobility(
+    env: &mut dyn goalspace_core::Env,
+    here: (f32, f32),
+    rng: &mut impl rand::Rng,
+) -> anyhow::Result<f64> {
+    let spec = env.spec().clone();
+    let [ix, iy] = spec.obs.xy;
+    let state = env.save_state();
+    let (mut obs, mut a) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.action_dim()]);
+    let mut sum = 0.0;
+    for _ in 0..MOBILITY_TRIES {
+        env.load_state(&state)?;
+        for _ in 0..MOBILITY_STEPS {
+            for (d, v) in a.iter_mut().enumerate() {
+                *v = rng.gen_range(spec.action.low[d]..=spec.action.high[d]);
+            }
+            env.step(&a, &mut obs);
+        }
+        sum += (((obs[ix] - here.0).powi(2) + (obs[iy] - here.1).powi(2)) as f64).sqrt();
+    }
+    env.load_state(&state)?;
+    Ok(sum / MOBILITY_TRIES as f64)
 }
 
 /// Trace `episodes` deterministic episodes toward `goal` (default: the env's headline goal).
@@ -137,6 +175,7 @@ pub fn trace(
     let mut target_drift = 0.0f32;
     let mut f_next = vec![0.0; gd];
     let mut first_scene = None;
+    let (mut mobilities, mut start_mobility, mut probe_rng) = (Vec::new(), 0.0, rng_stream(seed, 92));
     for e in 0..episodes {
         let mut rollout = Rollout::new(&spec, Mode::Eval);
         let mut ep = Episode::new(&spec);
@@ -144,6 +183,8 @@ pub fn trace(
         rollout.begin(&mut a, Goal::Given(&goal), &mut rng, &mut ep);
         if first_scene.is_none() {
             first_scene = a.env.scene();
+            // The probe has its own random stream: the episodes are the same with or without it.
+            start_mobility = mobility(a.env, (ep.obs[ix], ep.obs[iy]), &mut probe_rng)?;
         }
         let g = a.agent.low_goal(Mode::Eval).len();
         if g != gd {
@@ -176,6 +217,7 @@ pub fn trace(
             at.push((e, t));
         }
         path.push((ep.obs[ix], ep.obs[iy]));
+        mobilities.push(mobility(a.env, (ep.obs[ix], ep.obs[iy]), &mut probe_rng)?);
         paths.push(path);
         flips.push(flipped);
         final_distance.push(d);
@@ -228,6 +270,8 @@ pub fn trace(
         target_drift,
         scenes,
         map,
+        mobility: mobilities,
+        start_mobility,
     })
 }
 
@@ -322,6 +366,14 @@ impl Trace {
                 self.periods.len()
             );
         }
+        let m = &self.mobility;
+        println!(
+            "mobility {:.2} at the episodes' ends (mean; min {:.2}), {:.2} from the first start \
+             (‖Δx,y‖ after {MOBILITY_STEPS} steps of uniform random actions, {MOBILITY_TRIES} tries each)",
+            m.iter().sum::<f64>() / m.len().max(1) as f64,
+            m.iter().copied().fold(f64::INFINITY, f64::min),
+            self.start_mobility
+        );
         // Where each episode's last periods asked to go: the high level's intent at the end.
         for (e, path) in self.paths.iter().enumerate() {
             let last: Vec<String> = self
@@ -347,6 +399,9 @@ impl Trace {
                 if mine.last().is_some_and(|p| p.line_blocked) {
                     how += " with a wall on the straight line to its target";
                 }
+                if let Some(m) = self.mobility.get(e) {
+                    how += &format!(", random actions move it {m:.2}");
+                }
             }
             if let Some(t) = mine.iter().find(|p| p.upside_down == Some(true)).map(|p| p.t) {
                 how += &format!(", upside down in the period from step {t}");
@@ -358,5 +413,32 @@ impl Trace {
                 last.join(" ")
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The probe leaves the env as it found it (the traced episode goes on from the same state),
+    /// is deterministic in its own random stream, and a free point is moved by random actions.
+    #[test]
+    fn mobility_leaves_the_env_as_it_was_and_measures_a_free_body_moving() {
+        let reg = crate::registry();
+        let mut env = crate::world_cmd::build(&reg, "point_maze", &[]).unwrap();
+        let spec = env.spec().clone();
+        let [ix, iy] = spec.obs.xy;
+        let mut obs = vec![0.0; spec.obs_dim()];
+        env.reset(&mut rng_stream(1, 0), &mut obs);
+        let before = env.save_state();
+        let here = (obs[ix], obs[iy]);
+        let m = mobility(env.as_mut(), here, &mut rng_stream(1, 92)).unwrap();
+        assert_eq!(env.save_state(), before, "the env is back in its state");
+        assert_eq!(m, mobility(env.as_mut(), here, &mut rng_stream(1, 92)).unwrap(), "deterministic");
+        // A free point goes somewhere in 100 random steps (forward actions up to the bound).
+        assert!(m > 0.5, "{m}");
+        // Measured from a point it is not at, the probe says how far that is.
+        let far = mobility(env.as_mut(), (here.0 + 100.0, here.1), &mut rng_stream(1, 92)).unwrap();
+        assert!((far - 100.0).abs() < m + 1e-3, "{far} {m}");
     }
 }

@@ -752,6 +752,11 @@ fn trace_shows_what_the_high_level_asks() {
     // The goal transition keeps a period's target fixed: the drift is rounding.
     let drift = score_value(&so, "target_drift ");
     assert!(drift < 1e-4, "{so}");
+    // Random actions move the point from its start (the probe of a still agent's ends).
+    let line = so.lines().find(|l| l.starts_with("mobility ")).unwrap_or_else(|| panic!("{so}"));
+    let from_start: f64 =
+        line.split(" from the first start").next().unwrap().rsplit(' ').next().unwrap().parse().unwrap();
+    assert!(from_start > 0.5, "{line}");
     let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
     let mut lines = csv.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
