@@ -279,8 +279,8 @@ pub struct Progress {
     /// The last step logged (metrics.csv) or checkpointed.
     pub step: Option<u64>,
     pub steps: u64,
-    /// A running run's latest provenance segment's median steps/s; for any other run the
-    /// steps-weighted median over its segments.
+    /// The latest provenance segment's median steps/s; for a finished run the steps-weighted
+    /// median over its segments.
     pub rate: Option<f64>,
     /// For a run whose latest segment has no rate yet: its own rate in an earlier segment (it
     /// was just resumed), else the median rate of the sweep's runs of the same env and
@@ -427,12 +427,12 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 _ => last_logged_step(&d).into_iter().chain(ck).max(),
             };
             let segments = crate::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
-            // A running run's rate is its current segment's; a stopped one's is typical of its
-            // whole history, so one slow segment (cores shared for a while) does not stand for
-            // the run in its peers' estimates.
+            // A finished run's rate is typical of its whole history, so one slow segment (cores
+            // shared for a while) does not stand for it in its peers' estimates; any other run's
+            // is its latest segment's (none yet: an estimate below).
             let rate = match state {
-                "running" => segments.last().and_then(|s| s.median_steps_per_s),
-                _ => steps_weighted_rate(&segments),
+                "done" | "conflict" => steps_weighted_rate(&segments),
+                _ => segments.last().and_then(|s| s.median_steps_per_s),
             };
             // Just resumed, no log of this segment yet: the run's own rate before, as an estimate.
             let earlier = || steps_weighted_rate(&segments[..segments.len().saturating_sub(1)]);
@@ -509,7 +509,7 @@ mod tests {
     /// A run that trained 900k steps at 154/s and its last 100k at 42/s (shared cores) is a
     /// 154/s run; a segment without a rate or without steps does not count.
     #[test]
-    fn a_stopped_runs_rate_is_the_one_most_of_its_steps_went_at() {
+    fn a_finished_runs_rate_is_the_one_most_of_its_steps_went_at() {
         let s = [
             segment(0, 900_000, Some(154.0)),
             segment(900_000, 1_000_000, Some(42.0)),
