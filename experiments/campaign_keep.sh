@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Exports the campaign and commits its evidence every INTERVAL minutes (default 40), in the
+# background beside a session's work, so that a machine lost mid-session costs at most that much
+# of the evidence (session 20's was lost with its machine before its end-of-session export).
+# Commits only experiments/evidence/campaign (`git commit -- PATH`: other staged work stays
+# staged); a commit that finds git busy is tried again at the next round. Stop it with kill
+# before the session's own last export.
+#   nohup experiments/campaign_keep.sh [INTERVAL_MIN] > ~/goalspace-campaign/keep.log 2>&1 &
+set -uo pipefail
+cd "$(dirname "$0")/.."
+interval=${1:-40}
+dst=experiments/evidence/campaign
+while sleep $((interval * 60)); do
+  echo "== $(date -u +%FT%TZ) export"
+  if ! experiments/campaign_export.sh > /tmp/campaign_keep_export.log 2>&1; then
+    echo "export failed, nothing committed: $(tail -n 1 /tmp/campaign_keep_export.log)"
+    continue
+  fi
+  # The running runs' steps, for the message: "ant_maze norl s1 350k, ...".
+  steps=$(grep '^running' "$dst/status.txt" | sed -E 's|^running +([0-9.kM]+) /.*env\.name=([a-z_]+),representation\.name=([a-z0-9_]+)(,representation\.variant=([a-z]+))?/seed-([0-9]+).*|\2 \3 \5 s\6 \1|' | sed 's/  / /' | paste -sd, - | sed 's/,/, /g')
+  if git add -- "$dst" && git commit -q -m "campaign: export at $(date -u +%H:%M) UTC (${steps:-nothing running})" -- "$dst"; then
+    echo "committed $(git log --oneline -1)"
+  else
+    echo "not committed this round (nothing new, or git busy)"
+  fi
+done
