@@ -367,6 +367,24 @@ fn same_seed_gives_a_bitwise_identical_eval_table() {
     };
     let ec = results(c.join("runs/small/default/seed-4/eval.csv"));
     assert_ne!(results(run_dir(&a).join("eval.csv")), ec);
+    // The campaign's check that a run restarted after a lost machine repeats the lost one
+    // (experiments/campaign_repeat_check.sh): the same seed repeats, another seed does not.
+    let repeat = |x: PathBuf, y: PathBuf| {
+        Command::new("bash")
+            .arg(root().join("experiments/campaign_repeat_check.sh"))
+            .arg(x)
+            .arg(y)
+            .output()
+            .unwrap()
+    };
+    let o = repeat(run_dir(&a), run_dir(&b));
+    let (so, se) = text(&o);
+    assert!(o.status.success() && so.ends_with("REPEATS\n"), "{so}{se}");
+    assert!(so.contains("metrics.csv: ") && so.contains("eval.csv: ") && so.contains(" equal ("), "{so}");
+    let o = repeat(run_dir(&a), c.join("runs/small/default/seed-4"));
+    let (so, se) = text(&o);
+    assert!(!o.status.success() && so.ends_with("DIFFERS\n"), "{so}{se}");
+    assert!(so.contains("first difference at row 2 ("), "{so}");
 }
 
 #[test]
