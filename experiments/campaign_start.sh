@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# A session's start for the campaign, from the checkout's root: rebuilds the frozen binary if the
+# machine is new (a worktree of campaign-v1 = a8ac026 beside the checkout, built into this
+# checkout's target/ so main's build reuses the dependencies, then main's own packages cleaned:
+# README "If the machine is lost"), checks its sha256 against the builds recorded so far, and
+# starts the sweep (`--jobs 2`, nice 19) and the periodic export (campaign_keep.sh) unless they
+# already run. Prints what it did; the sweep's log is ~/goalspace-campaign/sweep-<time>.log.
+#   experiments/campaign_start.sh [--build-only]   # CAMPAIGN_JOBS=1 for one process, KEEP_MIN=40
+set -euo pipefail
+build_only=0
+[ "${1:-}" = --build-only ] && build_only=1
+cd "$(dirname "$0")/.."
+repo=$(pwd)
+home=$HOME/goalspace-campaign
+bin=$home/bin/goalspace-campaign-v1
+commit=a8ac026da4b5e56efd1d6e8eca771438a1635b81
+# sha256 of the builds so far: Intel (machine 1), AMD EPYC (machines 2-5).
+known="464dc59fa0ecefd393719328d31cc17e1537289a8edc4916a6eb25e35b2655b3 40fe2c795180c1a563d04a7f1477ed57f39c6e4c8b94f0ffaa5d137c17044e9a"
+mkdir -p "$home/bin/campaign-v1"
+if [ ! -x "$bin" ]; then
+  echo "no frozen binary at $bin: a new machine, building campaign-v1 ($commit)"
+  git rev-parse -q --verify refs/tags/campaign-v1 > /dev/null || git tag campaign-v1 "$commit"
+  wt=${CAMPAIGN_WORKTREE:-$(dirname "$repo")/cv1}
+  if [ ! -e "$wt/Cargo.toml" ]; then
+    git worktree prune
+    git worktree add --detach "$wt" campaign-v1
+  fi
+  [ "$(git -C "$wt" rev-parse HEAD)" = "$commit" ] || { echo "$wt is not at $commit" >&2; exit 1; }
+  [ -z "$(git -C "$wt" status --porcelain)" ] || { echo "$wt has changes: the frozen binary needs a clean tree" >&2; exit 1; }
+  # The two checkouts' workspace packages share names: after one has built in the shared target,
+  # the other's build fails (its build script's GOALSPACE_COMMIT goes missing) until both are
+  # cleaned, so clean them before and after; the dependencies stay.
+  clean_ours() {
+    cargo clean --release -p goalspace -p goalspace-core -p goalspace-autodiff -p goalspace-envs \
+      -p goalspace-hiro -p goalspace-representations -p goalspace-analysis 2>&1 | tail -n 1
+  }
+  start=$(date +%s)
+  [ -d target/release ] && clean_ours
+  (cd "$wt" && CARGO_TARGET_DIR="$repo/target" cargo build --release)
+  cp "$repo/target/release/goalspace" "$bin"
+  echo "built in $(( ($(date +%s) - start) / 60 )) min"
+  clean_ours
+fi
+ln -sf ../goalspace-campaign-v1 "$home/bin/campaign-v1/goalspace"
+sum=$(sha256sum "$bin" | cut -d' ' -f1)
+case " $known " in
+  *" $sum "*) echo "frozen binary $bin: sha256 $sum (a known build of $commit)" ;;
+  *) echo "WARNING: frozen binary sha256 $sum is none of the recorded builds; record it in the campaign README's table" ;;
+esac
+[ $build_only = 0 ] || exit 0
+if pgrep -f "campaign-v1/goalspace sweep experiments/campaign.toml" > /dev/null; then
+  echo "the sweep already runs: $(pgrep -af 'campaign-v1/goalspace sweep' | head -n 1)"
+else
+  log=$home/sweep-$(date +%Y%m%d-%H%M).log
+  nohup nice -n 19 "$home/bin/campaign-v1/goalspace" sweep experiments/campaign.toml \
+    --jobs "${CAMPAIGN_JOBS:-2}" > "$log" 2>&1 &
+  echo "started the sweep (pid $!, --jobs ${CAMPAIGN_JOBS:-2}), log $log"
+fi
+if pgrep -f "experiments/campaign_keep.sh" > /dev/null; then
+  echo "the periodic export already runs"
+else
+  nohup experiments/campaign_keep.sh "${KEEP_MIN:-40}" >> "$home/keep.log" 2>&1 &
+  echo "started the periodic export every ${KEEP_MIN:-40} min (pid $!), log $home/keep.log"
+fi
