@@ -1363,7 +1363,7 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs
         line += &format!("; {} of one core left", hours(left));
         if estimated > 0.0 {
             line += &format!(
-                " ({} of it at estimated rates (~): a run's own before its resume, or its sweep's runs' of the same env and representation, or env)",
+                " ({} of it at estimated rates (~): a run's own before its resume, or its sweep's runs' of the same env and representation, or env, or body: ant_push from ant_maze)",
                 hours(estimated)
             );
         }

@@ -450,6 +450,20 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
             }
         })
         .collect();
+    estimate_rates(&mut out);
+    out
+}
+
+/// The body an env's agent has: its name before the first `_` (`ant_push` → `ant`). Envs of one
+/// body cost about the same per step (the physics and the networks' shapes), whatever the maze.
+fn body(env: &str) -> &str {
+    env.split('_').next().unwrap_or(env)
+}
+
+/// An estimated rate for each run without a measured one: its own earlier segments' if it has
+/// them, else the median over its sweep's runs of the same env and representation, the same env,
+/// the same body and representation, the same body (Ant Push's first run takes Ant Maze's rate).
+fn estimate_rates(out: &mut [Progress]) {
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         (!v.is_empty()).then(|| goalspace_analysis::aggregate::quantile_sorted(&v, 0.5))
@@ -467,15 +481,17 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
             if p.rate.is_some() {
                 return None;
             }
+            let (env, rep) = (&p.group.0, &p.group.1);
             p.estimated_rate
                 .or_else(|| rates(&|q| q.group == p.group))
-                .or_else(|| rates(&|q| q.group.0 == p.group.0))
+                .or_else(|| rates(&|q| &q.group.0 == env))
+                .or_else(|| rates(&|q| body(&q.group.0) == body(env) && &q.group.1 == rep))
+                .or_else(|| rates(&|q| body(&q.group.0) == body(env)))
         })
         .collect();
     for (p, e) in out.iter_mut().zip(estimates) {
         p.estimated_rate = e;
     }
-    out
 }
 
 #[cfg(test)]
@@ -523,6 +539,37 @@ mod tests {
         );
         assert_eq!(steps_weighted_rate(&s[2..]), None);
         assert_eq!(steps_weighted_rate(&[]), None);
+    }
+
+    fn of(env: &str, rep: &str, rate: Option<f64>) -> Progress {
+        Progress { group: (env.into(), rep.into()), ..run("not started", 0, 100, rate) }
+    }
+
+    /// A run without a rate takes its peers': the same env and representation first, then the
+    /// same env, then the same body (and representation); another body never.
+    #[test]
+    fn a_run_without_a_rate_is_estimated_from_its_nearest_peers() {
+        let mut out = vec![
+            of("ant_maze", "norl", Some(100.0)),
+            of("ant_maze", "norl", Some(120.0)),
+            of("ant_maze", "xy", Some(150.0)),
+            of("point_maze", "xy", Some(400.0)),
+            of("ant_maze", "norl", None),   // its group: 110
+            of("ant_maze", "vae", None),    // its env: the median of 100, 120, 150
+            of("ant_push", "xy", None),     // its body and representation: 150
+            of("ant_fall", "e2c", None),    // its body: 120
+            of("point_push", "norl", None), // its body (point), any representation: 400
+            of("swimmer_maze", "xy", None), // no peer of its body
+        ];
+        estimate_rates(&mut out);
+        let got: Vec<Option<f64>> = out.iter().map(|p| p.estimated_rate).collect();
+        assert_eq!(got[..4], [None; 4], "a measured rate is not estimated");
+        assert_eq!(got[4..], [Some(110.0), Some(120.0), Some(150.0), Some(120.0), Some(400.0), None]);
+        // Its own earlier rate comes before any peer's.
+        let mut out = vec![of("ant_maze", "norl", Some(100.0)), of("ant_push", "norl", None)];
+        out[1].estimated_rate = Some(90.0);
+        estimate_rates(&mut out);
+        assert_eq!(out[1].estimated_rate, Some(90.0));
     }
 
     /// Two slots: the running runs keep theirs, the queue takes the first free in order; a run
