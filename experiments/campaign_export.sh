@@ -4,7 +4,8 @@
 # representation's fidelity at its checkpoint (repr_score.csv: affine R², geodesic ρ, and f-units
 # per maze unit, which turn f-unit diagnostics into maze units) with its embedding (embedding.png,
 # the paper's Figure 2 panel at that checkpoint) and what its high level asks at that checkpoint
-# (trace.txt, trace.png), then `goalspace analyze --partial`
+# (trace.txt, trace.png), whether a run restarted after a lost machine repeats that machine's kept
+# tables (repeats.txt), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv and
 # pairs_distance.csv (the paired norl − xy in success and in median final distance),
 # learned_by.csv (the step each run first reached 0.5 at each goal; learned_by_smooth3.csv: on the
@@ -92,6 +93,19 @@ trace_run() {
   fi
   rm -f "$out/trace.tmp.txt"
 }
+# A run restarted after a lost machine against that machine's kept tables of the same run
+# (campaign_lost/<machine>/<variant>/seed-<n>): repeats.txt says, per lost machine, whether the
+# rows both have are equal (campaign_repeat_check.sh).
+repeat_check() {
+  local run=$1 out=$2 rel=$3 lost found=0
+  for lost in "${CAMPAIGN_LOST:-$(dirname "$DST")/campaign_lost}"/*/"$rel"; do
+    [ -f "$lost/metrics.csv" ] || continue
+    [ $found = 1 ] || : > "$out/repeats.tmp"
+    found=1
+    { echo "== against ${lost#"$(dirname "$DST")"/}"; "$(dirname "$0")/campaign_repeat_check.sh" "$lost" "$run" || true; } >> "$out/repeats.tmp" 2>&1
+  done
+  if [ $found = 1 ]; then mv "$out/repeats.tmp" "$out/repeats.txt"; fi
+}
 for run in "$SRC"/*/seed-*; do
   [ -f "$run/config.toml" ] || continue
   rel=${run#"$SRC"/}
@@ -112,6 +126,7 @@ for run in "$SRC"/*/seed-*; do
   [ -f "$run/done" ] || rm -f "$DST/$rel/done"
   score_repr "$run" "$DST/$rel"
   trace_run "$run" "$DST/$rel"
+  repeat_check "$run" "$DST/$rel" "$rel"
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"

@@ -21,6 +21,21 @@ def rows(d, f):
         return [{k: v for k, v in r.items() if k not in SKIP} for r in csv.DictReader(fh)]
 
 
+# The matmul kernels each was trained with (gemm's avx2 and avx512 paths give other bits by
+# design, so a run of another kernel is not expected to repeat).
+import json
+
+
+def kernels(d):
+    try:
+        with open(os.path.join(d, "provenance.json")) as fh:
+            return sorted({s.get("kernel", "?") for s in json.load(fh)["segments"]})
+    except (OSError, ValueError, KeyError):
+        return ["unknown"]
+
+
+ka, kb = kernels(lost), kernels(run)
+print(f"kernels: lost {'+'.join(ka)}, restarted {'+'.join(kb)}" + ("" if ka == kb else " (differ: other bits by design)"))
 ok = True
 for f in ("metrics.csv", "eval.csv"):
     a, b = rows(lost, f), rows(run, f)

@@ -381,6 +381,7 @@ fn same_seed_gives_a_bitwise_identical_eval_table() {
     let (so, se) = text(&o);
     assert!(o.status.success() && so.ends_with("REPEATS\n"), "{so}{se}");
     assert!(so.contains("metrics.csv: ") && so.contains("eval.csv: ") && so.contains(" equal ("), "{so}");
+    assert!(so.starts_with("kernels: lost ") && !so.contains("(differ"), "{so}");
     let o = repeat(run_dir(&a), c.join("runs/small/default/seed-4"));
     let (so, se) = text(&o);
     assert!(!o.status.success() && so.ends_with("DIFFERS\n"), "{so}{se}");
