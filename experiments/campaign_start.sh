@@ -40,6 +40,9 @@ if [ ! -x "$bin" ]; then
   cp "$repo/target/release/goalspace" "$bin"
   echo "built in $(( ($(date +%s) - start) / 60 )) min"
   clean_ours
+  echo "main's own binary went with that clean: cargo build --release before exporting (campaign_keep.sh needs it)"
+  echo "a new machine: the unfinished runs' checkpoints are lost; keep their exported tables under"
+  echo "  experiments/evidence/campaign_lost/<machine>-<date>/ with a README (campaign README, 'If the machine is lost')"
 fi
 ln -sf ../goalspace-campaign-v1 "$home/bin/campaign-v1/goalspace"
 sum=$(sha256sum "$bin" | cut -d' ' -f1)
