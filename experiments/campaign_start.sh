@@ -41,8 +41,8 @@ if [ ! -x "$bin" ]; then
   echo "built in $(( ($(date +%s) - start) / 60 )) min"
   clean_ours
   echo "main's own binary went with that clean: cargo build --release before exporting (campaign_keep.sh needs it)"
-  echo "a new machine: the unfinished runs' checkpoints are lost; keep their exported tables under"
-  echo "  experiments/evidence/campaign_lost/<machine>-<date>/ with a README (campaign README, 'If the machine is lost')"
+  echo "a new machine: the unfinished runs' checkpoints are lost; keep their exported tables before the"
+  echo "  next export: experiments/campaign_lost.sh machine<N>-$(date -u +%F), then complete its README"
 fi
 ln -sf ../goalspace-campaign-v1 "$home/bin/campaign-v1/goalspace"
 sum=$(sha256sum "$bin" | cut -d' ' -f1)

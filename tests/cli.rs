@@ -1722,6 +1722,46 @@ fn campaign_export_keeps_a_finished_run_against_a_restart() {
     assert_eq!(read(kept.join("eval.csv")), eval);
     assert_eq!(read(kept.join("provenance.json")), prov);
     assert!(kept.join("done").exists());
+    // After a lost machine (experiments/campaign_lost.sh): a finished run's evidence stays; an
+    // unfinished one moves to campaign_lost/<label>/, named in a README with its steps, and the
+    // restarted run's next export says whether it repeats it (repeats.txt).
+    let lost = |label: &str| {
+        Command::new("bash")
+            .arg(root().join("experiments/campaign_lost.sh"))
+            .arg(label)
+            .env("CAMPAIGN_EVIDENCE", &ev)
+            .output()
+            .unwrap()
+    };
+    let o = lost("machine9");
+    assert!(o.status.success() && text(&o).0.contains("nothing to keep"), "{}{}", text(&o).0, text(&o).1);
+    std::fs::remove_file(kept.join("done")).unwrap();
+    let o = lost("machine9");
+    assert!(o.status.success(), "{}", text(&o).1);
+    let moved = ev.parent().unwrap().join("campaign_lost/machine9/default/seed-3");
+    assert!(!kept.exists() && moved.join("eval.csv").exists(), "{}", text(&o).0);
+    let readme = read(ev.parent().unwrap().join("campaign_lost/machine9/README.md"));
+    // Its steps as exported (the metrics' last step, the last evaluation), in thousands: "1 200".
+    let spaced = |n: u64| {
+        let t = n.to_string();
+        let c: Vec<String> =
+            t.as_bytes().rchunks(3).rev().map(|b| String::from_utf8_lossy(b).into_owned()).collect();
+        c.join(" ")
+    };
+    let steps: u64 =
+        read(moved.join("metrics.csv")).lines().last().unwrap().split(',').next().unwrap().parse().unwrap();
+    let want = format!("| `default/seed-3` | {} | {} | 1 segment, ", spaced(steps), spaced(last_step));
+    assert!(readme.contains(&want), "{want}\n{readme}");
+    let o = lost("machine9");
+    assert!(!o.status.success() && text(&o).1.contains("pick another label"), "{}", text(&o).1);
+    let o = export();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let repeats = read(ev.join("default/seed-3/repeats.txt"));
+    assert!(repeats.starts_with("== against campaign_lost/machine9/default/seed-3\n"), "{repeats}");
+    assert!(
+        repeats.ends_with("REPEATS\n") && repeats.contains("eval.csv: restarted table has no rows"),
+        "{repeats}"
+    );
 }
 
 /// `goalspace metrics RUN`: the run's logs averaged per window of steps, the low level's subgoal
