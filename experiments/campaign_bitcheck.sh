@@ -24,13 +24,7 @@ ok=1
 for f in agent.bin representation.bin env.bin; do
   cmp -s "$work/frozen/$exp/$var/$seed/checkpoint/$f" "$work/new/$exp/$var/$seed/checkpoint/$f" || { echo "$f differs"; ok=0; }
 done
-python3 - "$work/frozen/$exp/$var/$seed" "$work/new/$exp/$var/$seed" <<'PY' || ok=0
-import csv, sys
-def rows(d, f):
-    return [{k: v for k, v in r.items() if k not in ("steps_per_s", "commit")} for r in csv.DictReader(open(f"{d}/{f}"))]
-bad = [f for f in ("metrics.csv", "eval.csv") if rows(sys.argv[1], f) != rows(sys.argv[2], f)]
-print("tables differ:", bad) if bad else None
-sys.exit(1 if bad else 0)
-PY
+# The tables row for row, all but throughput and commit (the two runs end at the same step).
+"$(dirname "$0")/campaign_repeat_check.sh" "$work/frozen/$exp/$var/$seed" "$work/new/$exp/$var/$seed" || ok=0
 echo "$run from step $step, $steps steps: $([ $ok = 1 ] && echo IDENTICAL || echo DIFFERENT) (frozen $(basename "$frozen"), new $new)"
 rm -rf "$work"

@@ -190,7 +190,8 @@ enum Cmd {
     /// (through the affine map f → x,y fitted on the traced states), whether it lies in a wall
     /// or behind one (a wall on the straight line to it), and how close the agent came to it;
     /// where each episode ends, how far random actions move the agent (is a still agent held by
-    /// the world or by its policy). Reads the run's checkpoint only; `--set env.KEY=VALUE` puts the same policy in a changed env.
+    /// the world or by its policy). Reads the run's checkpoint only; `--set env.KEY=VALUE` puts
+    /// the same policy in a changed env.
     Trace {
         run: PathBuf,
         /// The goal, `x,y` (the env's goal dims); default the env's headline goal.

@@ -6,9 +6,9 @@
 //! (exact for `xy`). The record says whether the target lies in a wall or outside the maze, and
 //! how near the agent came to it when the period ended, and where each episode ends, how far
 //! random actions move the agent from there (a still agent held by a wall's corner or lying on
-//! its back moves less than from the start; one that only its policy holds, as much). Issue 14's gate asks these questions of a
-//! method that does not learn: are the high level's goals reachable in c steps, and does the low
-//! level follow them?
+//! its back moves less than from the start; one that only its policy holds, as much). Issue 14's
+//! gate asks these questions of a method that does not learn: are the high level's goals
+//! reachable in c steps, and does the low level follow them?
 
 use crate::rollout::{Actors, Episode, Goal, Rollout};
 use crate::runner::goal_label;
