@@ -63,5 +63,7 @@ if pgrep -f "experiments/campaign_keep.sh" > /dev/null; then
   echo "the periodic export already runs"
 else
   nohup experiments/campaign_keep.sh "${KEEP_MIN:-40}" >> "$home/keep.log" 2>&1 &
-  echo "started the periodic export every ${KEEP_MIN:-40} min (pid $!), log $home/keep.log"
+  echo $! > "$home/keep.pid"
+  echo "started the periodic export every ${KEEP_MIN:-40} min (pid $!), log $home/keep.log;" \
+    "stop it before the session's last export: kill \$(cat $home/keep.pid)"
 fi
