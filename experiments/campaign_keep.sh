@@ -3,12 +3,14 @@
 # background beside a session's work, so that a machine lost mid-session costs at most that much
 # of the evidence (session 20's was lost with its machine before its end-of-session export).
 # Commits only experiments/evidence/campaign (`git commit -- PATH`: other staged work stays
-# staged); a commit that finds git busy is tried again at the next round. Stop it with kill
-# before the session's own last export.
+# staged); a commit that finds git busy is tried again at the next round. Stop it before the
+# session's own last export: kill $(cat ~/goalspace-campaign/keep.pid).
 #   nohup experiments/campaign_keep.sh [INTERVAL_MIN] > ~/goalspace-campaign/keep.log 2>&1 &
 set -uo pipefail
 cd "$(dirname "$0")/.."
 interval=${1:-40}
+# However it was started, its pid is where the stop command looks.
+mkdir -p "$HOME/goalspace-campaign" && echo $$ > "$HOME/goalspace-campaign/keep.pid"
 dst=experiments/evidence/campaign
 while sleep $((interval * 60)); do
   echo "== $(date -u +%FT%TZ) export"

@@ -63,7 +63,6 @@ if pgrep -f "experiments/campaign_keep.sh" > /dev/null; then
   echo "the periodic export already runs"
 else
   nohup experiments/campaign_keep.sh "${KEEP_MIN:-40}" >> "$home/keep.log" 2>&1 &
-  echo $! > "$home/keep.pid"
   echo "started the periodic export every ${KEEP_MIN:-40} min (pid $!), log $home/keep.log;" \
     "stop it before the session's last export: kill \$(cat $home/keep.pid)"
 fi
