@@ -12,7 +12,9 @@ interval=${1:-40}
 # However it was started, its pid is where the stop command looks.
 mkdir -p "$HOME/goalspace-campaign" && echo $$ > "$HOME/goalspace-campaign/keep.pid"
 dst=experiments/evidence/campaign
-while sleep $((interval * 60)); do
+# The sleep runs in the background so that a kill stops it too (a foreground sleep outlives it).
+trap 'kill "$sleeper" 2>/dev/null; exit 0' TERM INT
+while sleep $((interval * 60)) & sleeper=$! && wait "$sleeper"; do
   echo "== $(date -u +%FT%TZ) export"
   if ! experiments/campaign_export.sh > /tmp/campaign_keep_export.log 2>&1; then
     echo "export failed, nothing committed: $(tail -n 1 /tmp/campaign_keep_export.log)"
