@@ -8,7 +8,10 @@
 #   experiments/evidence/campaign_point_maze_wrapped/wall_push_out_traces.sh [OUT RUN...]   # GOALSPACE=BIN
 set -euo pipefail
 G=${GOALSPACE:-target/release/goalspace}
-if [ $# -ge 2 ]; then
+if [ $# -eq 1 ]; then
+  echo "usage: $0 [OUT RUN...]: OUT $1 names no run to trace" >&2
+  exit 2
+elif [ $# -ge 2 ]; then
   out=$1
   shift
   runs=("$@")
