@@ -7,7 +7,8 @@
 # (trace.txt, trace.png), whether a run restarted after a lost machine repeats that machine's kept
 # tables (repeats.txt), then `goalspace analyze --partial`
 # over them (summary.{csv,parquet}, milestones.csv and its markdown table.md, pairs.csv and
-# pairs_distance.csv (the paired norl − xy in success and in median final distance),
+# pairs_distance.csv (the paired norl − xy in success and in median final distance), pairs_window.csv
+# (in each seed's mean success over the last 500k steps, CAMPAIGN_WINDOW),
 # learned_by.csv (the step each run first reached 0.5 at each goal; learned_by_smooth3.csv: on the
 # mean of its last 3 evaluations),
 # figure3.png, distance.csv and figure3_distance.png (the median final distance to the headline
@@ -130,7 +131,11 @@ for run in "$SRC"/*/seed-*; do
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"
-"$G" analyze "$DST" --partial --pair xy,norl --at "${CAMPAIGN_AT:-1M,2M,3M}" --out "$DST" | tee "$DST/analyze.txt"
+# --window: each seed's mean success over its evaluations in the last 500k steps (5 at Ant Maze's
+# 100k interval) beside the single evaluation at each milestone, and its paired differences
+# (pairs_window.csv): norl seed 1 scored 0.96 at 2.9M and 0.58 at 3M.
+"$G" analyze "$DST" --partial --pair xy,norl --at "${CAMPAIGN_AT:-1M,2M,3M}" --window "${CAMPAIGN_WINDOW:-500k}" \
+  --out "$DST" | tee "$DST/analyze.txt"
 # The same steps-until tables on the mean success of the last 3 evaluations (learned_by_smooth3.csv):
 # one evaluation's success swings (norl seed 1 scored 0.68 at 1.7M, 0.00 at 1.8M), three in a row
 # less so.
@@ -187,6 +192,27 @@ for (env, rep, var), rs in groups.items():
     method = rep if var == "default" else f"{rep} ({var})"
     print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + " |")
 print()
+window = next((int(r["window"]) for r in rows if r.get("window")), None)
+if window:
+    print(f"Each seed's mean success over its evaluations in the last {name(window)} up to the step, "
+          "median [p30, p70] over the seeds that reached it:")
+    print()
+    print("| task | method | goal | " + " | ".join(f"mean in ({name(s - window) if s > window else '0'}, {name(s)}]" for s in steps) + " |")
+    print("|---|---|---|" + "---|" * len(steps))
+    for (env, rep, var), rs in groups.items():
+        cells = []
+        for s in steps:
+            r = next((r for r in rs if int(r["step"]) == s), None)
+            planned = rs[0].get("planned_steps", "")
+            if (r is None or r.get("window_median", "") == "") and planned and int(planned) < s:
+                cells.append(f"— (runs end at {name_k(int(planned))})")
+            elif r is None or r.get("window_median", "") == "":
+                cells.append(f"not reached (0/{rs[0]['seeds']})")
+            else:
+                cells.append(f"{float(r['window_median']):.2f} [{float(r['window_p30']):.2f}, {float(r['window_p70']):.2f}] ({r['window_seeds']}/{r['seeds']})")
+        method = rep if var == "default" else f"{rep} ({var})"
+        print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + " |")
+    print()
 print("Cells: median [p30, p70] over the seeds that reached the step (reached/seeds). "
       "The paper reports Figure 3 as curves only (Ours near the x,y oracle on the ant tasks, "
       "10 seeds, 10M steps); HIRO's numbers are its own goal space's best policy within 10M steps.")

@@ -31,6 +31,9 @@ pub struct Report {
     pub headline: BTreeMap<String, String>,
     /// `--pair a,b`: the paired differences b − a per seed.
     pub pairs: Option<Paired>,
+    /// The same on each seed's mean success over the window before each step (`--window`;
+    /// pairs_window.csv).
+    pub pairs_window: Option<Paired>,
     /// The same in the median final distance to the headline goal (pairs_distance.csv).
     pub pairs_distance: Option<Paired>,
     /// Per (env, representation, variant), the commits that trained its runs.
@@ -194,10 +197,13 @@ pub struct Options<'a> {
     pub threshold: f64,
     /// Judge `threshold` on the mean success of the last `smooth` evaluations (1: each alone).
     pub smooth: usize,
+    /// The window of the milestone table's mean column and of pairs_window.csv: each seed's mean
+    /// success over its evaluations in (step − window, step]. `None`: neither.
+    pub window: Option<u64>,
 }
 
 pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Options) -> anyhow::Result<Report> {
-    let Options { reps, seed, figure, partial, pair, at, threshold, smooth } = o;
+    let Options { reps, seed, figure, partial, pair, at, threshold, smooth, window } = o;
     let mut dirs = Vec::new();
     find_runs(dir, &mut dirs).with_context(|| format!("reading {}", dir.display()))?;
     let mut skipped = Vec::new();
@@ -301,6 +307,12 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         Some((a, b)) => Some(paired(&series, &kernels, (a, b), reps, seed, out, Measure::Success)?),
         None => None,
     };
+    let pairs_window = match (pair, window) {
+        (Some((a, b)), Some(w)) => {
+            Some(paired(&windowed(&series, w), &kernels, (a, b), reps, seed, out, Measure::Window(w))?)
+        }
+        _ => None,
+    };
     let pairs_distance = match pair {
         Some((a, b)) => {
             let d = distance_series(&distances, &headline);
@@ -314,7 +326,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     goalspace_analysis::write_frame(&stem, &mut summary)?;
     let rows = aggregate::rows(&summary)?;
     let groups = Groups { seeds: &group_seeds, commits: &commits, planned: &planned };
-    let milestones = milestones(&rows, &series, &headline, &groups, at, out)?;
+    let milestones = milestones(&rows, &series, &headline, &groups, (at, window), out)?;
     let dist_rows = distance_rows(&distances, &headline);
     let dist_csv = out.join("distance.csv");
     let mut text = String::from("env,representation,variant,eval_goal,step,seeds,median,p30,p70\n");
@@ -359,6 +371,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
         headline,
         commits,
         pairs,
+        pairs_window,
         pairs_distance,
         summary: stem.with_extension("parquet"),
         figure: fig,
@@ -456,6 +469,8 @@ pub fn published_hiro(env: &str) -> Option<(f64, f64)> {
 /// The campaign's table: per env and method, success at the headline goal at chosen steps.
 pub struct Milestones {
     pub steps: Vec<u64>,
+    /// The window of the mean column (`MilestoneRow::window`).
+    pub window: Option<u64>,
     pub rows: Vec<MilestoneRow>,
     pub csv: PathBuf,
 }
@@ -473,6 +488,9 @@ pub struct MilestoneRow {
     /// HIRO's measure at each step: each seed's best evaluation up to it, over the seeds that
     /// reached it.
     pub best: Vec<Option<Best>>,
+    /// At each step, each seed's mean success over its evaluations in (step − window, step], over
+    /// the seeds that reached it (empty without a window).
+    pub window: Vec<Option<Best>>,
     /// The most steps the group's runs are meant to train: a milestone past it is never reached.
     pub planned: Option<u64>,
 }
@@ -603,6 +621,57 @@ fn best_up_to(series: &[HeadlinePoint], (env, rep, var): (&str, &str, &str), ste
     Some(Best { n: v.len(), median: q(0.5), p30: q(0.3), p70: q(0.7) })
 }
 
+/// Per seed that reached `step`, the mean success of its evaluations in (step − w, step]; then
+/// median [p30, p70] over those seeds. One evaluation's success swings (xy seed 2 at (0,16): 0.80,
+/// 0.10, 0.90 at 2.7–2.9M); the mean over a window says where a run stands with less of that.
+fn window_mean(
+    series: &[HeadlinePoint],
+    (env, rep, var): (&str, &str, &str),
+    step: u64,
+    w: u64,
+) -> Option<Best> {
+    let mut per_seed: BTreeMap<i64, (u64, f64, usize)> = BTreeMap::new();
+    for p in series.iter().filter(|p| p.env == env && p.representation == rep && p.variant == var) {
+        let e = per_seed.entry(p.seed).or_insert((0, 0.0, 0));
+        e.0 = e.0.max(p.step);
+        if p.step <= step && p.step + w > step && !p.success.is_nan() {
+            e.1 += p.success;
+            e.2 += 1;
+        }
+    }
+    let mut v: Vec<f64> = per_seed
+        .values()
+        .filter(|(last, _, n)| *last >= step && *n > 0)
+        .map(|(_, s, n)| s / *n as f64)
+        .collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let q = |x| aggregate::quantile_sorted(&v, x);
+    Some(Best { n: v.len(), median: q(0.5), p30: q(0.3), p70: q(0.7) })
+}
+
+/// The series with each point's success replaced by its run's mean over the evaluations in
+/// (step − w, step]: what `paired` compares for `Measure::Window`.
+fn windowed(series: &[HeadlinePoint], w: u64) -> Vec<HeadlinePoint> {
+    let run = |p: &HeadlinePoint, q: &HeadlinePoint| {
+        (&p.env, &p.representation, &p.variant, p.seed) == (&q.env, &q.representation, &q.variant, q.seed)
+    };
+    series
+        .iter()
+        .map(|p| {
+            let v: Vec<f64> = series
+                .iter()
+                .filter(|q| run(p, q) && q.step <= p.step && q.step + w > p.step && !q.success.is_nan())
+                .map(|q| q.success)
+                .collect();
+            let success = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+            HeadlinePoint { success, ..p.clone() }
+        })
+        .collect()
+}
+
 /// The paper reports 10M steps and this campaign stages 1M–3M first.
 const DEFAULT_MILESTONES: [u64; 5] = [1_000_000, 2_000_000, 3_000_000, 5_000_000, 10_000_000];
 
@@ -619,7 +688,7 @@ fn milestones(
     series: &[HeadlinePoint],
     headline: &BTreeMap<String, String>,
     groups: &Groups,
-    at: Option<Vec<u64>>,
+    (at, window): (Option<Vec<u64>>, Option<u64>),
     out: &Path,
 ) -> anyhow::Result<Milestones> {
     let &Groups { seeds: group_seeds, commits, planned } = groups;
@@ -627,7 +696,7 @@ fn milestones(
     let steps = at.unwrap_or_else(|| DEFAULT_MILESTONES.iter().copied().filter(|s| *s <= reached).collect());
     let mut table = Vec::new();
     let mut csv = String::from(
-        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits,best_seeds,best_median,best_p30,best_p70,planned_steps\n",
+        "env,representation,variant,goal,step,seeds,seeds_reached,median,p30,p70,iqm,iqm_low,iqm_high,hiro_published_best_10m,hiro_sd,commits,best_seeds,best_median,best_p30,best_p70,planned_steps,window,window_seeds,window_median,window_p30,window_p70\n",
     );
     for ((env, rep, var), seeds) in group_seeds {
         let goal = shown_goal(headline, env);
@@ -646,6 +715,10 @@ fn milestones(
             })
             .collect();
         let best: Vec<Option<Best>> = steps.iter().map(|s| best_up_to(series, (env, rep, var), *s)).collect();
+        let in_window: Vec<Option<Best>> = match window {
+            Some(w) => steps.iter().map(|s| window_mean(series, (env, rep, var), *s, w)).collect(),
+            None => Vec::new(),
+        };
         // The commits that trained the group's runs (provenance), space-separated.
         let key = (env.clone(), rep.clone(), var.clone());
         let trained_by =
@@ -656,7 +729,7 @@ fn milestones(
         };
         let planned = planned.get(&key).copied();
         let planned_cell = planned.map(|p| p.to_string()).unwrap_or_default();
-        for ((s, c), b) in steps.iter().zip(&cells).zip(&best) {
+        for (i, ((s, c), b)) in steps.iter().zip(&cells).zip(&best).enumerate() {
             let vals = match c {
                 Some(r) => {
                     format!("{},{},{},{},{},{},{}", r.n, r.median, r.p30, r.p70, r.iqm, r.iqm_low, r.iqm_high)
@@ -667,8 +740,13 @@ fn milestones(
                 Some(b) => format!("{},{},{},{}", b.n, b.median, b.p30, b.p70),
                 None => "0,,,".to_string(),
             };
+            let mean = match (window, in_window.get(i).and_then(Option::as_ref)) {
+                (Some(w), Some(b)) => format!("{w},{},{},{},{}", b.n, b.median, b.p30, b.p70),
+                (Some(w), None) => format!("{w},0,,,"),
+                (None, _) => ",,,,".to_string(),
+            };
             csv += &format!(
-                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by},{best},{planned_cell}\n",
+                "{env},{rep},{var},\"{goal}\",{s},{},{vals},{hiro},{sd},{trained_by},{best},{planned_cell},{mean}\n",
                 seeds.len()
             );
         }
@@ -680,13 +758,14 @@ fn milestones(
             seeds: seeds.len(),
             cells,
             best,
+            window: in_window,
             planned,
         });
     }
     std::fs::create_dir_all(out)?;
     let path = out.join("milestones.csv");
     std::fs::write(&path, csv)?;
-    Ok(Milestones { steps, rows: table, csv: path })
+    Ok(Milestones { steps, window, rows: table, csv: path })
 }
 
 /// The milestone table: median [p30, p70] over the seeds that reached each step, and how many of
@@ -742,6 +821,19 @@ pub fn print_milestones(m: &Milestones) {
             "{}",
             line(r, r.best.iter().map(|b| b.as_ref().map(|b| (b.median, b.p30, b.p70, b.n))).collect())
         );
+    }
+    if let Some(w) = m.window {
+        println!(
+            "mean success over each seed's evaluations in the last {} up to the step: median [p30, p70] over the seeds that reached it",
+            fmt_steps(w)
+        );
+        println!("{}", head.trim_end_matches("   HIRO published (best in 10M)"));
+        for r in &m.rows {
+            println!(
+                "{}",
+                line(r, r.window.iter().map(|b| b.as_ref().map(|b| (b.median, b.p30, b.p70, b.n))).collect())
+            );
+        }
     }
     println!("wrote {}", m.csv.display());
 }
@@ -799,6 +891,8 @@ fn env_variant(env: &str, variant: &str) -> String {
 pub enum Measure {
     Success,
     Distance,
+    /// Each seed's mean success over its evaluations in (step − window, step].
+    Window(u64),
 }
 
 impl Measure {
@@ -806,18 +900,21 @@ impl Measure {
         match self {
             Measure::Success => "success",
             Measure::Distance => "distance",
+            Measure::Window(_) => "window_success",
         }
     }
     fn file(self) -> &'static str {
         match self {
             Measure::Success => "pairs.csv",
             Measure::Distance => "pairs_distance.csv",
+            Measure::Window(_) => "pairs_window.csv",
         }
     }
-    fn what(self) -> &'static str {
+    fn what(self) -> String {
         match self {
-            Measure::Success => "success",
-            Measure::Distance => "median final distance (negative: b ends nearer the goal)",
+            Measure::Success => "success".into(),
+            Measure::Distance => "median final distance (negative: b ends nearer the goal)".into(),
+            Measure::Window(w) => format!("mean success over the evaluations in the last {}", fmt_steps(w)),
         }
     }
 }
@@ -1778,7 +1875,7 @@ mod tests {
         ];
         let planned = BTreeMap::from([(key("norl"), 1_500_000)]);
         let groups = Groups { seeds: &seeds, commits: &commits, planned: &planned };
-        let m = milestones(&rows, &series, &headline, &groups, None, &d).unwrap();
+        let m = milestones(&rows, &series, &headline, &groups, (None, None), &d).unwrap();
         assert_eq!(m.steps, vec![1_000_000, 2_000_000]);
         let norl = &m.rows[0];
         assert_eq!((norl.representation.as_str(), norl.seeds), ("norl", 1));
@@ -1807,11 +1904,24 @@ mod tests {
             "{csv}"
         );
         assert!(
-            csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,,0,,,,1500000\n"),
+            csv.contains("ant_maze,norl,default,\"(0,16)\",2000000,1,0,,,,,,,0.99,0.01,,0,,,,1500000,,,,,\n"),
             "{csv}"
         );
         assert_eq!((norl.planned, xy.planned), (Some(1_500_000), None));
-        let m = milestones(&rows, &series, &headline, &groups, Some(vec![3_000_000]), &d).unwrap();
+        // The mean over (step − 600k, step]: at 2M, xy seed 0 (0.9 + 0.1) / 2 and seed 2 0.6 (seed
+        // 1 stopped at 1.5M) → median 0.55; at 1M each seed's one evaluation.
+        let m = milestones(&rows, &series, &headline, &groups, (None, Some(600_000)), &d).unwrap();
+        let (norl, xy) = (&m.rows[0], &m.rows[1]);
+        assert!(close(b(&xy.window[1]), (2, 0.55, 0.53, 0.57)), "{:?}", xy.window);
+        assert!(close(b(&xy.window[0]), (3, 0.2, 0.12, 0.28)), "{:?}", xy.window);
+        assert!(
+            close(b(&norl.window[0]), (1, 0.5, 0.5, 0.5)) && norl.window[1].is_none(),
+            "{:?}",
+            norl.window
+        );
+        let csv = std::fs::read_to_string(&m.csv).unwrap();
+        assert!(csv.contains(",600000,2,0.55,"), "{csv}");
+        let m = milestones(&rows, &series, &headline, &groups, (Some(vec![3_000_000]), None), &d).unwrap();
         assert_eq!(m.steps, vec![3_000_000]);
         assert!(m.rows.iter().all(|r| r.cells[0].is_none()));
         std::fs::remove_dir_all(&d).ok();

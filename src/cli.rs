@@ -158,6 +158,11 @@ enum Cmd {
         /// learned. 1: each evaluation alone.
         #[arg(long, default_value_t = 1, value_name = "K")]
         smooth: usize,
+        /// A span of steps, e.g. `500k`: beside the milestone table, each seed's mean success
+        /// over its evaluations in (step − W, step] (one evaluation's success swings), and with
+        /// `--pair` the paired differences of those means (pairs_window.csv).
+        #[arg(long, value_name = "W")]
+        window: Option<String>,
     },
     /// Write synthetic finished runs for benchmarking `analyze` (hidden).
     #[command(hide = true)]
@@ -618,7 +623,19 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
             }
         }
-        Cmd::Analyze { dir, out, bootstrap, seed, no_figure, partial, pair, at, threshold, smooth } => {
+        Cmd::Analyze {
+            dir,
+            out,
+            bootstrap,
+            seed,
+            no_figure,
+            partial,
+            pair,
+            at,
+            threshold,
+            smooth,
+            window,
+        } => {
             if !(0.0..=1.0).contains(&threshold) {
                 return Err(Failure::Usage(anyhow::anyhow!(
                     "--threshold {threshold}: a success rate, between 0 and 1"
@@ -644,6 +661,14 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Some(Ok(v)) => Some(v),
                 Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--at: {e}"))),
             };
+            let window = match window.as_deref().map(analyze::parse_steps) {
+                None => None,
+                Some(Ok(v)) if v.len() == 1 => Some(v[0]),
+                Some(Ok(_)) => {
+                    return Err(Failure::Usage(anyhow::anyhow!("--window takes one step count, e.g. 500k")));
+                }
+                Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--window: {e}"))),
+            };
             let opts = analyze::Options {
                 reps: bootstrap,
                 seed,
@@ -653,6 +678,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 at,
                 threshold,
                 smooth,
+                window,
             };
             let rep = analyze::analyze(reg, &dir, &out, opts)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
@@ -666,6 +692,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             analyze::print_milestones(&rep.milestones);
             analyze::print_commits(&rep.commits);
             if let Some(p) = &rep.pairs {
+                analyze::print_pairs(p);
+            }
+            if let Some(p) = &rep.pairs_window {
                 analyze::print_pairs(p);
             }
             if let Some(p) = &rep.pairs_distance {

@@ -2288,6 +2288,69 @@ fn analyze_tells_how_soon_each_goal_was_learned_per_seed() {
     assert!(so.contains("  point_maze (0,8)*: seed 0 >+0, seed 1 >+100, seed 2 −200"), "{so}");
     let csv = std::fs::read_to_string(d.join("s2/learned_by.csv")).unwrap();
     assert!(csv.contains("point_maze,norl,\"default\",\"(0,8)\",true,0,0.5,2,,300,\n"), "{csv}");
+    // --window 200: each seed's mean success at (0,8) over its evaluations in (step − 200, step].
+    // At 300 (the evaluations at 200 and 300): xy 0.75, 0.9, 0.55; norl 0.4, seed 1 stopped at
+    // 200, 0.3. At 200 (100 and 200): xy 0.4, 0.7, 0.2; norl 0, 0.1, 0.6.
+    let o = bin()
+        .arg("analyze")
+        .arg(d.join("runs"))
+        .args(["--at", "200,300", "--window", "200", "--pair", "xy,norl", "--no-figure", "--out"])
+        .arg(d.join("w"))
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    let block = so
+        .split("mean success over each seed's evaluations in the last 200 up to the step")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{so}"));
+    let row = |rep: &str| {
+        block
+            .lines()
+            .find(|l| l.contains(&format!(" {rep} ")))
+            .unwrap_or_else(|| panic!("{rep}: {so}"))
+            .to_string()
+    };
+    // Medians and linear p30/p70: xy at 200 [0.2, 0.4, 0.7], at 300 [0.55, 0.75, 0.9]; norl at
+    // 300 over its two seeds that got there.
+    assert!(
+        row("xy").contains("0.40 [0.32, 0.52] 3/3") && row("xy").contains("0.75 [0.67, 0.81] 3/3"),
+        "{so}"
+    );
+    assert!(
+        row("norl").contains("0.10 [0.06, 0.30] 3/3") && row("norl").contains("0.35 [0.33, 0.37] 2/3"),
+        "{so}"
+    );
+    let pairs = so
+        .split("paired difference norl − xy in mean success over the evaluations in the last 200")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{so}"));
+    let at = |step: &str| {
+        pairs
+            .lines()
+            .find(|l| l.contains(&format!("point_maze step {step}:")))
+            .unwrap_or_else(|| panic!("{so}"))
+    };
+    assert!(at("200").contains("seed 0 -0.40, seed 1 -0.60, seed 2 +0.40 | n 3, mean -0.200"), "{so}");
+    assert!(at("300").contains("seed 0 -0.35, seed 2 -0.25 | n 2, mean -0.300"), "{so}");
+    let csv = std::fs::read_to_string(d.join("w/pairs_window.csv")).unwrap();
+    assert!(
+        csv.starts_with("env,variant,step,seed,window_success_xy,window_success_norl,difference,"),
+        "{csv}"
+    );
+    assert!(csv.contains("point_maze,\"default\",300,0,0.75,0.4,"), "{csv}");
+    let csv = std::fs::read_to_string(d.join("w/milestones.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .ends_with(",planned_steps,window,window_seeds,window_median,window_p30,window_p70")
+    );
+    let l = csv.lines().find(|l| l.starts_with("point_maze,xy,") && l.contains("\"(0,8)\",300,")).unwrap();
+    assert!(l.contains(",200,3,0.75,"), "{l}");
+    let o = bin().arg("analyze").arg(d.join("runs")).args(["--window", "0"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).1.contains("--window: `0`: a step count is positive"), "{}", text(&o).1);
     let o = bin().arg("analyze").arg(d.join("runs")).args(["--smooth", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).1.contains("--smooth 0: a number of evaluations"), "{}", text(&o).1);
