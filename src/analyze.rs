@@ -621,6 +621,14 @@ fn best_up_to(series: &[HeadlinePoint], (env, rep, var): (&str, &str, &str), ste
     Some(Best { n: v.len(), median: q(0.5), p30: q(0.3), p70: q(0.7) })
 }
 
+/// The mean success of one run's evaluations in (step − w, step], `None` where it has none there.
+fn mean_in_window<'a>(run: impl Iterator<Item = &'a HeadlinePoint>, step: u64, w: u64) -> Option<f64> {
+    let (sum, n) = run
+        .filter(|q| q.step <= step && q.step + w > step && !q.success.is_nan())
+        .fold((0.0, 0usize), |(s, n), q| (s + q.success, n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
 /// Per seed that reached `step`, the mean success of its evaluations in (step − w, step]; then
 /// median [p30, p70] over those seeds. One evaluation's success swings (xy seed 2 at (0,16): 0.80,
 /// 0.10, 0.90 at 2.7–2.9M); the mean over a window says where a run stands with less of that.
@@ -630,19 +638,14 @@ fn window_mean(
     step: u64,
     w: u64,
 ) -> Option<Best> {
-    let mut per_seed: BTreeMap<i64, (u64, f64, usize)> = BTreeMap::new();
+    let mut per_seed: BTreeMap<i64, Vec<&HeadlinePoint>> = BTreeMap::new();
     for p in series.iter().filter(|p| p.env == env && p.representation == rep && p.variant == var) {
-        let e = per_seed.entry(p.seed).or_insert((0, 0.0, 0));
-        e.0 = e.0.max(p.step);
-        if p.step <= step && p.step + w > step && !p.success.is_nan() {
-            e.1 += p.success;
-            e.2 += 1;
-        }
+        per_seed.entry(p.seed).or_default().push(p);
     }
     let mut v: Vec<f64> = per_seed
         .values()
-        .filter(|(last, _, n)| *last >= step && *n > 0)
-        .map(|(_, s, n)| s / *n as f64)
+        .filter(|run| run.iter().any(|p| p.step >= step))
+        .filter_map(|run| mean_in_window(run.iter().copied(), step, w))
         .collect();
     if v.is_empty() {
         return None;
@@ -655,18 +658,14 @@ fn window_mean(
 /// The series with each point's success replaced by its run's mean over the evaluations in
 /// (step − w, step]: what `paired` compares for `Measure::Window`.
 fn windowed(series: &[HeadlinePoint], w: u64) -> Vec<HeadlinePoint> {
-    let run = |p: &HeadlinePoint, q: &HeadlinePoint| {
+    let same_run = |p: &HeadlinePoint, q: &HeadlinePoint| {
         (&p.env, &p.representation, &p.variant, p.seed) == (&q.env, &q.representation, &q.variant, q.seed)
     };
     series
         .iter()
         .map(|p| {
-            let v: Vec<f64> = series
-                .iter()
-                .filter(|q| run(p, q) && q.step <= p.step && q.step + w > p.step && !q.success.is_nan())
-                .map(|q| q.success)
-                .collect();
-            let success = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+            let success =
+                mean_in_window(series.iter().filter(|q| same_run(p, q)), p.step, w).unwrap_or(f64::NAN);
             HeadlinePoint { success, ..p.clone() }
         })
         .collect()
