@@ -158,61 +158,43 @@ print("|---|---|---|" + "---|" * len(steps) + "---|---|")
 groups = {}
 for r in rows:
     groups.setdefault((r["env"], r["representation"], r["variant"]), []).append(r)
-for (env, rep, var), rs in groups.items():
-    cells = []
+def cells(rs, pre, n):
+    """One method's cells at each step from milestones.csv's `{pre}median`, `{pre}p30`, `{pre}p70`
+    and seed count `n`: "runs end at" past the planned steps, "not reached" before them."""
+    out = []
+    planned = rs[0].get("planned_steps", "")
     for s in steps:
         r = next((r for r in rs if int(r["step"]) == s), None)
-        planned = rs[0].get("planned_steps", "")
-        if (r is None or r["median"] == "") and planned and int(planned) < s:
-            cells.append(f"— (runs end at {name_k(int(planned))})")
-        elif r is None or r["median"] == "":
-            cells.append(f"not reached (0/{rs[0]['seeds']})")
+        if (r is None or r.get(pre + "median", "") == "") and planned and int(planned) < s:
+            out.append(f"— (runs end at {name_k(int(planned))})")
+        elif r is None or r.get(pre + "median", "") == "":
+            out.append(f"not reached (0/{rs[0]['seeds']})")
         else:
-            cells.append(f"{float(r['median']):.2f} [{float(r['p30']):.2f}, {float(r['p70']):.2f}] ({r['seeds_reached']}/{r['seeds']})")
+            out.append(f"{float(r[pre + 'median']):.2f} [{float(r[pre + 'p30']):.2f}, {float(r[pre + 'p70']):.2f}] ({r[n]}/{r['seeds']})")
+    return out
+for (env, rep, var), rs in groups.items():
     hiro = f"{float(rs[0]['hiro_published_best_10m']):.2f} ± {float(rs[0]['hiro_sd']):.2f}" if rs[0]["hiro_published_best_10m"] else "—"
     method = rep if var == "default" else f"{rep} ({var})"
     commits = ", ".join(c[:7] for c in rs[0]["commits"].split())
-    print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + f" | {hiro} | {commits} |")
+    print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells(rs, "", "seeds_reached")) + f" | {hiro} | {commits} |")
 print()
-print("Each seed's best evaluation up to the step (HIRO's measure), median [p30, p70] over the seeds that reached it:")
-print()
-print("| task | method | goal | " + " | ".join(f"best by {name(s)}" for s in steps) + " |")
-print("|---|---|---|" + "---|" * len(steps))
-for (env, rep, var), rs in groups.items():
-    cells = []
-    for s in steps:
-        r = next((r for r in rs if int(r["step"]) == s), None)
-        planned = rs[0].get("planned_steps", "")
-        if (r is None or r.get("best_median", "") == "") and planned and int(planned) < s:
-            cells.append(f"— (runs end at {name_k(int(planned))})")
-        elif r is None or r.get("best_median", "") == "":
-            cells.append(f"not reached (0/{rs[0]['seeds']})")
-        else:
-            cells.append(f"{float(r['best_median']):.2f} [{float(r['best_p30']):.2f}, {float(r['best_p70']):.2f}] ({r['best_seeds']}/{r['seeds']})")
-    method = rep if var == "default" else f"{rep} ({var})"
-    print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + " |")
-print()
-window = next((int(r["window"]) for r in rows if r.get("window")), None)
-if window:
-    print(f"Each seed's mean success over its evaluations in the last {name(window)} up to the step, "
-          "median [p30, p70] over the seeds that reached it:")
+# The same per method from another measure's columns, under its own heading.
+def measure_table(title, heads, pre):
+    print(title)
     print()
-    print("| task | method | goal | " + " | ".join(f"mean in ({name(s - window) if s > window else '0'}, {name(s)}]" for s in steps) + " |")
+    print("| task | method | goal | " + " | ".join(heads) + " |")
     print("|---|---|---|" + "---|" * len(steps))
     for (env, rep, var), rs in groups.items():
-        cells = []
-        for s in steps:
-            r = next((r for r in rs if int(r["step"]) == s), None)
-            planned = rs[0].get("planned_steps", "")
-            if (r is None or r.get("window_median", "") == "") and planned and int(planned) < s:
-                cells.append(f"— (runs end at {name_k(int(planned))})")
-            elif r is None or r.get("window_median", "") == "":
-                cells.append(f"not reached (0/{rs[0]['seeds']})")
-            else:
-                cells.append(f"{float(r['window_median']):.2f} [{float(r['window_p30']):.2f}, {float(r['window_p70']):.2f}] ({r['window_seeds']}/{r['seeds']})")
         method = rep if var == "default" else f"{rep} ({var})"
-        print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells) + " |")
+        print(f"| {env} | {method} | {rs[0]['goal']} | " + " | ".join(cells(rs, pre, pre + "seeds")) + " |")
     print()
+measure_table("Each seed's best evaluation up to the step (HIRO's measure), median [p30, p70] over the seeds that reached it:",
+              [f"best by {name(s)}" for s in steps], "best_")
+window = next((int(r["window"]) for r in rows if r.get("window")), None)
+if window:
+    measure_table(f"Each seed's mean success over its evaluations in the last {name(window)} up to the step, "
+                  "median [p30, p70] over the seeds that reached it:",
+                  [f"mean in ({name(s - window) if s > window else '0'}, {name(s)}]" for s in steps], "window_")
 print("Cells: median [p30, p70] over the seeds that reached the step (reached/seeds). "
       "The paper reports Figure 3 as curves only (Ours near the x,y oracle on the ant tasks, "
       "10 seeds, 10M steps); HIRO's numbers are its own goal space's best policy within 10M steps.")
