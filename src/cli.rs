@@ -661,14 +661,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 Some(Ok(v)) => Some(v),
                 Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--at: {e}"))),
             };
-            let window = match window.as_deref().map(analyze::parse_steps) {
-                None => None,
-                Some(Ok(v)) if v.len() == 1 => Some(v[0]),
-                Some(Ok(_)) => {
-                    return Err(Failure::Usage(anyhow::anyhow!("--window takes one step count, e.g. 500k")));
-                }
-                Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--window: {e}"))),
-            };
+            let window = window.as_deref().map(|w| one_step_count("--window", w, "500k")).transpose()?;
             let opts = analyze::Options {
                 reps: bootstrap,
                 seed,
@@ -715,13 +708,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::Metrics { runs, window, columns, out, plot } => {
-            let window = match analyze::parse_steps(&window).as_deref() {
-                Ok([w]) => *w,
-                Ok(_) => {
-                    return Err(Failure::Usage(anyhow::anyhow!("--window takes one step count, e.g. 100k")));
-                }
-                Err(e) => return Err(Failure::Usage(anyhow::anyhow!("--window: {e}"))),
-            };
+            let window = one_step_count("--window", &window, "100k")?;
             if out.is_some() && runs.len() > 1 {
                 return Err(Failure::Usage(anyhow::anyhow!(
                     "--out writes one run's table; {} runs given",
@@ -1495,4 +1482,13 @@ fn bench_env(reg: &Registry, envs: &[String], steps: usize, json: bool) -> Done 
         println!("{}", serde_json::Value::Array(rows));
     }
     Ok(())
+}
+
+/// A flag that takes one step count (`500k`, `1M`): its value, or a usage error naming the flag.
+fn one_step_count(flag: &str, text: &str, example: &str) -> Result<u64, Failure> {
+    match analyze::parse_steps(text).as_deref() {
+        Ok([w]) => Ok(*w),
+        Ok(_) => Err(Failure::Usage(anyhow::anyhow!("{flag} takes one step count, e.g. {example}"))),
+        Err(e) => Err(Failure::Usage(anyhow::anyhow!("{flag}: {e}"))),
+    }
 }
