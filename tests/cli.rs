@@ -1567,18 +1567,21 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     let runs: Vec<&str> = so.lines().filter(|l| l.starts_with("run ")).collect();
-    assert_eq!(runs.len(), 1 + 1 + 1 + 4 + 4 + 3 + 1 + 2, "{so}");
-    // The unfinished runs first (norl seed 2 behind Point Maze norl `paper` seed 0), the finished
-    // runs of the lost machines last (campaign.toml, items 1b and 2b, and Point Maze seed 0).
-    assert!(runs[0].contains("env.name=ant_maze,representation.name=norl/seed-1"), "{so}");
-    assert!(runs[1].contains("representation.variant=paper/seed-0"), "{so}");
-    assert!(runs[2].contains("env.name=ant_maze,representation.name=norl/seed-2"), "{so}");
-    for (i, seed) in [(11, 0), (12, 1), (13, 2)] {
+    assert_eq!(runs.len(), 1 + 2 + 2 + 4 + 3 + 2 + 2 + 1, "{so}");
+    // The unfinished runs first (Ant Maze norl seed 2, then Point Maze's seeds 1 and 2), the
+    // finished runs of the lost machines last (campaign.toml, items 1b, 2b and 3c).
+    assert!(runs[0].contains("env.name=ant_maze,representation.name=norl/seed-2"), "{so}");
+    for (i, run) in ["norl/seed-1", "xy/seed-1", "norl/seed-2", "xy/seed-2"].iter().enumerate() {
+        assert!(runs[1 + i].contains(&format!("env.name=point_maze,representation.name={run}")), "{so}");
+    }
+    for (i, seed) in [(9, 0), (10, 1), (11, 2)] {
         assert!(runs[i].contains(&format!("env.name=ant_maze,representation.name=xy/seed-{seed}")), "{so}");
     }
-    assert!(runs[14].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
-    assert!(runs[15].contains("env.name=point_maze,representation.name=norl/seed-0"), "{so}");
-    assert!(runs[16].contains("env.name=point_maze,representation.name=xy/seed-0"), "{so}");
+    assert!(runs[12].contains("env.name=ant_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[13].contains("env.name=ant_maze,representation.name=norl/seed-1"), "{so}");
+    assert!(runs[14].contains("env.name=point_maze,representation.name=norl/seed-0"), "{so}");
+    assert!(runs[15].contains("env.name=point_maze,representation.name=xy/seed-0"), "{so}");
+    assert!(runs[16].contains("representation.variant=paper/seed-0"), "{so}");
     assert!(runs.iter().all(|l| l.contains(": start")), "{so}");
     let dirs: Vec<&str> = runs.iter().map(|l| l.split(" -> ").nth(1).unwrap()).collect();
     assert!(dirs.iter().all(|p| !p.contains("train.steps")), "{so}");
