@@ -40,7 +40,7 @@ if [ ! -x "$bin" ]; then
   cp "$repo/target/release/goalspace" "$bin"
   echo "built in $(( ($(date +%s) - start) / 60 )) min"
   clean_ours
-  echo "main's own binary went with that clean: cargo build --release before exporting (campaign_keep.sh needs it)"
+  echo "main's own binary went with that clean: built again at the end (the export needs it)"
   echo "a new machine: the unfinished runs' checkpoints are lost; keep their exported tables before the"
   echo "  next export: experiments/campaign_lost.sh machine<N>-$(date -u +%F), then complete its README"
 fi
@@ -50,7 +50,13 @@ case " $known " in
   *" $sum "*) echo "frozen binary $bin: sha256 $sum (a known build of $commit)" ;;
   *) echo "WARNING: frozen binary sha256 $sum is none of the recorded builds; record it in the campaign README's table" ;;
 esac
-[ $build_only = 0 ] || exit 0
+# The export (campaign_keep.sh's first round, in KEEP_MIN minutes) runs this checkout's binary.
+build_main() {
+  [ -x target/release/goalspace ] && return 0
+  echo "building this checkout's binary for the export (cargo build --release; a sweep runs at nice 19 beside it)"
+  cargo build --release 2>&1 | tail -n 1
+}
+[ $build_only = 0 ] || { build_main; exit 0; }
 # On a new machine the runs that a lost machine finished have no directory here, so the sweep
 # would train them again, in their place in the order, before the runs still to do. Refuse
 # while such a run (finished in the evidence, to start from step 0 here) comes before a run the
@@ -89,3 +95,4 @@ else
   echo "started the periodic export every ${KEEP_MIN:-40} min (pid $!), log $home/keep.log;" \
     "stop it before the session's last export: kill \$(cat $home/keep.pid)"
 fi
+build_main
