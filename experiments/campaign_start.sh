@@ -57,28 +57,11 @@ build_main() {
   cargo build --release 2>&1 | tail -n 1
 }
 [ $build_only = 0 ] || { build_main; exit 0; }
-# On a new machine the runs that a lost machine finished have no directory here, so the sweep
-# would train them again, in their place in the order, before the runs still to do. Refuse
-# while such a run (finished in the evidence, to start from step 0 here) comes before a run the
-# evidence does not hold finished: move it to the re-run group at the end of campaign.toml.
-if ! pgrep -f "campaign-v1/goalspace sweep experiments/campaign.toml" > /dev/null; then
-  again=() todo=0
-  while read -r dir; do
-    rel=${dir#"$home/campaign/"}
-    if [ -f "experiments/evidence/campaign/$rel/done" ]; then
-      [ -e "$dir" ] || again+=("$rel")
-    else
-      todo=${#again[@]}
-    fi
-  done < <("$bin" sweep experiments/campaign.toml --dry-run | sed -n 's/^run [0-9]*: .* -> \(.*\): .*/\1/p')
-  if [ "$todo" -gt 0 ] && [ -z "${CAMPAIGN_FORCE:-}" ]; then
-    echo "refusing to start the sweep: these runs are finished in experiments/evidence/campaign/" >&2
-    echo "  but have no directory here, and the sweep would train them again from step 0 before" >&2
-    echo "  runs still to do; move them to the re-run group at the end of experiments/campaign.toml" >&2
-    echo "  (CAMPAIGN_FORCE=1 starts it anyway):" >&2
-    printf '  %s\n' "${again[@]:0:$todo}" >&2
-    exit 1
-  fi
+# On a new machine the runs a lost machine finished would be trained again before the runs still
+# to do unless the manifest has them last (campaign_order_check.sh says which).
+if ! pgrep -f "campaign-v1/goalspace sweep experiments/campaign.toml" > /dev/null && [ -z "${CAMPAIGN_FORCE:-}" ]; then
+  GOALSPACE=$bin experiments/campaign_order_check.sh experiments/campaign.toml \
+    || { echo "refusing to start the sweep (CAMPAIGN_FORCE=1 starts it anyway)" >&2; exit 1; }
 fi
 if pgrep -f "campaign-v1/goalspace sweep experiments/campaign.toml" > /dev/null; then
   echo "the sweep already runs: $(pgrep -af 'campaign-v1/goalspace sweep' | head -n 1)"

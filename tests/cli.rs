@@ -1592,6 +1592,51 @@ fn campaign_manifest_lists_its_grids_in_priority_order() {
     assert!(text(&o).1.contains("[[sweep]]"), "{}", text(&o).1);
 }
 
+/// campaign_order_check.sh (campaign_start.sh's guard on a new machine): a run the evidence holds
+/// finished but that has no directory where the sweep runs would be trained again from step 0;
+/// refused, and named, while it comes before a run still to do.
+#[test]
+fn campaign_order_check_refuses_a_finished_run_before_the_runs_to_do() {
+    let d = tmp("order");
+    let out = d.join("out");
+    let manifest = |first: u64, second: u64| {
+        let body = format!(
+            "[env]\nname = \"point_maze\"\n[agent]\nname = \"hiro\"\n[representation]\nname = \"xy\"\n\
+             [train]\nsteps = 1000\n[output]\ndir = \"{}\"\n\
+             [[sweep]]\n\"train.seed\" = [{first}]\n[[sweep]]\n\"train.seed\" = [{second}]\n",
+            out.display()
+        );
+        write(&d, "m.toml", &body)
+    };
+    // Seed 0 finished on a lost machine: its evidence has `done`, this machine has no directory.
+    std::fs::create_dir_all(d.join("evidence/default/seed-0")).unwrap();
+    std::fs::write(d.join("evidence/default/seed-0/done"), "").unwrap();
+    let check = |m: &Path| {
+        Command::new("bash")
+            .arg(root().join("experiments/campaign_order_check.sh"))
+            .arg(m)
+            .env("CAMPAIGN_EVIDENCE", d.join("evidence"))
+            .env("GOALSPACE", env!("CARGO_BIN_EXE_goalspace"))
+            .output()
+            .unwrap()
+    };
+    let o = check(&manifest(0, 1));
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("default/seed-0") && !err.contains("default/seed-1"), "{err}");
+    assert!(err.contains("re-run group at the end"), "{err}");
+    // The finished run last: the runs to do come first, nothing is trained twice before them.
+    let o = check(&manifest(1, 0));
+    assert!(o.status.success(), "{}", text(&o).1);
+    // The finished run has its directory here (the machine was kept): the sweep skips it.
+    std::fs::create_dir_all(out.join("m/default/seed-0")).unwrap();
+    let o = check(&manifest(0, 1));
+    assert!(o.status.success(), "{}", text(&o).1);
+    // A manifest the binary cannot expand is an error of its own, not a pass.
+    let o = check(&write(&d, "bad.toml", "[env]\nname = 3\n"));
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o).1);
+}
+
 /// The campaign's export (experiments/campaign_export.sh) refreshes the runs it holds, but never
 /// replaces a finished run's evidence with another run in the same directory: a restart after a
 /// lost machine, whose first provenance segment started elsewhen.
