@@ -57,15 +57,13 @@ build_main() {
   cargo build --release 2>&1 | tail -n 1
 }
 [ $build_only = 0 ] || { build_main; exit 0; }
-# On a new machine the runs a lost machine finished would be trained again before the runs still
-# to do unless the manifest has them last (campaign_order_check.sh says which).
-if ! pgrep -f "campaign-v1/goalspace sweep experiments/campaign.toml" > /dev/null && [ -z "${CAMPAIGN_FORCE:-}" ]; then
-  GOALSPACE=$bin experiments/campaign_order_check.sh experiments/campaign.toml \
-    || { echo "refusing to start the sweep (CAMPAIGN_FORCE=1 starts it anyway)" >&2; exit 1; }
-fi
 if pgrep -f "campaign-v1/goalspace sweep experiments/campaign.toml" > /dev/null; then
   echo "the sweep already runs: $(pgrep -af 'campaign-v1/goalspace sweep' | head -n 1)"
 else
+  # On a new machine the runs a lost machine finished would be trained again before the runs
+  # still to do unless the manifest has them last (campaign_order_check.sh says which).
+  [ -n "${CAMPAIGN_FORCE:-}" ] || GOALSPACE=$bin experiments/campaign_order_check.sh experiments/campaign.toml \
+    || { echo "refusing to start the sweep (CAMPAIGN_FORCE=1 starts it anyway)" >&2; exit 1; }
   log=$home/sweep-$(date +%Y%m%d-%H%M).log
   nohup nice -n 19 "$home/bin/campaign-v1/goalspace" sweep experiments/campaign.toml \
     --jobs "${CAMPAIGN_JOBS:-2}" > "$log" 2>&1 &
