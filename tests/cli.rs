@@ -2093,30 +2093,34 @@ fn a_frozen_representation_from_another_run_trains_hiro_on_the_reflected_maze() 
     assert!(text(&o).1.contains("must be the same learner"), "{}", text(&o).1);
 }
 
-/// The campaign's committed f (norl seed 0 at 3M, experiments/evidence/transfer_source/) stays a
-/// transfer source for HEAD's code: it loads into a frozen norl on the reflected maze with the
-/// hash it had when the campaign's binary saved it, and stays there.
+/// The campaign's committed fs (norl seeds 0 and 2 at 3M, experiments/evidence/transfer_source/)
+/// stay transfer sources for HEAD's code: each loads into a frozen norl on the reflected maze with
+/// the hash it had when the campaign's binary saved it, and stays there.
 #[test]
 fn the_committed_campaign_f_loads_as_a_transfer_source() {
-    let d = tmp("committed-f");
-    let src = root().join("experiments/evidence/transfer_source/ant_maze-norl-seed0-3M");
-    let body = format!(
-        "[env]\nname = \"ant_maze_reflected\"\n[agent]\nname = \"hiro\"\n[representation]\nname = \"norl\"\n\
-         from_run = {:?}\ntrainable = false\n[train]\nsteps = 200\nseed = 0\neval_every = 200\n\
-         eval_episodes = 1\ncheckpoint_every = 200\nlog_every = 100\n",
-        src.display().to_string()
-    );
-    let p = write(&d, "t.toml", &body);
-    let o = run_manifest(bin(), &p, &d.join("runs"), &[]);
-    assert!(o.status.success(), "{}", text(&o).1);
-    let rd = d.join("runs/t/default/seed-0");
-    let t: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(rd.join("transfer.json")).unwrap()).unwrap();
-    // FNV-1a of the saved learner, as the campaign export recorded it (the f's README).
-    assert_eq!(t["hash_loaded"], "206951f17bb206e0", "{t}");
-    assert_eq!(t["source_step"].as_u64(), Some(3_000_000), "{t}");
-    assert_eq!(t["source_commits"][0], "a8ac026da4b5e56efd1d6e8eca771438a1635b81", "{t}");
-    assert!(t["hash_at"].as_array().unwrap().iter().all(|h| h["hash"] == "206951f17bb206e0"), "{t}");
+    // FNV-1a of the saved learner, as each f's README records it.
+    for (name, hash) in
+        [("ant_maze-norl-seed0-3M", "206951f17bb206e0"), ("ant_maze-norl-seed2-3M", "14102cfc96598506")]
+    {
+        let d = tmp(&format!("committed-f-{name}"));
+        let src = root().join("experiments/evidence/transfer_source").join(name);
+        let body = format!(
+            "[env]\nname = \"ant_maze_reflected\"\n[agent]\nname = \"hiro\"\n[representation]\nname = \"norl\"\n\
+             from_run = {:?}\ntrainable = false\n[train]\nsteps = 200\nseed = 0\neval_every = 200\n\
+             eval_episodes = 1\ncheckpoint_every = 200\nlog_every = 100\n",
+            src.display().to_string()
+        );
+        let p = write(&d, "t.toml", &body);
+        let o = run_manifest(bin(), &p, &d.join("runs"), &[]);
+        assert!(o.status.success(), "{name}: {}", text(&o).1);
+        let rd = d.join("runs/t/default/seed-0");
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(rd.join("transfer.json")).unwrap()).unwrap();
+        assert_eq!(t["hash_loaded"], hash, "{name}: {t}");
+        assert_eq!(t["source_step"].as_u64(), Some(3_000_000), "{name}: {t}");
+        assert_eq!(t["source_commits"][0], "a8ac026da4b5e56efd1d6e8eca771438a1635b81", "{name}: {t}");
+        assert!(t["hash_at"].as_array().unwrap().iter().all(|h| h["hash"] == hash), "{name}: {t}");
+    }
 }
 
 /// A researcher's own binary (examples/custom_learner.rs): goalspace as a library with one more
