@@ -219,6 +219,20 @@ enum Cmd {
     },
     /// Open a run's .rrd recordings in the Rerun viewer (or say how to install it).
     View { run: PathBuf },
+    /// A run without its replay buffers, small enough to commit: config, provenance, tables,
+    /// recordings and the trained networks (f and the learner's, both levels' actors and critics
+    /// with their targets). Every command that reads a run takes it in the run's place; it
+    /// cannot be resumed.
+    Snapshot {
+        run: PathBuf,
+        /// The snapshot's folder (created; earlier snapshot files there are replaced).
+        #[arg(long)]
+        out: PathBuf,
+        /// Re-evaluate the snapshot at its step and require the run's own evaluation rows there,
+        /// bit for bit (on the kernel path the run was trained on).
+        #[arg(long)]
+        verify: bool,
+    },
     /// What an .rrd holds: per entity path, rows, timelines and 2-D points.
     RrdInfo { file: PathBuf },
     /// Representation tools.
@@ -784,6 +798,26 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::View { run } => Ok(perturb::view(&run)?),
+        Cmd::Snapshot { run, out, verify } => {
+            let r = crate::snapshot::snapshot(reg, &run, &out, verify)?;
+            for (name, bytes) in &r.files {
+                println!("{:>12}  {name}", bytes);
+            }
+            println!(
+                "snapshot of {} at step {} in {}: {:.2} MB",
+                run.display(),
+                r.step,
+                r.out.display(),
+                r.total_bytes() as f64 / 1e6
+            );
+            if let Some(n) = r.verified {
+                println!(
+                    "verified: its evaluation at step {} equals the run's, {n} episodes bit for bit",
+                    r.step
+                );
+            }
+            Ok(())
+        }
         Cmd::RrdInfo { file } => {
             for (path, (rows, timelines, points)) in perturb::rrd_info(&file)? {
                 println!("{path}\trows {rows}\ttimelines {}\tpoints {points}", timelines.join(","));

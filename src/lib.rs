@@ -19,6 +19,7 @@ pub mod rollout;
 pub mod rr;
 pub mod runner;
 pub mod slurm;
+pub mod snapshot;
 pub mod sweep;
 pub mod theory;
 pub mod trace;

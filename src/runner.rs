@@ -116,7 +116,7 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
             show(&format!("this run's {}", spec.name), o)
         );
     }
-    let ck = checkpoint_dir(src);
+    let ck = reading_dir(src);
     let f = ck.join("representation.bin");
     let bytes =
         std::fs::read(&f).with_context(|| format!("{what}: reading its checkpoint {}", f.display()))?;
@@ -532,7 +532,7 @@ fn check_kernel_paths(dir: &Path, cfg: &RunConfig, allow: bool) -> anyhow::Resul
 
 /// The run's last complete checkpoint: `checkpoint/`, or `checkpoint.old/` where a crash during
 /// the swap left only that one (the one `load_checkpoint` loads).
-fn checkpoint_dir(dir: &Path) -> PathBuf {
+pub fn checkpoint_dir(dir: &Path) -> PathBuf {
     let ck = dir.join("checkpoint");
     if !ck.join("run.bin").exists() && dir.join("checkpoint.old").join("run.bin").exists() {
         return dir.join("checkpoint.old");
@@ -540,8 +540,27 @@ fn checkpoint_dir(dir: &Path) -> PathBuf {
     ck
 }
 
+/// Whether the run directory holds a complete checkpoint (`checkpoint/` or `checkpoint.old/`).
+pub fn has_checkpoint(dir: &Path) -> bool {
+    checkpoint_dir(dir).join("run.bin").exists()
+}
+
+/// Where a reading command finds the run's f: its checkpoint, or its snapshot where it has no
+/// checkpoint (`goalspace snapshot`); both hold `representation.bin` and `meta.json` (the step).
+fn reading_dir(dir: &Path) -> PathBuf {
+    crate::snapshot::snapshot_of(dir).unwrap_or_else(|| checkpoint_dir(dir))
+}
+
 pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
     let ck = checkpoint_dir(dir);
+    if crate::snapshot::snapshot_of(dir).is_some() {
+        bail!(
+            "{} is a snapshot (`goalspace snapshot`: the trained networks without the replay buffers, the \
+             agent's optimiser state or the training streams), so it cannot be resumed; resume the run \
+             directory it was made from (its snapshot/meta.json names it), or start over with --overwrite",
+            dir.display()
+        );
+    }
     if !ck.join("run.bin").exists() {
         bail!(
             "no checkpoint in {} (expected {}); run without --resume to start fresh",
@@ -609,9 +628,36 @@ pub fn open_run_with(
         .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
     let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
     let mut p = build(reg, &cfg)?;
+    if let Some(snap) = crate::snapshot::snapshot_of(run) {
+        let step = load_snapshot(&snap, &mut p)
+            .with_context(|| format!("loading the snapshot {}", snap.display()))?;
+        return Ok((cfg, p, step));
+    }
     let progress = load_checkpoint(run, &mut p)
         .with_context(|| format!("loading the checkpoint of {}", run.display()))?;
     Ok((cfg, p, progress.step))
+}
+
+/// A snapshot's networks into freshly built plugins; its step.
+fn load_snapshot(snap: &Path, p: &mut Plugins) -> anyhow::Result<u64> {
+    let read =
+        |n: &str| std::fs::read(snap.join(n)).with_context(|| format!("reading {}", snap.join(n).display()));
+    let meta: serde_json::Value = serde_json::from_slice(&read("meta.json")?)
+        .with_context(|| format!("{} does not parse", snap.join("meta.json").display()))?;
+    let format = meta.get("snapshot_format").and_then(|v| v.as_u64()).unwrap_or(0);
+    if format != crate::snapshot::FORMAT {
+        bail!(
+            "{} has snapshot format {format}; this goalspace ({}) reads format {}",
+            snap.display(),
+            provenance::commit_label(),
+            crate::snapshot::FORMAT
+        );
+    }
+    p.agent.load_snapshot(&read("agent.bin")?)?;
+    p.repr.load(&read("representation.bin")?)?;
+    meta.get("step")
+        .and_then(|v| v.as_u64())
+        .with_context(|| format!("{}: no step", snap.join("meta.json").display()))
 }
 
 /// A run's saved config.toml resolved again through the registry: settings added to goalspace
@@ -996,7 +1042,7 @@ pub fn last_success_rate(rows: &[EvalRow]) -> Option<f64> {
     Some(r.iter().filter(|r| r.success).count() as f64 / r.len() as f64)
 }
 
-fn read_eval_rows(dir: &Path) -> anyhow::Result<Vec<EvalRow>> {
+pub fn read_eval_rows(dir: &Path) -> anyhow::Result<Vec<EvalRow>> {
     let df = goalspace_analysis::read_parquet(&dir.join("eval.parquet"))?;
     let step = df.column("step")?.u64()?.clone();
     let goal = df.column("eval_goal")?.str()?.clone();

@@ -68,6 +68,16 @@ pub trait Agent: Send {
     fn warmup_steps(&self) -> u64;
     fn save(&self) -> Vec<u8>;
     fn load(&mut self, bytes: &[u8]) -> Result<()>;
+    /// The trained networks alone, without replay buffers or optimiser state (`goalspace
+    /// snapshot`): enough to act, evaluate and trace as the checkpoint does, not to resume.
+    /// `None`: this agent has no smaller form than `save`.
+    fn save_snapshot(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Load what `save_snapshot` wrote into an agent built by the same settings.
+    fn load_snapshot(&mut self, _bytes: &[u8]) -> Result<()> {
+        Err(crate::Error::Checkpoint("this agent does not read snapshots (it writes none)".into()))
+    }
     /// The deterministic low-level action toward an externally chosen goal (offline data from a
     /// random high level over a trained low level). `false`: this agent has no such low level.
     fn act_toward(&mut self, _obs: &[f32], _goal: &[f32], _action: &mut [f32]) -> bool {

@@ -260,6 +260,14 @@ struct Saved {
     train: Episode,
 }
 
+/// `Saved` without the replay buffers and the optimiser state (`Agent::save_snapshot`).
+#[derive(Serialize, Deserialize)]
+struct Snapshot {
+    low: crate::td3::Td3Nets,
+    meta: crate::td3::Td3Nets,
+    train: Episode,
+}
+
 #[derive(Default)]
 struct Scratch {
     low_batch: TransitionBatch,
@@ -992,6 +1000,23 @@ impl Agent for Hiro {
 
     fn save(&self) -> Vec<u8> {
         goalspace_core::to_bytes(&self.saved)
+    }
+
+    fn save_snapshot(&self) -> Option<Vec<u8>> {
+        let s = &self.saved;
+        Some(goalspace_core::to_bytes(&Snapshot {
+            low: s.low.nets(),
+            meta: s.meta.nets(),
+            train: s.train.clone(),
+        }))
+    }
+
+    fn load_snapshot(&mut self, bytes: &[u8]) -> Result<()> {
+        let p: Snapshot = goalspace_core::from_bytes(bytes, "hiro snapshot")?;
+        self.saved.low.load_nets(&p.low, "low-level")?;
+        self.saved.meta.load_nets(&p.meta, "meta-level")?;
+        self.saved.train = p.train;
+        Ok(())
     }
 
     fn load(&mut self, bytes: &[u8]) -> Result<()> {

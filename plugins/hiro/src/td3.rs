@@ -416,6 +416,71 @@ impl Td3 {
 
 pub use goalspace_core::both;
 
+/// One level's trained networks as a snapshot keeps them: the actor and the twin critics with
+/// their targets (reference §3.2), parameters only. No optimiser moments and no gradients, so a
+/// snapshot acts, evaluates and traces exactly as the checkpoint it came from but cannot resume.
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Td3Nets {
+    pub actor_spec: MlpSpec,
+    pub critic_spec: MlpSpec,
+    pub actor: Vec<f32>,
+    pub actor_target: Vec<f32>,
+    pub critic1: Vec<f32>,
+    pub critic2: Vec<f32>,
+    pub critic1_target: Vec<f32>,
+    pub critic2_target: Vec<f32>,
+    pub critic_updates: u64,
+    pub train_calls: u64,
+}
+
+impl Td3 {
+    pub fn nets(&self) -> Td3Nets {
+        Td3Nets {
+            actor_spec: self.actor.spec.clone(),
+            critic_spec: self.critic1.spec.clone(),
+            actor: self.actor.params.clone(),
+            actor_target: self.actor_target.params.clone(),
+            critic1: self.critic1.params.clone(),
+            critic2: self.critic2.params.clone(),
+            critic1_target: self.critic1_target.params.clone(),
+            critic2_target: self.critic2_target.params.clone(),
+            critic_updates: self.critic_updates,
+            train_calls: self.train_calls,
+        }
+    }
+
+    /// The networks of `n` into this TD3 built by the same settings; `level` names it in errors.
+    pub fn load_nets(&mut self, n: &Td3Nets, level: &str) -> goalspace_core::Result<()> {
+        if n.actor_spec != self.actor.spec || n.critic_spec != self.critic1.spec {
+            return Err(goalspace_core::Error::Checkpoint(format!(
+                "the snapshot's {level} networks have other shapes than this manifest builds (saved actor \
+                 {:?}, critic {:?}; built actor {:?}, critic {:?})",
+                n.actor_spec, n.critic_spec, self.actor.spec, self.critic1.spec
+            )));
+        }
+        let pairs = [
+            (&mut self.actor, &n.actor, "actor"),
+            (&mut self.actor_target, &n.actor_target, "actor_target"),
+            (&mut self.critic1, &n.critic1, "critic1"),
+            (&mut self.critic2, &n.critic2, "critic2"),
+            (&mut self.critic1_target, &n.critic1_target, "critic1_target"),
+            (&mut self.critic2_target, &n.critic2_target, "critic2_target"),
+        ];
+        for (net, saved, name) in pairs {
+            if saved.len() != net.params.len() {
+                return Err(goalspace_core::Error::Dimension {
+                    what: format!("the snapshot's {level} {name} parameters"),
+                    got: saved.len(),
+                    expected: net.params.len(),
+                });
+            }
+            net.params.copy_from_slice(saved);
+        }
+        (self.critic_updates, self.train_calls) = (n.critic_updates, n.train_calls);
+        Ok(())
+    }
+}
+
 /// `n` draws from U(−s, s) (the tests' random inputs and weights).
 #[cfg(test)]
 pub(crate) fn uniform(n: usize, s: f32, rng: &mut Rng) -> Vec<f32> {
