@@ -107,6 +107,25 @@ repeat_check() {
   done
   if [ $found = 1 ]; then mv "$out/repeats.tmp" "$out/repeats.txt"; fi
 }
+# A finished run's trained networks without its replay (`goalspace snapshot --verify`: its last
+# evaluation again from the snapshot, bit for bit), so that they outlive the machine; made once
+# per finished run (again if the run was resumed to more steps).
+snapshot_run() {
+  local run=$1 out=$2 step have
+  [ -f "$run/done" ] && [ -f "$run/checkpoint/meta.json" ] || return 0
+  step=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["step"])' "$run/checkpoint/meta.json")
+  have=$(python3 -c 'import json,sys
+try: print(json.load(open(sys.argv[1]))["step"])
+except Exception: print("none")' "$out/snapshot/meta.json")
+  [ "$have" = "$step" ] && return 0
+  if "$G" snapshot "$run" --out "$out" --verify > "$out/snapshot.tmp.txt" 2>&1; then
+    sed "s|$HOME|~|g" "$out/snapshot.tmp.txt" > "$out/snapshot.txt"
+    echo "snapshot of $run at $step: $(tail -n 1 "$out/snapshot.txt")"
+  else
+    echo "snapshot of $run failed, not recorded: $(tail -n 1 "$out/snapshot.tmp.txt")"
+  fi
+  rm -f "$out/snapshot.tmp.txt"
+}
 for run in "$SRC"/*/seed-*; do
   [ -f "$run/config.toml" ] || continue
   rel=${run#"$SRC"/}
@@ -128,6 +147,7 @@ for run in "$SRC"/*/seed-*; do
   score_repr "$run" "$DST/$rel"
   trace_run "$run" "$DST/$rel"
   repeat_check "$run" "$DST/$rel" "$rel"
+  snapshot_run "$run" "$DST/$rel"
   n=$((n + 1))
 done
 echo "copied $n runs from $SRC"
