@@ -232,6 +232,10 @@ enum Cmd {
         /// bit for bit (on the kernel path the run was trained on).
         #[arg(long)]
         verify: bool,
+        /// Size limit in MB: the networks and the Parquet tables must fit; the CSV tables and
+        /// the .rrd recordings are copied while they fit.
+        #[arg(long, default_value_t = 10.0)]
+        max_mb: f64,
     },
     /// What an .rrd holds: per entity path, rows, timelines and 2-D points.
     RrdInfo { file: PathBuf },
@@ -798,10 +802,18 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             Ok(())
         }
         Cmd::View { run } => Ok(perturb::view(&run)?),
-        Cmd::Snapshot { run, out, verify } => {
-            let r = crate::snapshot::snapshot(reg, &run, &out, verify)?;
+        Cmd::Snapshot { run, out, verify, max_mb } => {
+            if !(max_mb > 0.0) {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "--max-mb must be a positive number of MB, got {max_mb}"
+                )));
+            }
+            let r = crate::snapshot::snapshot(reg, &run, &out, verify, (max_mb * 1e6) as u64)?;
             for (name, bytes) in &r.files {
                 println!("{:>12}  {name}", bytes);
+            }
+            for (name, bytes) in &r.left_out {
+                println!("{:>12}  {name} left out (over --max-mb {max_mb})", bytes);
             }
             println!(
                 "snapshot of {} at step {} in {}: {:.2} MB",

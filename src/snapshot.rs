@@ -25,22 +25,22 @@ pub const DIR: &str = "snapshot";
 /// `meta.json`'s `snapshot_format`: what this binary writes and reads.
 pub const FORMAT: u64 = 1;
 
-/// The run's files a snapshot copies beside its networks, where present (and its `.rrd`
-/// recordings, for `view`).
-const RUN_FILES: [&str; 9] = [
+/// The run's files every snapshot copies beside its networks, where present: what the reading
+/// commands read (the tables as Parquet).
+const RUN_FILES: [&str; 7] = [
     "config.toml",
     "provenance.json",
     "transfer.json",
     "done",
     "eval.parquet",
-    "eval.csv",
     "metrics.parquet",
-    "metrics.csv",
     "embedding.png",
 ];
 
-fn run_files(run: &Path) -> Vec<String> {
-    let mut names: Vec<String> = RUN_FILES.iter().map(|n| n.to_string()).collect();
+/// The run's files a snapshot copies while the whole stays under its size limit, in this order:
+/// the tables as CSV, then the `.rrd` recordings (`view`).
+fn extra_files(run: &Path) -> Vec<String> {
+    let mut names: Vec<String> = ["eval.csv", "metrics.csv"].iter().map(|n| n.to_string()).collect();
     let mut rrd: Vec<String> = std::fs::read_dir(run)
         .into_iter()
         .flatten()
@@ -51,6 +51,9 @@ fn run_files(run: &Path) -> Vec<String> {
     names.extend(rrd);
     names
 }
+
+/// The default size limit of a snapshot (a committed file should stay under 10 MB).
+pub const DEFAULT_MAX_BYTES: u64 = 10_000_000;
 
 /// The snapshot folder of a run directory that holds one and no checkpoint.
 pub fn snapshot_of(dir: &Path) -> Option<PathBuf> {
@@ -65,6 +68,8 @@ pub struct Report {
     pub files: Vec<(String, u64)>,
     /// `--verify`: episodes re-evaluated at `step` that equal the run's own rows there.
     pub verified: Option<usize>,
+    /// The run's optional files left out to stay under the size limit, with their bytes.
+    pub left_out: Vec<(String, u64)>,
 }
 
 impl Report {
@@ -77,7 +82,13 @@ impl Report {
 /// run's tables (the campaign's evidence folders): the files named above are replaced, the
 /// rest are left alone. The networks go to `snapshot.tmp/` first and replace `snapshot/` only
 /// when complete, so a failed write leaves the earlier snapshot as it was.
-pub fn snapshot(reg: &Registry, run: &Path, out: &Path, verify: bool) -> anyhow::Result<Report> {
+pub fn snapshot(
+    reg: &Registry,
+    run: &Path,
+    out: &Path,
+    verify: bool,
+    max_bytes: u64,
+) -> anyhow::Result<Report> {
     if !run.join("config.toml").exists() {
         bail!("{} is not a run directory (no config.toml)", run.display());
     }
@@ -134,12 +145,37 @@ pub fn snapshot(reg: &Registry, run: &Path, out: &Path, verify: bool) -> anyhow:
     write("agent.bin", &agent)?;
     write("representation.bin", &repr)?;
     write("meta.json", serde_json::to_string_pretty(&meta)?.as_bytes())?;
-    // The run's files, each through a temporary name so no half-copied table is left behind.
-    let names = run_files(run);
-    for name in &names {
+    // The run's files, each through a temporary name so no half-copied table is left behind;
+    // the optional ones while the snapshot stays under `max_bytes`.
+    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let mut total = agent.len() as u64 + repr.len() as u64 + size(&tmp.join("meta.json"));
+    let mut names = Vec::new();
+    let mut left_out = Vec::new();
+    for name in RUN_FILES.iter().map(|n| n.to_string()) {
+        total += size(&run.join(&name));
+        names.push(name);
+    }
+    if total > max_bytes {
+        bail!(
+            "{}: its networks and tables alone take {:.2} MB, over the snapshot's limit of {:.2} MB (--max-mb)",
+            run.display(),
+            total as f64 / 1e6,
+            max_bytes as f64 / 1e6
+        );
+    }
+    for name in extra_files(run) {
+        let b = size(&run.join(&name));
+        if total + b <= max_bytes {
+            total += b;
+            names.push(name);
+        } else {
+            left_out.push((name, b));
+        }
+    }
+    for name in names.iter().chain(left_out.iter().map(|l| &l.0)) {
         let src = run.join(name);
         let dst = out.join(name);
-        if !src.exists() {
+        if !src.exists() || !names.contains(name) {
             // A file the run no longer has (a transfer.json of an older snapshot) would not be its.
             std::fs::remove_file(&dst).ok();
             continue;
@@ -170,7 +206,7 @@ pub fn snapshot(reg: &Registry, run: &Path, out: &Path, verify: bool) -> anyhow:
     }
     let trained_on = ck_meta.get("kernel").and_then(|k| k.as_str()).unwrap_or("unknown").to_string();
     let verified = if verify { Some(verify_eval(reg, run, out, step, &trained_on)?) } else { None };
-    Ok(Report { out: out.to_path_buf(), step, files, verified })
+    Ok(Report { out: out.to_path_buf(), step, files, verified, left_out })
 }
 
 /// Re-evaluate the snapshot at its step as the run did (its `eval_episodes`, its seed's

@@ -75,6 +75,36 @@ fn a_snapshot_reads_as_its_run_and_refuses_to_resume() {
     assert!(o.status.success(), "{}", text(&o).1);
     let o = bin().arg("snapshot").arg(&snap).arg("--out").arg(d.join("again")).output().unwrap();
     assert!(!o.status.success() && text(&o).1.contains("is a snapshot already"), "{}", text(&o).1);
+    // A size limit the networks do not fit is refused by name; one that fits them but not the
+    // recordings leaves those out and says so.
+    let o = bin()
+        .arg("snapshot")
+        .arg(&run)
+        .args(["--max-mb", "0.001", "--out"])
+        .arg(d.join("tiny"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("over the snapshot's limit"), "{}", text(&o).1);
+    assert!(!d.join("tiny/snapshot").exists());
+    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let needed: u64 =
+        std::fs::read_dir(snap.join("snapshot")).unwrap().map(|e| size(&e.unwrap().path())).sum::<u64>()
+            + ["config.toml", "provenance.json", "done", "eval.parquet", "metrics.parquet", "embedding.png"]
+                .iter()
+                .map(|f| size(&run.join(f)))
+                .sum::<u64>();
+    let rrd = run.join("embeddings.rrd");
+    assert!(size(&rrd) > 1000, "the small run records its embeddings");
+    let mb = format!(
+        "{}",
+        (needed + size(&run.join("eval.csv")) + size(&run.join("metrics.csv")) + 10) as f64 / 1e6
+    );
+    let o =
+        bin().arg("snapshot").arg(&run).args(["--max-mb", &mb, "--out"]).arg(d.join("fit")).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    assert!(text(&o).0.contains("embeddings.rrd left out"), "{}", text(&o).0);
+    assert!(d.join("fit/metrics.csv").exists() && !d.join("fit/embeddings.rrd").exists());
+    assert_eq!(std::fs::read(snap.join("embeddings.rrd")).unwrap(), std::fs::read(&rrd).unwrap());
     let o = bin().arg("snapshot").arg(d.join("nowhere")).arg("--out").arg(d.join("x")).output().unwrap();
     assert!(!o.status.success() && text(&o).1.contains("not a run directory"), "{}", text(&o).1);
 }
