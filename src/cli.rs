@@ -803,7 +803,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
         }
         Cmd::View { run } => Ok(perturb::view(&run)?),
         Cmd::Snapshot { run, out, verify, max_mb } => {
-            if !(max_mb > 0.0) {
+            if max_mb.is_nan() || max_mb <= 0.0 {
                 return Err(Failure::Usage(anyhow::anyhow!(
                     "--max-mb must be a positive number of MB, got {max_mb}"
                 )));
