@@ -3,6 +3,7 @@
 
 use anyhow::Context;
 use goalspace_analysis::aggregate::{self, Row, RunMeta};
+use goalspace_analysis::small_n;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -1225,7 +1226,7 @@ pub fn print_learned(l: &LearnedBy) {
     if let Some(p) = &l.pairs {
         println!(
             "paired steps until {}, {} − {}, per seed (>x, <x: bounds where a run has not \
-             learned the goal yet; mean and 95% bootstrap CI where every seed's difference is known):",
+             learned the goal yet; where every seed's difference is known: {SMALL_N_LEGEND}):",
             l.criterion(),
             p.b,
             p.a
@@ -1234,9 +1235,16 @@ pub fn print_learned(l: &LearnedBy) {
             let star = if l.headline.get(e) == Some(g) { "*" } else { "" };
             let seeds: Vec<String> = per.iter().map(|(sd, d)| format!("seed {sd} {}", d.label())).collect();
             let mut line = format!("  {} {g}{star}: {}", env_variant(e, v), seeds.join(", "));
-            if let Some((n, mean, lo, hi)) = p.summary.get(&(e.clone(), v.clone(), g.clone())) {
+            if let Some(ci) = p.summary.get(&(e.clone(), v.clone(), g.clone())) {
+                let d: Vec<f64> = per
+                    .values()
+                    .filter_map(|d| match d {
+                        StepDiff::Exact(x) => Some(*x as f64),
+                        _ => None,
+                    })
+                    .collect();
                 let f = |x: f64| fmt_signed_steps(x.round() as i64);
-                line += &format!(" | n {n}, mean {} [{}, {}]", f(*mean), f(*lo), f(*hi));
+                line += &format!(" | {}", small_n_cell(ci, &d, &f));
             }
             println!("{line}");
         }
@@ -1244,10 +1252,32 @@ pub fn print_learned(l: &LearnedBy) {
     println!("wrote {}", l.csv.display());
 }
 
+/// How the paired cells read (printed above them).
+const SMALL_N_LEGEND: &str = "n, the mean over seeds, Student's t 95% interval, the exact sign-flip p of the mean \
+     (two-sided, over all 2^n sign patterns; at n = 3 it cannot go below 0.25), and the percentile bootstrap, \
+     which below 6 seeds is the range of the values and is not called a 95% interval";
+
+/// One paired summary as n seeds can carry it: mean, t interval, exact sign-flip p, and the
+/// bootstrap named for what it is at that n (`small_n`). `fmt` prints a difference.
+fn small_n_cell(ci: &MeanCi, d: &[f64], fmt: &dyn Fn(f64) -> String) -> String {
+    let (n, mean, lo, hi) = *ci;
+    let t = match small_n::t_interval(d, 0.95) {
+        Some((a, b)) => format!("t 95% [{}, {}]", fmt(a), fmt(b)),
+        None => "t 95% —".into(),
+    };
+    let p = small_n::sign_flip_p(d).map_or("—".into(), |p| format!("{p:.3}"));
+    let boot = if n < small_n::MIN_N_FOR_BOOTSTRAP {
+        format!("bootstrap [{}, {}] (n < 6: the values' range, not 95%)", fmt(lo), fmt(hi))
+    } else {
+        format!("bootstrap 95% [{}, {}]", fmt(lo), fmt(hi))
+    };
+    format!("n {n}, mean {}, {t}, sign-flip p {p}, {boot}", fmt(mean))
+}
+
 /// The paired differences, per env at every step both methods reached.
 pub fn print_pairs(p: &Paired) {
     println!(
-        "paired difference {} − {} in {} at the headline goal, per seed (mean, 95% bootstrap CI over seeds):",
+        "paired difference {} − {} in {} at the headline goal, per seed ({SMALL_N_LEGEND}):",
         p.b,
         p.a,
         p.measure.what().replace("b ends", &format!("{} ends", p.b))
@@ -1259,14 +1289,22 @@ pub fn print_pairs(p: &Paired) {
             .filter(|r| &r.0 == env && &r.1 == var && r.2 == *step)
             .map(|r| format!("seed {} {:+.2}", r.3, r.5 - r.4))
             .collect();
+        let d: Vec<f64> =
+            p.rows.iter().filter(|r| &r.0 == env && &r.1 == var && r.2 == *step).map(|r| r.5 - r.4).collect();
         let mut line = format!(
-            "  {} step {step}: {} | n {n}, mean {mean:+.3} [{lo:+.3}, {hi:+.3}]",
+            "  {} step {step}: {} | {}",
             env_variant(env, var),
-            per.join(", ")
+            per.join(", "),
+            small_n_cell(&(*n, *mean, *lo, *hi), &d, &|x| format!("{x:+.3}"))
         );
         if let Some(u) = p.unpaired.get(&(env.clone(), var.clone(), *step)) {
+            let what = if u.seeds_a.min(u.seeds_b) < small_n::MIN_N_FOR_BOOTSTRAP {
+                "bootstrap, < 6 seeds a side: not a 95% interval"
+            } else {
+                "95% bootstrap"
+            };
             line += &format!(
-                " | unpaired ({} {}, {} {}) {:+.3} [{:+.3}, {:+.3}]",
+                " | unpaired ({} {}, {} {}) {:+.3} [{:+.3}, {:+.3}] ({what})",
                 u.seeds_a, p.a, u.seeds_b, p.b, u.difference, u.low, u.high
             );
         }
@@ -1332,8 +1370,9 @@ pub fn print_table(
         "median",
         "[p30, p70]",
         "mean",
-        "IQM [95% CI]"
+        "IQM [bootstrap]"
     );
+    let mut any_few = false;
     for ((env, rep, var), rs) in by {
         let last = rs.iter().max_by_key(|r| r.step).unwrap();
         let best = rs.iter().max_by(|a, b| a.median.total_cmp(&b.median).then(b.step.cmp(&a.step))).unwrap();
@@ -1343,11 +1382,28 @@ pub fn print_table(
                 Some(all) if all as u64 != r.n => format!("{}/{all}", r.n),
                 _ => r.n.to_string(),
             };
+            let few = (r.n as usize) < small_n::MIN_N_FOR_BOOTSTRAP;
+            any_few |= few;
             println!(
-                "{env:<22} {rep:<14} {var:<22} {:<12} {at:>5} {:>9} {n:>5} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]",
-                r.eval_goal, r.step, r.median, r.p30, r.p70, r.mean, r.iqm, r.iqm_low, r.iqm_high
+                "{env:<22} {rep:<14} {var:<22} {:<12} {at:>5} {:>9} {n:>5} {:>7.3} [{:>5.3}, {:>5.3}] {:>6.3} {:>5.3} [{:.3}, {:.3}]{}",
+                r.eval_goal,
+                r.step,
+                r.median,
+                r.p30,
+                r.p70,
+                r.mean,
+                r.iqm,
+                r.iqm_low,
+                r.iqm_high,
+                if few { "†" } else { "" }
             );
         }
+    }
+    if any_few {
+        println!(
+            "† fewer than 6 seeds: the IQM's bracket is its percentile bootstrap, which at this n spans about the \
+             values' range and is not a 95% interval"
+        );
     }
 }
 

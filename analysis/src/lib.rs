@@ -1,6 +1,7 @@
 //! goalspace-analysis: tables over run directories with polars (Parquet and CSV).
 
 pub mod aggregate;
+pub mod small_n;
 pub mod windows;
 
 /// The table type of every function here.
