@@ -1187,8 +1187,18 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
             a.gamma
         );
         println!(
-            "{:<12} {:>3} {:>10} {:>8} {:>8} {:>10} {:>12} {:>6} {:>8}",
-            "f", "c", "SubOpt", "ε (TV)", "ε*", "C", "bound C·ε*", "holds", "ε (KL)"
+            "{:<12} {:>3} {:>10} {:>8} {:>8} {:>10} {:>12} {:>6} {:>12} {:>12} {:>8}",
+            "f",
+            "c",
+            "SubOpt",
+            "ε (TV)",
+            "ε*",
+            "C",
+            "bound C·ε*",
+            "holds",
+            "SubOpt best",
+            "SubOpt unif",
+            "ε (KL)"
         );
     }
     let mut rows = Vec::new();
@@ -1231,20 +1241,30 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
                 .map_err(usage)?;
             let (bound, holds) = (r.bound(), r.holds());
             if a.json {
+                let case = |t: &theory::TieCase| {
+                    serde_json::json!({
+                        "subopt": t.subopt.max(0.0), "eps_tv": t.eps_tv, "eps_opt": t.eps_opt,
+                        "bound": r.c_const * t.eps_opt, "holds": t.subopt <= r.c_const * t.eps_opt + 1e-9,
+                        "v_hier": t.v_hier,
+                    })
+                };
                 rows.push(serde_json::json!({
-                    "representation": name, "c": c, "subopt": r.subopt.max(0.0), "eps_tv": r.eps_tv,
-                    "eps_opt": r.eps_opt, "c_const": r.c_const, "w_bar": r.w_bar, "bound": bound,
-                    "holds": holds, "eps_kl": r.eps_kl, "v_star": r.v_star, "v_hier": r.v_hier,
+                    "representation": name, "c": c, "tie_break": "worst", "subopt": r.subopt.max(0.0),
+                    "eps_tv": r.eps_tv, "eps_opt": r.eps_opt, "c_const": r.c_const, "w_bar": r.w_bar,
+                    "bound": bound, "holds": holds, "eps_kl": r.eps_kl, "v_star": r.v_star, "v_hier": r.v_hier,
+                    "best": case(&r.best), "uniform": case(&r.uniform),
                 }));
                 continue;
             }
             println!(
-                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>8.4} {:>10.4} {bound:>12.4} {:>6} {:>8.4}",
+                "{name:<12} {c:>3} {:>10.4} {:>8.4} {:>8.4} {:>10.4} {bound:>12.4} {:>6} {:>12.4} {:>12.4} {:>8.4}",
                 r.subopt.max(0.0),
                 r.eps_tv,
                 r.eps_opt,
                 r.c_const,
                 if holds { "yes" } else { "NO" },
+                r.best.subopt.max(0.0),
+                r.uniform.subopt.max(0.0),
                 r.eps_kl
             );
         }
@@ -1260,6 +1280,11 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
         println!(
             "ε (TV): sup over states and c-step action sequences; ε*: at the optimal policy's c-step segments, \
              the ε the theorem's proof uses (holds: SubOpt ≤ C·ε*)"
+        );
+        println!(
+            "SubOpt, ε, ε*, holds: for the worst optimal low level Ψ (among actions that tie for the low-level \
+             objective, those that minimise the hierarchy's value: exact, by max-min value iteration); SubOpt \
+             best: the luckiest tie-break; SubOpt unif: every tied action with equal probability"
         );
     }
     Ok(())

@@ -242,7 +242,32 @@ impl Distance {
     }
 }
 
-/// What `check` finds for one representation.
+/// Which optimal low level Ψ the hierarchy gets where several actions tie for the low-level
+/// objective. The theorem's Ψ is any optimal one, so the bound must hold for the worst.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TieBreak {
+    /// Among the tied actions, the ones that minimise the hierarchy's value (exact: a max-min
+    /// value iteration, the high level maximising over goals, the low level's tied choices
+    /// minimising inside each segment).
+    Worst,
+    /// The ones that maximise it (the luckiest optimal Ψ).
+    Best,
+    /// Every tied action with equal probability (a stochastic optimal Ψ).
+    Uniform,
+}
+
+/// SubOpt and the ε of one optimal Ψ.
+#[derive(Clone, Debug)]
+pub struct TieCase {
+    pub v_hier: Vec<f64>,
+    pub subopt: f64,
+    pub eps_tv: f64,
+    pub eps_opt: f64,
+}
+
+/// What `check` finds for one representation. `subopt`, `eps_tv`, `eps_opt` and `v_hier` are
+/// the worst optimal Ψ's ([`TieBreak::Worst`]), which `holds` checks; `best` and `uniform` the
+/// other tie-breaks'.
 #[derive(Clone, Debug)]
 pub struct Report {
     pub v_star: Vec<f64>,
@@ -263,18 +288,31 @@ pub struct Report {
     /// C = 2γ/(1−γ^c) · R_max · W̄.
     pub c_const: f64,
     pub w_bar: f64,
+    pub best: TieCase,
+    pub uniform: TieCase,
 }
 
 impl Report {
-    /// C·ε*, the bound on SubOpt the theorem's proof gives.
+    /// C·ε*, the bound on SubOpt the theorem's proof gives (the worst optimal Ψ's ε*).
     pub fn bound(&self) -> f64 {
         self.c_const * self.eps_opt
     }
-    /// SubOpt ≤ C·ε* (to 1e-9).
+    /// SubOpt ≤ C·ε* (to 1e-9) for the worst optimal Ψ.
     pub fn holds(&self) -> bool {
         self.subopt <= self.bound() + 1e-9
     }
+    /// SubOpt ≤ C·ε* for each of the three optimal Ψ, each with its own ε*.
+    pub fn holds_for_every_tie_break(&self) -> bool {
+        self.holds()
+            && [&self.best, &self.uniform].iter().all(|t| t.subopt <= self.c_const * t.eps_opt + 1e-9)
+    }
 }
+
+/// Two low-level values within this of each other (relative to their size) tie.
+const TIE: f64 = 1e-9;
+
+/// A low-level policy per step and state as a distribution over actions: `[k][x]` → (a, p).
+type LowPolicy = Vec<Vec<Vec<(usize, f64)>>>;
 
 /// The hierarchy of f on an MDP: goals are points of f's space, `goals` the high level's choices.
 pub struct Hierarchy<'a> {
@@ -320,27 +358,127 @@ impl Hierarchy<'_> {
         Segment { states, reward }
     }
 
-    /// Ψ(·, g): the c-step policy, one action per (step, state), that maximises
-    /// E Σ_k γ^{k−1} w_k (−D(f(s_k), g)) (finite-horizon dynamic programming; ties go to the lowest
-    /// action). It does not depend on the start state.
-    fn low_policy(&self, g: &[f64], weights: &[f64]) -> Vec<Vec<usize>> {
+    /// The optimal actions of Ψ(·, g) at each (step, state): those within [`TIE`] of the best
+    /// E Σ_k γ^{k−1} w_k (−D(f(s_k), g)) (finite-horizon dynamic programming; any choice among
+    /// them is an optimal Ψ, and the value to go does not depend on the choice). It does not depend
+    /// on the start state. `[k][x]` → the tied actions, ascending.
+    fn low_ties(&self, g: &[f64], weights: &[f64]) -> Vec<Vec<Vec<usize>>> {
         let (mdp, n, m, c) = (self.mdp, self.mdp.n, self.mdp.m, self.c);
         let cost: Vec<f64> = (0..n).map(|x| self.distance.of(&self.f[x], g)).collect();
         let value = |k: usize, x: usize, a: usize, u: &[f64]| -> f64 {
             mdp.trans[x * m + a].iter().map(|&(y, p)| p * (-weights[k] * cost[y] + u[y])).sum()
         };
         // u: the best value of steps k+1..c from each state at step k, from k = c down.
-        let (mut u, mut policy) = (vec![0.0; n], vec![vec![0; n]; c]);
+        let (mut u, mut ties) = (vec![0.0; n], vec![vec![Vec::new(); n]; c]);
         for k in (0..c).rev() {
             let mut nu = vec![0.0; n];
             for x in 0..n {
-                let best = (0..m).map(|a| value(k, x, a, &u)).fold(f64::NEG_INFINITY, f64::max);
-                policy[k][x] = (0..m).find(|&a| value(k, x, a, &u) >= best - 1e-12).unwrap_or(0);
+                let q: Vec<f64> = (0..m).map(|a| value(k, x, a, &u)).collect();
+                let best = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let tol = TIE * best.abs().max(1.0);
+                ties[k][x] = (0..m).filter(|&a| q[a] >= best - tol).collect();
                 nu[x] = best;
             }
             u = nu;
         }
-        policy
+        ties
+    }
+
+    /// The tied choices of every goal resolved by `tie`: for `Uniform` each tied action with equal
+    /// probability; for `Worst` (`Best`) the choices that minimise (maximise) the hierarchy's value.
+    /// Those come from the max-min (max-max) value iteration V(s) = max_g W_0^g(s), with W_c^g = V
+    /// and W_k^g(x) = min (max) over the tied a of R(x, a) + γ Σ P(y | x, a) W_{k+1}^g(y): the
+    /// high level best-responds to a low level that, among its optimal policies, takes the one
+    /// worst (best) for it. The fixed point is exactly min (max) over optimal Ψ of V^hier*_Ψ (the
+    /// operator is a γ^c-contraction below (above) every fixed Ψ's, and the Ψ of its argmins
+    /// attains it), so the policy read off at the fixed point is a worst (best) optimal Ψ.
+    fn resolve(&self, ties: &[Vec<Vec<Vec<usize>>>], tie: TieBreak) -> Vec<LowPolicy> {
+        let (mdp, n, m, c, gamma) = (self.mdp, self.mdp.n, self.mdp.m, self.c, self.gamma);
+        if tie == TieBreak::Uniform {
+            return ties
+                .iter()
+                .map(|t| {
+                    t.iter()
+                        .map(|kx| {
+                            kx.iter()
+                                .map(|acts| acts.iter().map(|&a| (a, 1.0 / acts.len() as f64)).collect())
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect();
+        }
+        let worse = |a: f64, b: f64| if tie == TieBreak::Worst { a < b } else { a > b };
+        let q = |x: usize, a: usize, w: &[f64]| {
+            let i = x * m + a;
+            mdp.reward[i] + gamma * mdp.trans[i].iter().map(|(y, p)| p * w[*y]).sum::<f64>()
+        };
+        // W_0^g for every goal given the continuation v; with `pick`, the chosen action too.
+        let segment_values = |t: &Vec<Vec<Vec<usize>>>, v: &[f64], mut pick: Option<&mut Vec<Vec<usize>>>| {
+            let mut w = v.to_vec();
+            for k in (0..c).rev() {
+                let mut nw = vec![0.0; n];
+                for x in 0..n {
+                    let (mut val, mut arg) = (f64::NAN, 0);
+                    for &a in &t[k][x] {
+                        let qa = q(x, a, &w);
+                        if val.is_nan() || worse(qa, val) {
+                            (val, arg) = (qa, a);
+                        }
+                    }
+                    nw[x] = val;
+                    if let Some(p) = pick.as_deref_mut() {
+                        p[k][x] = arg;
+                    }
+                }
+                w = nw;
+            }
+            w
+        };
+        let mut v = vec![0.0; n];
+        loop {
+            let mut nv = vec![f64::NEG_INFINITY; n];
+            for t in ties {
+                for (x, w) in segment_values(t, &v, None).into_iter().enumerate() {
+                    nv[x] = nv[x].max(w);
+                }
+            }
+            let change = nv.iter().zip(&v).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            v = nv;
+            if change < 1e-12 {
+                break;
+            }
+        }
+        ties.iter()
+            .map(|t| {
+                let mut pick = vec![vec![0; n]; c];
+                segment_values(t, &v, Some(&mut pick));
+                pick.into_iter().map(|kx| kx.into_iter().map(|a| vec![(a, 1.0)]).collect()).collect()
+            })
+            .collect()
+    }
+
+    /// The c steps from s of a (possibly stochastic) low-level policy.
+    fn low_segment(&self, s: usize, pol: &LowPolicy, scratch: &mut [f64]) -> Segment {
+        let mdp = self.mdp;
+        let (mut d, mut reward) = (vec![(s, 1.0)], 0.0);
+        let states = (0..self.c)
+            .map(|k| {
+                for &(x, p) in &d {
+                    for &(a, pa) in &pol[k][x] {
+                        let i = x * mdp.m + a;
+                        reward += self.gamma.powi(k as i32) * p * pa * mdp.reward[i];
+                        for &(y, q) in &mdp.trans[i] {
+                            scratch[y] += p * pa * q;
+                        }
+                    }
+                }
+                d = scratch.iter().enumerate().filter(|(_, p)| **p > 0.0).map(|(y, p)| (y, *p)).collect();
+                scratch.iter_mut().for_each(|p| *p = 0.0);
+                d.clone()
+            })
+            .collect();
+        Segment { states, reward }
     }
 
     /// Every number of the bound for this f.
@@ -358,38 +496,45 @@ impl Hierarchy<'_> {
         let w_bar: f64 = weights.iter().sum();
         let v_star = mdp.optimal_values(gamma);
         let mut scratch = vec![0.0; n];
-        // Ψ for every (state, goal): where its c steps go and the env reward on the way.
         let ng = self.goals.len();
-        let policies: Vec<Vec<Vec<usize>>> =
-            self.goals.iter().map(|g| self.low_policy(g, &weights)).collect();
-        let mut psi = Vec::with_capacity(n * ng);
-        for s in 0..n {
-            for pol in &policies {
-                psi.push(self.segment(s, |k, x| pol[k][x], &mut scratch));
-            }
-        }
-        // V^hier*: value iteration of the high level over goals, discount γ^c per decision.
-        let gc = gamma.powi(c as i32);
-        let v = value_iteration(n, |s, v| {
-            (0..ng)
-                .map(|g| {
-                    let seg = &psi[s * ng + g];
-                    seg.reward + gc * seg.states[c - 1].iter().map(|(x, p)| p * v[*x]).sum::<f64>()
-                })
-                .fold(f64::NEG_INFINITY, f64::max)
-        });
-        let subopt = v_star.iter().zip(&v).fold(f64::NEG_INFINITY, |a, (x, y)| a.max(x - y));
-        // The best goal's weighted TV against a policy's segment from s.
-        let mismatch = |s: usize, states: &[Dist]| -> f64 {
+        // The best goal's weighted TV between a policy's segment from s and Ψ's (`psi`).
+        let mismatch = |psi: &[Segment], s: usize, states: &[Dist]| -> f64 {
             (0..ng)
                 .map(|g| (0..c).map(|k| weights[k] * tv(&states[k], &psi[s * ng + g].states[k])).sum::<f64>())
                 .fold(f64::INFINITY, f64::min)
                 / w_bar
         };
+        // Ψ's optimal actions for every goal, then one optimal Ψ per tie-break: for every (state,
+        // goal) where its c steps go and the env reward on the way.
+        let ties: Vec<Vec<Vec<Vec<usize>>>> = self.goals.iter().map(|g| self.low_ties(g, &weights)).collect();
+        let gc = gamma.powi(c as i32);
         let pi = mdp.optimal_policy(gamma);
-        let eps_opt = (0..n)
-            .map(|s| mismatch(s, &self.segment(s, |_, x| pi[x], &mut scratch).states))
-            .fold(0.0f64, f64::max);
+        let optimal: Vec<Vec<Dist>> =
+            (0..n).map(|s| self.segment(s, |_, x| pi[x], &mut scratch).states).collect();
+        let mut cases = Vec::new();
+        let mut psis = Vec::new();
+        for tie in [TieBreak::Worst, TieBreak::Best, TieBreak::Uniform] {
+            let policies = self.resolve(&ties, tie);
+            let mut psi = Vec::with_capacity(n * ng);
+            for s in 0..n {
+                for pol in &policies {
+                    psi.push(self.low_segment(s, pol, &mut scratch));
+                }
+            }
+            // V^hier*: value iteration of the high level over goals, discount γ^c per decision.
+            let v = value_iteration(n, |s, v| {
+                (0..ng)
+                    .map(|g| {
+                        let seg = &psi[s * ng + g];
+                        seg.reward + gc * seg.states[c - 1].iter().map(|(x, p)| p * v[*x]).sum::<f64>()
+                    })
+                    .fold(f64::NEG_INFINITY, f64::max)
+            });
+            let subopt = v_star.iter().zip(&v).fold(f64::NEG_INFINITY, |a, (x, y)| a.max(x - y));
+            let eps_opt = (0..n).map(|s| mismatch(&psi, s, &optimal[s])).fold(0.0f64, f64::max);
+            cases.push(TieCase { v_hier: v, subopt, eps_tv: 0.0, eps_opt });
+            psis.push(psi);
+        }
         // ε over every state and action sequence, and the weighted KL(P ‖ K(·|s, g)),
         // K ∝ exp(−D(f(s′), g)): Σ_x P(x) (log P(x) + D(f(x), g) + log Z_g).
         let dist: Vec<Vec<f64>> =
@@ -401,12 +546,14 @@ impl Hierarchy<'_> {
                 top + d.iter().map(|v| (-v - top).exp()).sum::<f64>().ln()
             })
             .collect();
-        let (mut eps_tv, mut kl_sup) = (0.0f64, 0.0f64);
+        let mut kl_sup = 0.0f64;
         let mut seq = vec![0usize; c];
         for s in 0..n {
             loop {
                 let states = self.segment(s, |k, _| seq[k], &mut scratch).states;
-                eps_tv = eps_tv.max(mismatch(s, &states));
+                for (case, psi) in cases.iter_mut().zip(&psis) {
+                    case.eps_tv = case.eps_tv.max(mismatch(psi, s, &states));
+                }
                 // Σ_k w_k Σ_x P ln P, the same for every goal; Σ_x P = 1 leaves W̄ log Z_g.
                 let neg_entropy: f64 = (0..c)
                     .map(|k| weights[k] * states[k].iter().map(|&(_, p)| p * p.ln()).sum::<f64>())
@@ -436,15 +583,19 @@ impl Hierarchy<'_> {
             }
         }
         let c_const = 2.0 * gamma / (1.0 - gc) * mdp.r_max() * w_bar;
+        let mut cases = cases.into_iter();
+        let (worst, best, uniform) = (cases.next().unwrap(), cases.next().unwrap(), cases.next().unwrap());
         Ok(Report {
             v_star,
-            v_hier: v,
-            subopt,
-            eps_tv,
-            eps_opt,
+            v_hier: worst.v_hier,
+            subopt: worst.subopt,
+            eps_tv: worst.eps_tv,
+            eps_opt: worst.eps_opt,
             eps_kl: (8.0 * kl_sup.max(0.0)).sqrt(),
             c_const,
             w_bar,
+            best,
+            uniform,
         })
     }
 }
@@ -625,12 +776,65 @@ mod tests {
                 r.subopt <= r.c_const * r.eps_tv + 1e-9,
                 "case {case} ({name}, c {c}, γ {gamma}):\n{map}{r:?}"
             );
-            // π*'s segments are among the sequences, so ε* ≤ ε, and the proof's bound holds too.
+            // π*'s segments are among the sequences, so ε* ≤ ε, and the proof's bound holds too,
+            // for the worst optimal Ψ and for the other two tie-breaks, each with its own ε*.
             assert!(r.eps_opt <= r.eps_tv + 1e-12 && r.holds(), "case {case}:\n{map}{r:?}");
+            assert!(r.holds_for_every_tie_break(), "case {case}:\n{map}{r:?}");
+            // The worst optimal Ψ is no better than the others, the best no worse.
+            for t in [&r.best, &r.uniform] {
+                assert!(
+                    t.subopt <= r.subopt + 1e-9 && r.best.subopt <= t.subopt + 1e-9,
+                    "case {case}:\n{map}{r:?}"
+                );
+            }
             assert!(r.eps_kl.is_finite() && r.eps_kl >= 0.0, "case {case}: {r:?}");
             tight += (r.subopt > 0.0) as usize;
         }
         assert!(tight > 40, "too few instances with SubOpt > 0 to test anything: {tight}");
+    }
+
+    /// The maze and its mirror images give the same SubOpt, for every tie-break, to every
+    /// representation the mirror maps onto itself: the hierarchy of the mirrored maze is the
+    /// original's with up and down (left and right) swapped, so only a tie-break that prefers one
+    /// direction (the lowest action, up) could tell them apart.
+    #[test]
+    fn a_maze_and_its_mirror_images_give_the_same_sub_optimality() {
+        let top_bottom: String = MAZE.lines().rev().map(|l| format!("{l}\n")).collect();
+        let left_right: String =
+            MAZE.lines().map(|l| format!("{}\n", l.chars().rev().collect::<String>())).collect();
+        let maze = Mdp::grid(MAZE).unwrap();
+        for (mirror, names) in
+            [(&top_bottom, &["xy", "x_only", "constant"][..]), (&left_right, &["xy", "x_only", "constant"])]
+        {
+            let other = Mdp::grid(mirror).unwrap();
+            for name in names {
+                for c in 1..=3 {
+                    let a = hierarchy(&maze, representation(name, &maze, 0).unwrap(), c, 0.9);
+                    let b = hierarchy(&other, representation(name, &other, 0).unwrap(), c, 0.9);
+                    for (what, x, y) in [
+                        ("worst", a.subopt, b.subopt),
+                        ("best", a.best.subopt, b.best.subopt),
+                        ("uniform", a.uniform.subopt, b.uniform.subopt),
+                        ("ε* worst", a.eps_opt, b.eps_opt),
+                    ] {
+                        assert!((x - y).abs() < 1e-9, "{name} c {c} {what}: {x} against {y} on\n{mirror}");
+                    }
+                }
+            }
+        }
+        // f = x at c = 3: the worst optimal Ψ stands still once at the goal's x (staying ties
+        // with moving up or down), so from the bottom corridor the hierarchy never reaches G;
+        // the tie-break that prefers up is the luckiest one here, and the mirror of the issue's
+        // report (G on the inner row of the bottom corridor) gives the same worst case.
+        let r = hierarchy(&maze, representation("x_only", &maze, 0).unwrap(), 3, 0.9);
+        assert!((r.subopt - 10.0).abs() < 1e-6 && r.best.subopt.abs() < 1e-9, "{r:?}");
+        assert!(r.uniform.subopt > 1.0 && r.uniform.subopt < r.subopt, "{r:?}");
+        let reported = Mdp::grid(
+            "##########\n##########\n##......##\n##......##\n######..##\n######..##\n##G.....##\n##......##\n##########\n##########\n",
+        )
+        .unwrap();
+        let m = hierarchy(&reported, representation("x_only", &reported, 0).unwrap(), 3, 0.9);
+        assert!((m.subopt - r.subopt).abs() < 1e-9, "{m:?}");
     }
 
     /// A random 5 × 5 grid world with a quarter of its cells walls and one goal cell.
@@ -723,10 +927,14 @@ mod tests {
         assert!(xy.subopt.abs() < 1e-9 && shuffled.subopt.abs() < 1e-9, "{xy:?}\n{shuffled:?}");
         assert!(xy.eps_tv < shuffled.eps_tv && xy.eps_kl < shuffled.eps_kl, "{xy:?}\n{shuffled:?}");
         let (xy, x_only, constant) = (s("xy", 5), s("x_only", 5), s("constant", 5));
+        // The worst optimal Ψ of f = x is as bad as a constant f's (both can stand still below
+        // the goal forever); with the tied actions mixed uniformly, aliasing y costs less than
+        // aliasing everything.
         assert!(
-            xy.subopt.abs() < 1e-9 && x_only.subopt > 0.5 && constant.subopt > x_only.subopt,
+            xy.subopt.abs() < 1e-9 && x_only.subopt > 0.5 && constant.subopt >= x_only.subopt - 1e-9,
             "{x_only:?}"
         );
+        assert!(constant.uniform.subopt > x_only.uniform.subopt + 1.0, "{x_only:?}\n{constant:?}");
         for r in [&xy, &x_only, &constant] {
             assert!(r.subopt <= r.c_const * r.eps_tv, "{r:?}");
         }
