@@ -228,6 +228,13 @@ fn to_fvalue(v: &toml::Value) -> FValue {
 
 const SECTIONS: [&str; 7] = ["env", "agent", "representation", "train", "output", "sweep", "slurm"];
 
+/// The `GOALSPACE_<SECTION>__<KEY>` variables as manifest settings. A variable without the `__`
+/// separator (`GOALSPACE_FONT`, the figures' font) is not a setting and is left alone; one with
+/// it names a section, and an unknown one is refused by name as a manifest's would be.
+fn manifest_env() -> Env {
+    Env::prefixed("GOALSPACE_").filter(|k| k.as_str().contains("__")).split("__")
+}
+
 /// A manifest as read, before sweep expansion.
 pub struct Manifest {
     pub path: PathBuf,
@@ -263,8 +270,7 @@ impl Manifest {
         if !path.is_file() {
             return Err(one("-", format!("manifest file `{file}` does not exist or is not a file")));
         }
-        let mut figment =
-            Figment::new().merge(Toml::file_exact(path)).merge(Env::prefixed("GOALSPACE_").split("__"));
+        let mut figment = Figment::new().merge(Toml::file_exact(path)).merge(manifest_env());
         for raw in sets {
             let (key, value) = parse_set(raw).map_err(|m| {
                 Problems(vec![Problem { path: raw.clone(), source: "command line".into(), message: m }])

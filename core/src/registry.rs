@@ -105,13 +105,42 @@ fn unknown_keys<C: PluginConfig>(section: &str, value: &Value) -> Vec<Error> {
         .collect()
 }
 
+/// The keys of `value` that fail to deserialize on their own (every other setting at its
+/// default), each with its error.
+fn each_key_alone<C: PluginConfig>(section: &str, value: &Value) -> Vec<Error> {
+    let Some(given) = value.as_object() else { return Vec::new() };
+    given
+        .iter()
+        .filter_map(|(k, v)| {
+            let one = Value::Object([(k.clone(), v.clone())].into_iter().collect());
+            let e = serde_path_to_error::deserialize::<_, C>(one).err()?;
+            let p = e.path().to_string();
+            let path = if p == "." || p.is_empty() || p == *k {
+                format!("{section}.{k}")
+            } else {
+                format!("{section}.{p}")
+            };
+            Some(Error::config(path, e.into_inner().to_string()))
+        })
+        .collect()
+}
+
 pub fn parse_config<C: PluginConfig>(section: &str, value: Value) -> std::result::Result<C, Vec<Error>> {
     let unknown = unknown_keys::<C>(section, &value);
     if !unknown.is_empty() {
         return Err(unknown);
     }
-    let cfg: C = serde_path_to_error::deserialize(value).map_err(|e| {
+    let cfg: C = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
         let p = e.path().to_string();
+        if p == "." || p.is_empty() {
+            // A flattened struct (norl's and cpc's shared predictor settings) loses the path:
+            // serde buffers its fields before reading them. Each key alone over the defaults
+            // finds the ones at fault.
+            let culprits = each_key_alone::<C>(section, &value);
+            if !culprits.is_empty() {
+                return culprits;
+            }
+        }
         let path = if p == "." || p.is_empty() { section.to_string() } else { format!("{section}.{p}") };
         vec![Error::config(path, e.into_inner().to_string())]
     })?;
