@@ -47,6 +47,9 @@ enum Cmd {
         quiet: bool,
         #[arg(long, hide = true)]
         crash_after_checkpoint: bool,
+        /// Test hook: the Nth table file written stops the process halfway through it.
+        #[arg(long, hide = true, value_name = "N")]
+        crash_in_table_write: Option<usize>,
         /// As a Slurm array task: skip a done run, resume one with a checkpoint, start the rest;
         /// record a failure in the run directory; requeue on the time-limit warning.
         #[arg(long, hide = true)]
@@ -566,9 +569,13 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             overwrite,
             quiet,
             crash_after_checkpoint,
+            crash_in_table_write,
             slurm_task,
             allow_precision_change,
         } => {
+            if let Some(n) = crash_in_table_write {
+                goalspace_analysis::CRASH_AT_TABLE_WRITE.store(n, std::sync::atomic::Ordering::SeqCst);
+            }
             let opts = runner::RunOptions {
                 resume,
                 overwrite,

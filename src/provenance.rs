@@ -204,9 +204,7 @@ impl Provenance {
     /// Write atomically (temp file, then rename).
     pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
         let p = Self::path(dir);
-        let tmp = dir.join("provenance.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self)?)?;
-        std::fs::rename(&tmp, &p).with_context(|| format!("writing {}", p.display()))
+        Ok(goalspace_core::fsx::write_bytes_atomic(&p, serde_json::to_string_pretty(self)?.as_bytes())?)
     }
 }
 

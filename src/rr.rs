@@ -73,7 +73,15 @@ pub fn time_colour(t: usize, n: usize) -> [u8; 3] {
 
 pub struct Recorder {
     rec: Option<rerun::RecordingStream>,
+    /// Where it goes (for messages).
+    target: String,
+    /// Set when a flush failed or timed out (a full disk stops the SDK's file writer): nothing
+    /// more is logged, so training goes on without waiting on it.
+    failed: std::sync::atomic::AtomicBool,
 }
+
+/// How long a flush of the recording may take before it is given up.
+const FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(15);
 
 /// Entity-path-safe name of an evaluation goal: `(16,0)` → `goal_16_0`.
 pub fn goal_entity(label: &str) -> String {
@@ -89,7 +97,7 @@ impl Recorder {
     pub fn open(cfg: &RerunConfig, dir: &Path, recording_id: &str, first_step: u64) -> anyhow::Result<Self> {
         let builder = rerun::RecordingStreamBuilder::new("goalspace").recording_id(recording_id.to_string());
         let rec = match cfg.mode {
-            Mode::Off => return Ok(Self { rec: None }),
+            Mode::Off => return Ok(Self { rec: None, target: String::new(), failed: Default::default() }),
             Mode::File => {
                 let f = if first_step == 0 {
                     dir.join("embeddings.rrd")
@@ -103,7 +111,12 @@ impl Recorder {
                 .with_context(|| format!("connecting to {}", cfg.url))?,
             Mode::Spawn => builder.spawn().context("spawning the Rerun viewer (is `rerun` on PATH?)")?,
         };
-        let r = Self { rec: Some(rec) };
+        let target = match cfg.mode {
+            Mode::File if first_step == 0 => dir.join("embeddings.rrd").display().to_string(),
+            Mode::File => dir.join(format!("embeddings.{first_step}.rrd")).display().to_string(),
+            _ => cfg.url.clone(),
+        };
+        let r = Self { rec: Some(rec), target, failed: Default::default() };
         r.blueprint();
         Ok(r)
     }
@@ -111,7 +124,7 @@ impl Recorder {
     /// The viewer layout: the embedding and the maze side by side, the curves below.
     fn blueprint(&self) {
         use rerun::blueprint::{Blueprint, Horizontal, Spatial2DView, TimeSeriesView, Vertical};
-        let Some(rec) = &self.rec else { return };
+        let Some(rec) = self.live() else { return };
         let bp = Blueprint::new(Vertical::new([
             Horizontal::new([
                 Spatial2DView::new("embedding f(s)").with_origin("embedding").into(),
@@ -127,13 +140,18 @@ impl Recorder {
         let _ = bp.send(rec, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true });
     }
 
+    /// The stream, unless there is none or it has failed.
+    fn live(&self) -> Option<&rerun::RecordingStream> {
+        self.rec.as_ref().filter(|_| !self.failed.load(std::sync::atomic::Ordering::Relaxed))
+    }
+
     pub fn enabled(&self) -> bool {
-        self.rec.is_some()
+        self.rec.is_some() && !self.failed.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// The maze's walls, once (static).
     pub fn log_map(&self, map: &GridMap) {
-        let Some(rec) = &self.rec else { return };
+        let Some(rec) = self.live() else { return };
         let h = map.cell / 2.0;
         let (mut centres, mut halves) = (Vec::new(), Vec::new());
         for i in 0..map.rows * map.cols {
@@ -154,7 +172,7 @@ impl Recorder {
     /// Figure 2 at training step `step`: per goal, the embedding points and the x,y path, and the
     /// agent's position along the `episode_step` timeline.
     pub fn log_eval(&self, step: u64, trajs: &[Trajectory]) {
-        let Some(rec) = &self.rec else { return };
+        let Some(rec) = self.live() else { return };
         rec.reset_time();
         rec.set_time_sequence("step", step as i64);
         for t in trajs {
@@ -184,7 +202,7 @@ impl Recorder {
 
     /// Scalars at training step `step` (`train/…`, `eval/…`).
     pub fn log_scalars(&self, step: u64, values: &[(String, f64)]) {
-        let Some(rec) = &self.rec else { return };
+        let Some(rec) = self.live() else { return };
         rec.reset_time();
         rec.set_time_sequence("step", step as i64);
         for (k, v) in values {
@@ -195,9 +213,22 @@ impl Recorder {
     }
 
     /// Make what was logged reach its sink (a crashed run keeps everything up to here).
+    /// A flush that fails or takes longer than `FLUSH_TIMEOUT` (the SDK's file writer stops
+    /// on a full disk, and a flush then waits forever) ends the recording with a warning; the
+    /// run's tables and checkpoints do not depend on it.
     pub fn flush(&self) {
-        if let Some(rec) = &self.rec {
-            let _ = rec.flush_blocking();
+        if !self.enabled() {
+            return;
+        }
+        if let Some(rec) = &self.rec
+            && let Err(e) = rec.flush_with_timeout(FLUSH_TIMEOUT)
+        {
+            self.failed.store(true, std::sync::atomic::Ordering::Relaxed);
+            eprintln!(
+                "warning: the Rerun recording {} stopped ({e}; a full disk?); the run goes on without it, \
+                 its tables and checkpoints are written as before",
+                self.target
+            );
         }
     }
 }

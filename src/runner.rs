@@ -167,10 +167,7 @@ fn write_transfer(
         Some(a) => a.push(serde_json::json!({ "step": step, "hash": h })),
         None => t["hash_at"] = serde_json::json!([{ "step": step, "hash": h }]),
     }
-    let tmp = dir.join("transfer.json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(&t)?)?;
-    std::fs::rename(&tmp, &path)?;
-    Ok(())
+    Ok(goalspace_core::fsx::write_bytes_atomic(&path, serde_json::to_string_pretty(&t)?.as_bytes())?)
 }
 
 /// Random streams of a run (see `rng_stream`).
@@ -459,40 +456,72 @@ fn write_checkpoint(
     let tmp = dir.join("checkpoint.tmp");
     let fin = dir.join("checkpoint");
     let old = dir.join("checkpoint.old");
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp)?;
+    // What a failure keeps: the last complete checkpoint, whose step the error names.
+    let kept = || match std::fs::read_to_string(checkpoint_dir(dir).join("meta.json")) {
+        Ok(m) => serde_json::from_str::<serde_json::Value>(&m)
+            .ok()
+            .and_then(|m| m["step"].as_u64())
+            .map_or("the previous checkpoint is kept".to_string(), |s| {
+                format!("the checkpoint of step {s} is kept")
+            }),
+        Err(_) => "there is no earlier checkpoint, so the run cannot be resumed".to_string(),
+    };
+    let written = (|| -> anyhow::Result<()> {
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).with_context(|| format!("removing the stale {}", tmp.display()))?;
+        }
+        std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        let meta = serde_json::json!({
+            "step": prog.step,
+            "episode": prog.episode,
+            "format": provenance::CHECKPOINT_FORMAT,
+            "kernel": provenance::kernel(),
+            "precision": kernel_paths,
+            "commit": provenance::commit_label(),
+        });
+        let files: [(&str, Vec<u8>); 5] = [
+            ("agent.bin", p.agent.save()),
+            ("representation.bin", p.repr.save()),
+            ("env.bin", p.env.save_state()),
+            ("run.bin", goalspace_core::to_bytes(prog)),
+            ("meta.json", serde_json::to_string_pretty(&meta)?.into_bytes()),
+        ];
+        for (name, bytes) in files {
+            let f = tmp.join(name);
+            let mut h = std::fs::File::create(&f).with_context(|| format!("creating {}", f.display()))?;
+            std::io::Write::write_all(&mut h, &bytes)
+                .and_then(|_| h.sync_data())
+                .with_context(|| format!("writing {}", f.display()))?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = written {
+        std::fs::remove_dir_all(&tmp).ok();
+        return Err(e.context(format!(
+            "writing the checkpoint of {} at step {}: {}; free space and --resume",
+            dir.display(),
+            prog.step,
+            kept()
+        )));
     }
-    std::fs::create_dir_all(&tmp)?;
-    let files: [(&str, Vec<u8>); 4] = [
-        ("agent.bin", p.agent.save()),
-        ("representation.bin", p.repr.save()),
-        ("env.bin", p.env.save_state()),
-        ("run.bin", goalspace_core::to_bytes(prog)),
-    ];
-    for (name, bytes) in files {
-        std::fs::write(tmp.join(name), bytes)?;
-    }
-    let meta = serde_json::json!({
-        "step": prog.step,
-        "episode": prog.episode,
-        "format": provenance::CHECKPOINT_FORMAT,
-        "kernel": provenance::kernel(),
-        "precision": kernel_paths,
-        "commit": provenance::commit_label(),
-    });
-    std::fs::write(tmp.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
-    // Swap in: the old checkpoint stays until the new one is complete.
-    if fin.exists() {
+    // Swap in: the old checkpoint stays until the new one is complete (a crash in between
+    // leaves `checkpoint.old`, which `checkpoint_dir` loads).
+    let swap = (|| -> std::io::Result<()> {
+        if fin.exists() {
+            if old.exists() {
+                std::fs::remove_dir_all(&old)?;
+            }
+            std::fs::rename(&fin, &old)?;
+        }
+        std::fs::rename(&tmp, &fin)?;
         if old.exists() {
             std::fs::remove_dir_all(&old)?;
         }
-        std::fs::rename(&fin, &old)?;
-    }
-    std::fs::rename(&tmp, &fin)?;
-    if old.exists() {
-        std::fs::remove_dir_all(&old)?;
-    }
-    Ok(())
+        Ok(())
+    })();
+    swap.with_context(|| {
+        format!("moving the checkpoint of step {} into place in {}", prog.step, dir.display())
+    })
 }
 
 /// The checkpoint's precision kernel paths (none named: all f32, written before precision
@@ -562,8 +591,10 @@ pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> 
         );
     }
     if !ck.join("run.bin").exists() {
+        let partial =
+            if dir.join("checkpoint.tmp").exists() { " (only a partial checkpoint.tmp)" } else { "" };
         bail!(
-            "no checkpoint in {} (expected {}); run without --resume to start fresh",
+            "no checkpoint in {}{partial} (expected {}); start it over with --overwrite",
             dir.display(),
             ck.join("run.bin").display()
         );
@@ -847,10 +878,9 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
             );
         }
         check_kernel_paths(&dir, cfg, opts.allow_precision_change)?;
-        let prog = load_checkpoint(&dir, &mut p)
-            .context("--resume needs a checkpoint; run without --resume to start fresh")?;
+        let prog = load_checkpoint(&dir, &mut p).context("--resume needs a complete checkpoint")?;
         std::fs::remove_file(dir.join("done")).ok();
-        std::fs::write(&config_path, &resolved)?;
+        goalspace_core::fsx::write_bytes_atomic(&config_path, resolved.as_bytes())?;
         prog
     } else {
         // The source's f first: a refused transfer leaves the run directory as it was.
@@ -866,7 +896,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
             std::fs::remove_dir_all(&dir)?;
         }
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        std::fs::write(&config_path, &resolved)?;
+        goalspace_core::fsx::write_bytes_atomic(&config_path, resolved.as_bytes())?;
         write_transfer(&dir, cfg, &p, 0, Some((repr_hash(p.repr.as_ref()), source_step)))?;
         let seed = cfg.train.seed;
         Progress {
@@ -924,7 +954,9 @@ fn train_loop(
             prog.episode += 1;
         }
         for o in observers.iter_mut() {
-            o.on_step(&mut run, &step)?;
+            let at = run.prog.step;
+            o.on_step(&mut run, &step)
+                .with_context(|| format!("at training step {at} of {}", dir.display()))?;
         }
         if let Some(signal) = crate::preempt::requested() {
             return Err(stop_on_signal(&mut run, signal, opts));
@@ -941,7 +973,10 @@ fn train_loop(
         "episodes": run.prog.episode,
         "last_success": run.last_success,
     });
-    std::fs::write(dir.join("done"), serde_json::to_string_pretty(&summary)?)?;
+    goalspace_core::fsx::write_bytes_atomic(
+        &dir.join("done"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     Ok(Outcome { dir: dir.to_path_buf(), eval_rows: std::mem::take(&mut run.prog.eval_rows), skipped: false })
 }
 

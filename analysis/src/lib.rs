@@ -62,21 +62,46 @@ pub fn write_table(stem: &Path, cols: Vec<Column>) -> anyhow::Result<()> {
     write_frame(stem, &mut frame(cols)?)
 }
 
-/// [`write_table`] for a frame that already exists.
+/// Test hook (`goalspace run --crash-in-table-write N`): the Nth table file written from now
+/// stops the process halfway through its temporary file, as a kill in the middle of a write
+/// would. 0: off.
+pub static CRASH_AT_TABLE_WRITE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// [`write_table`] for a frame that already exists. Each file is encoded in memory, written to
+/// its `.tmp`, synced and renamed over the old one; a failure removes the `.tmp` and leaves the
+/// old file as it was, and the error names the file.
 pub fn write_frame(stem: &Path, df: &mut DataFrame) -> anyhow::Result<()> {
+    use std::io::Write;
+    use std::sync::atomic::Ordering;
     let pq = stem.with_extension("parquet");
     let csv = stem.with_extension("csv");
     for (path, parquet) in [(pq, true), (csv, false)] {
         let tmp = tmp_path(&path);
-        {
-            let f = File::create(&tmp)?;
+        let res = (|| -> anyhow::Result<()> {
+            let mut buf = Vec::new();
             if parquet {
-                ParquetWriter::new(f).finish(df)?;
+                ParquetWriter::new(&mut buf).finish(df)?;
             } else {
-                CsvWriter::new(f).include_header(true).finish(df)?;
+                CsvWriter::new(&mut buf).include_header(true).finish(df)?;
             }
+            let mut f = File::create(&tmp)?;
+            let n = CRASH_AT_TABLE_WRITE.load(Ordering::SeqCst);
+            if n > 0 && CRASH_AT_TABLE_WRITE.fetch_sub(1, Ordering::SeqCst) == 1 {
+                f.write_all(&buf[..buf.len() / 2])?;
+                f.sync_data()?;
+                eprintln!("test hook: stopping halfway through writing {}", tmp.display());
+                std::process::abort();
+            }
+            f.write_all(&buf)?;
+            f.sync_data()?;
+            drop(f);
+            std::fs::rename(&tmp, &path)?;
+            Ok(())
+        })();
+        if let Err(e) = res {
+            std::fs::remove_file(&tmp).ok();
+            return Err(e.context(format!("writing {} (the previous table is kept)", path.display())));
         }
-        std::fs::rename(&tmp, &path)?;
     }
     Ok(())
 }

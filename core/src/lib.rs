@@ -6,6 +6,7 @@ pub mod amx;
 pub mod env;
 pub mod error;
 pub mod fidelity;
+pub mod fsx;
 pub mod gradcheck;
 pub mod nn;
 pub mod par;
