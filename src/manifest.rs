@@ -41,6 +41,12 @@ impl PluginConfig for TrainConfig {
         .into_iter()
         .filter(|(_, ok)| !ok)
         .map(|(k, _)| (k.to_string(), "must be ≥ 1".to_string()))
+        .chain((self.eval_episodes > 1_000_000).then(|| {
+            (
+                "eval_episodes".to_string(),
+                format!("{} is over 10^6: every episode is a row the run keeps", self.eval_episodes),
+            )
+        }))
         .collect()
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod agent;
 pub mod amx;
+pub mod budget;
 pub mod env;
 pub mod error;
 pub mod fidelity;

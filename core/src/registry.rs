@@ -144,7 +144,15 @@ pub fn parse_config<C: PluginConfig>(section: &str, value: Value) -> std::result
         let path = if p == "." || p.is_empty() { section.to_string() } else { format!("{section}.{p}") };
         vec![Error::config(path, e.into_inner().to_string())]
     })?;
-    let problems = cfg.validate();
+    let mut problems = cfg.validate();
+    // Sizes the plugin's build would allocate from, before it does (`budget`).
+    if let Ok(v) = serde_json::to_value(&cfg) {
+        for (k, m) in crate::budget::check_settings(&v) {
+            if !problems.iter().any(|(pk, _)| *pk == k) {
+                problems.push((k, m));
+            }
+        }
+    }
     if problems.is_empty() {
         Ok(cfg)
     } else {
