@@ -2157,6 +2157,11 @@ fn analyze_pairs_two_methods_per_seed_at_the_headline_goal() {
     let line = so.lines().find(|l| l.contains("point_maze step 100:")).unwrap_or_else(|| panic!("{so}"));
     assert!(line.contains("seed 0 +0.30, seed 1 +0.00, seed 2 +0.30"), "{line}");
     assert!(line.contains("n 3, mean +0.200"), "{line}");
+    // What three seeds can carry: the t interval (0.2 ± 4.303 · 0.1), the exact sign-flip p (4 of
+    // the 8 patterns reach |0.6|: the 0 difference flips to itself), and a bootstrap that is not
+    // called a 95% interval.
+    assert!(line.contains("t 95% [-0.230, +0.630]") && line.contains("sign-flip p 0.500"), "{line}");
+    assert!(line.contains("bootstrap [+0.000, +0.300] (n < 6: the values' range, not 95%)"), "{line}");
     // Unpaired: norl's mean 0.6 over 3 seeds against xy's 0.55 over 4 (seed 7's 1.0 included).
     assert!(line.contains("unpaired (4 xy, 3 norl) +0.050 ["), "{line}");
     let note = so.lines().find(|l| l.contains("note: point_maze seed 0")).unwrap_or_else(|| panic!("{so}"));
