@@ -192,6 +192,9 @@ enum Cmd {
         /// Largest offset (world units).
         #[arg(long, default_value_t = 4.0)]
         radius: f32,
+        /// The goal of the traced episode, `x,y`; default the env's headline goal (Figure 4's).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        goal: Option<Vec<f32>>,
     },
     /// What a trained run's high level asks of its low level: deterministic episodes toward a
     /// goal from the checkpoint; per meta period the subgoal's target f(s) + g in maze units
@@ -785,8 +788,9 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
             Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
         }
-        Cmd::Perturb { run, times, grid, radius } => {
-            let r = perturb::perturb(reg, &run, times, grid, radius)?;
+        Cmd::Perturb { run, times, grid, radius, goal } => {
+            let r = perturb::perturb(reg, &run, times, grid, radius, goal)?;
+            println!("trajectory toward {}", runner::goal_label(&r.goal));
             println!("mean shift of f: ant x,y moved {:.4}, block x,y moved {:.4}", r.ant_mean, r.block_mean);
             println!("sensitivity ratio (block / ant) {:.3}", r.ratio);
             println!("wrote {} (and .csv), {}", r.table.display(), r.rrd.display());

@@ -9,6 +9,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 pub struct PerturbReport {
+    /// The goal of the traced episode.
+    pub goal: Vec<f32>,
     pub ratio: f64,
     pub ant_mean: f64,
     pub block_mean: f64,
@@ -16,7 +18,8 @@ pub struct PerturbReport {
     pub rrd: PathBuf,
 }
 
-/// Along one deterministic trajectory of the run's policy (toward its first evaluation goal),
+/// Along one deterministic trajectory of the run's policy toward `goal` (default: the env's
+/// headline goal, which Figure 4 uses),
 /// at `times` evenly spaced steps, f of the observation with the ant's x,y and, separately, the
 /// block's x,y moved over a `grid`×`grid` lattice of offsets within ±`radius`. The sensitivity
 /// ratio is mean ‖f(block moved) − f(s)‖ / mean ‖f(ant moved) − f(s)‖. Only the observation's
@@ -27,6 +30,7 @@ pub fn perturb(
     times: usize,
     grid: usize,
     radius: f32,
+    goal: Option<Vec<f32>>,
 ) -> anyhow::Result<PerturbReport> {
     let (cfg, mut p) = crate::runner::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
@@ -49,7 +53,17 @@ pub fn perturb(
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(cfg.train.seed, 91);
     let mut states = Vec::new();
-    let goal = spec.task.eval_goals[0].clone();
+    let goal = match goal {
+        Some(g) if g.len() == spec.task.goal_dim() => g,
+        Some(g) => bail!(
+            "--goal has {} values; {}'s goals have {} (its evaluation goals: {})",
+            g.len(),
+            spec.name,
+            spec.task.goal_dim(),
+            spec.task.eval_goals.iter().map(|g| crate::runner::goal_label(g)).collect::<Vec<_>>().join(" ")
+        ),
+        None => spec.task.headline().context("the env has no headline goal; give --goal")?.to_vec(),
+    };
     eval_episode(&mut p, &goal, &mut rng, &mut |o| states.extend_from_slice(o))?;
     let n = states.len() / od;
     let mut traj = vec![0.0; n * gd];
@@ -133,6 +147,7 @@ pub fn perturb(
         );
     }
     Ok(PerturbReport {
+        goal: goal.clone(),
         ratio: bm / am,
         ant_mean: am,
         block_mean: bm,

@@ -1401,6 +1401,24 @@ fn perturb_measures_block_versus_ant_sensitivity() {
     let (so, se) = text(&o);
     assert!(o.status.success(), "{so}\n{se}");
     assert!(so.contains("sensitivity ratio (block / ant)"), "{so}");
+    // Toward the headline goal unless --goal says otherwise; a goal of the wrong size is refused.
+    assert!(so.lines().any(|l| l.starts_with("trajectory toward (")), "{so}");
+    let o = bin()
+        .arg("perturb")
+        .arg(&run)
+        .args(["--goal", "1,2,3", "--times", "1", "--grid", "2"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("--goal has 3 values"), "{}", text(&o).1);
+    let o = bin()
+        .arg("perturb")
+        .arg(&run)
+        .args(["--goal", "2,-1", "--times", "1", "--grid", "2"])
+        .output()
+        .unwrap();
+    assert!(o.status.success() && text(&o).0.contains("trajectory toward (2,-1)"), "{}", text(&o).0);
+    let o = bin().arg("perturb").arg(&run).output().unwrap();
+    assert!(o.status.success());
     // f = the ant's x,y: moving the ant moves f, moving the block cannot, so the ratio is
     // finite and on the ant's side of 1 (exactly 0).
     let line = so.lines().find(|l| l.contains("sensitivity ratio (block / ant)")).unwrap();
