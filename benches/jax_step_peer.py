@@ -1,6 +1,6 @@
 """JAX peer of `goalspace bench --env ant_maze --representation norl`, update workload only, with
 every update compiled by `jax.jit`: per agent step, the 1-row low-level action, one low-level TD3
-update (the reference's critic: the action at the input and after the first layer, spec §3.2),
+update (the reference's critic: the action at the input and after the first layer, reference §3.2),
 one norl update (reference variant: the memory partition, sampled horizons, Huber D with τ 2,
 κ 0.1) and a tenth of a meta TD3 update with HIRO relabelling (10 candidates × c = 10 states ×
 batch 100 rows through the low actor). Ant shapes: obs 30, action 8 (±30), goal 2, task goal 2;

@@ -2,7 +2,7 @@
 reference's ant, to compare with rapier's (`plugins/envs/src/ant.rs`, test
 `noise_moves_the_ant_as_far_as_in_mujoco`, which holds this script's numbers).
 
-The model is the reference's ant.xml as spec/reference.md §1.1 gives it (timestep 0.02, RK4,
+The model is the reference's ant.xml as docs/reference.md §1.1 gives it (timestep 0.02, RK4,
 armature 1, damping 1, capsules of radius 0.08, density 5, gear 1, ctrlrange ±30, frame_skip 5),
 on a plane. The probe, as the rapier test does it: start from the XML's init_qpos (torso 0.55,
 ankles ±1 rad) at rest, 10 steps with zero torque to settle, then 100 steps of

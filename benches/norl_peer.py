@@ -1,5 +1,5 @@
 """The norl representation update in PyTorch (CPU), same shapes and loss as goalspace's
-`norl` (spec/reference.md §4; paper variant per Algorithm 1), to time against
+`norl` (docs/reference.md §4; paper variant per Algorithm 1), to time against
 `goalspace bench --representation norl [--repr-set variant=paper]`. Not part of CI.
 
     python benches/norl_peer.py --obs 30 --act 8 --threads 1 [--variant paper]

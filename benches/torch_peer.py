@@ -43,7 +43,7 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """The reference's TD3 critic (spec §3.2): [s, g, a] in, a again after the first layer;
+    """The reference's TD3 critic (reference §3.2): [s, g, a] in, a again after the first layer;
     `--critic-action hidden` leaves a out of the input (goalspace's `critic_action = "hidden"`)."""
 
     def __init__(self, inp, act):

@@ -40,7 +40,7 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """The reference's critic (spec §3.2): the action at the input and after the first layer."""
+    """The reference's critic (reference §3.2): the action at the input and after the first layer."""
 
     def __init__(self, inp, act):
         super().__init__()

@@ -457,7 +457,7 @@ fn reach_label(points: &[(u64, u64)]) -> String {
 }
 
 /// HIRO's published success at each env's hard goal: the best policy within 10M steps over 10
-/// seeds, mean ± sd (shared/spec/paper.md, "Results to reproduce").
+/// seeds, mean ± sd (docs/paper.md, "Results to reproduce").
 pub fn published_hiro(env: &str) -> Option<(f64, f64)> {
     match env {
         "ant_maze" => Some((0.99, 0.01)),

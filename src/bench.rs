@@ -322,7 +322,7 @@ pub fn kernels(json: bool) -> anyhow::Result<()> {
     use goalspace_core::nn::{Precision, matmul_in};
     let amx = goalspace_core::amx::status();
     // The AMX peak at its measured clock: 1024 flop per cycle per core at 3.09 GHz
-    // (`../shared/spec/amx.md` §6).
+    // (`docs/amx.md` §6).
     let peak = 1024.0 * 3.09;
     let mut rows = Vec::new();
     for sh in kernel_shapes() {

@@ -1,6 +1,6 @@
 //! The training/evaluation loop that drives the traits, with checkpoints and result tables.
 //!
-//! Run directory (DESIGN.md): `config.toml` (resolved), `metrics.parquet|csv`,
+//! Run directory (docs/design.md): `config.toml` (resolved), `metrics.parquet|csv`,
 //! `eval.parquet|csv`, `provenance.json`, `checkpoint/`, and `done`, written last.
 
 use crate::manifest::RunConfig;

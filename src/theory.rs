@@ -1,4 +1,4 @@
-//! `goalspace theory`: the paper's bound (§3, shared/spec/paper.md "The bound") checked exactly on
+//! `goalspace theory`: the paper's bound (§3, docs/paper.md "The bound") checked exactly on
 //! small grid MDPs, deterministic or slippery. For a representation f and a meta period c it
 //! computes the sub-optimality of the hierarchy (eq. 2: sup_s V*(s) − V^hier*(s)), where the high
 //! level picks a goal every c steps and the low level Ψ(s, g) is the c-step policy that is optimal

@@ -1,8 +1,8 @@
 //! bf16 matrix multiplies on the CPU's AMX tile units (Sapphire Rapids and later), for the
 //! networks whose `precision` is `bf16`: inputs rounded to bf16, products and sums in f32.
 //!
-//! Stable Rust has no AMX intrinsics, so the kernel is inline assembly (`../shared/spec/amx.md`
-//! §5). Shape of the work (spec §6): A is converted to a row-major bf16 copy padded to 32 rows
+//! Stable Rust has no AMX intrinsics, so the kernel is inline assembly (`docs/amx.md`
+//! §5). Shape of the work (amx §6): A is converted to a row-major bf16 copy padded to 32 rows
 //! × 32 columns; B to the VNNI pair layout TDPBF16PS wants (§3); C is computed in 32×32 blocks,
 //! four accumulator tiles that stay in registers for the whole K loop, and stored straight into
 //! the destination where the block lies inside it (a staged copy at the edges).
@@ -58,7 +58,7 @@ mod imp {
     use std::arch::x86_64::__cpuid_count;
 
     pub fn detect() -> Result<(), String> {
-        // Leaf 7 edx: bit 22 AMX-BF16, bit 24 AMX-TILE (spec §5).
+        // Leaf 7 edx: bit 22 AMX-BF16, bit 24 AMX-TILE (amx §5).
         let l7 = __cpuid_count(7, 0);
         let (bf16, tile) = ((l7.edx >> 22) & 1 == 1, (l7.edx >> 24) & 1 == 1);
         if !(bf16 && tile) {
@@ -83,7 +83,7 @@ mod imp {
         if (lo >> 17) & 3 != 3 {
             return Err("the OS has not enabled the AMX tile state (XCR0 bits 17, 18)".into());
         }
-        // arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA): tile data for this process (spec §1).
+        // arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA): tile data for this process (amx §1).
         let ret: isize;
         // SAFETY: a plain Linux syscall with integer arguments; rcx and r11 are clobbered by it.
         unsafe {
@@ -104,7 +104,7 @@ mod imp {
     }
 }
 
-/// Round to bf16, nearest even (spec §4; NaN stays a quiet NaN).
+/// Round to bf16, nearest even (amx §4; NaN stays a quiet NaN).
 #[inline(always)]
 pub fn to_bf16(x: f32) -> u16 {
     let b = x.to_bits();
@@ -275,7 +275,7 @@ unsafe fn pack_a(m: usize, k: usize, kp: usize, a: &[f32], ta: bool, out: &mut [
     }
 }
 
-/// `out` (kp/2 rows × np pairs in 32-pair panels, spec §3's VNNI layout: row r holds
+/// `out` (kp/2 rows × np pairs in 32-pair panels, amx §3's VNNI layout: row r holds
 /// (B[2r][j], B[2r+1][j]) for every j) ← b (k × n, or n × k when `tb`), zero-padded. Transposed, each converted row of b
 /// is a run of such pairs already, and the words are gathered into VNNI rows.
 #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
@@ -299,7 +299,7 @@ unsafe fn pack_b(k: usize, n: usize, np: usize, b: &[f32], tb: bool, out: &mut [
     }
 }
 
-/// `out` (kp bf16) ← `src` rounded, zero-padded, 32 values per step (VCVTNE2PS2BF16, spec §4).
+/// `out` (kp bf16) ← `src` rounded, zero-padded, 32 values per step (VCVTNE2PS2BF16, amx §4).
 #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
 unsafe fn convert_row(src: &[f32], out: &mut [u16]) {
     use std::arch::x86_64::*;
@@ -307,7 +307,7 @@ unsafe fn convert_row(src: &[f32], out: &mut [u16]) {
     for (c, o) in out.chunks_exact_mut(BLOCK).enumerate() {
         let lo = load16(src, c * BLOCK);
         let hi = load16(src, c * BLOCK + 16);
-        // b fills lanes 0–15, a lanes 16–31 (spec §4's argument-order trap).
+        // b fills lanes 0–15, a lanes 16–31 (amx §4's argument-order trap).
         // SAFETY: 32 bf16 are 64 bytes either way.
         let v: __m512i = unsafe { std::mem::transmute(_mm512_cvtne2ps_pbh(hi, lo)) };
         // SAFETY: `o` is 32 u16 = 64 bytes.
@@ -390,7 +390,7 @@ unsafe fn gather_words(rows: usize, cols: usize, valid: usize, src: &[u16], out:
     }
 }
 
-/// The 64-byte tile configuration (spec §2): palette 1, eight 16-row × 64-byte tiles.
+/// The 64-byte tile configuration (amx §2): palette 1, eight 16-row × 64-byte tiles.
 #[repr(C, align(64))]
 struct TileConfig {
     palette: u8,

@@ -1,7 +1,7 @@
 //! CPC-style variants of the paper's objective (paper: appendix; van den Oord et al. 2018).
 //!
 //! The same f, φ, ψ = f(s_t) + φ([a_t … a_{t+c−1}], s_t) and horizon sampler P(k) as `norl`'s
-//! reference variant (spec/reference.md §4), with the loss replaced by InfoNCE over the batch:
+//! reference variant (docs/reference.md §4), with the loss replaced by InfoNCE over the batch:
 //! element b's target s_{t+k_b} is its positive and the other elements' targets are its
 //! negatives, L = mean_b [log Σ_j exp E(b, j) − E(b, b)]. Two energies:
 //! - `distance`: E(b, j) = −D(ψ_b − f(s′_j)), norl's Huber distance (the paper: "similar");

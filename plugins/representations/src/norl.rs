@@ -1,5 +1,5 @@
 //! The paper's representation learner ("Near-Optimal Representation Learning for HRL"), the
-//! reference code's variant (spec/reference.md §4):
+//! reference code's variant (docs/reference.md §4):
 //!
 //! f = obs → 100 → 100 → 2 (time zeroed; x,y zeroed with images), φ = [c actions, s_start] →
 //! 400 → 300 → 2, ψ = f(s_start) + φ, D(z) = τ·Σ_j h_κ(z_j) (Huber scaled by 1/κ), horizon k drawn
@@ -21,7 +21,7 @@ use goalspace_core::{
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-/// Which formulation: `reference` (the public code, spec §4) or `paper` (Algorithm 1: the
+/// Which formulation: `reference` (the public code, reference §4) or `paper` (Algorithm 1: the
 /// log-partition from an independent batch of replay states and every horizon weighted by
 /// w_k γ^(k−1) instead of one sampled). `partition` and `horizon`, when set, override the
 /// variant's choice one at a time.
@@ -161,7 +161,7 @@ impl PredictorConfig {
 #[derive(Clone, Debug, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default)]
 pub struct NorlConfig {
-    /// `reference` (the public code, spec §4) or `paper` (Algorithm 1): the defaults of `partition`, `horizon` and `low_reward`.
+    /// `reference` (the public code, reference §4) or `paper` (Algorithm 1): the defaults of `partition`, `horizon` and `low_reward`.
     pub variant: NorlVariant,
     /// `memory` | `batch`; `auto`: the variant's (reference: memory, paper: batch).
     pub partition: Auto<Partition>,

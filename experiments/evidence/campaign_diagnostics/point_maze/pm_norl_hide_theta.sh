@@ -3,7 +3,7 @@
 # (low-level exploration std 1.0), seed 0, but f does not see the heading theta
 # (representation.hide, commit 12baaa9; not in the paper or the reference). The Ant Maze run is
 # paused meanwhile and resumed after.
-cd /work/main
+cd "$(git rev-parse --show-toplevel)"
 ~/goalspace-campaign/bin/goalspace-12baaa9 run experiments/point_maze.toml --quiet \
   --set representation.name=norl --set 'representation.hide=["theta"]' \
   --set agent.parallel=false --set representation.parallel=false \

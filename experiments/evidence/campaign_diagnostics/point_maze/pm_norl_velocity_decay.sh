@@ -4,7 +4,7 @@
 # (env.velocity_decay, experiments/evidence/point_mujoco/; default 1 keeps them constant).
 # Normal priority: it takes one core, the campaign's two nice-19 runs share the other.
 # Extra arguments (e.g. --set 'representation.hide=["theta"]' --set output.variant=...) go last.
-cd /work/main
+cd "$(git rev-parse --show-toplevel)"
 ~/goalspace-campaign/bin/goalspace-523536a run experiments/point_maze.toml --quiet \
   --set representation.name=norl --set env.velocity_decay=0.82 \
   --set agent.parallel=false --set representation.parallel=false \

@@ -4,7 +4,7 @@
 # the observation's heading wrapped to (−π, π] (env.heading = "wrapped", 5613130) instead of the
 # reference's unwrapped running sum of the turns, which offline fits show f keys on.
 # Normal priority: it takes one core.
-cd /work/main
+cd "$(git rev-parse --show-toplevel)"
 ~/goalspace-campaign/bin/goalspace-5613130 run experiments/point_maze.toml --quiet \
   --set representation.name=norl --set env.velocity_decay=0.82 --set env.heading=wrapped \
   --set agent.parallel=false --set representation.parallel=false \
