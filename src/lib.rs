@@ -3,27 +3,14 @@
 //! binary adds one and hands it to [`main_with`] (examples/custom_learner.rs), and every
 //! subcommand (`run`, `sweep`, `analyze`, …) then knows the new plugin by name.
 
-pub mod analyze;
-pub mod bench;
+// Along a run's life, dependencies one way: config → rundir → train → sweep → report, tools → cli.
 pub mod cli;
-pub mod describe;
-mod figure;
-pub mod fit;
-pub mod manifest;
-pub mod observers;
-pub mod perturb;
-pub mod preempt;
-pub mod provenance;
-pub mod repr_cmd;
-pub mod rollout;
-pub mod rr;
-pub mod runner;
-pub mod slurm;
-pub mod snapshot;
+pub mod config;
+pub mod report;
+pub mod rundir;
 pub mod sweep;
-pub mod theory;
-pub mod trace;
-pub mod world_cmd;
+pub mod tools;
+pub mod train;
 
 pub use cli::main_with;
 pub use goalspace_core::Registry;

@@ -2,8 +2,8 @@
 //! each observer sees every training step after its updates, in the order `standard` gives.
 //! None of them draws from a training stream, so adding or removing one changes no number.
 
-use crate::rollout::Step;
-use crate::runner::{
+use crate::train::rollout::Step;
+use crate::train::{
     MetricRow, RunOptions, Training, evaluate, figure_trajectories, last_success_rate, streams,
 };
 use goalspace_core::{EnvSpec, MetricSink};
@@ -91,12 +91,12 @@ impl Observer for Evaluation {
 /// `[output.rerun]`: the metrics rows and, at each evaluation, success per goal and one
 /// trajectory per goal with its embedding (the live Figure 2).
 pub struct RerunLog {
-    rr: crate::rr::Recorder,
+    rr: crate::train::rerun::Recorder,
 }
 
 impl RerunLog {
     fn open(run: &Training, spec: &EnvSpec) -> anyhow::Result<Self> {
-        let rr = crate::rr::Recorder::open(
+        let rr = crate::train::rerun::Recorder::open(
             &run.cfg.output.rerun,
             run.dir,
             &run.dir.display().to_string(),
@@ -126,7 +126,7 @@ impl Observer for RerunLog {
         let episodes = run.cfg.train.eval_episodes.max(1) as f64;
         let mut per_goal: Vec<(String, f64)> = Vec::new();
         for r in run.prog.eval_rows.iter().filter(|r| r.step == step) {
-            let k = format!("eval/success/{}", crate::rr::goal_entity(&r.eval_goal));
+            let k = format!("eval/success/{}", crate::train::rerun::goal_entity(&r.eval_goal));
             match per_goal.iter_mut().find(|(n, _)| *n == k) {
                 Some((_, v)) => *v += r.success as u8 as f64,
                 None => per_goal.push((k, r.success as u8 as f64)),

@@ -72,7 +72,7 @@ pub fn settings(reg: &Registry, kind: Kind, name: &str) -> anyhow::Result<String
         if values.len() > 1 {
             out.push_str(&format!("# allowed: {}\n", values.join(", ")));
         }
-        out.push_str(&format!("{k} = {}\n", crate::manifest::json_to_toml(v)));
+        out.push_str(&format!("{k} = {}\n", crate::config::json_to_toml(v)));
     }
     Ok(out)
 }

@@ -3,10 +3,14 @@
 //! Run directory (docs/design.md): `config.toml` (resolved), `metrics.parquet|csv`,
 //! `eval.parquet|csv`, `provenance.json`, `checkpoint/`, and `done`, written last.
 
-use crate::manifest::RunConfig;
-use crate::observers;
-use crate::provenance::{self, Provenance};
-use crate::rollout::{Actors, Episode, Goal, Rollout, TrainStreams};
+pub mod observers;
+pub mod preempt;
+pub mod rerun;
+pub mod rollout;
+
+use crate::config::RunConfig;
+use crate::rundir::provenance::{self, Provenance};
+use crate::train::rollout::{Actors, Episode, Goal, Rollout, TrainStreams};
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::{
@@ -54,7 +58,7 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
     if !src.join("config.toml").is_file() {
         bail!("{what} is not a run directory (no config.toml there)");
     }
-    let m = crate::manifest::Manifest::load_saved(reg, &src.join("config.toml"), &[])
+    let m = crate::config::Manifest::load_saved(reg, &src.join("config.toml"), &[])
         .map_err(|p| anyhow::anyhow!("{what}: its config.toml: {p}"))?;
     let scfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{what}: its config.toml: {p}"))?.remove(0);
     if scfg.representation.name != cfg.representation.name {
@@ -73,7 +77,7 @@ fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> anyhow::Resu
     };
     let (a, b) = (strip(&scfg.representation.settings), strip(&cfg.representation.settings));
     if a != b {
-        let table = |v: &serde_json::Value| match crate::manifest::json_to_toml(v) {
+        let table = |v: &serde_json::Value| match crate::config::json_to_toml(v) {
             toml::Value::Table(t) => t,
             _ => toml::Table::new(),
         };
@@ -327,7 +331,7 @@ pub fn figure_trajectories(
     p: &mut Plugins,
     seed: u64,
     stream: u64,
-) -> anyhow::Result<Vec<crate::rr::Trajectory>> {
+) -> anyhow::Result<Vec<crate::train::rerun::Trajectory>> {
     let spec = p.eval_env.spec().clone();
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(seed, stream);
@@ -339,7 +343,7 @@ pub fn figure_trajectories(
         let mut emb = vec![0.0; n * gd];
         p.repr.encode(&states, n, &mut emb);
         let [ix, iy] = spec.obs.xy;
-        trajs.push(crate::rr::Trajectory {
+        trajs.push(crate::train::rerun::Trajectory {
             label: goal_label(goal),
             xy: (0..n).map(|i| (states[i * od + ix], states[i * od + iy])).collect(),
             emb: (0..n).map(|i| emb[i * gd..(i + 1) * gd].to_vec()).collect(),
@@ -350,15 +354,15 @@ pub fn figure_trajectories(
 
 pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<PathBuf> {
     let spec = p.eval_env.spec().clone();
-    let trajs: Vec<crate::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)?
+    let trajs: Vec<crate::report::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)?
         .into_iter()
-        .map(|t| crate::figure::Trajectory {
+        .map(|t| crate::report::figure::Trajectory {
             xy: t.xy,
             emb: t.emb.iter().map(|e| (e[0], *e.get(1).unwrap_or(&0.0))).collect(),
         })
         .collect();
     let path = dir.join("embedding.png");
-    crate::figure::embedding_png(&path, spec.map.as_ref(), &trajs)?;
+    crate::report::figure::embedding_png(&path, spec.map.as_ref(), &trajs)?;
     Ok(path)
 }
 
@@ -577,12 +581,12 @@ pub fn has_checkpoint(dir: &Path) -> bool {
 /// Where a reading command finds the run's f: its checkpoint, or its snapshot where it has no
 /// checkpoint (`goalspace snapshot`); both hold `representation.bin` and `meta.json` (the step).
 fn reading_dir(dir: &Path) -> PathBuf {
-    crate::snapshot::snapshot_of(dir).unwrap_or_else(|| checkpoint_dir(dir))
+    crate::rundir::snapshot::snapshot_of(dir).unwrap_or_else(|| checkpoint_dir(dir))
 }
 
 pub fn load_checkpoint(dir: &Path, p: &mut Plugins) -> anyhow::Result<Progress> {
     let ck = checkpoint_dir(dir);
-    if crate::snapshot::snapshot_of(dir).is_some() {
+    if crate::rundir::snapshot::snapshot_of(dir).is_some() {
         bail!(
             "{} is a snapshot (`goalspace snapshot`: the trained networks without the replay buffers, the \
              agent's optimiser state or the training streams), so it cannot be resumed; resume the run \
@@ -655,11 +659,11 @@ pub fn open_run_with(
     if !cfg_path.exists() {
         bail!("{} is not a run directory (no config.toml)", run.display());
     }
-    let m = crate::manifest::Manifest::load_saved(reg, &cfg_path, sets)
+    let m = crate::config::Manifest::load_saved(reg, &cfg_path, sets)
         .map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?;
     let cfg = m.runs(reg).map_err(|p| anyhow::anyhow!("{}: {p}", cfg_path.display()))?.remove(0);
     let mut p = build(reg, &cfg)?;
-    if let Some(snap) = crate::snapshot::snapshot_of(run) {
+    if let Some(snap) = crate::rundir::snapshot::snapshot_of(run) {
         let step = load_snapshot(&snap, &mut p)
             .with_context(|| format!("loading the snapshot {}", snap.display()))?;
         return Ok((cfg, p, step));
@@ -676,12 +680,12 @@ fn load_snapshot(snap: &Path, p: &mut Plugins) -> anyhow::Result<u64> {
     let meta: serde_json::Value = serde_json::from_slice(&read("meta.json")?)
         .with_context(|| format!("{} does not parse", snap.join("meta.json").display()))?;
     let format = meta.get("snapshot_format").and_then(|v| v.as_u64()).unwrap_or(0);
-    if format != crate::snapshot::FORMAT {
+    if format != crate::rundir::snapshot::FORMAT {
         bail!(
             "{} has snapshot format {format}; this goalspace ({}) reads format {}",
             snap.display(),
             provenance::commit_label(),
-            crate::snapshot::FORMAT
+            crate::rundir::snapshot::FORMAT
         );
     }
     p.agent.load_snapshot(&read("agent.bin")?)?;
@@ -696,7 +700,7 @@ fn load_snapshot(snap: &Path, p: &mut Plugins) -> anyhow::Result<u64> {
 /// read as today's (an unset choice once written as "" is "auto"), so it compares with a fresh
 /// resolution of the manifest.
 fn resolve_saved(reg: &Registry, path: &Path) -> anyhow::Result<toml::Table> {
-    let m = crate::manifest::Manifest::load_saved(reg, path, &[]).map_err(|p| anyhow::anyhow!("{p}"))?;
+    let m = crate::config::Manifest::load_saved(reg, path, &[]).map_err(|p| anyhow::anyhow!("{p}"))?;
     Ok(m.runs(reg).map_err(|p| anyhow::anyhow!("{p}"))?.remove(0).to_toml())
 }
 
@@ -737,7 +741,7 @@ fn comparable(t: &toml::Table, ignore_precision: bool) -> toml::Table {
     if ignore_precision {
         for section in ["agent", "representation"] {
             if let Some(toml::Value::Table(s)) = t.get_mut(section) {
-                s.retain(|k, _| !crate::manifest::is_precision_key(k));
+                s.retain(|k, _| !crate::config::is_precision_key(k));
             }
         }
     }
@@ -958,7 +962,7 @@ fn train_loop(
             o.on_step(&mut run, &step)
                 .with_context(|| format!("at training step {at} of {}", dir.display()))?;
         }
-        if let Some(signal) = crate::preempt::requested() {
+        if let Some(signal) = crate::train::preempt::requested() {
             return Err(stop_on_signal(&mut run, signal, opts));
         }
     }
@@ -991,22 +995,22 @@ fn stop_on_signal(run: &mut Training, signal: i32, opts: RunOptions) -> anyhow::
         run.write_transfer()?;
         let marker = serde_json::json!({
             "step": step,
-            "signal": crate::preempt::name(signal),
-            "at": crate::provenance::now(),
+            "signal": crate::train::preempt::name(signal),
+            "at": crate::rundir::provenance::now(),
             "slurm_job": std::env::var("SLURM_JOB_ID").ok(),
         });
         std::fs::write(run.dir.join("preempted"), serde_json::to_string_pretty(&marker)?)?;
         Ok(())
     })();
     if let Err(e) = written {
-        return e.context(format!("stopping on {} at step {step}", crate::preempt::name(signal)));
+        return e.context(format!("stopping on {} at step {step}", crate::train::preempt::name(signal)));
     }
     let mut requeued = false;
     if opts.slurm_task
         && signal == libc::SIGUSR1
         && let Ok(job) = std::env::var("SLURM_JOB_ID")
     {
-        match crate::preempt::status_ignoring_sigterm(
+        match crate::train::preempt::status_ignoring_sigterm(
             std::process::Command::new("scontrol").args(["requeue", &job]),
         ) {
             Ok(s) if s.success() => requeued = true,
@@ -1016,7 +1020,7 @@ fn stop_on_signal(run: &mut Training, signal: i32, opts: RunOptions) -> anyhow::
             Err(e) => eprintln!("warning: `scontrol requeue {job}`: {e}; resubmit the sweep to continue"),
         }
     }
-    crate::preempt::Preempted { signal, step, dir: run.dir.to_path_buf(), requeued }.into()
+    crate::train::preempt::Preempted { signal, step, dir: run.dir.to_path_buf(), requeued }.into()
 }
 
 /// A run in training, as the observers see it.

@@ -6,7 +6,7 @@
 //! as it was, each run's resolved manifest, the job script and the tasks' logs; `bin/` a copy of
 //! the binary that submitted; `sweep.json` every submission's job ids and runs.
 
-use crate::manifest::RunConfig;
+use crate::config::RunConfig;
 use anyhow::{Context, bail};
 use goalspace_core::PluginConfig;
 use serde::{Deserialize, Serialize};
@@ -466,7 +466,7 @@ pub fn submit(
     let submitted = todo.len();
     sweep.submissions.push(Submission {
         number,
-        submitted: crate::provenance::now(),
+        submitted: crate::rundir::provenance::now(),
         binary: binary.display().to_string(),
         arrays,
     });

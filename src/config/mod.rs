@@ -91,7 +91,7 @@ pub struct OutputConfig {
     /// Empty = `default`, or the sweep's settings for a sweep run.
     pub variant: String,
     /// `[output.rerun]`: the live Figure 2.
-    pub rerun: crate::rr::RerunConfig,
+    pub rerun: crate::train::rerun::RerunConfig,
 }
 
 impl Default for OutputConfig {
@@ -100,7 +100,7 @@ impl Default for OutputConfig {
             dir: "runs".into(),
             experiment: String::new(),
             variant: String::new(),
-            rerun: crate::rr::RerunConfig::default(),
+            rerun: crate::train::rerun::RerunConfig::default(),
         }
     }
 }
@@ -435,11 +435,11 @@ impl Manifest {
 
     /// The `[slurm]` section (with `--set slurm.KEY=…` and `GOALSPACE_SLURM__…` layered in),
     /// checked: every problem named with its key and where it came from.
-    pub fn slurm(&self) -> Result<crate::slurm::SlurmConfig, Problems> {
+    pub fn slurm(&self) -> Result<crate::sweep::slurm::SlurmConfig, Problems> {
         let file = self.path.display().to_string();
         let top: Dict = self.figment.extract().map_err(|e| figment_problems(e, &file))?;
         let v = top.get("slurm").map(|v| serde_json::to_value(v).expect("figment values are JSON"));
-        parse_config::<crate::slurm::SlurmConfig>("slurm", v.unwrap_or(Json::Object(Default::default())))
+        parse_config::<crate::sweep::slurm::SlurmConfig>("slurm", v.unwrap_or(Json::Object(Default::default())))
             .map_err(|errs| {
                 Problems(
                     errs.into_iter()

@@ -2,9 +2,9 @@
 //! stated behaviour (the paper's Figures 2 and 7), then write f, the embedding of held-out
 //! episodes and its fidelity.
 
-use crate::manifest::Manifest;
-use crate::rollout::{Actors, Episode, Goal, Rollout};
-use crate::runner::Plugins;
+use crate::config::Manifest;
+use crate::train::rollout::{Actors, Episode, Goal, Rollout};
+use crate::train::Plugins;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::replay::{Segment, SegmentBatch, SegmentReplay};
@@ -90,7 +90,7 @@ impl MetricSink for LossSink {
 }
 
 fn behaviour_plugins(reg: &Registry, run: &Path) -> anyhow::Result<Plugins> {
-    crate::runner::open_run(reg, run).map(|(_, p)| p).with_context(|| format!("--from {}", run.display()))
+    crate::train::open_run(reg, run).map(|(_, p)| p).with_context(|| format!("--from {}", run.display()))
 }
 
 /// The learner's env as the behaviour sees it: the observation of the behaviour's own env, its
@@ -278,7 +278,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         &mut init,
     )?;
     if let Some(run) = &a.representation_from {
-        let (_, p) = crate::runner::open_run(reg, run)
+        let (_, p) = crate::train::open_run(reg, run)
             .with_context(|| format!("--representation-from {}", run.display()))?;
         let od = p.eval_env.spec().obs_dim();
         if od != spec.obs_dim() {
@@ -403,7 +403,7 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     let gd = learner.goal_dim();
     let mut emb = vec![0.0; n * gd];
     learner.encode(&states, n, &mut emb);
-    let embedded = crate::repr_cmd::Embedded {
+    let embedded = crate::tools::repr_score::Embedded {
         spec: &spec,
         states: &states,
         episode_of: &ep_of,
@@ -416,8 +416,8 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     if gd >= 2 {
         embedded.figure(&out.join("embedding.png"), 0..3.min(a.eval_episodes.max(2)))?;
     }
-    let (r2, geo) = crate::repr_cmd::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
-    let sensitivity = crate::repr_cmd::sensitivity(learner.as_mut(), &spec, &states, &emb);
+    let (r2, geo) = crate::tools::repr_score::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
+    let sensitivity = crate::tools::repr_score::sensitivity(learner.as_mut(), &spec, &states, &emb);
     // What made this f: the schedule, the data's source, the resolved learner and the binary.
     let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or(p.to_path_buf()).display().to_string();
     let schedule = serde_json::json!({
@@ -437,8 +437,8 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         "env": cfg.env.name,
         "representation": cfg.representation.name,
         "representation_settings": cfg.representation.settings,
-        "commit": crate::provenance::commit_label(),
-        "kernel": crate::provenance::kernel(),
+        "commit": crate::rundir::provenance::commit_label(),
+        "kernel": crate::rundir::provenance::kernel(),
     });
     std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&schedule)?)?;
     Ok(FitReport {

@@ -15,7 +15,7 @@
 //! refuses it. The env's training state is left out too: reading commands evaluate on fresh
 //! resets of the evaluation env.
 
-use crate::runner::{self, EvalRow};
+use crate::train::{self, EvalRow};
 use anyhow::{Context, bail};
 use goalspace_core::Registry;
 use std::path::{Path, PathBuf};
@@ -58,7 +58,7 @@ pub const DEFAULT_MAX_BYTES: u64 = 10_000_000;
 /// The snapshot folder of a run directory that holds one and no checkpoint.
 pub fn snapshot_of(dir: &Path) -> Option<PathBuf> {
     let s = dir.join(DIR);
-    (s.join("meta.json").exists() && !runner::has_checkpoint(dir)).then_some(s)
+    (s.join("meta.json").exists() && !train::has_checkpoint(dir)).then_some(s)
 }
 
 pub struct Report {
@@ -98,7 +98,7 @@ pub fn snapshot(
             run.display()
         );
     }
-    if !runner::has_checkpoint(run) {
+    if !train::has_checkpoint(run) {
         bail!(
             "{} has no checkpoint (expected {}): a snapshot is made from a run's last checkpoint",
             run.display(),
@@ -110,12 +110,12 @@ pub fn snapshot(
     {
         bail!("--out {} is the run directory itself: give the snapshot a folder of its own", out.display());
     }
-    let (_, p, step) = runner::open_run_at(reg, run)?;
+    let (_, p, step) = train::open_run_at(reg, run)?;
     let Some(agent) = p.agent.save_snapshot() else {
         bail!("{}: its agent writes no snapshot (only `save`, with its replay)", run.display());
     };
     let repr = p.repr.save();
-    let ck_meta_path = runner::checkpoint_dir(run).join("meta.json");
+    let ck_meta_path = train::checkpoint_dir(run).join("meta.json");
     let ck_meta: serde_json::Value = serde_json::from_slice(
         &std::fs::read(&ck_meta_path).with_context(|| format!("reading {}", ck_meta_path.display()))?,
     )
@@ -125,8 +125,8 @@ pub fn snapshot(
         "step": step,
         "episode": ck_meta.get("episode"),
         "checkpoint": ck_meta,
-        "made_by": crate::provenance::commit_label(),
-        "kernel_made_on": crate::provenance::kernel(),
+        "made_by": crate::rundir::provenance::commit_label(),
+        "kernel_made_on": crate::rundir::provenance::kernel(),
         "source": run.display().to_string(),
     });
 
@@ -213,7 +213,7 @@ pub fn snapshot(
 /// evaluation stream) and require every row to equal the run's eval table there.
 fn verify_eval(reg: &Registry, run: &Path, out: &Path, step: u64, trained_on: &str) -> anyhow::Result<usize> {
     let rows =
-        runner::read_eval_rows(run).with_context(|| format!("reading {}'s eval table", run.display()))?;
+        train::read_eval_rows(run).with_context(|| format!("reading {}'s eval table", run.display()))?;
     let want: Vec<&EvalRow> = rows.iter().filter(|r| r.step == step).collect();
     if want.is_empty() {
         bail!(
@@ -221,8 +221,8 @@ fn verify_eval(reg: &Registry, run: &Path, out: &Path, step: u64, trained_on: &s
             run.display()
         );
     }
-    let (cfg, mut p, s) = runner::open_run_at(reg, out)?;
-    let got = runner::evaluate(&mut p, cfg.train.eval_episodes, s, cfg.train.seed)?;
+    let (cfg, mut p, s) = train::open_run_at(reg, out)?;
+    let got = train::evaluate(&mut p, cfg.train.eval_episodes, s, cfg.train.seed)?;
     if got.len() != want.len() {
         bail!(
             "--verify: the snapshot gave {} evaluation rows at step {step}, the run has {}",
@@ -248,7 +248,7 @@ fn verify_eval(reg: &Registry, run: &Path, out: &Path, step: u64, trained_on: &s
                 g.ret,
                 w.ret,
                 trained_on,
-                crate::provenance::kernel()
+                crate::rundir::provenance::kernel()
             );
         }
     }

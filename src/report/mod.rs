@@ -1,6 +1,8 @@
 //! `goalspace analyze DIR`: success across seeds for every run under DIR, the summary
 //! table, a printed table at the final and best step, and Figure-3-style panels.
 
+pub mod figure;
+
 use anyhow::Context;
 use goalspace_analysis::aggregate::{self, Row, RunMeta};
 use goalspace_analysis::small_n;
@@ -79,13 +81,13 @@ fn headline_of(reg: &goalspace_core::Registry, dir: &Path) -> Result<String, Str
         env.remove("name").and_then(|v| v.as_str().map(String::from)).ok_or("config.toml lacks env.name")?;
     let settings = serde_json::to_value(&env).map_err(|e| e.to_string())?;
     let env = reg.build_env(&name, settings).map_err(|e| e.to_string())?;
-    env.spec().task.headline().map(crate::runner::goal_label).ok_or("the env has no evaluation goal".into())
+    env.spec().task.headline().map(crate::train::goal_label).ok_or("the env has no evaluation goal".into())
 }
 
 /// The commits that trained a run: provenance.json's segments, else the eval table's `commit`
 /// column; runs from before provenance say so.
 fn commits_of(dir: &Path) -> Vec<String> {
-    let from_prov = crate::provenance::Provenance::read(dir).map(|p| p.commits()).unwrap_or_default();
+    let from_prov = crate::rundir::provenance::Provenance::read(dir).map(|p| p.commits()).unwrap_or_default();
     if !from_prov.is_empty() {
         return from_prov;
     }
@@ -102,7 +104,7 @@ fn commits_of(dir: &Path) -> Vec<String> {
 /// The matmul kernel paths a run was trained on (`avx512`, `avx2`, …; several if it moved), from
 /// its provenance: the same seed on another path gives other numbers from the first update on.
 fn kernels_of(dir: &Path) -> String {
-    let segs = crate::provenance::Provenance::read(dir).map(|p| p.segments).unwrap_or_default();
+    let segs = crate::rundir::provenance::Provenance::read(dir).map(|p| p.segments).unwrap_or_default();
     let mut k: Vec<&str> = segs.iter().map(|s| s.kernel.as_str()).collect();
     k.dedup();
     if k.is_empty() { "unknown".into() } else { k.join("+") }
@@ -136,7 +138,7 @@ fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     // Images variants are their own envs (their own Figure 3 panels); the sweep keys that name
     // the env and the method are already in those columns, so the variant keeps the rest.
     let images = get("env", "images").and_then(|v| v.as_bool()).unwrap_or(false);
-    let env = crate::runner::env_label(&s("env", "name")?, images);
+    let env = crate::train::env_label(&s("env", "name")?, images);
     let representation = s("representation", "name")?;
     let variant =
         variant_label(&s("output", "variant").unwrap_or_else(|_| "default".into()), &representation);

@@ -28,7 +28,7 @@ impl Streams for Rng {
     }
 }
 
-/// Training's three streams (see `runner::streams`).
+/// Training's three streams (see `train::streams`).
 pub struct TrainStreams<'a> {
     pub env: &'a mut Rng,
     pub goals: &'a mut Rng,

@@ -1,7 +1,7 @@
 //! `goalspace perturb RUN` (the paper's Figure 4), `goalspace view RUN` and `goalspace rrd-info`.
 
-use crate::rr::rerun;
-use crate::runner::eval_episode;
+use crate::train::rerun::rerun;
+use crate::train::eval_episode;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::{Registry, rng_stream};
@@ -32,7 +32,7 @@ pub fn perturb(
     radius: f32,
     goal: Option<Vec<f32>>,
 ) -> anyhow::Result<PerturbReport> {
-    let (cfg, mut p) = crate::runner::open_run(reg, run)?;
+    let (cfg, mut p) = crate::train::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let find = |n: &str| spec.obs.names.iter().position(|m| m == n);
     let (Some(bx), Some(by)) = (find("block_x"), find("block_y")) else {
@@ -60,7 +60,7 @@ pub fn perturb(
             g.len(),
             spec.name,
             spec.task.goal_dim(),
-            spec.task.eval_goals.iter().map(|g| crate::runner::goal_label(g)).collect::<Vec<_>>().join(" ")
+            spec.task.eval_goals.iter().map(|g| crate::train::goal_label(g)).collect::<Vec<_>>().join(" ")
         ),
         None => spec.task.headline().context("the env has no headline goal; give --goal")?.to_vec(),
     };
@@ -73,7 +73,7 @@ pub fn perturb(
     let pt = |v: &[f32], i: usize| (v[i * gd], if gd > 1 { v[i * gd + 1] } else { 0.0 });
     let colours: Vec<rerun::Color> = (0..n)
         .map(|k| {
-            let c = crate::rr::time_colour(k, n);
+            let c = crate::train::rerun::time_colour(k, n);
             rerun::Color::from_rgb(c[0], c[1], c[2])
         })
         .collect();

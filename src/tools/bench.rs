@@ -2,9 +2,9 @@
 //! agent's update, through the rollout engine as in training) and µs for each part, for any
 //! agent and representation in the registry.
 
-use crate::manifest::{OutputConfig, RunConfig, Section, TrainConfig, parse_set};
-use crate::rollout::{Actors, Episode, Rollout};
-use crate::runner::{Plugins, build};
+use crate::config::{OutputConfig, RunConfig, Section, TrainConfig, parse_set};
+use crate::train::rollout::{Actors, Episode, Rollout};
+use crate::train::{Plugins, build};
 use goalspace_core::{Kind, Mode, NoMetrics, Registry, rng_stream};
 use std::time::Instant;
 

@@ -1,7 +1,7 @@
 //! `goalspace repr score RUN`: how faithful a run's learned representation is to the agent's
 //! position, on states from the trained policy (NORL issue, fidelity score).
 
-use crate::runner::{eval_episode, goal_label};
+use crate::train::{eval_episode, goal_label};
 use anyhow::bail;
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::fidelity::{Geodesic, affine_r2, spearman, xy_to_f_scale};
@@ -62,7 +62,7 @@ impl Embedded<'_> {
             .map(|e| {
                 let rows: Vec<usize> =
                     (0..self.episode_of.len()).filter(|&i| self.episode_of[i] == e).collect();
-                crate::figure::Trajectory {
+                crate::report::figure::Trajectory {
                     xy: rows.iter().map(|&i| (self.states[i * od + ix], self.states[i * od + iy])).collect(),
                     emb: rows
                         .iter()
@@ -71,7 +71,7 @@ impl Embedded<'_> {
                 }
             })
             .collect();
-        crate::figure::embedding_png(path, self.spec.map.as_ref(), &trajs)
+        crate::report::figure::embedding_png(path, self.spec.map.as_ref(), &trajs)
     }
 }
 
@@ -96,7 +96,7 @@ pub fn score(
     if episodes == 0 {
         bail!("--episodes must be at least 1 (2 or more to hold states out)");
     }
-    let (_, mut p, step) = crate::runner::open_run_at(reg, run)?;
+    let (_, mut p, step) = crate::train::open_run_at(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let gd = p.repr.goal_dim();
     let mut rng = rng_stream(seed, 77);

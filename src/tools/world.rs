@@ -13,7 +13,7 @@ use std::time::Instant;
 pub fn build(reg: &Registry, name: &str, sets: &[String]) -> anyhow::Result<Box<dyn Env>> {
     let mut table = serde_json::Map::new();
     for raw in sets {
-        let (k, v) = crate::manifest::parse_set(raw).map_err(|e| anyhow::anyhow!("--set {raw}: {e}"))?;
+        let (k, v) = crate::config::parse_set(raw).map_err(|e| anyhow::anyhow!("--set {raw}: {e}"))?;
         let k = k.strip_prefix("env.").unwrap_or(&k).to_string();
         if k.contains('.') || k == "name" {
             bail!(
@@ -89,7 +89,7 @@ pub fn render(env: &mut dyn Env, out: &Path, steps: usize, policy: &str, seed: u
 
 /// Roll out a trained run's deterministic policy toward each evaluation goal and draw it.
 pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::Result<()> {
-    let (_, mut p) = crate::runner::open_run(reg, run)?;
+    let (_, mut p) = crate::train::open_run(reg, run)?;
     let spec = p.eval_env.spec().clone();
     let [ix, iy] = spec.obs.xy;
     let mut rng = rng_stream(seed, 0);
@@ -98,7 +98,7 @@ pub fn render_run(reg: &Registry, run: &Path, out: &Path, seed: u64) -> anyhow::
     let goals = spec.task.eval_goals.clone();
     for g in &goals {
         let mut traj = Vec::new();
-        crate::runner::eval_episode(&mut p, g, &mut rng, &mut |o| traj.push((o[ix], o[iy])))?;
+        crate::train::eval_episode(&mut p, g, &mut rng, &mut |o| traj.push((o[ix], o[iy])))?;
         trajs.push(traj);
         if first.is_none() {
             first = p.eval_env.scene();

@@ -2,8 +2,10 @@
 //! [`main_with`] prints a failure in one place. A researcher's own binary calls
 //! `goalspace::main_with(registry)` with one more plugin registered (examples/custom_learner.rs).
 
-use crate::manifest::{Manifest, describe_overrides};
-use crate::{analyze, bench, fit, perturb, repr_cmd, runner, slurm, sweep, world_cmd};
+use crate::config::{Manifest, describe_overrides};
+use crate::sweep::{self, slurm};
+use crate::tools::{bench, fit, perturb, repr_score, world};
+use crate::{report, train};
 use clap::{Parser, Subcommand};
 use goalspace_core::{Kind, Registry};
 use std::path::PathBuf;
@@ -530,7 +532,7 @@ pub fn main_with(reg: Registry) -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
         }
-        Err(Failure::Error(e)) => match e.downcast_ref::<crate::preempt::Preempted>() {
+        Err(Failure::Error(e)) => match e.downcast_ref::<crate::train::preempt::Preempted>() {
             // Stopped on a signal, cleanly: the conventional 128 + signal.
             Some(p) => {
                 eprintln!("{p}");
@@ -550,7 +552,7 @@ fn load_runs(
     manifest: &std::path::Path,
     set: &[String],
     reg: &Registry,
-) -> Result<(bool, Vec<crate::manifest::RunConfig>), Failure> {
+) -> Result<(bool, Vec<crate::config::RunConfig>), Failure> {
     Manifest::load_any(reg, manifest, set)
         .and_then(|m| m.runs(reg).map(|r| (m.is_sweep(), r)))
         .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))
@@ -579,7 +581,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             if let Some(n) = crash_in_table_write {
                 goalspace_analysis::CRASH_AT_TABLE_WRITE.store(n, std::sync::atomic::Ordering::SeqCst);
             }
-            let opts = runner::RunOptions {
+            let opts = train::RunOptions {
                 resume,
                 overwrite,
                 quiet,
@@ -587,7 +589,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 slurm_task,
                 allow_precision_change,
             };
-            crate::preempt::install();
+            crate::train::preempt::install();
             if slurm_task {
                 slurm_task_run(reg, &manifest, &set, opts)
             } else {
@@ -596,8 +598,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
         }
         Cmd::Repr(ReprCmd::Fit(args)) => repr_fit(reg, args),
         Cmd::Repr(ReprCmd::Score { run, episodes, pairs, seed, plot, table }) => {
-            let outputs = repr_cmd::ScoreOutputs { plot: plot.as_deref(), table: table.as_deref() };
-            let s = repr_cmd::score(reg, &run, episodes, pairs, seed, outputs)?;
+            let outputs = repr_score::ScoreOutputs { plot: plot.as_deref(), table: table.as_deref() };
+            let s = repr_score::score(reg, &run, episodes, pairs, seed, outputs)?;
             println!("step {}", s.step);
             println!("states {}", s.states);
             println!("affine_r2 {:.4}", s.affine_r2);
@@ -684,13 +686,13 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     )));
                 }
             };
-            let at = match at.as_deref().map(analyze::parse_steps) {
+            let at = match at.as_deref().map(report::parse_steps) {
                 None => None,
                 Some(Ok(v)) => Some(v),
                 Some(Err(e)) => return Err(Failure::Usage(anyhow::anyhow!("--at: {e}"))),
             };
             let window = window.as_deref().map(|w| one_step_count("--window", w, "500k")).transpose()?;
-            let opts = analyze::Options {
+            let opts = report::Options {
                 reps: bootstrap,
                 seed,
                 figure: !no_figure,
@@ -701,7 +703,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 smooth,
                 window,
             };
-            let rep = analyze::analyze(reg, &dir, &out, opts)?;
+            let rep = report::analyze(reg, &dir, &out, opts)?;
             println!("{} runs aggregated, {} left out", rep.runs, rep.skipped.len());
             for s in &rep.skipped {
                 println!("left out: {}: {}", s.dir.display(), s.why);
@@ -709,19 +711,19 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             for (env, g) in &rep.headline {
                 println!("{env}: headline goal {g}");
             }
-            analyze::print_table(&rep.rows, &rep.headline, &rep.seeds);
-            analyze::print_milestones(&rep.milestones);
-            analyze::print_commits(&rep.commits);
+            report::print_table(&rep.rows, &rep.headline, &rep.seeds);
+            report::print_milestones(&rep.milestones);
+            report::print_commits(&rep.commits);
             if let Some(p) = &rep.pairs {
-                analyze::print_pairs(p);
+                report::print_pairs(p);
             }
             if let Some(p) = &rep.pairs_window {
-                analyze::print_pairs(p);
+                report::print_pairs(p);
             }
             if let Some(p) = &rep.pairs_distance {
-                analyze::print_pairs(p);
+                report::print_pairs(p);
             }
-            analyze::print_learned(&rep.learned);
+            report::print_learned(&rep.learned);
             println!("wrote {} (and .csv)", rep.summary.display());
             if let Some(m) = bench::peak_rss_mib() {
                 println!("peak resident memory {m:.0} MiB");
@@ -753,7 +755,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
                 }
                 if plot.is_some() {
-                    drawn.push((analyze::run_label(run), w));
+                    drawn.push((report::run_label(run), w));
                 }
                 Ok(())
             });
@@ -765,7 +767,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                         png.display()
                     )));
                 }
-                analyze::metrics_png(png, &drawn)?;
+                report::metrics_png(png, &drawn)?;
                 println!("wrote {}", png.display());
             }
             read
@@ -781,23 +783,23 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 let df = goalspace_analysis::read_run_table(run, "eval")?;
                 let summary = goalspace_analysis::eval_summary(&df)
                     .map_err(|e| anyhow::anyhow!("{}: eval table: {e}", run.display()))?;
-                let headline = analyze::headline_label(reg, run);
+                let headline = report::headline_label(reg, run);
                 print_evals(run, &summary, headline.as_deref(), last, (threshold, smooth))
             })
         }
         Cmd::SynthRuns { dir, runs, evals, goals, episodes } => {
-            Ok(analyze::synth_runs(&dir, runs, evals, goals, episodes)?)
+            Ok(report::synth_runs(&dir, runs, evals, goals, episodes)?)
         }
         Cmd::Perturb { run, times, grid, radius, goal } => {
             let r = perturb::perturb(reg, &run, times, grid, radius, goal)?;
-            println!("trajectory toward {}", runner::goal_label(&r.goal));
+            println!("trajectory toward {}", train::goal_label(&r.goal));
             println!("mean shift of f: ant x,y moved {:.4}, block x,y moved {:.4}", r.ant_mean, r.block_mean);
             println!("sensitivity ratio (block / ant) {:.3}", r.ratio);
             println!("wrote {} (and .csv), {}", r.table.display(), r.rrd.display());
             Ok(())
         }
         Cmd::Trace { run, goal, episodes, seed, plot, table, sets } => {
-            let t = crate::trace::trace(reg, &run, goal, episodes, seed, &sets)?;
+            let t = crate::tools::trace::trace(reg, &run, goal, episodes, seed, &sets)?;
             t.print(&run);
             if !sets.is_empty() {
                 println!("env changed from the run's: {}", sets.join(" "));
@@ -819,7 +821,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                     "--max-mb must be a positive number of MB, got {max_mb}"
                 )));
             }
-            let r = crate::snapshot::snapshot(reg, &run, &out, verify, (max_mb * 1e6) as u64)?;
+            let r = crate::rundir::snapshot::snapshot(reg, &run, &out, verify, (max_mb * 1e6) as u64)?;
             for (name, bytes) in &r.files {
                 println!("{:>12}  {name}", bytes);
             }
@@ -855,18 +857,18 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
             describe_settings(reg, Kind::Representation, &name)
         }
         Cmd::Describe(DescribeCmd::Env { name, set, .. }) => {
-            let env = world_cmd::build(reg, &name, &set).map_err(Failure::Usage)?;
+            let env = world::build(reg, &name, &set).map_err(Failure::Usage)?;
             println!(
                 "{}",
-                serde_json::to_string_pretty(&world_cmd::describe(env.as_ref())).unwrap_or_default()
+                serde_json::to_string_pretty(&world::describe(env.as_ref())).unwrap_or_default()
             );
             Ok(())
         }
         Cmd::Render(RenderCmd::Env { name, out, steps, policy, seed, set, from }) => {
             match &from {
-                Some(run) => world_cmd::render_run(reg, run, &out, seed)?,
-                None => world_cmd::build(reg, &name, &set)
-                    .and_then(|mut env| world_cmd::render(env.as_mut(), &out, steps, &policy, seed))?,
+                Some(run) => world::render_run(reg, run, &out, seed)?,
+                None => world::build(reg, &name, &set)
+                    .and_then(|mut env| world::render(env.as_mut(), &out, steps, &policy, seed))?,
             }
             println!("wrote {}", out.display());
             Ok(())
@@ -879,8 +881,8 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
                 )));
             }
             let mut e =
-                world_cmd::build(reg, &env, &set).map_err(|e| Failure::Usage(e.context(env.clone())))?;
-            let rows = world_cmd::noise_probe(e.as_mut(), &sd, trials, seed);
+                world::build(reg, &env, &set).map_err(|e| Failure::Usage(e.context(env.clone())))?;
+            let rows = world::noise_probe(e.as_mut(), &sd, trials, seed);
             if json {
                 let rows: Vec<_> = rows
                     .iter()
@@ -941,7 +943,7 @@ fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
 
 /// Every setting of a plugin with its default and doc.
 fn describe_settings(reg: &Registry, kind: Kind, name: &str) -> Done {
-    print!("{}", crate::describe::settings(reg, kind, name).map_err(Failure::Usage)?);
+    print!("{}", crate::tools::describe::settings(reg, kind, name).map_err(Failure::Usage)?);
     Ok(())
 }
 
@@ -961,7 +963,7 @@ fn check(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
             if !seen.insert(key) {
                 return None;
             }
-            let e = runner::build(reg, r).err()?;
+            let e = train::build(reg, r).err()?;
             Some(if sweep {
                 format!("run {i} ({}): {e:#}", describe_overrides(&r.overrides))
             } else {
@@ -987,19 +989,19 @@ fn check(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
 }
 
 /// Every run of a manifest, one after another, each ending with its success table.
-fn run(reg: &Registry, manifest: &std::path::Path, set: &[String], opts: runner::RunOptions) -> Done {
+fn run(reg: &Registry, manifest: &std::path::Path, set: &[String], opts: train::RunOptions) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let n = runs.len();
     for (i, cfg) in runs.iter().enumerate() {
         if n > 1 {
             println!("run {}/{n}: {}", i + 1, describe_overrides(&cfg.overrides));
         }
-        let out = runner::run(reg, cfg, opts)?;
+        let out = train::run(reg, cfg, opts)?;
         if out.skipped {
             println!("{} is done already (use --overwrite to redo it)", out.dir.display());
         }
         println!("{}", out.dir.display());
-        print!("{}", runner::success_table(&out.eval_rows));
+        print!("{}", train::success_table(&out.eval_rows));
         let png = out.dir.join("embedding.png");
         if png.exists() {
             println!("embedding plot (x,y over the maze | f(s), black → yellow in time): {}", png.display());
@@ -1163,7 +1165,7 @@ struct TheoryArgs {
 
 /// `goalspace theory`: a row per meta period and representation, the bound checked on each.
 fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
-    use crate::theory;
+    use crate::tools::theory;
     let usage = |e: anyhow::Error| Failure::Usage(e);
     let (text, label) = match &a.map {
         Some(p) => (
@@ -1225,7 +1227,7 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
             let f = if theory::REPRESENTATIONS.contains(&name.as_str()) {
                 theory::representation(name, &mdp, a.seed).map_err(usage)?
             } else {
-                let settings = crate::bench::settings(
+                let settings = crate::tools::bench::settings(
                     reg,
                     goalspace_core::registry::Kind::Representation,
                     name,
@@ -1241,11 +1243,11 @@ fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
                 let png = dir.join(format!("{name}-c{c}.png"));
                 if f[0].len() == 2 {
                     let walk = mdp.optimal_path(a.gamma);
-                    let traj = crate::figure::Trajectory {
+                    let traj = crate::report::figure::Trajectory {
                         xy: walk.iter().map(|&s| (mdp.xy[s].0 as f32, mdp.xy[s].1 as f32)).collect(),
                         emb: walk.iter().map(|&s| (f[s][0] as f32, f[s][1] as f32)).collect(),
                     };
-                    crate::figure::embedding_png(&png, None, &[traj])?;
+                    crate::report::figure::embedding_png(&png, None, &[traj])?;
                     if !a.json {
                         println!("wrote {}", png.display());
                     }
@@ -1353,7 +1355,7 @@ fn print_evals(
     println!("{head}");
     let skip = last.map(|n| table.len().saturating_sub(n)).unwrap_or(0);
     for (st, cells) in table.iter().skip(skip) {
-        let mut line = format!("{:>8}", analyze::fmt_steps(*st));
+        let mut line = format!("{:>8}", report::fmt_steps(*st));
         for c in cells {
             line += &match c {
                 Some((v, d)) => format!(" {:>16}", format!("{v:.2} ({d:.1})")),
@@ -1367,10 +1369,10 @@ fn print_evals(
     let mut line = format!("{:>8}", format!("≥ {threshold:.2}"));
     for k in 0..names.len() {
         let evals: Vec<(u64, f64)> = table.iter().filter_map(|(st, c)| c[k].map(|(v, _)| (*st, v))).collect();
-        let first = analyze::first_learned(&evals, threshold, smooth);
+        let first = report::first_learned(&evals, threshold, smooth);
         line += &format!(
             " {:>16}",
-            first.map_or("not yet".into(), |st| format!("at {}", analyze::fmt_steps(st)))
+            first.map_or("not yet".into(), |st| format!("at {}", report::fmt_steps(st)))
         );
     }
     println!("{line}");
@@ -1382,7 +1384,7 @@ fn print_evals(
 
 /// One run's metrics per window: a row per window, each column as wide as its name.
 fn print_windows(run: &std::path::Path, w: &goalspace_analysis::windows::Windows) {
-    println!("{}: means per {}-step window", run.display(), analyze::fmt_steps(w.window));
+    println!("{}: means per {}-step window", run.display(), report::fmt_steps(w.window));
     let widths: Vec<usize> = w.columns.iter().map(|c| c.len().max(9)).collect();
     let mut head = format!("{:>8} {:>5}", "to step", "logs");
     for (c, n) in w.columns.iter().zip(&widths) {
@@ -1390,7 +1392,7 @@ fn print_windows(run: &std::path::Path, w: &goalspace_analysis::windows::Windows
     }
     println!("{head}");
     for (step, logs, means) in &w.rows {
-        let mut line = format!("{:>8} {logs:>5}", analyze::fmt_steps(*step));
+        let mut line = format!("{:>8} {logs:>5}", report::fmt_steps(*step));
         for (m, n) in means.iter().zip(&widths) {
             line += &match m {
                 Some(v) => format!(" {v:>n$.4}"),
@@ -1424,11 +1426,11 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs
         let step = match p.step {
             Some(s) => format!(
                 "{} / {} ({:.0}%)",
-                analyze::fmt_steps(s),
-                analyze::fmt_steps(p.steps),
+                report::fmt_steps(s),
+                report::fmt_steps(p.steps),
                 100.0 * s as f64 / p.steps.max(1) as f64
             ),
-            None => format!("- / {}", analyze::fmt_steps(p.steps)),
+            None => format!("- / {}", report::fmt_steps(p.steps)),
         };
         let est = if p.rate.is_none() { "~" } else { "" };
         let rate = p.rate.or(p.estimated_rate).map(|r| format!("{est}{r:.0}")).unwrap_or_else(|| "-".into());
@@ -1444,7 +1446,7 @@ fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs
             (_, None) => unknown += 1,
         }
         let head = match &p.headline {
-            Some((g, s, v)) => format!("{g} {v:.2} at {}", analyze::fmt_steps(*s)),
+            Some((g, s, v)) => format!("{g} {v:.2} at {}", report::fmt_steps(*s)),
             None => "-".into(),
         };
         let detail = if p.detail.is_empty() { String::new() } else { format!("  [{}]", p.detail) };
@@ -1511,7 +1513,7 @@ fn slurm_task_run(
     reg: &Registry,
     manifest: &std::path::Path,
     set: &[String],
-    opts: runner::RunOptions,
+    opts: train::RunOptions,
 ) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let [cfg] = &runs[..] else {
@@ -1533,14 +1535,14 @@ fn slurm_task_run(
         sweep::Start::Overwrite => (false, true),
         sweep::Start::Fresh => (false, false),
     };
-    let opts = runner::RunOptions { resume, overwrite, ..opts };
-    match runner::run(reg, cfg, opts) {
+    let opts = train::RunOptions { resume, overwrite, ..opts };
+    match train::run(reg, cfg, opts) {
         Ok(out) => {
-            print!("{}", runner::success_table(&out.eval_rows));
+            print!("{}", train::success_table(&out.eval_rows));
             Ok(())
         }
         Err(e) => {
-            if e.downcast_ref::<crate::preempt::Preempted>().is_none() && cfg.run_dir().is_dir() {
+            if e.downcast_ref::<crate::train::preempt::Preempted>().is_none() && cfg.run_dir().is_dir() {
                 let why = format!("{e:#}");
                 let log = std::env::var("GS_TASK_LOG").map(|l| format!(" (log: {l})")).unwrap_or_default();
                 let first = why.lines().next().unwrap_or("");
@@ -1560,8 +1562,8 @@ fn bench_env(reg: &Registry, envs: &[String], steps: usize, json: bool) -> Done 
             None => (spec.as_str(), vec![]),
         };
         let mut env =
-            world_cmd::build(reg, name, &sets).map_err(|e| Failure::Usage(e.context(spec.clone())))?;
-        let sps = world_cmd::bench_env(env.as_mut(), steps, 0);
+            world::build(reg, name, &sets).map_err(|e| Failure::Usage(e.context(spec.clone())))?;
+        let sps = world::bench_env(env.as_mut(), steps, 0);
         if !json {
             println!("{spec:<40} {sps:>9.0} env steps/s  (obs {}-D, {steps} steps)", env.spec().obs_dim());
         }
@@ -1575,7 +1577,7 @@ fn bench_env(reg: &Registry, envs: &[String], steps: usize, json: bool) -> Done 
 
 /// A flag that takes one step count (`500k`, `1M`): its value, or a usage error naming the flag.
 fn one_step_count(flag: &str, text: &str, example: &str) -> Result<u64, Failure> {
-    match analyze::parse_steps(text).as_deref() {
+    match report::parse_steps(text).as_deref() {
         Ok([w]) => Ok(*w),
         Ok(_) => Err(Failure::Usage(anyhow::anyhow!("{flag} takes one step count, e.g. {example}"))),
         Err(e) => Err(Failure::Usage(anyhow::anyhow!("{flag}: {e}"))),

@@ -10,8 +10,8 @@
 //! gate asks these questions of a method that does not learn: are the high level's goals
 //! reachable in c steps, and does the low level follow them?
 
-use crate::rollout::{Actors, Episode, Goal, Rollout};
-use crate::runner::goal_label;
+use crate::train::rollout::{Actors, Episode, Goal, Rollout};
+use crate::train::goal_label;
 use anyhow::{Context, bail, ensure};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::fidelity::{affine_fit, affine_predict, affine_r2};
@@ -131,7 +131,7 @@ pub fn trace(
             "--set {bad}: trace changes env settings only (env.KEY=VALUE, not env.name): the policy and f are the run's"
         );
     }
-    let (cfg, mut p, step) = crate::runner::open_run_with(reg, run, env_sets)?;
+    let (cfg, mut p, step) = crate::train::open_run_with(reg, run, env_sets)?;
     let spec = p.eval_env.spec().clone();
     let goals = &spec.task.eval_goals;
     let goal = match goal {
@@ -315,7 +315,7 @@ impl Trace {
     pub fn png(&self, out: &Path) -> anyhow::Result<()> {
         let (first, last) = self.scenes.as_ref().context("this env has no top-down scene to draw")?;
         let asks: Vec<_> = self.periods.iter().map(|p| (p.start, p.target, p.in_wall)).collect();
-        crate::world_cmd::draw(out, first, last, &self.paths, &[(self.goal[0], self.goal[1])], &asks)
+        crate::tools::world::draw(out, first, last, &self.paths, &[(self.goal[0], self.goal[1])], &asks)
     }
 
     /// The summary `goalspace trace` prints.
@@ -425,7 +425,7 @@ mod tests {
     #[test]
     fn mobility_leaves_the_env_as_it_was_and_measures_a_free_body_moving() {
         let reg = crate::registry();
-        let mut env = crate::world_cmd::build(&reg, "point_maze", &[]).unwrap();
+        let mut env = crate::tools::world::build(&reg, "point_maze", &[]).unwrap();
         let spec = env.spec().clone();
         let [ix, iy] = spec.obs.xy;
         let mut obs = vec![0.0; spec.obs_dim()];

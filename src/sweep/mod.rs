@@ -3,7 +3,9 @@
 //! run keeps its log and does not stop the others. If the sweep itself is killed its children die
 //! with it (Linux: parent-death signal), so a restarted sweep never races an orphan.
 
-use crate::manifest::{RunConfig, describe_overrides};
+pub mod slurm;
+
+use crate::config::{RunConfig, describe_overrides};
 use anyhow::Context;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -40,12 +42,12 @@ pub(crate) enum Start {
 /// Why a finished run is not this manifest's answer. Where every difference is a setting the
 /// run's config.toml does not name, the run was made by a goalspace without it, under the old
 /// behaviour: that binary (provenance.json names it) takes the run as done; this one cannot.
-fn conflict_reason(d: &Path, s: &crate::runner::Saved) -> String {
+fn conflict_reason(d: &Path, s: &crate::train::Saved) -> String {
     let diffs = s.differences.as_deref().unwrap_or_default();
     if !s.differences_unnamed {
         return format!("finished with other settings: {diffs}");
     }
-    let by = crate::provenance::Provenance::read(d)
+    let by = crate::rundir::provenance::Provenance::read(d)
         .ok()
         .and_then(|p| p.segments.last().map(|g| g.commit.chars().take(7).collect::<String>()))
         .unwrap_or_else(|| "?".into());
@@ -58,7 +60,7 @@ fn conflict_reason(d: &Path, s: &crate::runner::Saved) -> String {
 pub(crate) fn plan(reg: &goalspace_core::Registry, r: &RunConfig) -> Start {
     let d = r.run_dir();
     if d.join("done").exists() {
-        match crate::runner::compare_saved(reg, r, false) {
+        match crate::train::compare_saved(reg, r, false) {
             Ok(s) if s.differences.is_none() => {}
             Ok(s) => return Start::Conflict(conflict_reason(&d, &s)),
             Err(e) => {
@@ -378,7 +380,7 @@ fn last_logged_step(dir: &Path) -> Option<u64> {
 
 /// The median of the segments' rates, each weighted by the steps it trained: the rate most of
 /// the run's steps went at.
-fn steps_weighted_rate(segments: &[crate::provenance::Segment]) -> Option<f64> {
+fn steps_weighted_rate(segments: &[crate::rundir::provenance::Segment]) -> Option<f64> {
     let mut v: Vec<(f64, u64)> = segments
         .iter()
         .filter_map(|s| Some((s.median_steps_per_s?, s.last_step.saturating_sub(s.first_step))))
@@ -403,7 +405,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
         .map(|r| {
             let d = r.run_dir();
             let log = queue_dir(r).join(format!("{}.log", stem(r)));
-            let ck = crate::slurm::checkpoint_step(&d);
+            let ck = crate::sweep::slurm::checkpoint_step(&d);
             let holder = lock_holder(&d.with_extension("lock"));
             let failed = || {
                 let line = error_line(&log);
@@ -426,7 +428,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 "not started" => None,
                 _ => last_logged_step(&d).into_iter().chain(ck).max(),
             };
-            let segments = crate::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
+            let segments = crate::rundir::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
             // A finished run's rate is typical of its whole history, so one slow segment (cores
             // shared for a while) does not stand for it in its peers' estimates; any other run's
             // is its latest segment's (none yet: an estimate below).
@@ -446,7 +448,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 rate,
                 estimated_rate: if rate.is_none() { earlier() } else { None },
                 group: (r.env.name.clone(), r.representation.name.clone()),
-                headline: crate::analyze::last_headline(reg, &d),
+                headline: crate::report::last_headline(reg, &d),
             }
         })
         .collect();
@@ -513,8 +515,8 @@ mod tests {
         }
     }
 
-    fn segment(first: u64, last: u64, rate: Option<f64>) -> crate::provenance::Segment {
-        crate::provenance::Segment {
+    fn segment(first: u64, last: u64, rate: Option<f64>) -> crate::rundir::provenance::Segment {
+        crate::rundir::provenance::Segment {
             first_step: first,
             last_step: last,
             median_steps_per_s: rate,
