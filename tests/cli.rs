@@ -1886,7 +1886,7 @@ fn metrics_averages_a_runs_logs_per_window() {
     let last = so.lines().last().unwrap();
     let first_step = eval.lines().nth(1).unwrap().split(',').next().unwrap().parse::<u64>().unwrap();
     assert_eq!(
-        last.matches(&format!("at {}", goalspace::analyze::fmt_steps(first_step))).count(),
+        last.matches(&format!("at {}", goalspace::report::fmt_steps(first_step))).count(),
         3,
         "every goal reaches 0 at the first evaluation, before the rows --last shows: {so}"
     );
@@ -2537,7 +2537,7 @@ fn run_kernel(run: &Path) -> String {
 /// binary gave uninterrupted: refactors keep long runs resumable, bit for bit.
 #[test]
 fn a_committed_checkpoint_continues_bit_identically() {
-    let kernel = goalspace::provenance::kernel();
+    let kernel = goalspace::rundir::provenance::kernel();
     let mut compared = 0;
     for v in ["xy", "norl"] {
         let Some(golden) = golden_for(v, kernel) else { continue };
@@ -2606,7 +2606,7 @@ fn a_run_saved_before_a_default_changed_keeps_its_value() {
 /// A fresh run gives the numbers the golden runs' binary gave: no refactor changes a number.
 #[test]
 fn fresh_small_runs_give_the_committed_numbers() {
-    let kernel = goalspace::provenance::kernel();
+    let kernel = goalspace::rundir::provenance::kernel();
     for v in ["xy", "norl"] {
         let Some(golden) = golden_for(v, kernel) else { continue };
         let d = tmp(&format!("golden-fresh-{v}"));
