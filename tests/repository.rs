@@ -48,7 +48,9 @@ fn cited<'a>(text: &'a str, marker: &'a str) -> impl Iterator<Item = String> + '
 #[test]
 fn every_cited_section_exists_in_docs() {
     let files = tracked();
-    for (page, markers) in [("reference.md", ["reference §", "reference.md §"]), ("amx.md", ["amx §", "amx.md §"])] {
+    for (page, markers) in
+        [("reference.md", ["reference §", "reference.md §"]), ("amx.md", ["amx §", "amx.md §"])]
+    {
         let have = sections(page);
         assert!(have.len() >= 6, "docs/{page} has too few numbered sections: {have:?}");
         let mut missing = Vec::new();
@@ -64,7 +66,11 @@ fn every_cited_section_exists_in_docs() {
                 }
             }
         }
-        assert!(missing.is_empty(), "cited sections missing from docs/{page} ({have:?}):\n{}", missing.join("\n"));
+        assert!(
+            missing.is_empty(),
+            "cited sections missing from docs/{page} ({have:?}):\n{}",
+            missing.join("\n")
+        );
     }
 }
 
@@ -76,10 +82,74 @@ fn no_tracked_file_points_outside_the_repository() {
         .flat_map(|(path, text)| {
             text.lines()
                 .enumerate()
-                .filter(|(_, l)| l.contains("../shared") || l.contains("shared/spec/") || l.contains("/work/"))
+                .filter(|(_, l)| {
+                    l.contains("../shared") || l.contains("shared/spec/") || l.contains("/work/")
+                })
                 .map(move |(i, l)| format!("{path}:{}: {}", i + 1, l.trim()))
         })
         .filter(|l| !l.starts_with("tests/repository.rs"))
         .collect();
     assert!(bad.is_empty(), "tracked files that point outside the checkout:\n{}", bad.join("\n"));
+}
+
+/// `src/`'s folders along a run's life; each may name (`crate::X`) only the folders before it.
+const LAYERS: [&str; 7] = ["config", "rundir", "train", "sweep", "report", "tools", "cli"];
+
+/// The top-level modules a Rust source names: `crate::x` and `use crate::{x, y::…}`.
+fn named_modules(text: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for (i, _) in text.match_indices("crate::") {
+        let rest = &text[i + "crate::".len()..];
+        if let Some(inner) = rest.strip_prefix('{') {
+            let inner = &inner[..inner.find('}').unwrap_or(inner.len())];
+            for part in inner.split(',') {
+                let name: String =
+                    part.trim().chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+                out.insert(name);
+            }
+        } else {
+            out.insert(rest.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect());
+        }
+    }
+    out
+}
+
+#[test]
+fn src_layers_depend_one_way() {
+    let mut wrong = Vec::new();
+    for (k, layer) in LAYERS.iter().enumerate() {
+        let mut stack = vec![root().join("src").join(layer)];
+        while let Some(p) = stack.pop() {
+            if p.is_dir() {
+                stack.extend(std::fs::read_dir(&p).unwrap().map(|e| e.unwrap().path()));
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            for m in named_modules(&text) {
+                if let Some(j) = LAYERS.iter().position(|l| *l == m)
+                    && j > k
+                {
+                    wrong.push(format!("{}: {layer} names {m}, a later layer", p.display()));
+                }
+            }
+        }
+    }
+    assert!(wrong.is_empty(), "src/ imports against the layer order {LAYERS:?}:\n{}", wrong.join("\n"));
+}
+
+#[test]
+fn no_src_file_is_over_400_lines() {
+    let mut long = Vec::new();
+    let mut stack = vec![root().join("src")];
+    while let Some(p) = stack.pop() {
+        if p.is_dir() {
+            stack.extend(std::fs::read_dir(&p).unwrap().map(|e| e.unwrap().path()));
+        } else if p.extension().is_some_and(|e| e == "rs") {
+            let n = std::fs::read_to_string(&p).unwrap().lines().count();
+            if n > 400 {
+                long.push(format!("{}: {n} lines", p.display()));
+            }
+        }
+    }
+    assert!(long.is_empty(), "src/ files over 400 lines (one concept per file):\n{}", long.join("\n"));
 }

@@ -4,7 +4,8 @@
 use super::*;
 
 pub(crate) fn cmd_analyze(reg: &Registry, a: AnalyzeArgs) -> Done {
-    let AnalyzeArgs { dir, out, bootstrap, seed, no_figure, partial, pair, at, threshold, smooth, window } = a;
+    let AnalyzeArgs { dir, out, bootstrap, seed, no_figure, partial, pair, at, threshold, smooth, window } =
+        a;
     if !(0.0..=1.0).contains(&threshold) {
         return Err(Failure::Usage(anyhow::anyhow!(
             "--threshold {threshold}: a success rate, between 0 and 1"
@@ -103,10 +104,7 @@ pub(crate) fn cmd_metrics(_reg: &Registry, a: MetricsArgs) -> Done {
     // The figure of the runs that could be read, even when some could not (said above).
     if let Some(png) = &plot {
         if drawn.is_empty() {
-            return Err(Failure::Usage(anyhow::anyhow!(
-                "no run could be read; {} not drawn",
-                png.display()
-            )));
+            return Err(Failure::Usage(anyhow::anyhow!("no run could be read; {} not drawn", png.display())));
         }
         report::metrics_png(png, &drawn)?;
         println!("wrote {}", png.display());
@@ -135,11 +133,13 @@ pub(crate) fn cmd_synth_runs(_reg: &Registry, a: SynthRunsArgs) -> Done {
     Ok(report::synth_runs(&dir, runs, evals, goals, episodes)?)
 }
 
-
 /// Run `each` on every run directory; one that cannot be read is reported and the rest go on;
 /// files are skipped (a glob like `*/seed-*` also matches the runs' lock files). Any failure
 /// makes the exit 2.
-pub(crate) fn each_run(runs: &[PathBuf], mut each: impl FnMut(&std::path::Path) -> anyhow::Result<()>) -> Done {
+pub(crate) fn each_run(
+    runs: &[PathBuf],
+    mut each: impl FnMut(&std::path::Path) -> anyhow::Result<()>,
+) -> Done {
     let (mut failed, mut shown) = (0, 0);
     for run in runs {
         // A file is no run: said, not counted as a failure; a run's own lock file (`seed-0.lock`
@@ -166,7 +166,6 @@ pub(crate) fn each_run(runs: &[PathBuf], mut each: impl FnMut(&std::path::Path) 
     }
     Ok(())
 }
-
 
 /// One run's evaluations, a row per step: success (median final distance) per goal.
 pub(crate) fn print_evals(
@@ -228,10 +227,8 @@ pub(crate) fn print_evals(
     for k in 0..names.len() {
         let evals: Vec<(u64, f64)> = table.iter().filter_map(|(st, c)| c[k].map(|(v, _)| (*st, v))).collect();
         let first = report::first_learned(&evals, threshold, smooth);
-        line += &format!(
-            " {:>16}",
-            first.map_or("not yet".into(), |st| format!("at {}", report::fmt_steps(st)))
-        );
+        line +=
+            &format!(" {:>16}", first.map_or("not yet".into(), |st| format!("at {}", report::fmt_steps(st))));
     }
     println!("{line}");
     if smooth > 1 {
@@ -260,7 +257,6 @@ pub(crate) fn print_windows(run: &std::path::Path, w: &goalspace_analysis::windo
         println!("{line}");
     }
 }
-
 
 /// A flag that takes one step count (`500k`, `1M`): its value, or a usage error naming the flag.
 pub(crate) fn one_step_count(flag: &str, text: &str, example: &str) -> Result<u64, Failure> {

@@ -5,34 +5,33 @@ use super::*;
 
 pub(crate) fn cmd_repr(reg: &Registry, c: ReprCmd) -> Done {
     match c {
-    ReprCmd::Fit(args) => repr_fit(reg, args),
-    ReprCmd::Score { run, episodes, pairs, seed, plot, table } => {
-        let outputs = repr_score::ScoreOutputs { plot: plot.as_deref(), table: table.as_deref() };
-        let s = repr_score::score(reg, &run, episodes, pairs, seed, outputs)?;
-        println!("step {}", s.step);
-        println!("states {}", s.states);
-        println!("affine_r2 {:.4}", s.affine_r2);
-        match s.geodesic_spearman {
-            Some(r) => println!("geodesic_spearman {r:.4} ({} pairs)", s.pairs),
-            None => println!("geodesic_spearman - (the env has no maze map)"),
+        ReprCmd::Fit(args) => repr_fit(reg, args),
+        ReprCmd::Score { run, episodes, pairs, seed, plot, table } => {
+            let outputs = repr_score::ScoreOutputs { plot: plot.as_deref(), table: table.as_deref() };
+            let s = repr_score::score(reg, &run, episodes, pairs, seed, outputs)?;
+            println!("step {}", s.step);
+            println!("states {}", s.states);
+            println!("affine_r2 {:.4}", s.affine_r2);
+            match s.geodesic_spearman {
+                Some(r) => println!("geodesic_spearman {r:.4} ({} pairs)", s.pairs),
+                None => println!("geodesic_spearman - (the env has no maze map)"),
+            }
+            let [a, b] = s.f_per_xy;
+            println!("f_per_xy_unit {a:.4} {b:.4} (the affine map x,y -> f: its singular values)");
+            print_sensitivity(&s.sensitivity);
+            if let Some(png) = &plot {
+                println!(
+                    "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",
+                    png.display()
+                );
+            }
+            if let Some(stem) = &table {
+                println!("embedding table: {} (and .csv)", stem.with_extension("parquet").display());
+            }
+            Ok(())
         }
-        let [a, b] = s.f_per_xy;
-        println!("f_per_xy_unit {a:.4} {b:.4} (the affine map x,y -> f: its singular values)");
-        print_sensitivity(&s.sensitivity);
-        if let Some(png) = &plot {
-            println!(
-                "embedding plot (x,y over the maze | f(s), black → yellow in time): {}",
-                png.display()
-            );
-        }
-        if let Some(stem) = &table {
-            println!("embedding table: {} (and .csv)", stem.with_extension("parquet").display());
-        }
-        Ok(())
-    }
     }
 }
-
 
 pub(crate) fn cmd_perturb(reg: &Registry, a: PerturbArgs) -> Done {
     let PerturbArgs { run, times, grid, radius, goal } = a;
@@ -74,7 +73,7 @@ pub(crate) fn cmd_snapshot(reg: &Registry, a: SnapshotArgs) -> Done {
             "--max-mb must be a positive number of MB, got {max_mb}"
         )));
     }
-    let r = crate::rundir::snapshot::snapshot(reg, &run, &out, verify, (max_mb * 1e6) as u64)?;
+    let r = crate::tools::snapshot::snapshot(reg, &run, &out, verify, (max_mb * 1e6) as u64)?;
     for (name, bytes) in &r.files {
         println!("{:>12}  {name}", bytes);
     }
@@ -89,10 +88,7 @@ pub(crate) fn cmd_snapshot(reg: &Registry, a: SnapshotArgs) -> Done {
         r.total_bytes() as f64 / 1e6
     );
     if let Some(n) = r.verified {
-        println!(
-            "verified: its evaluation at step {} equals the run's, {n} episodes bit for bit",
-            r.step
-        );
+        println!("verified: its evaluation at step {} equals the run's, {n} episodes bit for bit", r.step);
     }
     Ok(())
 }
@@ -104,7 +100,6 @@ pub(crate) fn cmd_rrd_info(_reg: &Registry, a: RrdInfoArgs) -> Done {
     }
     Ok(())
 }
-
 
 pub(crate) fn repr_fit(reg: &Registry, args: fit::FitArgs) -> Done {
     let r = fit::fit(reg, args)?;

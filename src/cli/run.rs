@@ -9,7 +9,17 @@ pub(crate) fn cmd_check(reg: &Registry, a: CheckArgs) -> Done {
 }
 
 pub(crate) fn cmd_run(reg: &Registry, a: RunArgs) -> Done {
-    let RunArgs { manifest, set, resume, overwrite, quiet, crash_after_checkpoint, crash_in_table_write, slurm_task, allow_precision_change } = a;
+    let RunArgs {
+        manifest,
+        set,
+        resume,
+        overwrite,
+        quiet,
+        crash_after_checkpoint,
+        crash_in_table_write,
+        slurm_task,
+        allow_precision_change,
+    } = a;
     if let Some(n) = crash_in_table_write {
         goalspace_analysis::CRASH_AT_TABLE_WRITE.store(n, std::sync::atomic::Ordering::SeqCst);
     }
@@ -22,13 +32,8 @@ pub(crate) fn cmd_run(reg: &Registry, a: RunArgs) -> Done {
         allow_precision_change,
     };
     crate::train::preempt::install();
-    if slurm_task {
-        slurm_task_run(reg, &manifest, &set, opts)
-    } else {
-        run(reg, &manifest, &set, opts)
-    }
+    if slurm_task { slurm_task_run(reg, &manifest, &set, opts) } else { run(reg, &manifest, &set, opts) }
 }
-
 
 /// The fully resolved manifest, or a sweep's runs and each one's resolved manifest.
 pub(crate) fn check(reg: &Registry, manifest: &std::path::Path, set: &[String]) -> Done {
@@ -72,7 +77,12 @@ pub(crate) fn check(reg: &Registry, manifest: &std::path::Path, set: &[String]) 
 }
 
 /// Every run of a manifest, one after another, each ending with its success table.
-pub(crate) fn run(reg: &Registry, manifest: &std::path::Path, set: &[String], opts: train::RunOptions) -> Done {
+pub(crate) fn run(
+    reg: &Registry,
+    manifest: &std::path::Path,
+    set: &[String],
+    opts: train::RunOptions,
+) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let n = runs.len();
     for (i, cfg) in runs.iter().enumerate() {
@@ -92,7 +102,6 @@ pub(crate) fn run(reg: &Registry, manifest: &std::path::Path, set: &[String], op
     }
     Ok(())
 }
-
 
 /// One run as a Slurm array task: skip a done run, resume an interrupted one, start the rest;
 /// a failure is written into the run directory (`failed`) for `sweep status`.

@@ -163,7 +163,6 @@ pub(crate) enum ReprCmd {
     },
 }
 
-
 #[derive(clap::Args)]
 pub(crate) struct TheoryArgs {
     /// A grid map file (`#` wall, `.` free, `G` goal); default: the ⊃ maze at 2 × 2 cells per block.

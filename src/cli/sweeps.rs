@@ -6,46 +6,51 @@ use super::*;
 /// `sweep`, `sweep status` and `sweep cancel` (`c` is a `Cmd::Sweep`).
 pub(crate) fn cmd_sweep(reg: &Registry, c: Cmd) -> Done {
     match c {
-    Cmd::Sweep { action: Some(SweepCmd::Status { dir, set, jobs }), .. } if dir.is_file() => {
-        local_status(reg, &dir, &set, jobs)
-    }
-    Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } if !dir.exists() => {
-        Err(Failure::Usage(anyhow::anyhow!(
-            "{}: no such file or directory; `sweep status` takes a sweep's manifest or a Slurm sweep's \
-             experiment directory",
-            dir.display()
-        )))
-    }
-    Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } => slurm_status(&dir),
-    Cmd::Sweep { action: Some(SweepCmd::Cancel { dir }), .. } => {
-        let jobs = slurm::cancel(&dir).map_err(Failure::Usage)?;
-        println!("cancelled job array(s) {}", jobs.join(", "));
-        Ok(())
-    }
-    Cmd::Sweep { action: None, manifest, set, jobs, dry_run, backend, slurm } => {
-        let Some(manifest) = manifest else {
-            return Err(Failure::Usage(anyhow::anyhow!(
-                "sweep needs a MANIFEST (or `sweep status DIR`, `sweep cancel DIR`)"
-            )));
-        };
-        let flags = slurm.sets();
-        match backend {
-            Backend::Local if !flags.is_empty() => Err(Failure::Usage(anyhow::anyhow!(
-                "the Slurm flags ({}) need --backend slurm",
-                flags.join(", ")
-            ))),
-            Backend::Local => sweep_cmd(reg, &manifest, &set, jobs, dry_run),
-            Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, set, jobs }), .. } if dir.is_file() => {
+            local_status(reg, &dir, &set, jobs)
         }
-    }
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } if !dir.exists() => {
+            Err(Failure::Usage(anyhow::anyhow!(
+                "{}: no such file or directory; `sweep status` takes a sweep's manifest or a Slurm sweep's \
+             experiment directory",
+                dir.display()
+            )))
+        }
+        Cmd::Sweep { action: Some(SweepCmd::Status { dir, .. }), .. } => slurm_status(&dir),
+        Cmd::Sweep { action: Some(SweepCmd::Cancel { dir }), .. } => {
+            let jobs = slurm::cancel(&dir).map_err(Failure::Usage)?;
+            println!("cancelled job array(s) {}", jobs.join(", "));
+            Ok(())
+        }
+        Cmd::Sweep { action: None, manifest, set, jobs, dry_run, backend, slurm } => {
+            let Some(manifest) = manifest else {
+                return Err(Failure::Usage(anyhow::anyhow!(
+                    "sweep needs a MANIFEST (or `sweep status DIR`, `sweep cancel DIR`)"
+                )));
+            };
+            let flags = slurm.sets();
+            match backend {
+                Backend::Local if !flags.is_empty() => Err(Failure::Usage(anyhow::anyhow!(
+                    "the Slurm flags ({}) need --backend slurm",
+                    flags.join(", ")
+                ))),
+                Backend::Local => sweep_cmd(reg, &manifest, &set, jobs, dry_run),
+                Backend::Slurm => slurm_submit(reg, &manifest, &[set, flags].concat(), dry_run),
+            }
+        }
         _ => unreachable!("cmd_sweep is given Cmd::Sweep only"),
     }
 }
 
-
 /// A sweep's runs, `jobs` at a time; one line per run at the end, exit 1 if any failed or
 /// conflicts with a finished run.
-pub(crate) fn sweep_cmd(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs: usize, dry_run: bool) -> Done {
+pub(crate) fn sweep_cmd(
+    reg: &Registry,
+    manifest: &std::path::Path,
+    set: &[String],
+    jobs: usize,
+    dry_run: bool,
+) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     if dry_run {
         sweep::dry_run(reg, &runs);
@@ -62,7 +67,12 @@ pub(crate) fn sweep_cmd(reg: &Registry, manifest: &std::path::Path, set: &[Strin
 }
 
 /// `sweep --backend slurm`: validate everything, then submit the runs that are not done.
-pub(crate) fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[String], dry_run: bool) -> Done {
+pub(crate) fn slurm_submit(
+    reg: &Registry,
+    manifest: &std::path::Path,
+    set: &[String],
+    dry_run: bool,
+) -> Done {
     let m = Manifest::load_any(reg, manifest, set)
         .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
     let cfg = m.slurm().map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))?;
@@ -91,10 +101,14 @@ pub(crate) fn slurm_submit(reg: &Registry, manifest: &std::path::Path, set: &[St
     Ok(())
 }
 
-
 /// `sweep status MANIFEST`: where each run of a local sweep stands, one line each, then the
 /// counts and the time the unfinished runs need at their own rates.
-pub(crate) fn local_status(reg: &Registry, manifest: &std::path::Path, set: &[String], jobs: Option<usize>) -> Done {
+pub(crate) fn local_status(
+    reg: &Registry,
+    manifest: &std::path::Path,
+    set: &[String],
+    jobs: Option<usize>,
+) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let states = sweep::local_status(reg, &runs);
     let running = states.iter().filter(|p| p.state == "running").count();

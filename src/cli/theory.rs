@@ -83,11 +83,11 @@ pub(crate) fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
                 let png = dir.join(format!("{name}-c{c}.png"));
                 if f[0].len() == 2 {
                     let walk = mdp.optimal_path(a.gamma);
-                    let traj = crate::report::figure::Trajectory {
+                    let traj = crate::train::figure::Trajectory {
                         xy: walk.iter().map(|&s| (mdp.xy[s].0 as f32, mdp.xy[s].1 as f32)).collect(),
                         emb: walk.iter().map(|&s| (f[s][0] as f32, f[s][1] as f32)).collect(),
                     };
-                    crate::report::figure::embedding_png(&png, None, &[traj])?;
+                    crate::train::figure::embedding_png(&png, None, &[traj])?;
                     if !a.json {
                         println!("wrote {}", png.display());
                     }

@@ -10,41 +10,32 @@ pub(crate) fn cmd_list(reg: &Registry) -> Done {
     Ok(())
 }
 
-
 pub(crate) fn cmd_describe(reg: &Registry, c: DescribeCmd) -> Done {
     match c {
-    DescribeCmd::Env { name, settings: true, .. } => {
-        describe_settings(reg, Kind::Env, &name)
-    }
-    DescribeCmd::Agent { name } => describe_settings(reg, Kind::Agent, &name),
-    DescribeCmd::Representation { name } => {
-        describe_settings(reg, Kind::Representation, &name)
-    }
-    DescribeCmd::Env { name, set, .. } => {
-        let env = world::build(reg, &name, &set).map_err(Failure::Usage)?;
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&world::describe(env.as_ref())).unwrap_or_default()
-        );
-        Ok(())
-    }
+        DescribeCmd::Env { name, settings: true, .. } => describe_settings(reg, Kind::Env, &name),
+        DescribeCmd::Agent { name } => describe_settings(reg, Kind::Agent, &name),
+        DescribeCmd::Representation { name } => describe_settings(reg, Kind::Representation, &name),
+        DescribeCmd::Env { name, set, .. } => {
+            let env = world::build(reg, &name, &set).map_err(Failure::Usage)?;
+            println!("{}", serde_json::to_string_pretty(&world::describe(env.as_ref())).unwrap_or_default());
+            Ok(())
+        }
     }
 }
 
 pub(crate) fn cmd_render(reg: &Registry, c: RenderCmd) -> Done {
     match c {
-    RenderCmd::Env { name, out, steps, policy, seed, set, from } => {
-        match &from {
-            Some(run) => world::render_run(reg, run, &out, seed)?,
-            None => world::build(reg, &name, &set)
-                .and_then(|mut env| world::render(env.as_mut(), &out, steps, &policy, seed))?,
+        RenderCmd::Env { name, out, steps, policy, seed, set, from } => {
+            match &from {
+                Some(run) => world::render_run(reg, run, &out, seed)?,
+                None => world::build(reg, &name, &set)
+                    .and_then(|mut env| world::render(env.as_mut(), &out, steps, &policy, seed))?,
+            }
+            println!("wrote {}", out.display());
+            Ok(())
         }
-        println!("wrote {}", out.display());
-        Ok(())
-    }
     }
 }
-
 
 pub(crate) fn cmd_bench_env(reg: &Registry, a: BenchEnvArgs) -> Done {
     let BenchEnvArgs { envs, steps, json } = a;
@@ -58,8 +49,7 @@ pub(crate) fn cmd_noise_probe(reg: &Registry, a: NoiseProbeArgs) -> Done {
             "--trials must be ≥ 1 and every --sd a finite number ≥ 0 (got {trials}, {sd:?})"
         )));
     }
-    let mut e =
-        world::build(reg, &env, &set).map_err(|e| Failure::Usage(e.context(env.clone())))?;
+    let mut e = world::build(reg, &env, &set).map_err(|e| Failure::Usage(e.context(env.clone())))?;
     let rows = world::noise_probe(e.as_mut(), &sd, trials, seed);
     if json {
         let rows: Vec<_> = rows
@@ -84,7 +74,19 @@ pub(crate) fn cmd_bench_kernels(_reg: &Registry, a: BenchKernelsArgs) -> Done {
 }
 
 pub(crate) fn cmd_bench(reg: &Registry, a: BenchArgs) -> Done {
-    let BenchArgs { steps, fill_replay, json, serial, agent, profile, representation, env, mut repr_set, mut agent_set, set } = a;
+    let BenchArgs {
+        steps,
+        fill_replay,
+        json,
+        serial,
+        agent,
+        profile,
+        representation,
+        env,
+        mut repr_set,
+        mut agent_set,
+        set,
+    } = a;
     for raw in set {
         match raw.split_once('.') {
             Some(("agent", rest)) => agent_set.push(rest.to_string()),
@@ -117,7 +119,6 @@ pub(crate) fn describe_settings(reg: &Registry, kind: Kind, name: &str) -> Done 
     Ok(())
 }
 
-
 /// Env steps/s per env, `name:key=value,…` setting env settings.
 pub(crate) fn bench_env(reg: &Registry, envs: &[String], steps: usize, json: bool) -> Done {
     let mut rows = Vec::new();
@@ -126,8 +127,7 @@ pub(crate) fn bench_env(reg: &Registry, envs: &[String], steps: usize, json: boo
             Some((n, s)) => (n, s.split(',').map(String::from).collect::<Vec<_>>()),
             None => (spec.as_str(), vec![]),
         };
-        let mut env =
-            world::build(reg, name, &sets).map_err(|e| Failure::Usage(e.context(spec.clone())))?;
+        let mut env = world::build(reg, name, &sets).map_err(|e| Failure::Usage(e.context(spec.clone())))?;
         let sps = world::bench_env(env.as_mut(), steps, 0);
         if !json {
             println!("{spec:<40} {sps:>9.0} env steps/s  (obs {}-D, {steps} steps)", env.spec().obs_dim());

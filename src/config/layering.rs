@@ -64,7 +64,8 @@ pub(crate) fn to_fvalue(v: &toml::Value) -> FValue {
     FValue::serialize(v).expect("toml values serialize")
 }
 
-pub(crate) const SECTIONS: [&str; 7] = ["env", "agent", "representation", "train", "output", "sweep", "slurm"];
+pub(crate) const SECTIONS: [&str; 7] =
+    ["env", "agent", "representation", "train", "output", "sweep", "slurm"];
 
 /// The `GOALSPACE_<SECTION>__<KEY>` variables as manifest settings. A variable without the `__`
 /// separator (`GOALSPACE_FONT`, the figures' font) is not a setting and is left alone; one with
@@ -72,7 +73,6 @@ pub(crate) const SECTIONS: [&str; 7] = ["env", "agent", "representation", "train
 pub(crate) fn manifest_env() -> Env {
     Env::prefixed("GOALSPACE_").filter(|k| k.as_str().contains("__")).split("__")
 }
-
 
 pub(crate) fn source_of(fig: &Figment, key: &str, file: &str) -> String {
     // The value's own provider if it has one, else the nearest parent's, else the file.

@@ -224,20 +224,23 @@ impl Manifest {
         let file = self.path.display().to_string();
         let top: Dict = self.figment.extract().map_err(|e| figment_problems(e, &file))?;
         let v = top.get("slurm").map(|v| serde_json::to_value(v).expect("figment values are JSON"));
-        parse_config::<crate::config::slurm::SlurmConfig>("slurm", v.unwrap_or(Json::Object(Default::default())))
-            .map_err(|errs| {
-                Problems(
-                    errs.into_iter()
-                        .map(|e| {
-                            let (path, message) = match e {
-                                goalspace_core::Error::Config { path, message } => (path, message),
-                                other => ("slurm".into(), other.to_string()),
-                            };
-                            let path = refine_path(path, &message);
-                            Problem { source: source_of(&self.figment, &path, &file), path, message }
-                        })
-                        .collect(),
-                )
-            })
+        parse_config::<crate::config::slurm::SlurmConfig>(
+            "slurm",
+            v.unwrap_or(Json::Object(Default::default())),
+        )
+        .map_err(|errs| {
+            Problems(
+                errs.into_iter()
+                    .map(|e| {
+                        let (path, message) = match e {
+                            goalspace_core::Error::Config { path, message } => (path, message),
+                            other => ("slurm".into(), other.to_string()),
+                        };
+                        let path = refine_path(path, &message);
+                        Problem { source: source_of(&self.figment, &path, &file), path, message }
+                    })
+                    .collect(),
+            )
+        })
     }
 }

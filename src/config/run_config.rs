@@ -40,7 +40,6 @@ impl Default for Transfer {
     }
 }
 
-
 impl RunConfig {
     /// The resolved manifest as a TOML table (what `check` prints and `config.toml` holds).
     pub fn to_toml(&self) -> toml::Table {

@@ -49,7 +49,7 @@ impl Default for SlurmConfig {
 }
 
 /// Minutes in a Slurm time limit, or None if it is not one.
-fn time_minutes(t: &str) -> Option<f64> {
+pub(crate) fn time_minutes(t: &str) -> Option<f64> {
     let num = |s: &str| s.parse::<u32>().ok().map(f64::from);
     let (days, rest) = match t.split_once('-') {
         Some((d, r)) => (num(d)?, Some(r)),

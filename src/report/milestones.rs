@@ -69,7 +69,10 @@ pub(crate) type RunDistances = ((String, String, String), i64, Vec<(u64, String,
 
 /// Every run's median final distance at its env's headline goal, per evaluation, in the shape of
 /// the success series (for `paired`).
-pub(crate) fn distance_series(runs: &[RunDistances], headline: &BTreeMap<String, String>) -> Vec<HeadlinePoint> {
+pub(crate) fn distance_series(
+    runs: &[RunDistances],
+    headline: &BTreeMap<String, String>,
+) -> Vec<HeadlinePoint> {
     let mut out = Vec::new();
     for ((env, rep, var), sd, evals) in runs {
         let Some(h) = headline.get(env) else { continue };
@@ -150,7 +153,11 @@ pub(crate) fn headline_series(
 
 /// HIRO reports "the best policy within 10M steps": per seed that reached `step`, the highest
 /// success of its evaluations up to it; then median [p30, p70] over those seeds.
-pub(crate) fn best_up_to(series: &[HeadlinePoint], (env, rep, var): (&str, &str, &str), step: u64) -> Option<Best> {
+pub(crate) fn best_up_to(
+    series: &[HeadlinePoint],
+    (env, rep, var): (&str, &str, &str),
+    step: u64,
+) -> Option<Best> {
     let mut per_seed: BTreeMap<i64, (u64, f64)> = BTreeMap::new();
     for p in series.iter().filter(|p| p.env == env && p.representation == rep && p.variant == var) {
         let e = per_seed.entry(p.seed).or_insert((0, f64::NEG_INFINITY));
@@ -170,7 +177,11 @@ pub(crate) fn best_up_to(series: &[HeadlinePoint], (env, rep, var): (&str, &str,
 }
 
 /// The mean success of one run's evaluations in (step − w, step], `None` where it has none there.
-pub(crate) fn mean_in_window<'a>(run: impl Iterator<Item = &'a HeadlinePoint>, step: u64, w: u64) -> Option<f64> {
+pub(crate) fn mean_in_window<'a>(
+    run: impl Iterator<Item = &'a HeadlinePoint>,
+    step: u64,
+    w: u64,
+) -> Option<f64> {
     let (sum, n) = run
         .filter(|q| q.step <= step && q.step + w > step && !q.success.is_nan())
         .fold((0.0, 0usize), |(s, n), q| (s + q.success, n + 1));

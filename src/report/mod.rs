@@ -1,17 +1,16 @@
 //! `goalspace analyze DIR`: success across seeds for every run under DIR, the summary
 //! table, a printed table at the final and best step, and Figure-3-style panels.
 
-pub mod figure;
+pub use crate::train::figure;
 
 use anyhow::Context;
-use goalspace_analysis::aggregate::{self, Row, RunMeta};
+use goalspace_analysis::aggregate::{self, Row};
 use goalspace_analysis::small_n;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-mod discover;
-pub(crate) use discover::*;
+pub(crate) use crate::rundir::discover::*;
 mod steps;
 pub use steps::*;
 mod milestones;

@@ -159,7 +159,6 @@ pub(crate) fn paired(
     Ok(Paired { a: a.into(), b: b.into(), measure, rows, kernels, summary, unpaired, csv })
 }
 
-
 /// How the paired cells read (printed above them).
 pub(crate) const SMALL_N_LEGEND: &str = "n, the mean over seeds, Student's t 95% interval, the exact sign-flip p of the mean \
      (two-sided, over all 2^n sign patterns; at n = 3 it cannot go below 0.25), and the percentile bootstrap, \

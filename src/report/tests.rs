@@ -44,10 +44,7 @@ fn a_long_legend_entry_widens_the_panel() {
 #[test]
 fn a_variant_named_after_its_method_is_one_variant_of_both() {
     let l = variant_label;
-    assert_eq!(
-        l("norl_velocity_decay_0.82_wrapped_heading", "norl"),
-        "velocity_decay_0.82_wrapped_heading"
-    );
+    assert_eq!(l("norl_velocity_decay_0.82_wrapped_heading", "norl"), "velocity_decay_0.82_wrapped_heading");
     assert_eq!(l("xy_velocity_decay_0.82_wrapped_heading", "xy"), "velocity_decay_0.82_wrapped_heading");
     assert_eq!(
         l("env.name=point_maze,representation.name=norl,representation.variant=paper", "norl"),
@@ -121,10 +118,7 @@ fn milestones_take_each_methods_seeds_at_each_step() {
     let b = |x: &Option<Best>| x.as_ref().map(|b| (b.n, b.median, b.p30, b.p70));
     let close = |a: Option<(usize, f64, f64, f64)>, e: (usize, f64, f64, f64)| {
         a.is_some_and(|a| {
-            a.0 == e.0
-                && (a.1 - e.1).abs() < 1e-12
-                && (a.2 - e.2).abs() < 1e-12
-                && (a.3 - e.3).abs() < 1e-12
+            a.0 == e.0 && (a.1 - e.1).abs() < 1e-12 && (a.2 - e.2).abs() < 1e-12 && (a.3 - e.3).abs() < 1e-12
         })
     };
     assert!(close(b(&xy.best[0]), (3, 0.2, 0.12, 0.28)), "{:?}", xy.best);
@@ -132,9 +126,7 @@ fn milestones_take_each_methods_seeds_at_each_step() {
     assert!(close(b(&norl.best[0]), (1, 0.5, 0.5, 0.5)) && norl.best[1].is_none(), "{:?}", norl.best);
     let csv = std::fs::read_to_string(&m.csv).unwrap();
     assert!(
-        csv.contains(
-            "ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01,aaaa bbbb,2,0.75,"
-        ),
+        csv.contains("ant_maze,xy,default,\"(0,16)\",2000000,3,2,0.5,0,0,0,0,0,0.99,0.01,aaaa bbbb,2,0.75,"),
         "{csv}"
     );
     assert!(
@@ -148,11 +140,7 @@ fn milestones_take_each_methods_seeds_at_each_step() {
     let (norl, xy) = (&m.rows[0], &m.rows[1]);
     assert!(close(b(&xy.window[1]), (2, 0.55, 0.53, 0.57)), "{:?}", xy.window);
     assert!(close(b(&xy.window[0]), (3, 0.2, 0.12, 0.28)), "{:?}", xy.window);
-    assert!(
-        close(b(&norl.window[0]), (1, 0.5, 0.5, 0.5)) && norl.window[1].is_none(),
-        "{:?}",
-        norl.window
-    );
+    assert!(close(b(&norl.window[0]), (1, 0.5, 0.5, 0.5)) && norl.window[1].is_none(), "{:?}", norl.window);
     let csv = std::fs::read_to_string(&m.csv).unwrap();
     assert!(csv.contains(",600000,2,0.55,"), "{csv}");
     let m = milestones(&rows, &series, &headline, &groups, (Some(vec![3_000_000]), None), &d).unwrap();
@@ -237,10 +225,7 @@ fn steps_are_written_and_read_in_k_and_m() {
     assert_eq!(fmt_steps(10_000_000), "10M");
     assert_eq!(fmt_steps(25_500), "25.5k");
     assert_eq!(fmt_steps(900), "900");
-    assert_eq!(
-        parse_steps("3M, 1M,500k,250000,1m").unwrap(),
-        vec![250_000, 500_000, 1_000_000, 3_000_000]
-    );
+    assert_eq!(parse_steps("3M, 1M,500k,250000,1m").unwrap(), vec![250_000, 500_000, 1_000_000, 3_000_000]);
     assert!(parse_steps("1X").unwrap_err().contains("`1X` is not a step count"));
     assert!(parse_steps("-1M").is_err() && parse_steps(",").is_err());
 }

@@ -160,7 +160,8 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 "not started" => None,
                 _ => last_logged_step(&d).into_iter().chain(ck).max(),
             };
-            let segments = crate::rundir::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
+            let segments =
+                crate::rundir::provenance::Provenance::read(&d).map(|p| p.segments).unwrap_or_default();
             // A finished run's rate is typical of its whole history, so one slow segment (cores
             // shared for a while) does not stand for it in its peers' estimates; any other run's
             // is its latest segment's (none yet: an estimate below).
@@ -180,7 +181,7 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 rate,
                 estimated_rate: if rate.is_none() { earlier() } else { None },
                 group: (r.env.name.clone(), r.representation.name.clone()),
-                headline: crate::report::last_headline(reg, &d),
+                headline: crate::rundir::discover::last_headline(reg, &d),
             }
         })
         .collect();

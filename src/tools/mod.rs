@@ -5,6 +5,7 @@ pub mod describe;
 pub mod fit;
 pub mod perturb;
 pub mod repr_score;
+pub mod snapshot;
 pub mod theory;
 pub mod trace;
 pub mod world;

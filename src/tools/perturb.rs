@@ -1,7 +1,7 @@
 //! `goalspace perturb RUN` (the paper's Figure 4), `goalspace view RUN` and `goalspace rrd-info`.
 
-use crate::train::rerun::rerun;
 use crate::train::eval_episode;
+use crate::train::rerun::sdk;
 use anyhow::{Context, bail};
 use goalspace_analysis::{Column, ColumnData, write_table};
 use goalspace_core::{Registry, rng_stream};
@@ -69,17 +69,17 @@ pub fn perturb(
     let mut traj = vec![0.0; n * gd];
     p.repr.encode(&states, n, &mut traj);
     let rrd = run.join("perturb.rrd");
-    let rec = rerun::RecordingStreamBuilder::new("goalspace-perturb").save(&rrd)?;
+    let rec = sdk::RecordingStreamBuilder::new("goalspace-perturb").save(&rrd)?;
     let pt = |v: &[f32], i: usize| (v[i * gd], if gd > 1 { v[i * gd + 1] } else { 0.0 });
-    let colours: Vec<rerun::Color> = (0..n)
+    let colours: Vec<sdk::Color> = (0..n)
         .map(|k| {
             let c = crate::train::rerun::time_colour(k, n);
-            rerun::Color::from_rgb(c[0], c[1], c[2])
+            sdk::Color::from_rgb(c[0], c[1], c[2])
         })
         .collect();
     rec.log_static(
         "perturb/trajectory",
-        &rerun::Points2D::new((0..n).map(|i| pt(&traj, i))).with_colors(colours),
+        &sdk::Points2D::new((0..n).map(|i| pt(&traj, i))).with_colors(colours),
     )?;
     let offsets: Vec<(f32, f32)> = (0..grid * grid)
         .map(|k| {
@@ -108,7 +108,7 @@ pub fn perturb(
             let pts: Vec<(f32, f32)> = (0..offsets.len()).map(|k| pt(&e, k)).collect();
             rec.log_static(
                 format!("perturb/t{t}/{kind}"),
-                &rerun::Points2D::new(pts.clone()).with_radii([0.03f32]),
+                &sdk::Points2D::new(pts.clone()).with_radii([0.03f32]),
             )?;
             for (k, &(dx, dy)) in offsets.iter().enumerate() {
                 let d = (((pts[k].0 - f0.0).powi(2) + (pts[k].1 - f0.1).powi(2)) as f64).sqrt();
@@ -211,7 +211,7 @@ pub fn rrd_info(path: &Path) -> anyhow::Result<BTreeMap<String, EntityInfo>> {
             if desc.component.as_str().ends_with("positions") {
                 // The flattened values of the component's list column: one per point.
                 if let Some(values) = chunk.raw_component_array(desc.component) {
-                    use rerun::arrow::array::Array as _;
+                    use sdk::arrow::array::Array as _;
                     e.2 += values.len();
                 }
             }

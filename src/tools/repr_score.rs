@@ -62,7 +62,7 @@ impl Embedded<'_> {
             .map(|e| {
                 let rows: Vec<usize> =
                     (0..self.episode_of.len()).filter(|&i| self.episode_of[i] == e).collect();
-                crate::report::figure::Trajectory {
+                crate::train::figure::Trajectory {
                     xy: rows.iter().map(|&i| (self.states[i * od + ix], self.states[i * od + iy])).collect(),
                     emb: rows
                         .iter()
@@ -71,7 +71,7 @@ impl Embedded<'_> {
                 }
             })
             .collect();
-        crate::report::figure::embedding_png(path, self.spec.map.as_ref(), &trajs)
+        crate::train::figure::embedding_png(path, self.spec.map.as_ref(), &trajs)
     }
 }
 

@@ -2,6 +2,7 @@
 
 #[allow(unused_imports)]
 use super::*;
+pub use crate::rundir::{checkpoint_dir, has_checkpoint};
 
 pub(crate) fn write_checkpoint(
     dir: &Path,
@@ -113,21 +114,6 @@ pub(crate) fn check_kernel_paths(dir: &Path, cfg: &RunConfig, allow: bool) -> an
          --allow-precision-change (provenance.json records the paths of each segment)",
         dir.display()
     )
-}
-
-/// The run's last complete checkpoint: `checkpoint/`, or `checkpoint.old/` where a crash during
-/// the swap left only that one (the one `load_checkpoint` loads).
-pub fn checkpoint_dir(dir: &Path) -> PathBuf {
-    let ck = dir.join("checkpoint");
-    if !ck.join("run.bin").exists() && dir.join("checkpoint.old").join("run.bin").exists() {
-        return dir.join("checkpoint.old");
-    }
-    ck
-}
-
-/// Whether the run directory holds a complete checkpoint (`checkpoint/` or `checkpoint.old/`).
-pub fn has_checkpoint(dir: &Path) -> bool {
-    checkpoint_dir(dir).join("run.bin").exists()
 }
 
 /// Where a reading command finds the run's f: its checkpoint, or its snapshot where it has no

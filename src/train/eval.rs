@@ -2,11 +2,7 @@
 
 #[allow(unused_imports)]
 use super::*;
-
-pub fn goal_label(g: &[f32]) -> String {
-    let parts: Vec<String> = g.iter().map(|v| format!("{v}")).collect();
-    format!("({})", parts.join(","))
-}
+pub use crate::rundir::{env_label, goal_label};
 
 /// One deterministic episode toward `goal` from a fresh reset of the evaluation env. `visit`
 /// sees each observation before the step taken from it. Returns (Σ r_task, final distance,
@@ -89,23 +85,17 @@ pub fn figure_trajectories(
 
 pub fn write_figure(p: &mut Plugins, dir: &Path, seed: u64) -> anyhow::Result<PathBuf> {
     let spec = p.eval_env.spec().clone();
-    let trajs: Vec<crate::report::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)?
+    let trajs: Vec<crate::train::figure::Trajectory> = figure_trajectories(p, seed, streams::FIGURE)?
         .into_iter()
-        .map(|t| crate::report::figure::Trajectory {
+        .map(|t| crate::train::figure::Trajectory {
             xy: t.xy,
             emb: t.emb.iter().map(|e| (e[0], *e.get(1).unwrap_or(&0.0))).collect(),
         })
         .collect();
     let path = dir.join("embedding.png");
-    crate::report::figure::embedding_png(&path, spec.map.as_ref(), &trajs)?;
+    crate::train::figure::embedding_png(&path, spec.map.as_ref(), &trajs)?;
     Ok(path)
 }
-
-/// An env as tables and figures name it: Images variants are their own env (`ant_maze (images)`).
-pub fn env_label(name: &str, images: bool) -> String {
-    if images { format!("{name} (images)") } else { name.to_string() }
-}
-
 
 pub fn last_success_rate(rows: &[EvalRow]) -> Option<f64> {
     let last = rows.last()?.step;

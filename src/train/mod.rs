@@ -3,6 +3,7 @@
 //! Run directory (docs/design.md): `config.toml` (resolved), `metrics.parquet|csv`,
 //! `eval.parquet|csv`, `provenance.json`, `checkpoint/`, and `done`, written last.
 
+pub mod figure;
 pub mod observers;
 pub mod preempt;
 pub mod rerun;

@@ -32,7 +32,6 @@ pub fn build(reg: &Registry, cfg: &RunConfig) -> anyhow::Result<Plugins> {
     Ok(Plugins { env, eval_env, repr, agent })
 }
 
-
 /// A finished or interrupted run, rebuilt from its `config.toml` with its last checkpoint loaded
 /// (for `repr score`, `repr fit --from`, `perturb`, `render --from`).
 pub fn open_run(reg: &Registry, run: &Path) -> anyhow::Result<(RunConfig, Plugins)> {

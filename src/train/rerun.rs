@@ -9,7 +9,7 @@ use std::path::Path;
 
 /// The Rerun SDK under one name: the recording stream, the 2-D archetypes, colours and the
 /// blueprint API, as the `rerun` facade crate re-exports them.
-pub mod rerun {
+pub mod sdk {
     pub use re_sdk::external::arrow;
     pub use re_sdk::{RecordingStream, RecordingStreamBuilder, blueprint};
     pub use re_sdk_types::archetypes::{Boxes2D, LineStrips2D, Points2D, Scalars};
@@ -32,7 +32,7 @@ pub fn time_colour(t: usize, n: usize) -> [u8; 3] {
 }
 
 pub struct Recorder {
-    rec: Option<rerun::RecordingStream>,
+    rec: Option<sdk::RecordingStream>,
     /// Where it goes (for messages).
     target: String,
     /// Set when a flush failed or timed out (a full disk stops the SDK's file writer): nothing
@@ -55,7 +55,7 @@ impl Recorder {
     /// `embeddings.<step>.rrd` beside the first file; both share the run's recording id, so the
     /// viewer merges them.
     pub fn open(cfg: &RerunConfig, dir: &Path, recording_id: &str, first_step: u64) -> anyhow::Result<Self> {
-        let builder = rerun::RecordingStreamBuilder::new("goalspace").recording_id(recording_id.to_string());
+        let builder = sdk::RecordingStreamBuilder::new("goalspace").recording_id(recording_id.to_string());
         let rec = match cfg.mode {
             Mode::Off => return Ok(Self { rec: None, target: String::new(), failed: Default::default() }),
             Mode::File => {
@@ -83,7 +83,7 @@ impl Recorder {
 
     /// The viewer layout: the embedding and the maze side by side, the curves below.
     fn blueprint(&self) {
-        use rerun::blueprint::{Blueprint, Horizontal, Spatial2DView, TimeSeriesView, Vertical};
+        use sdk::blueprint::{Blueprint, Horizontal, Spatial2DView, TimeSeriesView, Vertical};
         let Some(rec) = self.live() else { return };
         let bp = Blueprint::new(Vertical::new([
             Horizontal::new([
@@ -97,11 +97,11 @@ impl Recorder {
             ])
             .into(),
         ]));
-        let _ = bp.send(rec, rerun::blueprint::BlueprintActivation { make_active: true, make_default: true });
+        let _ = bp.send(rec, sdk::blueprint::BlueprintActivation { make_active: true, make_default: true });
     }
 
     /// The stream, unless there is none or it has failed.
-    fn live(&self) -> Option<&rerun::RecordingStream> {
+    fn live(&self) -> Option<&sdk::RecordingStream> {
         self.rec.as_ref().filter(|_| !self.failed.load(std::sync::atomic::Ordering::Relaxed))
     }
 
@@ -125,7 +125,7 @@ impl Recorder {
         }
         let _ = rec.log_static(
             "maze/walls",
-            &rerun::Boxes2D::from_centers_and_half_sizes(centres, halves).with_colors([[140u8, 140, 155]]),
+            &sdk::Boxes2D::from_centers_and_half_sizes(centres, halves).with_colors([[140u8, 140, 155]]),
         );
     }
 
@@ -142,18 +142,18 @@ impl Recorder {
             let pts: Vec<(f32, f32)> = t.emb.iter().map(|v| (v[0], *v.get(1).unwrap_or(&0.0))).collect();
             let _ = rec.log(
                 format!("embedding/{e}"),
-                &rerun::Points2D::new(pts)
-                    .with_colors(colours.iter().map(|c| rerun::Color::from_rgb(c[0], c[1], c[2])))
+                &sdk::Points2D::new(pts)
+                    .with_colors(colours.iter().map(|c| sdk::Color::from_rgb(c[0], c[1], c[2])))
                     .with_radii([0.02f32]),
             );
             let _ = rec.log(
                 format!("maze/trajectory/{e}"),
-                &rerun::LineStrips2D::new([t.xy.clone()]).with_colors([[40u8, 90, 220]]),
+                &sdk::LineStrips2D::new([t.xy.clone()]).with_colors([[40u8, 90, 220]]),
             );
             for (k, &(x, y)) in t.xy.iter().enumerate() {
                 rec.set_time_sequence("episode_step", k as i64);
                 let _ =
-                    rec.log(format!("maze/agent/{e}"), &rerun::Points2D::new([(x, y)]).with_radii([0.3f32]));
+                    rec.log(format!("maze/agent/{e}"), &sdk::Points2D::new([(x, y)]).with_radii([0.3f32]));
             }
             rec.disable_timeline("episode_step");
         }
@@ -167,7 +167,7 @@ impl Recorder {
         rec.set_time_sequence("step", step as i64);
         for (k, v) in values {
             if v.is_finite() {
-                let _ = rec.log(k.as_str(), &rerun::Scalars::single(*v));
+                let _ = rec.log(k.as_str(), &sdk::Scalars::single(*v));
             }
         }
     }

@@ -46,7 +46,12 @@ impl Identity {
     }
 }
 
-pub(crate) fn write_eval(dir: &Path, rows: &[EvalRow], id: &Identity, prov: &Provenance) -> anyhow::Result<()> {
+pub(crate) fn write_eval(
+    dir: &Path,
+    rows: &[EvalRow],
+    id: &Identity,
+    prov: &Provenance,
+) -> anyhow::Result<()> {
     let steps: Vec<u64> = rows.iter().map(|r| r.step).collect();
     let mut cols = vec![
         Column::new("step", ColumnData::U64(rows.iter().map(|r| r.step).collect())),
@@ -60,7 +65,12 @@ pub(crate) fn write_eval(dir: &Path, rows: &[EvalRow], id: &Identity, prov: &Pro
     write_table(&dir.join("eval"), cols)
 }
 
-pub(crate) fn write_metrics(dir: &Path, rows: &[MetricRow], id: &Identity, prov: &Provenance) -> anyhow::Result<()> {
+pub(crate) fn write_metrics(
+    dir: &Path,
+    rows: &[MetricRow],
+    id: &Identity,
+    prov: &Provenance,
+) -> anyhow::Result<()> {
     let mut names: Vec<String> = Vec::new();
     for r in rows {
         for (k, _) in &r.values {

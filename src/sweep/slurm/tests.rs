@@ -1,4 +1,6 @@
 use super::*;
+use crate::config::slurm::time_minutes;
+use goalspace_core::PluginConfig;
 
 #[test]
 fn slurm_time_limits_parse_and_bad_settings_are_named() {
@@ -22,12 +24,9 @@ fn slurm_time_limits_parse_and_bad_settings_are_named() {
     let keys: Vec<String> = c.validate().into_iter().map(|(k, _)| k).collect();
     assert_eq!(keys, ["partition", "signal_lead_s", "cpus_per_task", "mem", "extra"]);
     assert!(
-        SlurmConfig { time: "2:00:00".into(), mem: "4G".into(), ..Default::default() }
-            .validate()
-            .is_empty()
+        SlurmConfig { time: "2:00:00".into(), mem: "4G".into(), ..Default::default() }.validate().is_empty()
     );
-    let o =
-        sbatch_options(&SlurmConfig { partition: "cpu".into(), max_running: 4, ..Default::default() });
+    let o = sbatch_options(&SlurmConfig { partition: "cpu".into(), max_running: 4, ..Default::default() });
     assert!(
         o.contains(&"--partition=cpu".to_string()) && o.contains(&"--signal=B:USR1@120".to_string()),
         "{o:?}"

@@ -130,7 +130,12 @@ impl Hierarchy<'_> {
     }
 
     /// The c steps from s of the policy that takes `act(k, x)` in state x at step k.
-    pub(crate) fn segment(&self, s: usize, act: impl Fn(usize, usize) -> usize, scratch: &mut [f64]) -> Segment {
+    pub(crate) fn segment(
+        &self,
+        s: usize,
+        act: impl Fn(usize, usize) -> usize,
+        scratch: &mut [f64],
+    ) -> Segment {
         let mdp = self.mdp;
         let (mut d, mut reward) = (vec![(s, 1.0)], 0.0);
         let states = (0..self.c)

@@ -146,9 +146,7 @@ fn slip_spreads_each_move_over_the_five() {
     let (left, right) = (s - 1, s + 1);
     let d = &mdp.trans[s * mdp.m + 3];
     let p = |t: usize| d.iter().find(|(x, _)| *x == t).map_or(0.0, |(_, p)| *p);
-    assert!(
-        (p(right) - 0.8).abs() < 1e-12 && (p(left) - 0.05).abs() < 1e-12 && (p(s) - 0.15).abs() < 1e-12
-    );
+    assert!((p(right) - 0.8).abs() < 1e-12 && (p(left) - 0.05).abs() < 1e-12 && (p(s) - 0.15).abs() < 1e-12);
     assert!((mdp.reward[s * mdp.m + 2] - 0.8).abs() < 1e-12, "moving left onto G pays 0.8 on average");
     assert!(Mdp::grid_slip(MAZE, 1.5).err().unwrap().to_string().contains("[0, 1]"));
 }
@@ -224,20 +222,11 @@ fn norl_trained_on_the_grid_reaches_the_oracles_epsilon() {
     let (reg, mdp) = (crate::registry(), Mdp::grid(MAZE).unwrap());
     let check = |f: Vec<Vec<f64>>| {
         let goals = goals_of(&f);
-        Hierarchy { mdp: &mdp, c: 3, gamma: 0.9, f, goals, distance: Distance::Huber(0.1) }
-            .check()
-            .unwrap()
+        Hierarchy { mdp: &mdp, c: 3, gamma: 0.9, f, goals, distance: Distance::Huber(0.1) }.check().unwrap()
     };
     let before = check(
-        learned(
-            &reg,
-            "norl",
-            serde_json::json!({}),
-            &mdp,
-            3,
-            Training { updates: 0, batch: 100, seed: 0 },
-        )
-        .unwrap(),
+        learned(&reg, "norl", serde_json::json!({}), &mdp, 3, Training { updates: 0, batch: 100, seed: 0 })
+            .unwrap(),
     );
     let after = check(
         learned(

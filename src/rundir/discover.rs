@@ -1,7 +1,7 @@
 //! Finding an experiment's runs and reading what each was: its scoring, headline goal, commits, kernel path.
 
-#[allow(unused_imports)]
-use super::*;
+use goalspace_analysis::aggregate::{self, RunMeta};
+use std::path::{Path, PathBuf};
 
 /// What a run's config says about how it was scored (written on the figure).
 #[derive(Clone, Debug, Default)]
@@ -12,7 +12,6 @@ pub(crate) struct Scoring {
     /// `train.steps`: how far the run is meant to go.
     pub(crate) steps: Option<u64>,
 }
-
 
 pub(crate) fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
     if dir.join("config.toml").is_file() {
@@ -40,7 +39,7 @@ pub(crate) fn headline_of(reg: &goalspace_core::Registry, dir: &Path) -> Result<
         env.remove("name").and_then(|v| v.as_str().map(String::from)).ok_or("config.toml lacks env.name")?;
     let settings = serde_json::to_value(&env).map_err(|e| e.to_string())?;
     let env = reg.build_env(&name, settings).map_err(|e| e.to_string())?;
-    env.spec().task.headline().map(crate::train::goal_label).ok_or("the env has no evaluation goal".into())
+    env.spec().task.headline().map(super::goal_label).ok_or("the env has no evaluation goal".into())
 }
 
 /// The commits that trained a run: provenance.json's segments, else the eval table's `commit`
@@ -97,7 +96,7 @@ pub(crate) fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
     // Images variants are their own envs (their own Figure 3 panels); the sweep keys that name
     // the env and the method are already in those columns, so the variant keeps the rest.
     let images = get("env", "images").and_then(|v| v.as_bool()).unwrap_or(false);
-    let env = crate::train::env_label(&s("env", "name")?, images);
+    let env = super::env_label(&s("env", "name")?, images);
     let representation = s("representation", "name")?;
     let variant =
         variant_label(&s("output", "variant").unwrap_or_else(|_| "default".into()), &representation);

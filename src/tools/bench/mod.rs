@@ -8,6 +8,11 @@ use crate::train::{Plugins, build};
 use goalspace_core::{Kind, Mode, NoMetrics, Registry, rng_stream};
 use std::time::Instant;
 
+mod budget;
+pub(crate) use budget::*;
+mod kernels;
+pub use kernels::*;
+
 pub fn peak_rss_mib() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -226,175 +231,6 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         }
         if let Some(rows) = &budget_rows {
             print_budget(rows, threads);
-        }
-    }
-    Ok(())
-}
-
-/// Per component, µs per agent step: total, forward, backward, Adam, Polyak, the rest (its
-/// nested components excluded: relabelling is inside the meta update, its own row).
-type BudgetRow = (String, f64, f64, f64, f64, f64, f64);
-
-fn budget_table(wall: f64, rec: &[(&'static str, &'static str, f64, u64)], steps: u64) -> Vec<BudgetRow> {
-    const OUTSIDE: &str = "(outside any scope)";
-    let per = |s: f64| s / steps as f64 * 1e6;
-    let get = |sc: &str, op: &str| rec.iter().filter(|r| r.0 == sc && r.1 == op).map(|r| r.2).sum::<f64>();
-    let mut scopes: Vec<&str> = vec![];
-    for r in rec {
-        if !scopes.contains(&r.0) {
-            scopes.push(r.0);
-        }
-    }
-    let mut rows: Vec<BudgetRow> = scopes
-        .iter()
-        .map(|sc| {
-            let total = if *sc == OUTSIDE { wall - get(OUTSIDE, "nested scopes") } else { get(sc, "total") };
-            let (f, b, a, p) = (get(sc, "forward"), get(sc, "backward"), get(sc, "adam"), get(sc, "polyak"));
-            let nested = if *sc == OUTSIDE { 0.0 } else { get(sc, "nested scopes") };
-            let other = total - f - b - a - p - nested;
-            let name = if *sc == OUTSIDE { "rest (episode starts, loop)" } else { sc };
-            // (+ 0.0 turns the −0.0 of an empty sum into 0.0.)
-            (
-                name.to_string(),
-                per(total) + 0.0,
-                per(f) + 0.0,
-                per(b) + 0.0,
-                per(a) + 0.0,
-                per(p) + 0.0,
-                per(other) + 0.0,
-            )
-        })
-        .collect();
-    rows.push(("full step (wall)".into(), per(wall), 0.0, 0.0, 0.0, 0.0, 0.0));
-    rows
-}
-
-fn print_budget(rows: &[BudgetRow], threads: usize) {
-    if threads == 1 {
-        println!("time budget, µs per agent step (profiled run, one thread):");
-    } else {
-        println!(
-            "time budget, µs per agent step (profiled run; the helper thread's work shows as `other` of its component: --serial for a complete budget):"
-        );
-    }
-    println!(
-        "  {:<36} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9}",
-        "component", "total", "forward", "backward", "adam", "polyak", "other"
-    );
-    for (name, t, f, b, a, p, o) in rows {
-        println!("  {name:<36} {t:>9.1} {f:>9.1} {b:>9.1} {a:>8.1} {p:>8.1} {o:>9.1}");
-    }
-}
-
-/// One matrix-multiply shape of the networks, as `core::nn::matmul` takes it.
-struct Shape {
-    what: &'static str,
-    m: usize,
-    n: usize,
-    k: usize,
-    ta: bool,
-    tb: bool,
-}
-
-/// The shapes of the ant_maze + norl step (obs 30, action 8, goal 2, hidden 300-300, batch 100;
-/// f 100-100, φ 400-300; relabelling chunks of 500 and the whole 10 000-row pass).
-fn kernel_shapes() -> Vec<Shape> {
-    let s = |what, m, n, k, ta, tb| Shape { what, m, n, k, ta, tb };
-    vec![
-        s("critic layer 1 forward x·W", 100, 300, 40, false, false),
-        s("hidden forward x·W", 100, 300, 300, false, false),
-        s("hidden input grad δ·Wᵀ", 100, 300, 300, false, true),
-        s("hidden weight grad xᵀ·δ", 300, 300, 100, true, false),
-        s("critic layer 1 weight grad", 40, 300, 100, true, false),
-        s("φ layer 1 forward", 100, 400, 110, false, false),
-        s("φ layer 2 forward", 100, 300, 400, false, false),
-        s("φ layer 2 weight grad", 400, 300, 100, true, false),
-        s("f hidden forward", 100, 100, 100, false, false),
-        s("relabel chunk layer 1", 500, 300, 32, false, false),
-        s("relabel chunk layer 2", 500, 300, 300, false, false),
-        s("relabel chunk output layer", 500, 8, 300, false, false),
-        s("relabel whole pass layer 2", 10_000, 300, 300, false, false),
-    ]
-}
-
-/// GFLOP/s of each shape in f32 (the gemm path) and bf16 (AMX), one thread.
-pub fn kernels(json: bool) -> anyhow::Result<()> {
-    use goalspace_core::nn::{Precision, matmul_in};
-    let amx = goalspace_core::amx::status();
-    // The AMX peak at its measured clock: 1024 flop per cycle per core at 3.09 GHz
-    // (`docs/amx.md` §6).
-    let peak = 1024.0 * 3.09;
-    let mut rows = Vec::new();
-    for sh in kernel_shapes() {
-        let (m, n, k) = (sh.m, sh.n, sh.k);
-        let a: Vec<f32> = (0..m * k).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
-        let b: Vec<f32> = (0..k * n).map(|i| ((i * 104_729) % 1000) as f32 / 500.0 - 1.0).collect();
-        let mut dst = vec![0.0; m * n];
-        let flop = 2.0 * (m * n * k) as f64;
-        let mut time = |p: Precision| {
-            let reps = ((2e9 / flop) as usize).clamp(3, 20_000);
-            let mut best = f64::INFINITY;
-            for _ in 0..5 {
-                let t0 = Instant::now();
-                for _ in 0..reps {
-                    matmul_in(p, m, n, k, &a, sh.ta, &b, sh.tb, &mut dst, false);
-                }
-                best = best.min(t0.elapsed().as_secs_f64() / reps as f64);
-            }
-            best
-        };
-        let f32_s = time(Precision::F32);
-        let bf16_s = amx.is_ok().then(|| time(Precision::Bf16));
-        rows.push((sh, f32_s, bf16_s, flop));
-    }
-    if json {
-        let v: Vec<_> = rows
-            .iter()
-            .map(|(sh, f, b, flop)| {
-                serde_json::json!({
-                    "shape": sh.what, "m": sh.m, "n": sh.n, "k": sh.k, "ta": sh.ta, "tb": sh.tb,
-                    "f32_us": f * 1e6, "f32_gflops": flop / f / 1e9,
-                    "bf16_us": b.map(|b| b * 1e6), "bf16_gflops": b.map(|b| flop / b / 1e9),
-                    "bf16_peak_fraction": b.map(|b| flop / b / 1e9 / peak),
-                })
-            })
-            .collect();
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&serde_json::json!({ "amx": amx.as_ref().err(), "kernels": v }))?
-        );
-        return Ok(());
-    }
-    match amx {
-        Ok(()) => println!("goalspace bench-kernels: one thread; AMX bf16 peak {peak:.0} GFLOP/s per core"),
-        Err(why) => println!("goalspace bench-kernels: one thread; no bf16 column: {why}"),
-    }
-    println!(
-        "{:<30} {:>17} {:>9} {:>8} {:>9} {:>8} {:>6} {:>7}",
-        "shape", "m×n×k", "f32 µs", "GFLOP/s", "bf16 µs", "GFLOP/s", "×f32", "% peak"
-    );
-    for (sh, f, b, flop) in &rows {
-        let t = if sh.ta {
-            "ᵀ"
-        } else if sh.tb {
-            "ᵗᵇ"
-        } else {
-            ""
-        };
-        let dims = format!("{}×{}×{}{t}", sh.m, sh.n, sh.k);
-        match b {
-            Some(b) => println!(
-                "{:<30} {:>17} {:>9.1} {:>8.0} {:>9.1} {:>8.0} {:>6.2} {:>6.1}%",
-                sh.what,
-                dims,
-                f * 1e6,
-                flop / f / 1e9,
-                b * 1e6,
-                flop / b / 1e9,
-                f / b,
-                100.0 * flop / b / 1e9 / peak
-            ),
-            None => println!("{:<30} {:>17} {:>9.1} {:>8.0}", sh.what, dims, f * 1e6, flop / f / 1e9),
         }
     }
     Ok(())
