@@ -12,8 +12,9 @@ pub mod sweep;
 pub mod tools;
 pub mod train;
 
-pub use cli::main_with;
+pub use cli::{main_with, main_with_observers};
 pub use goalspace_core::Registry;
+pub use train::observers::{Observer, ObserverFactory};
 
 /// A registry with every built-in plugin (envs, the HIRO agent, every representation learner).
 pub fn registry() -> Registry {

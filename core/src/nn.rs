@@ -546,18 +546,6 @@ impl Mlp {
             cache: Workspace::default(),
         }
     }
-
-    /// Copy parameters from a saved network of the same architecture.
-    pub fn load_params_from(&mut self, other: &Mlp) -> crate::Result<()> {
-        if other.spec != self.spec {
-            return Err(crate::Error::Checkpoint(format!(
-                "network shape mismatch: saved {:?}, expected {:?}",
-                other.spec, self.spec
-            )));
-        }
-        self.params.copy_from_slice(&other.params);
-        Ok(())
-    }
 }
 
 /// Adam (Kingma & Ba), β1 0.9, β2 0.999, ε 1e-8 as TF's defaults (reference §3.3).

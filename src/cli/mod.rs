@@ -50,6 +50,12 @@ type Done = Result<(), Failure>;
 
 /// Parse the command line and run it with `reg`'s plugins.
 pub fn main_with(reg: Registry) -> ExitCode {
+    main_with_observers(reg, Vec::new())
+}
+
+/// [`main_with`] with observers of the user's own on every run this process trains (`run`, and a
+/// sweep's runs, which are processes of this same binary): examples/observer.rs.
+pub fn main_with_observers(reg: Registry, observers: Vec<train::observers::ObserverFactory>) -> ExitCode {
     // `goalspace check big.toml | head` should stop quietly, not panic on a closed pipe.
     #[cfg(unix)]
     // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
@@ -60,7 +66,7 @@ pub fn main_with(reg: Registry) -> ExitCode {
     // of every command are computed on this thread or in its mode.
     goalspace_core::flush_denormals();
     let cli = Cli::parse();
-    match dispatch(&reg, cli.cmd) {
+    match dispatch(&reg, &observers, cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Problems(p)) => {
             eprint!("{p}");
@@ -96,11 +102,11 @@ fn load_runs(
         .map_err(|p| Failure::Problems(format!("{}: {p}", manifest.display())))
 }
 
-fn dispatch(reg: &Registry, cmd: Cmd) -> Done {
+fn dispatch(reg: &Registry, observers: &[train::observers::ObserverFactory], cmd: Cmd) -> Done {
     match cmd {
         Cmd::List => cmd_list(reg),
         Cmd::Check(a) => cmd_check(reg, a),
-        Cmd::Run(a) => cmd_run(reg, a),
+        Cmd::Run(a) => cmd_run(reg, observers, a),
         Cmd::Repr(c) => cmd_repr(reg, c),
         c @ Cmd::Sweep { .. } => cmd_sweep(reg, c),
         Cmd::Analyze(a) => cmd_analyze(reg, a),

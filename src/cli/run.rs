@@ -8,7 +8,7 @@ pub(crate) fn cmd_check(reg: &Registry, a: CheckArgs) -> Done {
     check(reg, &manifest, &set)
 }
 
-pub(crate) fn cmd_run(reg: &Registry, a: RunArgs) -> Done {
+pub(crate) fn cmd_run(reg: &Registry, observers: &[train::observers::ObserverFactory], a: RunArgs) -> Done {
     let RunArgs {
         manifest,
         set,
@@ -32,7 +32,11 @@ pub(crate) fn cmd_run(reg: &Registry, a: RunArgs) -> Done {
         allow_precision_change,
     };
     crate::train::preempt::install();
-    if slurm_task { slurm_task_run(reg, &manifest, &set, opts) } else { run(reg, &manifest, &set, opts) }
+    if slurm_task {
+        slurm_task_run(reg, &manifest, &set, opts, observers)
+    } else {
+        run(reg, &manifest, &set, opts, observers)
+    }
 }
 
 /// The fully resolved manifest, or a sweep's runs and each one's resolved manifest.
@@ -82,6 +86,7 @@ pub(crate) fn run(
     manifest: &std::path::Path,
     set: &[String],
     opts: train::RunOptions,
+    observers: &[train::observers::ObserverFactory],
 ) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let n = runs.len();
@@ -89,7 +94,7 @@ pub(crate) fn run(
         if n > 1 {
             println!("run {}/{n}: {}", i + 1, describe_overrides(&cfg.overrides));
         }
-        let out = train::run(reg, cfg, opts)?;
+        let out = train::run_with(reg, cfg, opts, observers)?;
         if out.skipped {
             println!("{} is done already (use --overwrite to redo it)", out.dir.display());
         }
@@ -110,6 +115,7 @@ pub(crate) fn slurm_task_run(
     manifest: &std::path::Path,
     set: &[String],
     opts: train::RunOptions,
+    observers: &[train::observers::ObserverFactory],
 ) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let [cfg] = &runs[..] else {
@@ -132,7 +138,7 @@ pub(crate) fn slurm_task_run(
         sweep::Start::Fresh => (false, false),
     };
     let opts = train::RunOptions { resume, overwrite, ..opts };
-    match train::run(reg, cfg, opts) {
+    match train::run_with(reg, cfg, opts, observers) {
         Ok(out) => {
             print!("{}", train::success_table(&out.eval_rows));
             Ok(())

@@ -57,8 +57,7 @@ pub(crate) fn sweep_cmd(
         return Ok(());
     }
     let st = sweep::run(reg, &runs, jobs)?;
-    let failed =
-        st.iter().filter(|s| ["FAILED", "failed", "CONFLICT"].iter().any(|p| s.state.starts_with(p))).count();
+    let failed = st.iter().filter(|s| s.state.failed()).count();
     for (i, s) in st.iter().enumerate() {
         println!("run {i}: {} [{}] {} ({:.0} s)", s.dir.display(), s.overrides, s.state, s.seconds);
     }

@@ -108,9 +108,7 @@ pub fn run(reg: &goalspace_core::Registry, runs: &[RunConfig], jobs: usize) -> a
                     status[i] = Some(Status {
                         dir: r.run_dir(),
                         overrides: describe_overrides(&r.overrides),
-                        state: format!(
-                            "CONFLICT ({why}); left as it is: --overwrite it or change output.variant"
-                        ),
+                        state: Ended::Conflict(why),
                         seconds: 0.0,
                     });
                     continue;
@@ -119,7 +117,7 @@ pub fn run(reg: &goalspace_core::Registry, runs: &[RunConfig], jobs: usize) -> a
                     status[i] = Some(Status {
                         dir: r.run_dir(),
                         overrides: describe_overrides(&r.overrides),
-                        state: "skipped (already done)".into(),
+                        state: Ended::Skipped,
                         seconds: 0.0,
                     });
                     continue;
@@ -136,7 +134,7 @@ pub fn run(reg: &goalspace_core::Registry, runs: &[RunConfig], jobs: usize) -> a
                     status[i] = Some(Status {
                         dir: r.run_dir(),
                         overrides: describe_overrides(&r.overrides),
-                        state: format!("failed to start: {e:#}"),
+                        state: Ended::NotStarted(format!("{e:#}")),
                         seconds: 0.0,
                     })
                 }
@@ -152,9 +150,13 @@ pub fn run(reg: &goalspace_core::Registry, runs: &[RunConfig], jobs: usize) -> a
                     let job = running.swap_remove(k);
                     let r = &runs[job.idx];
                     let state = if code.success() {
-                        if job.resumed { "done (resumed from its checkpoint)".into() } else { "done".into() }
+                        Ended::Done { resumed: job.resumed }
                     } else {
-                        format!("FAILED ({}): {} — log: {}", code, error_line(&job.log), job.log.display())
+                        Ended::Failed {
+                            code: code.to_string(),
+                            error: error_line(&job.log),
+                            log: job.log.clone(),
+                        }
                     };
                     status[job.idx] = Some(Status {
                         dir: r.run_dir(),

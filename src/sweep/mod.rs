@@ -22,8 +22,52 @@ pub use status::*;
 pub struct Status {
     pub dir: PathBuf,
     pub overrides: String,
-    pub state: String,
+    pub state: Ended,
     pub seconds: f64,
+}
+
+/// How one run of a local sweep ended; printed as the sweep's last lines say it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ended {
+    Done {
+        resumed: bool,
+    },
+    /// Finished before, with the same settings.
+    Skipped,
+    /// Finished before with other settings: left as it is.
+    Conflict(String),
+    /// The process could not be started.
+    NotStarted(String),
+    /// The process failed: its exit status, the log's error line, the log.
+    Failed {
+        code: String,
+        error: String,
+        log: PathBuf,
+    },
+}
+
+impl Ended {
+    /// A run that did not end as asked: the sweep exits non-zero.
+    pub fn failed(&self) -> bool {
+        matches!(self, Self::Conflict(_) | Self::NotStarted(_) | Self::Failed { .. })
+    }
+}
+
+impl std::fmt::Display for Ended {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Done { resumed: false } => write!(f, "done"),
+            Self::Done { resumed: true } => write!(f, "done (resumed from its checkpoint)"),
+            Self::Skipped => write!(f, "skipped (already done)"),
+            Self::Conflict(why) => {
+                write!(f, "CONFLICT ({why}); left as it is: --overwrite it or change output.variant")
+            }
+            Self::NotStarted(e) => write!(f, "failed to start: {e}"),
+            Self::Failed { code, error, log } => {
+                write!(f, "FAILED ({code}): {error} — log: {}", log.display())
+            }
+        }
+    }
 }
 
 /// Where a sweep keeps each run's resolved manifest and log: `dir/experiment/.sweep/`.

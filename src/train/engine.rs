@@ -5,6 +5,16 @@ use super::*;
 
 /// Run (or resume) one configuration to completion.
 pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<Outcome> {
+    run_with(reg, cfg, opts, &[])
+}
+
+/// [`run`] with the user's observers after the standard ones (SB3's callbacks, in spirit).
+pub fn run_with(
+    reg: &Registry,
+    cfg: &RunConfig,
+    opts: RunOptions,
+    extra: &[observers::ObserverFactory],
+) -> anyhow::Result<Outcome> {
     let dir = cfg.run_dir();
     let config_path = dir.join("config.toml");
     let resolved = cfg.to_toml_string();
@@ -121,7 +131,7 @@ pub fn run(reg: &Registry, cfg: &RunConfig, opts: RunOptions) -> anyhow::Result<
             eval_rows: Vec::new(),
         }
     };
-    train_loop(&mut p, cfg, &dir, prog, opts)
+    train_loop(&mut p, cfg, &dir, prog, opts, extra)
 }
 
 /// Algorithm 1: each step the agent acts with exploration noise, the world steps, the agent
@@ -133,10 +143,14 @@ pub(crate) fn train_loop(
     dir: &Path,
     prog: Progress,
     opts: RunOptions,
+    extra: &[observers::ObserverFactory],
 ) -> anyhow::Result<Outcome> {
     let spec = p.env.spec().clone();
     let mut run = Training::start(cfg, dir, p, prog)?;
     let mut observers = observers::standard(&mut run, &spec, opts)?;
+    for make in extra {
+        observers.push(make(cfg).with_context(|| format!("building an observer of {}", dir.display()))?);
+    }
     let mut rollout = Rollout::new(&spec, Mode::Train);
     while run.prog.step < cfg.train.steps {
         let (p, prog) = (&mut *run.plugins, &mut run.prog);

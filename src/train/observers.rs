@@ -19,6 +19,13 @@ pub trait Observer {
     }
 }
 
+/// A user's observer for each run, built after the standard ones and called after them at every
+/// step (`train::run_with`, `goalspace::main_with_observers`; examples/observer.rs). It may read
+/// everything in [`Training`] and stop the run with an error; it must not draw from the run's
+/// random streams, or the run's numbers change.
+pub type ObserverFactory =
+    std::sync::Arc<dyn Fn(&crate::config::RunConfig) -> anyhow::Result<Box<dyn Observer>> + Send + Sync>;
+
 /// A run's observers: metrics window, evaluation, Rerun logging, checkpoints, progress bar.
 pub fn standard(
     run: &mut Training,

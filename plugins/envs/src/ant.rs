@@ -292,10 +292,6 @@ impl AntMaze {
         Ok(Self { spec, maze, cfg, st: State { world, handles, t: 0 }, view_static, torques: [0.0; JOINTS] })
     }
 
-    pub fn config(&self) -> &AntConfig {
-        &self.cfg
-    }
-
     /// Torso position.
     pub fn torso(&self) -> [f32; 3] {
         self.st.world.bodies[self.st.handles.torso].translation().to_array()

@@ -426,18 +426,6 @@ impl Hiro {
         })
     }
 
-    pub fn config(&self) -> &HiroConfig {
-        &self.cfg
-    }
-    pub fn meta_explore_std(&self) -> f32 {
-        self.meta_explore_std
-    }
-    pub fn low_replay_len(&self) -> usize {
-        self.saved.low_replay.len()
-    }
-    pub fn meta_replay_len(&self) -> usize {
-        self.saved.meta_replay.len()
-    }
     /// Draw `n` segments from the meta replay (benchmarks, offline fitting).
     pub fn sample_segments(&self, n: usize, rng: &mut Rng, out: &mut SegmentBatch) {
         self.saved.meta_replay.sample(n, rng, out);

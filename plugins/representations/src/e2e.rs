@@ -98,10 +98,6 @@ impl E2e {
         st.f.set_precision(cfg.precision);
         Ok(Self { space: BoxSpace::symmetric(cfg.goal_dim, cfg.goal_range), od, cfg, st })
     }
-
-    pub fn net_mut(&mut self) -> &mut Mlp {
-        &mut self.st.f
-    }
 }
 
 impl RepresentationLearner for E2e {
