@@ -808,7 +808,7 @@ fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refuse
     let off = tmp("prec-off");
     let p = write(&off, "small.toml", SMALL);
     let mut exe = bin();
-    exe.env("GS_AMX", "off");
+    exe.env("GS_AMX", "off").env("GS_BF16", "off");
     let o = run_manifest(exe, &p, &off.join("runs"), &bf16);
     let err = text(&o).1;
     assert!(o.status.success(), "{err}");
@@ -823,8 +823,9 @@ fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refuse
     let on = tmp("prec-on");
     let o = run_small(&on, &bf16);
     assert!(o.status.success(), "{}", text(&o).1);
-    if segment_paths(&run_dir(&on))[0]["agent.precision"] != "amx-bf16" {
-        eprintln!("no AMX on this machine: the bf16 kernel path is not exercised");
+    let path = segment_paths(&run_dir(&on))[0]["agent.precision"].as_str().unwrap_or_default().to_string();
+    if path != "amx-bf16" && path != "avx512-bf16" {
+        eprintln!("neither AMX nor AVX512_BF16 on this machine: the bf16 kernel paths are not exercised");
         return;
     }
     assert_ne!(eval_results(&run_dir(&on)), eval_results(&run_dir(&f32_run)), "bf16 changes the numbers");
@@ -832,10 +833,10 @@ fn bf16_runs_on_amx_or_falls_back_to_the_f32_numbers_and_a_path_change_is_refuse
     assert!(!run_small(&cut, &[&bf16[..], &["--crash-after-checkpoint"]].concat()).status.success());
     let p = write(&cut, "small.toml", SMALL);
     let mut exe = bin();
-    exe.env("GS_AMX", "off");
+    exe.env("GS_AMX", "off").env("GS_BF16", "off");
     let o = run_manifest(exe, &p, &cut.join("runs"), &[&bf16[..], &["--resume"]].concat());
     assert!(!o.status.success());
-    assert!(text(&o).1.contains("agent.precision: amx-bf16 → f32-fallback"), "{}", text(&o).1);
+    assert!(text(&o).1.contains(&format!("agent.precision: {path} → f32-fallback")), "{}", text(&o).1);
     assert!(text(&o).1.contains("--allow-precision-change"), "{}", text(&o).1);
     let o = run_small(&cut, &["--resume", "--set", "agent.precision=f32", bf16[2], bf16[3]]);
     assert!(!o.status.success());

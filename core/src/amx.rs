@@ -26,19 +26,15 @@ pub fn available() -> bool {
     status().is_ok()
 }
 
-/// Print, once per process, that bf16 was asked for but runs in f32 (and why).
+/// Print, once per process, that bf16 was asked for but runs in f32 (and why): neither the
+/// tiles nor AVX512_BF16 (`crate::dpbf16`) can be used.
 pub fn warn_if_unavailable() {
     static WARNED: std::sync::Once = std::sync::Once::new();
-    if let Err(why) = status() {
+    if let (Err(why), Err(dp)) = (status(), crate::dpbf16::status()) {
         WARNED.call_once(|| {
-            eprintln!("warning: precision = \"bf16\" asked for, but {why}; those networks run in f32")
+            eprintln!("warning: precision = \"bf16\" asked for, but {why}, and {dp}; those networks run in f32")
         });
     }
-}
-
-/// The kernel path bf16 networks take in this process: `amx-bf16`, or `f32-fallback`.
-pub fn bf16_path() -> &'static str {
-    if available() { "amx-bf16" } else { "f32-fallback" }
 }
 
 /// The bound on |C − C_f32| of one entry, given Σ_l |a_il|·|b_lj| (see the module doc).

@@ -4,6 +4,7 @@
 pub mod agent;
 pub mod amx;
 pub mod budget;
+pub mod dpbf16;
 pub mod env;
 pub mod error;
 pub mod fidelity;

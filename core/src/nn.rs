@@ -24,13 +24,21 @@ pub enum Precision {
 }
 
 impl Precision {
-    /// The kernel path this precision takes in this process: `f32`, `amx-bf16` or `f32-fallback`.
+    /// The kernel path this precision takes in this process: `f32`, `amx-bf16` (the tiles),
+    /// `avx512-bf16` (VDPBF16PS where there are no tiles) or `f32-fallback`.
     pub fn kernel_path(self) -> &'static str {
         match self {
             Precision::F32 => "f32",
-            Precision::Bf16 => crate::amx::bf16_path(),
+            Precision::Bf16 if crate::amx::available() => "amx-bf16",
+            Precision::Bf16 if crate::dpbf16::available() => "avx512-bf16",
+            Precision::Bf16 => "f32-fallback",
         }
     }
+}
+
+/// Whether `bf16` networks run in bf16 here (AMX tiles or AVX512_BF16), not the f32 fallback.
+pub fn bf16_available() -> bool {
+    crate::amx::available() || crate::dpbf16::available()
 }
 
 /// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices, with optional transposes.
@@ -104,8 +112,13 @@ pub fn matmul_in(
         narrow_weight_grad(m, n, k, a, b, dst, accumulate);
         return;
     }
-    if precision == Precision::Bf16 && tiles_pay(m, k) && crate::amx::available() {
-        crate::amx::matmul(m, n, k, a, ta, b, tb, dst, accumulate);
+    if precision == Precision::Bf16 && crate::amx::available() {
+        if tiles_pay(m, k) {
+            crate::amx::matmul(m, n, k, a, ta, b, tb, dst, accumulate);
+            return;
+        }
+    } else if precision == Precision::Bf16 && crate::dpbf16::pays(m, k) && crate::dpbf16::available() {
+        crate::dpbf16::matmul(m, n, k, a, ta, b, tb, dst, accumulate);
         return;
     }
     let (a_rs, a_cs) = if ta { (1, m as isize) } else { (k as isize, 1) };
@@ -722,7 +735,7 @@ mod tests {
     /// and it learns as well (Adam and the master weights are f32).
     #[test]
     fn a_bf16_network_follows_its_f32_twin_and_learns() {
-        if !crate::amx::available() {
+        if !bf16_available() {
             eprintln!("skipped: {}", crate::amx::status().as_ref().unwrap_err());
             return;
         }
@@ -755,11 +768,13 @@ mod tests {
         assert!(last < 0.01 * first, "bf16 mse {first} -> {last}");
     }
 
-    /// Shallow sums over few rows stay on the f32 kernels in bf16 too: the same bits.
+    /// Shallow sums over few rows stay on the f32 kernels in bf16 too, on either bf16 path
+    /// (below the tiles' depth and AVX512_BF16's rows and depth): the same bits.
     #[test]
     fn bf16_below_the_tile_depth_is_f32() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
-        let (m, n, k) = (50, 40, AMX_MIN_DEPTH - 1);
+        let (m, n, k) = (20, 40, 20);
+        assert!(!tiles_pay(m, k) && !crate::dpbf16::pays(m, k));
         let a: Vec<f32> = (0..m * k).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let b: Vec<f32> = (0..k * n).map(|_| rng.gen_range(-1.0..1.0)).collect();
         let (mut x, mut y) = (vec![0.0; m * n], vec![0.0; m * n]);

@@ -684,7 +684,7 @@ impl Hiro {
                 let precision = cfg.relabel_precision.or(cfg.precision);
                 let every = cfg.relabel_agreement_every;
                 let check = precision == Precision::Bf16
-                    && goalspace_core::amx::available()
+                    && goalspace_core::nn::bf16_available()
                     && every > 0
                     && saved.meta.train_calls % every == 0;
                 // The same draws for the f32 check: it sees the same candidates.

@@ -224,7 +224,7 @@ mod tests {
     fn bf16_relabelling_agrees_with_f32_on_a_trained_actor() {
         use goalspace_core::nn::{Adam, Mlp, MlpSpec, Precision, Workspace};
         use rand::Rng as _;
-        if !goalspace_core::amx::available() {
+        if !goalspace_core::nn::bf16_available() {
             eprintln!("skipped: {}", goalspace_core::amx::status().as_ref().unwrap_err());
             return;
         }

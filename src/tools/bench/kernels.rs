@@ -34,10 +34,13 @@ pub(crate) fn kernel_shapes() -> Vec<Shape> {
     ]
 }
 
-/// GFLOP/s of each shape in f32 (the gemm path) and bf16 (AMX), one thread.
+/// GFLOP/s of each shape in f32 (the gemm path) and bf16 (AMX through `matmul_in`, or the
+/// AVX512_BF16 kernel itself, so that its column shows where it pays), one thread.
 pub fn kernels(json: bool) -> anyhow::Result<()> {
     use goalspace_core::nn::{Precision, matmul_in};
     let amx = goalspace_core::amx::status();
+    let dp = goalspace_core::dpbf16::available() && amx.is_err();
+    let path = Precision::Bf16.kernel_path();
     // The AMX peak at its measured clock: 1024 flop per cycle per core at 3.09 GHz
     // (`docs/amx.md` §6).
     let peak = 1024.0 * 3.09;
@@ -54,14 +57,18 @@ pub fn kernels(json: bool) -> anyhow::Result<()> {
             for _ in 0..5 {
                 let t0 = Instant::now();
                 for _ in 0..reps {
-                    matmul_in(p, m, n, k, &a, sh.ta, &b, sh.tb, &mut dst, false);
+                    if p == Precision::Bf16 && dp {
+                        goalspace_core::dpbf16::matmul(m, n, k, &a, sh.ta, &b, sh.tb, &mut dst, false);
+                    } else {
+                        matmul_in(p, m, n, k, &a, sh.ta, &b, sh.tb, &mut dst, false);
+                    }
                 }
                 best = best.min(t0.elapsed().as_secs_f64() / reps as f64);
             }
             best
         };
         let f32_s = time(Precision::F32);
-        let bf16_s = amx.is_ok().then(|| time(Precision::Bf16));
+        let bf16_s = (amx.is_ok() || dp).then(|| time(Precision::Bf16));
         rows.push((sh, f32_s, bf16_s, flop));
     }
     if json {
@@ -72,18 +79,19 @@ pub fn kernels(json: bool) -> anyhow::Result<()> {
                     "shape": sh.what, "m": sh.m, "n": sh.n, "k": sh.k, "ta": sh.ta, "tb": sh.tb,
                     "f32_us": f * 1e6, "f32_gflops": flop / f / 1e9,
                     "bf16_us": b.map(|b| b * 1e6), "bf16_gflops": b.map(|b| flop / b / 1e9),
-                    "bf16_peak_fraction": b.map(|b| flop / b / 1e9 / peak),
+                    "bf16_peak_fraction": b.filter(|_| amx.is_ok()).map(|b| flop / b / 1e9 / peak),
                 })
             })
             .collect();
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({ "amx": amx.as_ref().err(), "kernels": v }))?
+            serde_json::to_string_pretty(&serde_json::json!({ "amx": amx.as_ref().err(), "bf16_path": path, "kernels": v }))?
         );
         return Ok(());
     }
     match amx {
         Ok(()) => println!("goalspace bench-kernels: one thread; AMX bf16 peak {peak:.0} GFLOP/s per core"),
+        Err(_) if dp => println!("goalspace bench-kernels: one thread; bf16 on AVX512_BF16 (VDPBF16PS, {path})"),
         Err(why) => println!("goalspace bench-kernels: one thread; no bf16 column: {why}"),
     }
     println!(
@@ -101,7 +109,7 @@ pub fn kernels(json: bool) -> anyhow::Result<()> {
         let dims = format!("{}×{}×{}{t}", sh.m, sh.n, sh.k);
         match b {
             Some(b) => println!(
-                "{:<30} {:>17} {:>9.1} {:>8.0} {:>9.1} {:>8.0} {:>6.2} {:>6.1}%",
+                "{:<30} {:>17} {:>9.1} {:>8.0} {:>9.1} {:>8.0} {:>6.2} {:>7}",
                 sh.what,
                 dims,
                 f * 1e6,
@@ -109,7 +117,7 @@ pub fn kernels(json: bool) -> anyhow::Result<()> {
                 b * 1e6,
                 flop / b / 1e9,
                 f / b,
-                100.0 * flop / b / 1e9 / peak
+                if amx.is_ok() { format!("{:.1}%", 100.0 * flop / b / 1e9 / peak) } else { "—".into() }
             ),
             None => println!("{:<30} {:>17} {:>9.1} {:>8.0}", sh.what, dims, f * 1e6, flop / f / 1e9),
         }
