@@ -77,6 +77,7 @@ pub fn matmul_in(
     if m == 0 || n == 0 {
         return;
     }
+    crate::profile::matmul((m, n, k, ta, tb, precision == Precision::Bf16));
     if k == 0 {
         if !accumulate {
             dst[..m * n].fill(0.0);

@@ -12,6 +12,32 @@ static ON: AtomicBool = AtomicBool::new(false);
 thread_local! {
     static SCOPE: RefCell<&'static str> = const { RefCell::new("(outside any scope)") };
     static ACC: RefCell<Vec<(&'static str, &'static str, f64, u64)>> = const { RefCell::new(Vec::new()) };
+    static MATMULS: RefCell<Vec<(&'static str, MatmulShape, u64)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A matrix multiply as `core::nn::matmul_in` takes it: m, n, k, ta, tb, bf16.
+pub type MatmulShape = (usize, usize, usize, bool, bool, bool);
+
+/// Count one multiply of this shape against the current scope (`bench --profile`'s FLOPs and
+/// its GEMM-bound limit: each shape is timed alone afterwards).
+#[inline]
+pub fn matmul(shape: MatmulShape) {
+    if !ON.load(Ordering::Relaxed) {
+        return;
+    }
+    let scope = SCOPE.with(|s| *s.borrow());
+    MATMULS.with(|a| {
+        let mut a = a.borrow_mut();
+        match a.iter_mut().find(|e| e.0 == scope && e.1 == shape) {
+            Some(e) => e.2 += 1,
+            None => a.push((scope, shape, 1)),
+        }
+    });
+}
+
+/// (scope, shape, calls) of the multiplies recorded on this thread, and clear them.
+pub fn take_matmuls() -> Vec<(&'static str, MatmulShape, u64)> {
+    MATMULS.with(|a| std::mem::take(&mut *a.borrow_mut()))
 }
 
 /// Start or stop recording on this process (the totals stay until `take`).

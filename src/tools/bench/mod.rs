@@ -117,6 +117,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
     // The same loop again with the profiler on (its spans cost ≈ 1 µs per step), for the budget.
     let budget = if profile {
         goalspace_core::profile::take();
+        goalspace_core::profile::take_matmuls();
         goalspace_core::profile::enable(true);
         let t0 = Instant::now();
         for s in 0..steps {
@@ -125,7 +126,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         }
         let wall = t0.elapsed().as_secs_f64();
         goalspace_core::profile::enable(false);
-        Some((wall, goalspace_core::profile::take()))
+        Some((wall, goalspace_core::profile::take(), goalspace_core::profile::take_matmuls()))
     } else {
         None
     };
@@ -180,7 +181,8 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         peak = peak_rss_mib();
     }
     let step_us = env_us + act_us + parts.iter().map(|(_, us, per)| us * per).sum::<f64>();
-    let budget_rows = budget.as_ref().map(|(wall, rec)| budget_table(*wall, rec, steps));
+    let budget_rows = budget.as_ref().map(|(wall, rec, _)| budget_table(*wall, rec, steps));
+    let roof = budget.as_ref().map(|(wall, rec, mm)| roofline(*wall, rec, mm, steps));
     if json {
         let mut o = serde_json::json!({
             "env": env_name, "representation": repr, "representation_settings": repr_sets, "agent": agent,
@@ -204,6 +206,15 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
                 .iter()
                 .map(|r| serde_json::json!({"component": r.0, "total": r.1, "forward": r.2, "backward": r.3, "adam": r.4, "polyak": r.5, "other": r.6}))
                 .collect::<Vec<_>>());
+        }
+        if let Some(r) = &roof {
+            o["roofline_us_per_step"] = serde_json::json!(r
+                .rows
+                .iter()
+                .map(|(c, mf, g, t)| serde_json::json!({"component": c, "mflop": mf, "gemm_alone_us": g, "total_us": t}))
+                .collect::<Vec<_>>());
+            o["gemm_bound_fraction"] =
+                serde_json::json!(r.rows.iter().map(|x| x.2).sum::<f64>() / r.wall_us);
         }
         println!("{o}");
     } else {
@@ -231,6 +242,9 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
         }
         if let Some(rows) = &budget_rows {
             print_budget(rows, threads);
+        }
+        if let Some(r) = &roof {
+            print_roofline(r);
         }
     }
     Ok(())
