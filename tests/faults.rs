@@ -15,10 +15,16 @@ static DISK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// A fresh folder on the test tmpfs, or `None` (and a note) where there is none.
 fn small_fs(name: &str) -> Option<PathBuf> {
-    let Ok(root) = std::env::var("GS_TEST_TMPFS") else {
+    let Some(root) = std::env::var("GS_TEST_TMPFS").ok().filter(|r| !r.is_empty()) else {
         eprintln!("disk-full test skipped: mount a tmpfs and set GS_TEST_TMPFS to it (as .ci/run does)");
         return None;
     };
+    // Never fill a real disk: the test filesystem must be small (.ci/run mounts 16 MB).
+    let free = free_bytes(Path::new(&root));
+    if free > 256 << 20 {
+        eprintln!("disk-full test skipped: GS_TEST_TMPFS={root} has {free} bytes free; it fills only a small filesystem");
+        return None;
+    }
     let d = Path::new(&root).join(format!("{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();

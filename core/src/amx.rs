@@ -32,7 +32,9 @@ pub fn warn_if_unavailable() {
     static WARNED: std::sync::Once = std::sync::Once::new();
     if let (Err(why), Err(dp)) = (status(), crate::dpbf16::status()) {
         WARNED.call_once(|| {
-            eprintln!("warning: precision = \"bf16\" asked for, but {why}, and {dp}; those networks run in f32")
+            eprintln!(
+                "warning: precision = \"bf16\" asked for, but {why}, and {dp}; those networks run in f32"
+            )
         });
     }
 }

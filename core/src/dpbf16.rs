@@ -115,7 +115,8 @@ mod imp {
     unsafe fn pairs_of_run(x: *const f32, len: usize) -> __m512i {
         unsafe {
             let lo = _mm512_maskz_loadu_ps(mask(len), x);
-            let hi = if len > 16 { _mm512_maskz_loadu_ps(mask(len - 16), x.add(16)) } else { _mm512_setzero_ps() };
+            let hi =
+                if len > 16 { _mm512_maskz_loadu_ps(mask(len - 16), x.add(16)) } else { _mm512_setzero_ps() };
             // b fills lanes 0–15, a lanes 16–31 (amx §4's argument-order trap).
             std::mem::transmute::<__m512bh, __m512i>(_mm512_cvtne2ps_pbh(hi, lo))
         }
@@ -192,9 +193,12 @@ mod imp {
         unsafe {
             let mut acc = [[_mm512_setzero_ps(); 2]; R];
             for r in 0..kp {
-                let b0 = std::mem::transmute::<__m512i, __m512bh>(_mm512_loadu_si512(bp.add(r * np) as *const __m512i));
-                let b1 =
-                    std::mem::transmute::<__m512i, __m512bh>(_mm512_loadu_si512(bp.add(r * np + 16) as *const __m512i));
+                let b0 = std::mem::transmute::<__m512i, __m512bh>(_mm512_loadu_si512(
+                    bp.add(r * np) as *const __m512i
+                ));
+                let b1 = std::mem::transmute::<__m512i, __m512bh>(_mm512_loadu_si512(
+                    bp.add(r * np + 16) as *const __m512i
+                ));
                 for (i, row) in acc.iter_mut().enumerate() {
                     let a = std::mem::transmute::<__m512i, __m512bh>(_mm512_set1_epi32(
                         *ap.add(i * sa_i + r * sa_r) as i32,

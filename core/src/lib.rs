@@ -22,7 +22,7 @@ pub mod spec;
 pub use agent::{Agent, AgentContext, Mode, StepRecord, UpdateParts};
 pub use env::Env;
 pub use error::{Error, Result};
-pub use registry::{Kind, PluginConfig, Registry};
+pub use registry::{Contract, Kind, PluginConfig, Registry};
 pub use repr::{
     AgentHints, EndToEnd, Frozen, MetaInput, ReprContext, RepresentationLearner, SegmentReward,
     goal_transition, meta_input, negative_distance_reward,

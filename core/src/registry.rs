@@ -24,6 +24,24 @@ pub trait PluginConfig: Serialize + DeserializeOwned + Default + schemars::JsonS
     fn saved_defaults() -> Vec<(&'static str, Value)> {
         Vec::new()
     }
+
+    /// Settings that change how fast a run goes and never its numbers (a switch for a second
+    /// thread): finished runs compare without them, a sweep of several runs at a time sets the
+    /// boolean ones false, and a run trains on two threads where one is true.
+    const EXECUTION: &'static [&'static str] = &[];
+
+    /// Settings that pick a number format (`nn::Precision`, or `"auto"` following `precision`):
+    /// each one's kernel path goes into provenance and checkpoints, and `--resume` refuses a
+    /// change of them unless `--allow-precision-change`.
+    const PRECISION: &'static [&'static str] = &[];
+}
+
+/// What the top crate may rely on about a plugin's settings, declared by its config
+/// ([`PluginConfig::EXECUTION`], [`PluginConfig::PRECISION`]) instead of guessed from key names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Contract {
+    pub execution: &'static [&'static str],
+    pub precision: &'static [&'static str],
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -57,6 +75,7 @@ pub struct Plugin<B> {
     schema: fn() -> Value,
     /// `PluginConfig::saved_defaults`.
     saved_defaults: fn() -> Vec<(&'static str, Value)>,
+    contract: Contract,
     build: B,
 }
 
@@ -186,6 +205,7 @@ impl Registry {
             resolve: resolve::<C>,
             schema: schema_of::<C>,
             saved_defaults: C::saved_defaults,
+            contract: Contract { execution: C::EXECUTION, precision: C::PRECISION },
             build: Box::new(move |v| build(parse_config::<C>("env", v).map_err(first)?)),
         });
     }
@@ -202,6 +222,7 @@ impl Registry {
             resolve: resolve::<C>,
             schema: schema_of::<C>,
             saved_defaults: C::saved_defaults,
+            contract: Contract { execution: C::EXECUTION, precision: C::PRECISION },
             build: Box::new(move |v, ctx| build(parse_config::<C>("representation", v).map_err(first)?, ctx)),
         });
     }
@@ -218,11 +239,24 @@ impl Registry {
             resolve: resolve::<C>,
             schema: schema_of::<C>,
             saved_defaults: C::saved_defaults,
+            contract: Contract { execution: C::EXECUTION, precision: C::PRECISION },
             build: Box::new(move |v, ctx| build(parse_config::<C>("agent", v).map_err(first)?, ctx)),
         });
     }
 
     /// (kind, name, summary) of every plugin, in registration order.
+    /// A registered plugin's declared contract (empty for an unknown name).
+    pub fn contract(&self, kind: Kind, name: &str) -> Contract {
+        fn of<B>(ps: &[Plugin<B>], name: &str) -> Contract {
+            ps.iter().find(|p| p.name == name).map(|p| p.contract).unwrap_or_default()
+        }
+        match kind {
+            Kind::Env => of(&self.envs, name),
+            Kind::Agent => of(&self.agents, name),
+            Kind::Representation => of(&self.reprs, name),
+        }
+    }
+
     pub fn list(&self) -> Vec<(Kind, &'static str, &'static str)> {
         let mut v: Vec<_> = self.envs.iter().map(|p| (Kind::Env, p.name, p.summary)).collect();
         v.extend(self.agents.iter().map(|p| (Kind::Agent, p.name, p.summary)));

@@ -265,6 +265,9 @@ pub struct EnvSpec {
     pub task: TaskSpec,
     /// The maze's grid, for envs that are grid mazes.
     pub map: Option<GridMap>,
+    /// The Images variant: the observation holds the top-down view and the networks do not see
+    /// x, y (reference §1.4). Tables and figures count it as its own env.
+    pub images: bool,
 }
 
 impl EnvSpec {
@@ -296,6 +299,7 @@ impl EnvSpec {
                 relative_goal: false,
             },
             map: None,
+            images: false,
         }
     }
     pub fn obs_dim(&self) -> usize {

@@ -78,7 +78,7 @@ pub(crate) fn cmd_analyze(reg: &Registry, a: AnalyzeArgs) -> Done {
     Ok(())
 }
 
-pub(crate) fn cmd_metrics(_reg: &Registry, a: MetricsArgs) -> Done {
+pub(crate) fn cmd_metrics(reg: &Registry, a: MetricsArgs) -> Done {
     let MetricsArgs { runs, window, columns, out, plot } = a;
     let window = one_step_count("--window", &window, "100k")?;
     if out.is_some() && runs.len() > 1 {
@@ -97,7 +97,7 @@ pub(crate) fn cmd_metrics(_reg: &Registry, a: MetricsArgs) -> Done {
             println!("wrote {} (and .csv)", stem.with_extension("parquet").display());
         }
         if plot.is_some() {
-            drawn.push((report::run_label(run), w));
+            drawn.push((report::run_label(reg, run), w));
         }
         Ok(())
     });

@@ -95,7 +95,8 @@ pub(crate) fn resolve(
                 if kind == Kind::Agent {
                     agent_settings = Some(settings.clone());
                 }
-                sections.push(Section { name, settings })
+                let contract = registry.contract(kind, &name);
+                sections.push(Section { name, settings, contract })
             }
             Err(errs) => {
                 for e in errs {

@@ -3,11 +3,45 @@
 #[allow(unused_imports)]
 use super::*;
 
-/// A plugin section: its registered name and its settings with every default filled in.
+/// A plugin section: its registered name, its settings with every default filled in, and what
+/// its config declares of them (which settings only change speed, which pick a number format).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Section {
     pub name: String,
     pub settings: Json,
+    pub contract: goalspace_core::Contract,
+}
+
+impl Section {
+    /// The section as the registry resolves it.
+    pub fn new(
+        reg: &goalspace_core::Registry,
+        kind: goalspace_core::Kind,
+        name: &str,
+        settings: Json,
+    ) -> Self {
+        Self { name: name.into(), settings, contract: reg.contract(kind, name) }
+    }
+
+    /// The settings less those that only change speed (its declared execution settings).
+    pub fn numbers_only(&self) -> Json {
+        let mut v = self.settings.clone();
+        if let Some(o) = v.as_object_mut() {
+            for k in self.contract.execution {
+                o.remove(*k);
+            }
+        }
+        v
+    }
+
+    /// Each declared execution switch set false: one thread.
+    pub fn single_threaded(&mut self) {
+        for k in self.contract.execution {
+            if let Some(p) = self.settings.get_mut(*k).filter(|p| p.is_boolean()) {
+                *p = Json::Bool(false);
+            }
+        }
+    }
 }
 
 /// A fully resolved run.
@@ -65,10 +99,13 @@ impl RunConfig {
         toml::to_string(&self.to_toml()).expect("resolved manifest prints")
     }
 
-    /// Threads the run trains on: 2 if the agent's or the learner's `parallel` is on.
+    /// Threads the run trains on: 2 if a declared execution switch of the agent or the learner
+    /// is on.
     pub fn threads(&self) -> usize {
-        let parallel = |s: &Section| s.settings.get("parallel").and_then(|v| v.as_bool()).unwrap_or(false);
-        if parallel(&self.agent) || parallel(&self.representation) { 2 } else { 1 }
+        let on = |s: &Section| {
+            s.contract.execution.iter().any(|k| s.settings.get(*k).and_then(|v| v.as_bool()).unwrap_or(false))
+        };
+        if on(&self.agent) || on(&self.representation) { 2 } else { 1 }
     }
 
     /// The kernel path of every precision setting of the agent and the learner (`agent.precision`
@@ -81,11 +118,10 @@ impl RunConfig {
         };
         let mut out = std::collections::BTreeMap::new();
         for (section, s) in [("agent", &self.agent), ("representation", &self.representation)] {
-            let base = read(s.settings.get("precision"));
-            for (key, v) in s.settings.as_object().into_iter().flatten() {
-                if is_precision_key(key)
-                    && let Some(p) = read(Some(v)).or(base)
-                {
+            // An `"auto"` one follows the first (`precision`).
+            let base = s.contract.precision.first().and_then(|k| read(s.settings.get(*k)));
+            for key in s.contract.precision {
+                if let Some(p) = read(s.settings.get(*key)).or(base) {
                     out.insert(format!("{section}.{key}"), p.kernel_path().to_string());
                 }
             }
@@ -100,12 +136,6 @@ impl RunConfig {
             .join(&self.output.variant)
             .join(format!("seed-{}", self.train.seed))
     }
-}
-
-/// A plugin setting that picks a number format (`precision`, `relabel_precision`, …): what
-/// `kernel_paths` reports and `--allow-precision-change` lets differ.
-pub fn is_precision_key(key: &str) -> bool {
-    key == "precision" || key.ends_with("_precision")
 }
 
 /// Sweep keys and their values, for printing.

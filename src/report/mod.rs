@@ -106,7 +106,7 @@ pub fn analyze(reg: &goalspace_core::Registry, dir: &Path, out: &Path, o: Option
     // Per run, its evaluations' median final distance per goal (for distance.csv).
     let mut distances: Vec<RunDistances> = Vec::new();
     for d in dirs {
-        let (meta, sc) = match meta_of(&d) {
+        let (meta, sc) = match meta_of(reg, &d) {
             Ok(m) => m,
             Err(why) => {
                 skipped.push(Skipped { dir: d, why });

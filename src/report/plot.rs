@@ -242,8 +242,8 @@ pub(crate) fn curve_label(m: &(String, String), pts: &[&Row]) -> String {
 }
 
 /// A run's name on a figure: env, method and seed from its config.toml, else its directory.
-pub(crate) fn run_label(dir: &Path) -> String {
-    match meta_of(dir) {
+pub(crate) fn run_label(reg: &goalspace_core::Registry, dir: &Path) -> String {
+    match meta_of(reg, dir) {
         Ok((m, _)) if m.variant == "default" => format!("{} {} seed {}", m.env, m.representation, m.seed),
         Ok((m, _)) => format!("{} {} ({}) seed {}", m.env, m.representation, m.variant, m.seed),
         Err(_) => dir.display().to_string(),

@@ -32,14 +32,31 @@ pub(crate) fn find_runs(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<(
 /// The headline goal's label (as the eval table writes goals) of the env a run's config.toml
 /// builds, or why it cannot be had.
 pub(crate) fn headline_of(reg: &goalspace_core::Registry, dir: &Path) -> Result<String, String> {
+    spec_of(reg, dir)?.task.headline().map(super::goal_label).ok_or("the env has no evaluation goal".into())
+}
+
+thread_local! {
+    /// Env specs by their `[env]` table: an experiment's runs share a few.
+    static SPECS: std::cell::RefCell<std::collections::HashMap<String, goalspace_core::EnvSpec>> =
+        std::cell::RefCell::new(Default::default());
+}
+
+/// The spec of the env a run's config.toml builds (once per distinct `[env]` on this thread):
+/// what the run is scored by (success rule and threshold, Images, the maze's cell size).
+pub(crate) fn spec_of(reg: &goalspace_core::Registry, dir: &Path) -> Result<goalspace_core::EnvSpec, String> {
     let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("config.toml: {e}"))?;
     let t: toml::Table = text.parse().map_err(|e| format!("config.toml does not parse: {e}"))?;
     let mut env = t.get("env").and_then(|v| v.as_table()).cloned().ok_or("config.toml has no [env]")?;
+    let key = toml::to_string(&env).unwrap_or_default();
+    if let Some(s) = SPECS.with(|c| c.borrow().get(&key).cloned()) {
+        return Ok(s);
+    }
     let name =
         env.remove("name").and_then(|v| v.as_str().map(String::from)).ok_or("config.toml lacks env.name")?;
     let settings = serde_json::to_value(&env).map_err(|e| e.to_string())?;
-    let env = reg.build_env(&name, settings).map_err(|e| e.to_string())?;
-    env.spec().task.headline().map(super::goal_label).ok_or("the env has no evaluation goal".into())
+    let spec = reg.build_env(&name, settings).map_err(|e| e.to_string())?.spec().clone();
+    SPECS.with(|c| c.borrow_mut().insert(key, spec.clone()));
+    Ok(spec)
 }
 
 /// The commits that trained a run: provenance.json's segments, else the eval table's `commit`
@@ -83,7 +100,7 @@ pub(crate) fn variant_label(variant: &str, representation: &str) -> String {
     if rest.is_empty() { "default".to_string() } else { rest.join(",") }
 }
 
-pub(crate) fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
+pub(crate) fn meta_of(reg: &goalspace_core::Registry, dir: &Path) -> Result<(RunMeta, Scoring), String> {
     let text = std::fs::read_to_string(dir.join("config.toml")).map_err(|e| format!("config.toml: {e}"))?;
     let t: toml::Table = text.parse().map_err(|e| format!("config.toml does not parse: {e}"))?;
     let get = |sec: &str, key: &str| t.get(sec).and_then(|s| s.get(key)).cloned();
@@ -92,11 +109,11 @@ pub(crate) fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
             .and_then(|v| v.as_str().map(String::from))
             .ok_or(format!("config.toml lacks {sec}.{key}"))
     };
-    let num = |v: Option<toml::Value>| v.and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
+    // What the run is scored by comes from its env's spec, not from setting names.
+    let spec = spec_of(reg, dir)?;
     // Images variants are their own envs (their own Figure 3 panels); the sweep keys that name
     // the env and the method are already in those columns, so the variant keeps the rest.
-    let images = get("env", "images").and_then(|v| v.as_bool()).unwrap_or(false);
-    let env = super::env_label(&s("env", "name")?, images);
+    let env = super::env_label(&s("env", "name")?, spec.images);
     let representation = s("representation", "name")?;
     let variant =
         variant_label(&s("output", "variant").unwrap_or_else(|_| "default".into()), &representation);
@@ -108,9 +125,12 @@ pub(crate) fn meta_of(dir: &Path) -> Result<(RunMeta, Scoring), String> {
         seed: get("train", "seed").and_then(|v| v.as_integer()).ok_or("config.toml lacks train.seed")?,
     };
     let scoring = Scoring {
-        rule: s("env", "success_rule").unwrap_or_else(|_| "final".into()),
-        threshold: num(get("env", "success_threshold")).unwrap_or(f64::NAN),
-        scale: num(get("env", "scale")),
+        rule: match spec.task.success_rule {
+            goalspace_core::SuccessRule::Final => "final".into(),
+            goalspace_core::SuccessRule::Any => "any".into(),
+        },
+        threshold: spec.task.success_threshold as f64,
+        scale: spec.map.as_ref().map(|m| m.cell as f64),
         steps: get("train", "steps").and_then(|v| v.as_integer()).and_then(|v| u64::try_from(v).ok()),
     };
     Ok((meta, scoring))
@@ -124,7 +144,7 @@ pub(crate) fn headline_label(reg: &goalspace_core::Registry, dir: &Path) -> Opti
 /// A run's last evaluation at its env's headline goal: (goal, step, success); `None` before its
 /// first evaluation or where its tables cannot be read.
 pub(crate) fn last_headline(reg: &goalspace_core::Registry, dir: &Path) -> Option<(String, u64, f64)> {
-    let (meta, _) = meta_of(dir).ok()?;
+    let (meta, _) = meta_of(reg, dir).ok()?;
     if !dir.join("eval.parquet").exists() {
         return None;
     }

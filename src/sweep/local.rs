@@ -67,15 +67,12 @@ pub(crate) fn error_line(log: &Path) -> String {
         .to_string()
 }
 
-/// `parallel = false` in every section that has the setting: with several runs at a time the
+/// Every declared execution switch off (`parallel = false`): with several runs at a time the
 /// cores are taken, and a second thread per run only competes (the numbers are the same).
 pub fn single_threaded(r: &RunConfig) -> RunConfig {
     let mut r = r.clone();
-    for s in [&mut r.agent.settings, &mut r.representation.settings] {
-        if let Some(p) = s.get_mut("parallel").filter(|p| p.is_boolean()) {
-            *p = serde_json::Value::Bool(false);
-        }
-    }
+    r.agent.single_threaded();
+    r.representation.single_threaded();
     r
 }
 

@@ -269,7 +269,8 @@ impl<'a> Training<'a> {
         prov.start_segment(prog.step, threads, cfg.kernel_paths());
         prov.write(dir)?;
         let last_success = last_success_rate(&prog.eval_rows);
-        Ok(Self { cfg, dir, plugins, prog, prov, id: Identity::of(cfg), steps_per_s: 0.0, last_success })
+        let id = Identity::of(cfg, plugins.env.spec());
+        Ok(Self { cfg, dir, plugins, prog, prov, id, steps_per_s: 0.0, last_success })
     }
 
     /// Whether the step just taken is followed by an evaluation.

@@ -44,12 +44,13 @@ pub(crate) fn missing_keys(prefix: &str, saved: &toml::Table, now: &toml::Table,
 }
 
 /// The resolved config without `train.steps`, which a resume may raise to train longer.
-pub(crate) fn comparable(t: &toml::Table, ignore_precision: bool) -> toml::Table {
+pub(crate) fn comparable(t: &toml::Table, ignore_precision: bool, cfg: &RunConfig) -> toml::Table {
     let mut t = t.clone();
+    let sections = [("agent", &cfg.agent.contract), ("representation", &cfg.representation.contract)];
     if ignore_precision {
-        for section in ["agent", "representation"] {
+        for (section, c) in sections {
             if let Some(toml::Value::Table(s)) = t.get_mut(section) {
-                s.retain(|k, _| !crate::config::is_precision_key(k));
+                s.retain(|k, _| !c.precision.contains(&k));
             }
         }
     }
@@ -61,9 +62,11 @@ pub(crate) fn comparable(t: &toml::Table, ignore_precision: bool) -> toml::Table
         o.remove("dir");
     }
     // Threading changes no number (tests: det-serial, norl's parallel_changes_no_number).
-    for section in ["agent", "representation"] {
+    for (section, c) in sections {
         if let Some(toml::Value::Table(s)) = t.get_mut(section) {
-            s.remove("parallel");
+            for k in c.execution {
+                s.remove(*k);
+            }
         }
     }
     t
@@ -87,7 +90,8 @@ pub struct Saved {
 pub fn compare_saved(reg: &Registry, cfg: &RunConfig, ignore_precision: bool) -> anyhow::Result<Saved> {
     let path = cfg.run_dir().join("config.toml");
     let resolved = resolve_saved(reg, &path).with_context(|| format!("reading {}", path.display()))?;
-    let (was, now) = (comparable(&resolved, ignore_precision), comparable(&cfg.to_toml(), ignore_precision));
+    let (was, now) =
+        (comparable(&resolved, ignore_precision, cfg), comparable(&cfg.to_toml(), ignore_precision, cfg));
     let mut diffs = Vec::new();
     table_diffs("", &was, &now, &mut diffs);
     let differences = (was != now).then(|| diffs.join(", "));

@@ -15,10 +15,9 @@ pub struct Identity {
 }
 
 impl Identity {
-    pub fn of(cfg: &RunConfig) -> Self {
-        let images = cfg.env.settings.get("images").and_then(|v| v.as_bool()).unwrap_or(false);
+    pub fn of(cfg: &RunConfig, spec: &goalspace_core::EnvSpec) -> Self {
         Self {
-            env: env_label(&cfg.env.name, images),
+            env: env_label(&cfg.env.name, spec.images),
             representation: cfg.representation.name.clone(),
             variant: cfg.output.variant.clone(),
             repr_variant: cfg

@@ -23,14 +23,7 @@ pub(crate) fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> a
             cfg.representation.name
         );
     }
-    let strip = |v: &serde_json::Value| {
-        let mut v = v.clone();
-        if let Some(o) = v.as_object_mut() {
-            o.remove("parallel");
-        }
-        v
-    };
-    let (a, b) = (strip(&scfg.representation.settings), strip(&cfg.representation.settings));
+    let (a, b) = (scfg.representation.numbers_only(), cfg.representation.numbers_only());
     if a != b {
         let table = |v: &serde_json::Value| match crate::config::json_to_toml(v) {
             toml::Value::Table(t) => t,

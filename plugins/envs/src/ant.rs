@@ -572,6 +572,7 @@ fn spec_for(maze: &Maze, cfg: &AntConfig) -> EnvSpec {
             relative_goal: cfg.images,
         },
         map: Some(maze.grid_map()),
+        images: cfg.images,
     }
 }
 

@@ -199,6 +199,7 @@ impl PointMaze {
                 relative_goal: cfg.images,
             },
             map: Some(maze.grid_map()),
+            images: cfg.images,
         };
         Ok(Self { spec, maze, cfg, state: State::default() })
     }

@@ -139,6 +139,9 @@ impl Default for HiroConfig {
 }
 
 impl PluginConfig for HiroConfig {
+    const EXECUTION: &'static [&'static str] = &["parallel"];
+    const PRECISION: &'static [&'static str] = &["precision", "relabel_precision"];
+
     fn validate(&self) -> Vec<(String, String)> {
         let mut p = Vec::new();
         let mut need = |ok: bool, k: &str, m: String| {

@@ -57,6 +57,9 @@ impl Default for CpcConfig {
 }
 
 impl PluginConfig for CpcConfig {
+    const EXECUTION: &'static [&'static str] = &["parallel"];
+    const PRECISION: &'static [&'static str] = &["precision"];
+
     fn validate(&self) -> Vec<(String, String)> {
         self.predictor.validate()
     }

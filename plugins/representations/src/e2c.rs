@@ -72,6 +72,8 @@ impl Default for E2cConfig {
 }
 
 impl PluginConfig for E2cConfig {
+    const PRECISION: &'static [&'static str] = &["precision"];
+
     fn validate(&self) -> Vec<(String, String)> {
         let mut p = positive(&[
             ("goal_range", self.goal_range),

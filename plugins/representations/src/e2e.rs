@@ -51,6 +51,8 @@ impl Default for E2eConfig {
 }
 
 impl PluginConfig for E2eConfig {
+    const PRECISION: &'static [&'static str] = &["precision"];
+
     fn validate(&self) -> Vec<(String, String)> {
         let mut p = positive(&[
             ("goal_range", self.goal_range),

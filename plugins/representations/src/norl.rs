@@ -202,6 +202,9 @@ impl Default for NorlConfig {
 }
 
 impl PluginConfig for NorlConfig {
+    const EXECUTION: &'static [&'static str] = &["parallel"];
+    const PRECISION: &'static [&'static str] = &["precision"];
+
     fn validate(&self) -> Vec<(String, String)> {
         let mut p = self.predictor.validate();
         if self.memory_size == 0 {

@@ -79,6 +79,8 @@ impl<B: BetaDefault> Default for VaeConfig<B> {
 }
 
 impl<B: BetaDefault> PluginConfig for VaeConfig<B> {
+    const PRECISION: &'static [&'static str] = &["precision"];
+
     fn validate(&self) -> Vec<(String, String)> {
         let mut p = positive(&[
             ("goal_range", self.goal_range),

@@ -85,13 +85,17 @@ pub fn kernels(json: bool) -> anyhow::Result<()> {
             .collect();
         println!(
             "{}",
-            serde_json::to_string_pretty(&serde_json::json!({ "amx": amx.as_ref().err(), "bf16_path": path, "kernels": v }))?
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "amx": amx.as_ref().err(), "bf16_path": path, "kernels": v })
+            )?
         );
         return Ok(());
     }
     match amx {
         Ok(()) => println!("goalspace bench-kernels: one thread; AMX bf16 peak {peak:.0} GFLOP/s per core"),
-        Err(_) if dp => println!("goalspace bench-kernels: one thread; bf16 on AVX512_BF16 (VDPBF16PS, {path})"),
+        Err(_) if dp => {
+            println!("goalspace bench-kernels: one thread; bf16 on AVX512_BF16 (VDPBF16PS, {path})")
+        }
         Err(why) => println!("goalspace bench-kernels: one thread; no bf16 column: {why}"),
     }
     println!(

@@ -76,18 +76,22 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
     let BenchArgs { steps, fill_replay, json, serial, agent, repr, env_name, repr_sets, agent_sets, profile } =
         args;
     let mut agent_settings = settings(reg, Kind::Agent, agent, "--agent-set", agent_sets)?;
-    // Two threads unless --serial (or the flags) say otherwise.
-    let named_parallel = agent_sets.iter().any(|s| s.trim_start().starts_with("parallel"));
-    if let Some(p) = agent_settings.get_mut("parallel").filter(|p| p.is_boolean() && !named_parallel) {
-        *p = serde_json::Value::Bool(!serial);
+    // Two threads unless --serial (or the flags) say otherwise: the agent's execution switches.
+    for key in reg.contract(Kind::Agent, agent).execution {
+        let named = agent_sets.iter().any(|s| s.trim_start().starts_with(key));
+        if let Some(p) = agent_settings.get_mut(*key).filter(|p| p.is_boolean() && !named) {
+            *p = serde_json::Value::Bool(!serial);
+        }
     }
     let cfg = RunConfig {
-        env: Section { name: env_name.into(), settings: settings(reg, Kind::Env, env_name, "--env", &[])? },
-        agent: Section { name: agent.into(), settings: agent_settings },
-        representation: Section {
-            name: repr.into(),
-            settings: settings(reg, Kind::Representation, repr, "--repr-set", repr_sets)?,
-        },
+        env: Section::new(reg, Kind::Env, env_name, settings(reg, Kind::Env, env_name, "--env", &[])?),
+        agent: Section::new(reg, Kind::Agent, agent, agent_settings),
+        representation: Section::new(
+            reg,
+            Kind::Representation,
+            repr,
+            settings(reg, Kind::Representation, repr, "--repr-set", repr_sets)?,
+        ),
         transfer: Default::default(),
         train: TrainConfig::default(),
         output: OutputConfig::default(),
@@ -213,8 +217,7 @@ pub fn run(reg: &Registry, args: BenchArgs) -> anyhow::Result<()> {
                 .iter()
                 .map(|(c, mf, g, t)| serde_json::json!({"component": c, "mflop": mf, "gemm_alone_us": g, "total_us": t}))
                 .collect::<Vec<_>>());
-            o["gemm_bound_fraction"] =
-                serde_json::json!(r.rows.iter().map(|x| x.2).sum::<f64>() / r.wall_us);
+            o["gemm_bound_fraction"] = serde_json::json!(r.rows.iter().map(|x| x.2).sum::<f64>() / r.wall_us);
         }
         println!("{o}");
     } else {
