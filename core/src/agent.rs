@@ -62,8 +62,11 @@ pub trait Agent: Send {
         rng: &mut ChaCha8Rng,
         metrics: &mut dyn MetricSink,
     ) -> Result<()>;
-    /// The low-level goal currently in force.
-    fn low_goal(&self, mode: Mode) -> &[f32];
+    /// The low-level goal currently in force, for a two-level agent (`trace` reads it); `None`
+    /// for an agent without one.
+    fn low_goal(&self, _mode: Mode) -> Option<&[f32]> {
+        None
+    }
     /// Steps before updates start (warm-up with the noisy untrained policies).
     fn warmup_steps(&self) -> u64;
     fn save(&self) -> Vec<u8>;

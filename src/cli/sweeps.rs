@@ -110,7 +110,7 @@ pub(crate) fn local_status(
 ) -> Done {
     let (_, runs) = load_runs(manifest, set, reg)?;
     let states = sweep::local_status(reg, &runs);
-    let running = states.iter().filter(|p| p.state == "running").count();
+    let running = states.iter().filter(|p| p.state == sweep::Stand::Running).count();
     let jobs = jobs.unwrap_or(running).max(1);
     let ends = sweep::projected_ends(&states, jobs);
     println!(
@@ -138,7 +138,7 @@ pub(crate) fn local_status(
         let rate = p.rate.or(p.estimated_rate).map(|r| format!("{est}{r:.0}")).unwrap_or_else(|| "-".into());
         let rem = p.remaining_s();
         match (p.state, rem) {
-            ("done" | "conflict", _) => {}
+            (s, _) if s.finished() => {}
             (_, Some(r)) => {
                 left += r;
                 if p.rate.is_none() {
@@ -162,9 +162,9 @@ pub(crate) fn local_status(
             rem.map(|r| format!("{est}{}", hours(r))).unwrap_or_else(|| "-".into()),
             p.dir.display()
         );
-        match counts.iter_mut().find(|(k, _)| *k == p.state) {
+        match counts.iter_mut().find(|(k, _)| *k == p.state.as_str()) {
             Some((_, n)) => *n += 1,
-            None => counts.push((p.state, 1)),
+            None => counts.push((p.state.as_str(), 1)),
         }
     }
     let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();

@@ -75,7 +75,7 @@ pub(crate) fn theory_cmd(reg: &Registry, a: TheoryArgs) -> Done {
                     &a.repr_set,
                 )
                 .map_err(usage)?;
-                let t = theory::Training { updates: a.updates, batch: a.batch, seed: a.seed };
+                let t = theory::GridTraining { updates: a.updates, batch: a.batch, seed: a.seed };
                 theory::learned(reg, name, settings, &mdp, c, t)?
             };
             if let Some(dir) = &a.plot {

@@ -244,3 +244,6 @@ impl Manifest {
         })
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -31,3 +31,6 @@ pub fn checkpoint_dir(dir: &Path) -> PathBuf {
 pub fn has_checkpoint(dir: &Path) -> bool {
     checkpoint_dir(dir).join("run.bin").exists()
 }
+
+#[cfg(test)]
+mod tests;

@@ -83,8 +83,19 @@ fn stem(r: &RunConfig) -> String {
 mod tests {
     use super::*;
 
-    fn run(state: &'static str, step: u64, steps: u64, rate: Option<f64>) -> Progress {
-        Progress {
+    fn run(state: &str, step: u64, steps: u64, rate: Option<f64>) -> RunStanding {
+        let state = [
+            Stand::Done,
+            Stand::Conflict,
+            Stand::Running,
+            Stand::Failed,
+            Stand::Interrupted,
+            Stand::NotStarted,
+        ]
+        .into_iter()
+        .find(|s| s.as_str() == state)
+        .expect("a state sweep status prints");
+        RunStanding {
             dir: PathBuf::new(),
             overrides: String::new(),
             state,
@@ -126,8 +137,8 @@ mod tests {
         assert_eq!(steps_weighted_rate(&[]), None);
     }
 
-    fn of(env: &str, rep: &str, rate: Option<f64>) -> Progress {
-        Progress { group: (env.into(), rep.into()), ..run("not started", 0, 100, rate) }
+    fn of(env: &str, rep: &str, rate: Option<f64>) -> RunStanding {
+        RunStanding { group: (env.into(), rep.into()), ..run("not started", 0, 100, rate) }
     }
 
     /// A run without a rate takes its peers': the same env and representation first, then the

@@ -3,12 +3,51 @@
 #[allow(unused_imports)]
 use super::*;
 
+/// Where a run of a local sweep stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stand {
+    Done,
+    /// Finished with other settings than the manifest's: left as it is.
+    Conflict,
+    /// A process holds its lock.
+    Running,
+    /// Its last process ended with an error (its log says which).
+    Failed,
+    /// It has a checkpoint and no process: the next sweep resumes it.
+    Interrupted,
+    NotStarted,
+}
+
+impl Stand {
+    /// As `sweep status` prints it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Done => "done",
+            Self::Conflict => "conflict",
+            Self::Running => "running",
+            Self::Failed => "failed",
+            Self::Interrupted => "interrupted",
+            Self::NotStarted => "not started",
+        }
+    }
+
+    /// Finished, one way or the other: nothing left to train.
+    pub fn finished(self) -> bool {
+        matches!(self, Self::Done | Self::Conflict)
+    }
+}
+
+impl std::fmt::Display for Stand {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
+}
+
 /// One run of a local sweep as `sweep status MANIFEST` reports it.
-pub struct Progress {
+pub struct RunStanding {
     pub dir: PathBuf,
     pub overrides: String,
-    /// done, running, failed, interrupted, not started or conflict.
-    pub state: &'static str,
+    pub state: Stand,
     pub detail: String,
     /// The last step logged (metrics.csv) or checkpointed.
     pub step: Option<u64>,
@@ -26,10 +65,10 @@ pub struct Progress {
     pub headline: Option<(String, u64, f64)>,
 }
 
-impl Progress {
+impl RunStanding {
     /// Seconds left at the run's own rate, for runs that are not finished.
     pub fn remaining_s(&self) -> Option<f64> {
-        if matches!(self.state, "done" | "conflict") {
+        if self.state.finished() {
             return None;
         }
         let left = self.steps.saturating_sub(self.step.unwrap_or(0)) as f64;
@@ -44,12 +83,12 @@ impl Progress {
 /// no time, so it and every run after it in the order get lower bounds (it may shift which slot
 /// each takes). None for runs that are done, failed or in conflict (the sweep does not train
 /// those).
-pub fn projected_ends(runs: &[Progress], jobs: usize) -> Vec<Option<(f64, bool)>> {
-    let running = runs.iter().filter(|p| p.state == "running").count();
+pub fn projected_ends(runs: &[RunStanding], jobs: usize) -> Vec<Option<(f64, bool)>> {
+    let running = runs.iter().filter(|p| p.state == Stand::Running).count();
     // Each slot: (free at, lower bound).
     let mut slots: Vec<(f64, bool)> = Vec::new();
     let mut out = vec![None; runs.len()];
-    for (i, p) in runs.iter().enumerate().filter(|(_, p)| p.state == "running") {
+    for (i, p) in runs.iter().enumerate().filter(|(_, p)| p.state == Stand::Running) {
         let end = p.remaining_s().map_or((0.0, true), |r| (r, false));
         slots.push(end);
         out[i] = Some(end);
@@ -57,7 +96,7 @@ pub fn projected_ends(runs: &[Progress], jobs: usize) -> Vec<Option<(f64, bool)>
     slots.resize(jobs.max(running).max(1), (0.0, false));
     let mut unknown = false;
     for (i, p) in runs.iter().enumerate() {
-        if !matches!(p.state, "interrupted" | "not started") {
+        if !matches!(p.state, Stand::Interrupted | Stand::NotStarted) {
             continue;
         }
         let k = (0..slots.len()).min_by(|a, b| slots[*a].0.total_cmp(&slots[*b].0)).unwrap_or(0);
@@ -131,8 +170,8 @@ pub(crate) fn steps_weighted_rate(segments: &[crate::rundir::provenance::Segment
 
 /// Where each run of a local sweep stands: its state, how far it got, its rate and its last
 /// evaluation at the headline goal. Reads the run directories only.
-pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<Progress> {
-    let mut out: Vec<Progress> = runs
+pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<RunStanding> {
+    let mut out: Vec<RunStanding> = runs
         .iter()
         .map(|r| {
             let d = r.run_dir();
@@ -144,20 +183,20 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
                 (log.exists() && line.starts_with("error")).then_some(line)
             };
             let (state, detail) = match plan(reg, r) {
-                Start::Done => ("done", String::new()),
-                Start::Conflict(why) => ("conflict", why),
-                _ if holder.is_some() => ("running", format!("pid {}", holder.unwrap_or(0))),
+                Start::Done => (Stand::Done, String::new()),
+                Start::Conflict(why) => (Stand::Conflict, why),
+                _ if holder.is_some() => (Stand::Running, format!("pid {}", holder.unwrap_or(0))),
                 _ => match failed() {
-                    Some(line) => ("failed", format!("{line} — log: {}", log.display())),
+                    Some(line) => (Stand::Failed, format!("{line} — log: {}", log.display())),
                     None if ck.is_some() => {
-                        ("interrupted", "resumes from its checkpoint at the next sweep".into())
+                        (Stand::Interrupted, "resumes from its checkpoint at the next sweep".into())
                     }
-                    None => ("not started", String::new()),
+                    None => (Stand::NotStarted, String::new()),
                 },
             };
             let step = match state {
-                "done" => Some(r.train.steps),
-                "not started" => None,
+                Stand::Done => Some(r.train.steps),
+                Stand::NotStarted => None,
                 _ => last_logged_step(&d).into_iter().chain(ck).max(),
             };
             let segments =
@@ -166,12 +205,12 @@ pub fn local_status(reg: &goalspace_core::Registry, runs: &[RunConfig]) -> Vec<P
             // shared for a while) does not stand for it in its peers' estimates; any other run's
             // is its latest segment's (none yet: an estimate below).
             let rate = match state {
-                "done" | "conflict" => steps_weighted_rate(&segments),
+                Stand::Done | Stand::Conflict => steps_weighted_rate(&segments),
                 _ => segments.last().and_then(|s| s.median_steps_per_s),
             };
             // Just resumed, no log of this segment yet: the run's own rate before, as an estimate.
             let earlier = || steps_weighted_rate(&segments[..segments.len().saturating_sub(1)]);
-            Progress {
+            RunStanding {
                 dir: d.clone(),
                 overrides: describe_overrides(&r.overrides),
                 state,
@@ -198,14 +237,14 @@ pub(crate) fn body(env: &str) -> &str {
 /// An estimated rate for each run without a measured one: its own earlier segments' if it has
 /// them, else the median over its sweep's runs of the same env and representation, the same env,
 /// the same body and representation, the same body (Ant Push's first run takes Ant Maze's rate).
-pub(crate) fn estimate_rates(out: &mut [Progress]) {
+pub(crate) fn estimate_rates(out: &mut [RunStanding]) {
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         (!v.is_empty()).then(|| goalspace_analysis::aggregate::quantile_sorted(&v, 0.5))
     };
     // Peers' measured rates first; right after a resume no run has one, so then their own
     // earlier segments' rates (still measured, only older).
-    let rates = |same: &dyn Fn(&Progress) -> bool| {
+    let rates = |same: &dyn Fn(&RunStanding) -> bool| {
         let peers = || out.iter().filter(|p| same(p));
         median(peers().filter_map(|p| p.rate).collect())
             .or_else(|| median(peers().filter_map(|p| p.estimated_rate).collect()))

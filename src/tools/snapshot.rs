@@ -36,7 +36,7 @@ fn extra_files(run: &Path) -> Vec<String> {
     names
 }
 
-pub struct Report {
+pub struct SnapshotReport {
     pub out: PathBuf,
     pub step: u64,
     /// Bytes of each file written under `out`, as (name, bytes).
@@ -47,7 +47,7 @@ pub struct Report {
     pub left_out: Vec<(String, u64)>,
 }
 
-impl Report {
+impl SnapshotReport {
     pub fn total_bytes(&self) -> u64 {
         self.files.iter().map(|f| f.1).sum()
     }
@@ -63,7 +63,7 @@ pub fn snapshot(
     out: &Path,
     verify: bool,
     max_bytes: u64,
-) -> anyhow::Result<Report> {
+) -> anyhow::Result<SnapshotReport> {
     if !run.join("config.toml").exists() {
         bail!("{} is not a run directory (no config.toml)", run.display());
     }
@@ -181,7 +181,7 @@ pub fn snapshot(
     }
     let trained_on = ck_meta.get("kernel").and_then(|k| k.as_str()).unwrap_or("unknown").to_string();
     let verified = if verify { Some(verify_eval(reg, run, out, step, &trained_on)?) } else { None };
-    Ok(Report { out: out.to_path_buf(), step, files, verified, left_out })
+    Ok(SnapshotReport { out: out.to_path_buf(), step, files, verified, left_out })
 }
 
 /// Re-evaluate the snapshot at its step as the run did (its `eval_episodes`, its seed's

@@ -62,7 +62,7 @@ pub fn figure_trajectories(
     p: &mut Plugins,
     seed: u64,
     stream: u64,
-) -> anyhow::Result<Vec<crate::train::rerun::Trajectory>> {
+) -> anyhow::Result<Vec<crate::train::rerun::LoggedTrajectory>> {
     let spec = p.eval_env.spec().clone();
     let (od, gd) = (spec.obs_dim(), p.repr.goal_dim());
     let mut rng = rng_stream(seed, stream);
@@ -74,7 +74,7 @@ pub fn figure_trajectories(
         let mut emb = vec![0.0; n * gd];
         p.repr.encode(&states, n, &mut emb);
         let [ix, iy] = spec.obs.xy;
-        trajs.push(crate::train::rerun::Trajectory {
+        trajs.push(crate::train::rerun::LoggedTrajectory {
             label: goal_label(goal),
             xy: (0..n).map(|i| (states[i * od + ix], states[i * od + iy])).collect(),
             emb: (0..n).map(|i| emb[i * gd..(i + 1) * gd].to_vec()).collect(),

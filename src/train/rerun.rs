@@ -19,7 +19,7 @@ pub mod sdk {
 pub use crate::config::rerun::{Mode, RerunConfig};
 
 /// One evaluation trajectory for Figure 2.
-pub struct Trajectory {
+pub struct LoggedTrajectory {
     pub label: String,
     pub xy: Vec<(f32, f32)>,
     pub emb: Vec<Vec<f32>>,
@@ -131,7 +131,7 @@ impl Recorder {
 
     /// Figure 2 at training step `step`: per goal, the embedding points and the x,y path, and the
     /// agent's position along the `episode_step` timeline.
-    pub fn log_eval(&self, step: u64, trajs: &[Trajectory]) {
+    pub fn log_eval(&self, step: u64, trajs: &[LoggedTrajectory]) {
         let Some(rec) = self.live() else { return };
         rec.reset_time();
         rec.set_time_sequence("step", step as i64);

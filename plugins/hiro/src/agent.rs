@@ -961,11 +961,11 @@ impl Agent for Hiro {
         Ok(())
     }
 
-    fn low_goal(&self, mode: Mode) -> &[f32] {
-        match mode {
+    fn low_goal(&self, mode: Mode) -> Option<&[f32]> {
+        Some(match mode {
             Mode::Train => &self.saved.train.goal,
             Mode::Eval => &self.eval.goal,
-        }
+        })
     }
 
     fn warmup_steps(&self) -> u64 {

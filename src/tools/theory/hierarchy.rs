@@ -8,7 +8,7 @@ use super::*;
 pub enum Distance {
     /// ‖z‖₂ (the reference's low-level reward, −‖f(s) + g − f(s′)‖₂).
     L2,
-    /// Σ_j h_κ(z_j), Huber with κ (the paper's appendix "Training Details").
+    /// Σ_j h_κ(z_j), Huber with κ (the paper's appendix "GridTraining Details").
     Huber(f64),
 }
 
@@ -55,7 +55,7 @@ pub struct TieCase {
 /// the worst optimal Ψ's ([`TieBreak::Worst`]), which `holds` checks; `best` and `uniform` the
 /// other tie-breaks'.
 #[derive(Clone, Debug)]
-pub struct Report {
+pub struct BoundReport {
     pub v_star: Vec<f64>,
     pub v_hier: Vec<f64>,
     /// eq. 2: sup_s V*(s) − V^hier*(s).
@@ -78,7 +78,7 @@ pub struct Report {
     pub uniform: TieCase,
 }
 
-impl Report {
+impl BoundReport {
     /// C·ε*, the bound on SubOpt the theorem's proof gives (the worst optimal Ψ's ε*).
     pub fn bound(&self) -> f64 {
         self.c_const * self.eps_opt
@@ -113,7 +113,7 @@ pub struct Hierarchy<'a> {
 
 /// What a c-step policy does from one state: the distributions of s_1..s_c and its expected
 /// discounted env reward Σ_k γ^k R(s_k, a_k).
-pub(crate) struct Segment {
+pub(crate) struct PolicySegment {
     pub(crate) states: Vec<Dist>,
     pub(crate) reward: f64,
 }
@@ -135,7 +135,7 @@ impl Hierarchy<'_> {
         s: usize,
         act: impl Fn(usize, usize) -> usize,
         scratch: &mut [f64],
-    ) -> Segment {
+    ) -> PolicySegment {
         let mdp = self.mdp;
         let (mut d, mut reward) = (vec![(s, 1.0)], 0.0);
         let states = (0..self.c)
@@ -146,7 +146,7 @@ impl Hierarchy<'_> {
                 d.clone()
             })
             .collect();
-        Segment { states, reward }
+        PolicySegment { states, reward }
     }
 
     /// The optimal actions of Ψ(·, g) at each (step, state): those within [`TIE`] of the best
@@ -250,7 +250,7 @@ impl Hierarchy<'_> {
     }
 
     /// The c steps from s of a (possibly stochastic) low-level policy.
-    pub(crate) fn low_segment(&self, s: usize, pol: &LowPolicy, scratch: &mut [f64]) -> Segment {
+    pub(crate) fn low_segment(&self, s: usize, pol: &LowPolicy, scratch: &mut [f64]) -> PolicySegment {
         let mdp = self.mdp;
         let (mut d, mut reward) = (vec![(s, 1.0)], 0.0);
         let states = (0..self.c)
@@ -269,11 +269,11 @@ impl Hierarchy<'_> {
                 d.clone()
             })
             .collect();
-        Segment { states, reward }
+        PolicySegment { states, reward }
     }
 
     /// Every number of the bound for this f.
-    pub fn check(&self) -> anyhow::Result<Report> {
+    pub fn check(&self) -> anyhow::Result<BoundReport> {
         let (mdp, n, m, c, gamma) = (self.mdp, self.mdp.n, self.mdp.m, self.c, self.gamma);
         ensure!(c >= 1, "the meta period c is at least 1");
         ensure!(gamma > 0.0 && gamma < 1.0, "γ is in (0, 1), not {gamma}");
@@ -289,7 +289,7 @@ impl Hierarchy<'_> {
         let mut scratch = vec![0.0; n];
         let ng = self.goals.len();
         // The best goal's weighted TV between a policy's segment from s and Ψ's (`psi`).
-        let mismatch = |psi: &[Segment], s: usize, states: &[Dist]| -> f64 {
+        let mismatch = |psi: &[PolicySegment], s: usize, states: &[Dist]| -> f64 {
             (0..ng)
                 .map(|g| (0..c).map(|k| weights[k] * tv(&states[k], &psi[s * ng + g].states[k])).sum::<f64>())
                 .fold(f64::INFINITY, f64::min)
@@ -376,7 +376,7 @@ impl Hierarchy<'_> {
         let c_const = 2.0 * gamma / (1.0 - gc) * mdp.r_max() * w_bar;
         let mut cases = cases.into_iter();
         let (worst, best, uniform) = (cases.next().unwrap(), cases.next().unwrap(), cases.next().unwrap());
-        Ok(Report {
+        Ok(BoundReport {
             v_star,
             v_hier: worst.v_hier,
             subopt: worst.subopt,

@@ -29,7 +29,7 @@ pub fn representation(name: &str, mdp: &Mdp, seed: u64) -> anyhow::Result<Vec<Ve
 /// How a registered learner is trained on the grid: `updates` batches of `batch` segments, and
 /// the seed of its initialisation and of the segments.
 #[derive(Clone, Copy, Debug)]
-pub struct Training {
+pub struct GridTraining {
     pub updates: usize,
     pub batch: usize,
     pub seed: u64,
@@ -45,11 +45,11 @@ pub fn learned(
     settings: serde_json::Value,
     mdp: &Mdp,
     c: usize,
-    t: Training,
+    t: GridTraining,
 ) -> anyhow::Result<Vec<Vec<f64>>> {
     use goalspace_core::replay::SegmentBatch;
     use rand::Rng;
-    let Training { updates, batch, seed } = t;
+    let GridTraining { updates, batch, seed } = t;
     let spec = goalspace_core::EnvSpec::synthetic(2, 2);
     let agent = serde_json::json!({ "meta_period": c });
     let mut learner =

@@ -1,7 +1,7 @@
 use super::*;
 use rand::Rng;
 
-fn hierarchy(mdp: &Mdp, f: Vec<Vec<f64>>, c: usize, gamma: f64) -> Report {
+fn hierarchy(mdp: &Mdp, f: Vec<Vec<f64>>, c: usize, gamma: f64) -> BoundReport {
     let goals = goals_of(&f);
     Hierarchy { mdp, c, gamma, f, goals, distance: Distance::L2 }.check().unwrap()
 }
@@ -225,8 +225,15 @@ fn norl_trained_on_the_grid_reaches_the_oracles_epsilon() {
         Hierarchy { mdp: &mdp, c: 3, gamma: 0.9, f, goals, distance: Distance::Huber(0.1) }.check().unwrap()
     };
     let before = check(
-        learned(&reg, "norl", serde_json::json!({}), &mdp, 3, Training { updates: 0, batch: 100, seed: 0 })
-            .unwrap(),
+        learned(
+            &reg,
+            "norl",
+            serde_json::json!({}),
+            &mdp,
+            3,
+            GridTraining { updates: 0, batch: 100, seed: 0 },
+        )
+        .unwrap(),
     );
     let after = check(
         learned(
@@ -235,7 +242,7 @@ fn norl_trained_on_the_grid_reaches_the_oracles_epsilon() {
             serde_json::json!({}),
             &mdp,
             3,
-            Training { updates: 3000, batch: 100, seed: 0 },
+            GridTraining { updates: 3000, batch: 100, seed: 0 },
         )
         .unwrap(),
     );
@@ -244,7 +251,7 @@ fn norl_trained_on_the_grid_reaches_the_oracles_epsilon() {
     assert!(after.subopt.abs() < 1e-9 && (after.eps_tv - oracle.eps_tv).abs() < 1e-9, "{after:?}");
     assert!(after.eps_kl < before.eps_kl - 1.0, "{} vs {}", after.eps_kl, before.eps_kl);
     assert!(
-        learned(&reg, "e2e", serde_json::json!({}), &mdp, 3, Training { updates: 1, batch: 10, seed: 0 })
+        learned(&reg, "e2e", serde_json::json!({}), &mdp, 3, GridTraining { updates: 1, batch: 10, seed: 0 })
             .err()
             .unwrap()
             .to_string()

@@ -191,7 +191,9 @@ pub fn trace(
             // The probe has its own random stream: the episodes are the same with or without it.
             start_mobility = mobility(a.env, (ep.obs[ix], ep.obs[iy]), &mut probe_rng)?;
         }
-        let g = a.agent.low_goal(Mode::Eval).len();
+        let Some(g) = a.agent.low_goal(Mode::Eval).map(<[f32]>::len) else {
+            bail!("the agent has no low-level goal (not a two-level agent): nothing to trace");
+        };
         if g != gd {
             bail!("the agent's low-level goal has {g} dims, the representation {gd}: nothing to trace");
         }
@@ -205,8 +207,11 @@ pub fn trace(
             a.repr.encode(&ep.obs, 1, &mut fs[f_now..]);
             d = -rollout.step(&mut a, &mut rng, &mut ep).context("in a traced episode")?.reward;
             a.repr.encode(&ep.obs, 1, &mut f_next);
-            let target: Vec<f32> =
-                f_next.iter().zip(a.agent.low_goal(Mode::Eval)).map(|(f, g)| f + g).collect();
+            let target: Vec<f32> = f_next
+                .iter()
+                .zip(a.agent.low_goal(Mode::Eval).unwrap_or_default())
+                .map(|(f, g)| f + g)
+                .collect();
             if t % c != 0 {
                 let prev = &targets[targets.len() - gd..];
                 target_drift = target
