@@ -22,7 +22,9 @@ fn small_fs(name: &str) -> Option<PathBuf> {
     // Never fill a real disk: the test filesystem must be small (.ci/run mounts 16 MB).
     let free = free_bytes(Path::new(&root));
     if free > 256 << 20 {
-        eprintln!("disk-full test skipped: GS_TEST_TMPFS={root} has {free} bytes free; it fills only a small filesystem");
+        eprintln!(
+            "disk-full test skipped: GS_TEST_TMPFS={root} has {free} bytes free; it fills only a small filesystem"
+        );
         return None;
     }
     let d = Path::new(&root).join(format!("{}-{name}", std::process::id()));

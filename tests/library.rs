@@ -86,6 +86,12 @@ fn an_observer_of_ones_own_sees_every_evaluation_and_changes_no_number() {
     let expected: Vec<(u64, f64)> = by_step.iter().map(|(s, (k, n))| (*s, *k as f64 / *n as f64)).collect();
     assert!(!expected.is_empty(), "no evaluation in {}", mine.display());
     assert_eq!(logged, expected, "the observer's log against eval.csv");
-    // Adding an observer changes no number.
-    assert_eq!(read(&mine.join("eval.csv")), read(&stock.join("eval.csv")));
+    // Adding an observer changes no number (every column but the commit, which names each
+    // binary's build).
+    let numbers = |p: &Path| -> Vec<String> {
+        let t = read(p);
+        assert!(t.lines().next().unwrap().ends_with(",commit"), "eval.csv's last column is the commit");
+        t.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    };
+    assert_eq!(numbers(&mine.join("eval.csv")), numbers(&stock.join("eval.csv")));
 }
