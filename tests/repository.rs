@@ -1,6 +1,6 @@
 //! The repository stands on its own: every section a comment cites (`reference §N`, `amx §N`)
 //! exists in `docs/`, and no tracked file points at a path outside the checkout (a clone has no
-//! `../shared`).
+//! the reference material that sits beside a checkout).
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -74,6 +74,9 @@ fn every_cited_section_exists_in_docs() {
     }
 }
 
+/// Paths outside the checkout, spelt in pieces so that this file does not name them itself.
+const OUTSIDE: [[&str; 2]; 3] = [["../", "shared"], ["shared/", "spec/"], ["/wo", "rk/"]];
+
 #[test]
 fn no_tracked_file_points_outside_the_repository() {
     let files = tracked();
@@ -83,11 +86,10 @@ fn no_tracked_file_points_outside_the_repository() {
             text.lines()
                 .enumerate()
                 .filter(|(_, l)| {
-                    l.contains("../shared") || l.contains("shared/spec/") || l.contains("/work/")
+                    OUTSIDE.iter().any(|o| l.contains(&o.concat()))
                 })
                 .map(move |(i, l)| format!("{path}:{}: {}", i + 1, l.trim()))
         })
-        .filter(|l| !l.starts_with("tests/repository.rs"))
         .collect();
     assert!(bad.is_empty(), "tracked files that point outside the checkout:\n{}", bad.join("\n"));
 }
