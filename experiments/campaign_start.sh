@@ -86,7 +86,9 @@ elif pgrep -f "goalspace[^ ]* run [^ ]*$out_dir/\.sweep/" > /dev/null; then
 else
   # On a new machine the runs a lost machine finished would be trained again before the runs
   # still to do unless the manifest has them last (campaign_order_check.sh says which).
-  [ -n "${CAMPAIGN_FORCE:-}" ] || GOALSPACE=$bin experiments/campaign_order_check.sh "$manifest" \
+  # Against this version's evidence: a v2 run that v1 finished (the same variant) is not a lost one.
+  evidence=experiments/evidence/$out_dir
+  [ -n "${CAMPAIGN_FORCE:-}" ] || CAMPAIGN_EVIDENCE=$evidence GOALSPACE=$bin experiments/campaign_order_check.sh "$manifest" \
     || { echo "refusing to start the sweep (CAMPAIGN_FORCE=1 starts it anyway)" >&2; exit 1; }
   log=$home/sweep-$version-$(date +%Y%m%d-%H%M).log
   nohup nice -n 19 "$home/bin/$tag/goalspace" sweep "$manifest" \
