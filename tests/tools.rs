@@ -361,6 +361,115 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
 }
 
 #[test]
+fn repr_panels_draws_figure_2_from_fits_of_the_same_experience() {
+    let d = tmp("panels");
+    let o = run_small(&d, &[]);
+    assert!(o.status.success(), "{}", text(&o).1);
+    let run = run_dir(&d);
+    let p = write(&d, "fit.toml", SMALL);
+    // Each method fitted on the trained policy's experience, held-out episodes toward (0,8).
+    let fit = |name: &str, seed: &str, images: bool, goal: &str| {
+        let out = d.join(format!("fit-{name}-{images}-{seed}"));
+        let o = bin()
+            .args(["repr", "fit"])
+            .arg(&p)
+            .args(["--behaviour", "policy", "--episodes", "3", "--updates", "50", "--eval-episodes", "2"])
+            .args(["--seed", seed, "--held-out-goal", goal, "--set"])
+            .arg(format!("representation.name={name}"))
+            .args(["--set", &format!("env.images={images}"), "--from"])
+            .arg(&run)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let (so, se) = text(&o);
+        assert!(o.status.success(), "{so}\n{se}");
+        out
+    };
+    let xy = fit("xy", "0", false, "0,8");
+    let norl = fit("norl", "0", false, "0,8");
+    let norl_img = fit("norl", "0", true, "0,8");
+    let norl_1 = fit("norl", "1", false, "0,8");
+    // The same experience whatever the learner and whether it sees images; another seed, other.
+    let json = |dir: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("fit.json")).unwrap()).unwrap()
+    };
+    let (a, b, c, e) = (json(&xy), json(&norl), json(&norl_img), json(&norl_1));
+    for k in ["data_fingerprint", "held_out_fingerprint"] {
+        assert_eq!(a[k], b[k], "{k}");
+        assert_eq!(a[k], c[k], "{k}");
+        assert_ne!(a[k], e[k], "{k}");
+    }
+    assert_eq!(a["held_out_goal"], serde_json::json!([0.0, 8.0]), "{a}");
+    // The x,y oracle is x,y itself: its affine R² is 1.
+    assert!(a["affine_r2"].as_f64().unwrap() > 0.999, "{a}");
+    let stem = d.join("fig/figure2");
+    let o = bin()
+        .args(["repr", "panels"])
+        .args([&xy, &norl, &norl_img, &norl_1])
+        .arg("--out")
+        .arg(&stem)
+        .output()
+        .unwrap();
+    let (so, se) = text(&o);
+    assert!(o.status.success(), "{so}\n{se}");
+    // Three methods, norl with two seeds (its median over both), the walls drawn.
+    assert!(so.lines().any(|l| l.starts_with("xy 1 1.0000")), "{so}");
+    assert!(so.lines().any(|l| l.starts_with("norl 2 ")), "{so}");
+    assert!(so.lines().any(|l| l.starts_with("norl (Images) 1 ")), "{so}");
+    assert!(so.contains("held-out episode 0 (101 states)") && !so.contains("no walls"), "{so}");
+    let rows = csv_rows(&stem.with_extension("csv"));
+    assert_eq!(rows.len(), 3);
+    let cell = |r: &Vec<(String, String)>, k: &str| r.iter().find(|(c, _)| c == k).unwrap().1.clone();
+    assert_eq!(cell(&rows[1], "method"), "norl");
+    assert_eq!(cell(&rows[1], "seeds"), "0 1");
+    let each: Vec<f64> = cell(&rows[1], "affine_r2_each").split(' ').map(|v| v.parse().unwrap()).collect();
+    let med: f64 = cell(&rows[1], "affine_r2_median").parse().unwrap();
+    assert!((med - 0.5 * (each[0] + each[1])).abs() < 1e-3, "{rows:?}");
+    assert!(std::fs::metadata(stem.with_extension("png")).unwrap().len() > 1000);
+    let info = rrd_info(&stem.with_extension("rrd"));
+    for e in [
+        "maze/walls",
+        "maze/trajectory",
+        "panels/xy/embedding",
+        "panels/norl/embedding",
+        "panels/norl_images/embedding",
+    ] {
+        assert!(info.contains(e), "{e} not in\n{info}");
+    }
+    // Drawn fits of other experience are refused, as are a wrong episode and a fit dir without fit.json.
+    let o = bin().args(["repr", "panels"]).args([&xy, &norl_1]).arg("--out").arg(&stem).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).1.contains("other experience") && text(&o).1.contains("--seed"), "{}", text(&o).1);
+    let o = bin()
+        .args(["repr", "panels"])
+        .arg(&xy)
+        .args(["--episode", "7", "--out"])
+        .arg(&stem)
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("--episode 7"), "{}", text(&o).1);
+    let o = bin().args(["repr", "panels"]).arg(&run).arg("--out").arg(&stem).output().unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("fit.json"), "{}", text(&o).1);
+    // --held-out-goal needs a policy and a goal of the task's size.
+    let o = bin()
+        .args(["repr", "fit"])
+        .arg(&p)
+        .args(["--held-out-goal", "0,8", "--episodes", "1"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("--behaviour policy"), "{}", text(&o).1);
+    let o = bin()
+        .args(["repr", "fit"])
+        .arg(&p)
+        .args(["--behaviour", "policy", "--held-out-goal", "0,8,1", "--from"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && text(&o).1.contains("2-D goals"), "{}", text(&o).1);
+}
+
+#[test]
 fn perturb_measures_block_versus_ant_sensitivity() {
     let d = tmp("perturb");
     let body =

@@ -30,6 +30,20 @@ pub(crate) fn cmd_repr(reg: &Registry, c: ReprCmd) -> Done {
             }
             Ok(())
         }
+        ReprCmd::Panels { fits, out, episode } => {
+            let p = crate::tools::panels::panels(reg, &fits, &out, episode)?;
+            println!("method fits affine_r2_median geodesic_spearman_median (each seed's)");
+            for m in &p.methods {
+                let each: Vec<String> =
+                    m.fits.iter().map(|f| format!("{}: {:.3}", f.seed, f.affine_r2)).collect();
+                let g = m.geodesic_median.map_or("-".into(), |g| format!("{g:.4}"));
+                println!("{} {} {:.4} {g} ({})", m.label, m.fits.len(), m.r2_median, each.join(", "));
+            }
+            let walls = if p.walls { "" } else { " (no walls: the fits' manifest could not be read)" };
+            println!("held-out episode {} ({} states){walls}", p.episode, p.states);
+            println!("wrote {}, {}, {} (and .parquet)", p.png.display(), p.rrd.display(), p.table.display());
+            Ok(())
+        }
     }
 }
 

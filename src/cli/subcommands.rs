@@ -161,6 +161,21 @@ pub(crate) enum ReprCmd {
         #[arg(long, value_name = "STEM")]
         table: Option<PathBuf>,
     },
+    /// The paper's Figure 2 from offline fits of the same experience (`repr fit --out DIR`, one
+    /// per method and seed): one held-out trajectory over the maze beside each method's f(s) of
+    /// the same states, black → yellow in time (STEM.png), every panel its own entity (STEM.rrd),
+    /// and per method the median fidelity over its seeds (STEM.csv and .parquet).
+    Panels {
+        /// Fit directories; a method's fits with several seeds give its median, its first seed
+        /// is drawn.
+        #[arg(required = true)]
+        fits: Vec<PathBuf>,
+        #[arg(long, value_name = "STEM")]
+        out: PathBuf,
+        /// The held-out episode drawn.
+        #[arg(long, default_value_t = 0)]
+        episode: u64,
+    },
 }
 
 #[derive(clap::Args)]

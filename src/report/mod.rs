@@ -21,7 +21,7 @@ mod learned;
 pub use learned::*;
 mod print;
 pub use print::*;
-mod plot;
+pub(crate) mod plot;
 pub use plot::*;
 mod synthetic;
 pub use synthetic::*;

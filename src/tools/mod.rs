@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod describe;
 pub mod fit;
+pub mod panels;
 pub mod perturb;
 pub mod repr_score;
 pub mod snapshot;

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 mod plugins;
 pub use plugins::*;
-mod transfer;
+pub(crate) mod transfer;
 pub(crate) use transfer::*;
 mod metrics;
 pub use metrics::*;

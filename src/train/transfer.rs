@@ -80,8 +80,13 @@ pub(crate) fn transfer_in(reg: &Registry, cfg: &RunConfig, p: &mut Plugins) -> a
 
 /// FNV-1a of a learner's saved bytes: equal before and after a run ⇔ f did not change.
 pub(crate) fn repr_hash(repr: &dyn RepresentationLearner) -> String {
+    fnv1a(repr.save())
+}
+
+/// FNV-1a (64-bit) of bytes, as 16 hex digits: a fingerprint, not a cryptographic hash.
+pub(crate) fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> String {
     let mut h = 0xcbf29ce484222325u64;
-    for b in repr.save() {
+    for b in bytes {
         h ^= b as u64;
         h = h.wrapping_mul(0x100000001b3);
     }

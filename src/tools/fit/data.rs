@@ -64,12 +64,15 @@ impl Env for Projected<'_> {
     }
 }
 
-/// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states).
+/// One episode of the behaviour in `env`: (states, actions), `len` steps (len + 1 states). A
+/// policy behaviour reaches for `goal` if given, else for goals from the training box.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn episode(
     b: Behaviour,
     bp: Option<&mut Plugins>,
     proj: &[usize],
     env: &mut dyn Env,
+    goal: Option<&[f32]>,
     c: usize,
     len: usize,
     rng: &mut goalspace_core::Rng,
@@ -86,7 +89,8 @@ pub(crate) fn episode(
             let mut rollout = Rollout::new(&bspec, Mode::Eval);
             let mut ep = Episode::new(&bspec);
             let mut a = Actors { env: &mut world, agent: p.agent.as_mut(), repr: p.repr.as_mut() };
-            rollout.begin(&mut a, Goal::Train, rng, &mut ep);
+            let g = goal.map_or(Goal::Train, Goal::Given);
+            rollout.begin(&mut a, g, rng, &mut ep);
             for _ in 0..len {
                 rollout.step(&mut a, rng, &mut ep)?;
                 actions.extend_from_slice(rollout.action());
@@ -192,4 +196,17 @@ pub(crate) fn projection(data: &EnvSpec, learner: &EnvSpec, from: &Path) -> anyh
                 .ok_or_else(|| refuse(format!("no `{n}` in its observation")))
         })
         .collect()
+}
+
+/// An episode's agent x,y per state and its actions, as little-endian bytes (appended to `out`):
+/// what a fingerprint of the experience covers, the same whether the learner sees images or not.
+pub(crate) fn experience_bytes(spec: &EnvSpec, states: &[f32], actions: &[f32], out: &mut Vec<u8>) {
+    let (od, [ix, iy]) = (spec.obs_dim(), spec.obs.xy);
+    for s in states.chunks_exact(od) {
+        out.extend_from_slice(&s[ix].to_le_bytes());
+        out.extend_from_slice(&s[iy].to_le_bytes());
+    }
+    for a in actions {
+        out.extend_from_slice(&a.to_le_bytes());
+    }
 }

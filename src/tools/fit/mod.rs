@@ -62,10 +62,21 @@ pub struct FitArgs {
     /// offline ones. The run must have the manifest's env and observation.
     #[arg(long, value_name = "RUN")]
     pub representation_from: Option<PathBuf>,
+    /// The held-out episodes go toward this goal (`policy` and `replay` behaviours; the goal in
+    /// the behaviour run's own terms, e.g. `0,16`, Ant Maze's headline goal at the ⊃ corridor's
+    /// end): the trajectory the paper's Figure 2 draws. Default: goals from the training box,
+    /// as the training data's.
+    #[arg(long, value_name = "X,Y", value_delimiter = ',', allow_hyphen_values = true)]
+    pub held_out_goal: Option<Vec<f32>>,
 }
 
 pub struct FitReport {
     pub out: PathBuf,
+    /// Fingerprints (FNV-1a) of the training data's and the held-out episodes' agent x,y and
+    /// actions: equal across fits ⇔ they learned from and embedded the same experience, whatever
+    /// the learner and whether it sees images (`repr panels` relies on it).
+    pub data_fingerprint: String,
+    pub held_out_fingerprint: String,
     pub segments: usize,
     pub first_loss: Option<f64>,
     pub last_loss: Option<f64>,
@@ -122,6 +133,22 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         (None, true) => bail!("--behaviour {:?} needs --from RUN_DIR (a run with a checkpoint)", a.behaviour),
         (_, false) => None,
     };
+    if let Some(g) = &a.held_out_goal {
+        let Some(p) = bp.as_ref().filter(|_| matches!(a.behaviour, Behaviour::Policy | Behaviour::Replay))
+        else {
+            bail!(
+                "--held-out-goal needs --behaviour policy or replay (a trained policy that reaches for it)"
+            );
+        };
+        let want = p.env.spec().task.goal_dim();
+        if g.len() != want || g.iter().any(|v| !v.is_finite()) {
+            bail!(
+                "--held-out-goal {}: the task of {} has {want}-D goals (e.g. `--held-out-goal 0,16`)",
+                g.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","),
+                p.env.spec().name
+            );
+        }
+    }
     let out = a.out.clone().unwrap_or_else(|| {
         Path::new(&cfg.output.dir)
             .join(format!("{}-fit", cfg.output.experiment))
@@ -140,9 +167,11 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         c,
         (a.episodes * len / c).max(1),
     );
+    let mut data_print = Vec::new();
     if a.behaviour != Behaviour::Replay {
         for _ in 0..a.episodes {
-            let (s, act) = episode(a.behaviour, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng)?;
+            let (s, act) = episode(a.behaviour, bp.as_mut(), &proj, env.as_mut(), None, c, len, &mut rng)?;
+            experience_bytes(&spec, &s, &act, &mut data_print);
             push_segments(&mut replay, &s, &act, od, ad, c);
         }
     }
@@ -204,8 +233,11 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     let mut rng = rng_stream(a.seed, 3);
     let held_b = if a.behaviour == Behaviour::Replay { Behaviour::Policy } else { a.behaviour };
     let (mut states, mut ep_of, mut t_of) = (Vec::new(), Vec::new(), Vec::new());
+    let mut held_print = Vec::new();
     for e in 0..a.eval_episodes.max(2) {
-        let (s, _) = episode(held_b, bp.as_mut(), &proj, env.as_mut(), c, len, &mut rng)?;
+        let goal = a.held_out_goal.as_deref();
+        let (s, act) = episode(held_b, bp.as_mut(), &proj, env.as_mut(), goal, c, len, &mut rng)?;
+        experience_bytes(&spec, &s, &act, &mut held_print);
         let n = s.len() / od;
         states.extend_from_slice(&s);
         ep_of.extend(std::iter::repeat_n(e, n));
@@ -230,6 +262,8 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     }
     let (r2, geo) = crate::tools::repr_score::fidelity(&spec, &states, &ep_of, &emb, gd, a.pairs, &mut rng)?;
     let sensitivity = crate::tools::repr_score::sensitivity(learner.as_mut(), &spec, &states, &emb);
+    let fp = |b: &[u8]| crate::train::transfer::fnv1a(b.iter().copied());
+    let (data_fingerprint, held_out_fingerprint) = (fp(&data_print), fp(&held_print));
     // What made this f: the schedule, the data's source, the resolved learner and the binary.
     let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or(p.to_path_buf()).display().to_string();
     let schedule = serde_json::json!({
@@ -245,7 +279,12 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
         "eval_episodes": a.eval_episodes.max(2),
         "pairs": a.pairs,
         "seed": a.seed,
+        "held_out_goal": a.held_out_goal,
         "segments": segments,
+        "data_fingerprint": data_fingerprint,
+        "held_out_fingerprint": held_out_fingerprint,
+        "affine_r2": r2,
+        "geodesic_spearman": geo.map(|g| g.0),
         "env": cfg.env.name,
         "representation": cfg.representation.name,
         "representation_settings": cfg.representation.settings,
@@ -255,6 +294,8 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
     std::fs::write(out.join("fit.json"), serde_json::to_string_pretty(&schedule)?)?;
     Ok(FitReport {
         out,
+        data_fingerprint,
+        held_out_fingerprint,
         segments,
         first_loss: losses.first().copied().flatten(),
         last_loss: losses.last().copied().flatten(),

@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# The paper's Figure 2 on Ant Maze (issue 47): every method fitted offline (`goalspace repr fit`)
+# on the same experience of a trained Ant Maze policy, from a committed snapshot, and drawn side
+# by side (`goalspace repr panels`): one held-out trajectory toward the headline goal (0,16) over
+# the maze, black → yellow in time, beside each method's f(s) of the same states. XY, Ours,
+# Ours (Images), VAE, VAE (Images), E2C, E2C (Images) as the paper's figure, then β-VAE and CPC.
+# Each method is fitted with SEEDS (each seed collects its own data, the same for every method:
+# `repr panels` checks the fingerprints); the table gives the median over them.
+#
+#   experiments/figure2_ant.sh SNAPSHOT [OUT]          # OUT: experiments/evidence/figure2_ant
+#   BEHAVIOUR=random-high experiments/figure2_ant.sh SNAPSHOT experiments/evidence/figure2_ant_random_high
+#       # the appendix's figure: a random high level over the trained low level (XY, Ours, Ours (Images))
+#
+# Settings (environment): EPISODES (100) of training data, UPDATES (10000) per fit, SEEDS ("0 1 2"),
+# GOAL (0,16; policy behaviour only), MANIFEST (experiments/ant_maze.toml: the env the methods
+# learn on, the reference's settings), METHODS (which, e.g. "xy norl norl:images"), WORK
+# (runs/figure2_ant: the fits, resumable: a fit with its fit.json is not redone), GOALSPACE (the
+# binary, target/release/goalspace). OUT gets figure2.{png,rrd,csv,parquet}, figure2.txt (the
+# printed table) and fits/<method>-seed-<s>/fit.json (what made each f: data, updates, commit).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+snap=${1:?"a trained Ant Maze run or a snapshot of one, e.g. experiments/evidence/campaign_v2/env.name=ant_maze,representation.name=xy/seed-0"}
+behaviour=${BEHAVIOUR:-policy}
+out=${2:-experiments/evidence/figure2_ant}
+[ "$behaviour" = policy ] || out=${2:?"with BEHAVIOUR=$behaviour give OUT too"}
+G=${GOALSPACE:-target/release/goalspace}
+work=${WORK:-runs/figure2_ant}/$behaviour
+manifest=${MANIFEST:-experiments/ant_maze.toml}
+if [ "$behaviour" = policy ]; then
+  methods=${METHODS:-"xy norl norl:images vae vae:images e2c e2c:images beta_vae cpc"}
+  goal=(--held-out-goal "${GOAL:-0,16}")
+else
+  methods=${METHODS:-"xy norl norl:images"}
+  goal=()
+fi
+[ -x "$G" ] || { echo "$G is missing: cargo build --release first" >&2; exit 2; }
+[ -f "$snap/config.toml" ] && { [ -d "$snap/checkpoint" ] || [ -d "$snap/snapshot" ]; } ||
+  { echo "$snap is not a run directory or a snapshot (config.toml with checkpoint/ or snapshot/)" >&2; exit 2; }
+mkdir -p "$work" "$out/fits"
+dirs=()
+for s in ${SEEDS:-0 1 2}; do
+  for m in $methods; do
+    name=${m%%:*} images=false tag=${m%%:*}-seed-$s
+    if [ "$m" = "$name:images" ]; then images=true tag=$name-images-seed-$s; fi
+    dir=$work/$tag
+    if [ ! -f "$dir/fit.json" ]; then
+      echo "$(date -u +%T) fitting $tag"
+      rm -rf "$dir"
+      "$G" repr fit "$manifest" --behaviour "$behaviour" --from "$snap" "${goal[@]}" \
+        --episodes "${EPISODES:-100}" --updates "${UPDATES:-10000}" --seed "$s" \
+        --set "representation.name=$name" --set "env.images=$images" --out "$dir" > "$work/$tag.txt" 2>&1 ||
+        { echo "fit $tag failed: $(tail -n 3 "$work/$tag.txt")" >&2; rm -rf "$dir"; exit 1; }
+    fi
+    mkdir -p "$out/fits/$tag" && cp "$dir/fit.json" "$out/fits/$tag/"
+    dirs+=("$dir")
+  done
+done
+# The seed-0 fits come first in each method's group, so they are the ones drawn.
+"$G" repr panels "${dirs[@]}" --out "$out/figure2" | sed "s|$PWD/||g" | tee "$out/figure2.txt"
