@@ -232,19 +232,6 @@ fn colour(t: usize, n: usize) -> RGBColor {
     RGBColor(c[0], c[1], c[2])
 }
 
-/// Square ranges around points, with a margin (an embedding's shape undistorted).
-fn square(pts: impl Iterator<Item = (f32, f32)>) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
-    let (mut x0, mut x1, mut y0, mut y1) =
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for (x, y) in pts {
-        let (x, y) = (x as f64, y as f64);
-        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-    }
-    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-    let h = 0.55 * (x1 - x0).max(y1 - y0).max(1e-3);
-    ((cx - h)..(cx + h), (cy - h)..(cy + h))
-}
-
 /// A panel's chart, captioned when a font is there (the figure needs none).
 fn titled<'a, DB: DrawingBackend>(
     a: &'a DrawingArea<DB, plotters::coord::Shift>,
@@ -275,40 +262,33 @@ fn draw_png(path: &Path, map: Option<&GridMap>, methods: &[Method], episode: u64
         Some(m) => {
             let h = 0.5 * m.cell;
             let (x1, y1) = (m.x0 + (m.cols as f32 - 1.0) * m.cell, m.y0 + (m.rows as f32 - 1.0) * m.cell);
-            square([(m.x0 - h, m.y0 - h), (x1 + h, y1 + h)].into_iter())
+            crate::train::figure::bounds([(m.x0 - h, m.y0 - h), (x1 + h, y1 + h)].into_iter())
         }
-        None => square(traj.iter().map(|r| (r.0, r.1))),
+        None => crate::train::figure::bounds(traj.iter().map(|r| (r.0, r.1))),
     };
     let title = |a, s: &str| titled(a, s, font);
     let mut c =
         title(&areas[0], "x, y over the maze").build_cartesian_2d(xr, yr).map_err(|e| err(e.to_string()))?;
     if let Some(m) = map {
-        let h = 0.5 * m.cell as f64;
+        let h = 0.5 * m.cell;
         let walls = (0..m.rows * m.cols).filter(|&i| m.blocked[i]).map(|i| {
-            let (x, y) =
-                ((m.x0 + (i % m.cols) as f32 * m.cell) as f64, (m.y0 + (i / m.cols) as f32 * m.cell) as f64);
+            let (x, y) = (m.x0 + (i % m.cols) as f32 * m.cell, m.y0 + (i / m.cols) as f32 * m.cell);
             Rectangle::new([(x - h, y - h), (x + h, y + h)], RGBColor(150, 150, 160).filled())
         });
         c.draw_series(walls).map_err(|e| err(e.to_string()))?;
     }
-    c.draw_series(
-        traj.iter().enumerate().map(|(i, r)| Circle::new((r.0 as f64, r.1 as f64), 2, colour(i, n).filled())),
-    )
-    .map_err(|e| err(e.to_string()))?;
+    c.draw_series(traj.iter().enumerate().map(|(i, r)| Circle::new((r.0, r.1), 2, colour(i, n).filled())))
+        .map_err(|e| err(e.to_string()))?;
     // One panel per method: f(s) of the same states, the same colours.
     for (m, area) in methods.iter().zip(&areas[1..]) {
         let f = &m.fits[0];
         let pts: Vec<(f32, f32)> = f.rows.iter().filter(|r| r.0 == episode).map(|r| (r.3, r.4)).collect();
-        let (er, fr) = square(pts.iter().copied());
+        let (er, fr) = crate::train::figure::bounds(pts.iter().copied());
         let geo = m.geodesic_median.map_or(String::new(), |g| format!("  ρ {g:.2}"));
         let name = format!("{}  R² {:.2}{geo}", m.label, m.r2_median);
         let mut e = title(area, &name).build_cartesian_2d(er, fr).map_err(|e| err(e.to_string()))?;
-        e.draw_series(
-            pts.iter()
-                .enumerate()
-                .map(|(i, p)| Circle::new((p.0 as f64, p.1 as f64), 2, colour(i, n).filled())),
-        )
-        .map_err(|e| err(e.to_string()))?;
+        e.draw_series(pts.iter().enumerate().map(|(i, p)| Circle::new(*p, 2, colour(i, n).filled())))
+            .map_err(|e| err(e.to_string()))?;
     }
     for a in &areas {
         let (w, h) = a.dim_in_pixel();

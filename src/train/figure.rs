@@ -17,7 +17,8 @@ fn time_colour(t: usize, n: usize) -> RGBColor {
     RGBColor((255.0 * u) as u8, (230.0 * u) as u8, 0)
 }
 
-fn bounds(pts: impl Iterator<Item = (f32, f32)>) -> (std::ops::Range<f32>, std::ops::Range<f32>) {
+/// Square ranges around points, with a margin.
+pub(crate) fn bounds(pts: impl Iterator<Item = (f32, f32)>) -> (std::ops::Range<f32>, std::ops::Range<f32>) {
     let (mut x0, mut x1, mut y0, mut y1) =
         (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
     for (x, y) in pts {
