@@ -270,12 +270,7 @@ fn draw_png(path: &Path, map: Option<&GridMap>, methods: &[Method], episode: u64
     let mut c =
         title(&areas[0], "x, y over the maze").build_cartesian_2d(xr, yr).map_err(|e| err(e.to_string()))?;
     if let Some(m) = map {
-        let h = 0.5 * m.cell;
-        let walls = (0..m.rows * m.cols).filter(|&i| m.blocked[i]).map(|i| {
-            let (x, y) = (m.x0 + (i % m.cols) as f32 * m.cell, m.y0 + (i / m.cols) as f32 * m.cell);
-            Rectangle::new([(x - h, y - h), (x + h, y + h)], RGBColor(150, 150, 160).filled())
-        });
-        c.draw_series(walls).map_err(|e| err(e.to_string()))?;
+        c.draw_series(crate::train::figure::wall_rects(m)).map_err(|e| err(e.to_string()))?;
     }
     c.draw_series(traj.iter().enumerate().map(|(i, r)| Circle::new((r.0, r.1), 2, colour(i, n).filled())))
         .map_err(|e| err(e.to_string()))?;

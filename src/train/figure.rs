@@ -33,6 +33,15 @@ pub(crate) fn bounds(pts: impl Iterator<Item = (f32, f32)>) -> (std::ops::Range<
     ((cx - h)..(cx + h), (cy - h)..(cy + h))
 }
 
+/// The maze's wall cells as filled grey squares.
+pub(crate) fn wall_rects(m: &GridMap) -> impl Iterator<Item = Rectangle<(f32, f32)>> + '_ {
+    let h = 0.5 * m.cell;
+    (0..m.rows * m.cols).filter(|&i| m.blocked[i]).map(move |i| {
+        let (x, y) = (m.x0 + (i % m.cols) as f32 * m.cell, m.y0 + (i / m.cols) as f32 * m.cell);
+        Rectangle::new([(x - h, y - h), (x + h, y + h)], RGBColor(150, 150, 160).filled())
+    })
+}
+
 /// Write the two-panel figure.
 pub fn embedding_png(path: &Path, map: Option<&GridMap>, trajs: &[Trajectory]) -> anyhow::Result<()> {
     let err = |e: String| anyhow::anyhow!("drawing {}: {e}", path.display());
@@ -51,12 +60,7 @@ pub fn embedding_png(path: &Path, map: Option<&GridMap>, trajs: &[Trajectory]) -
     let mut c =
         ChartBuilder::on(&left).margin(12).build_cartesian_2d(xr, yr).map_err(|e| err(e.to_string()))?;
     if let Some(m) = map {
-        let h = 0.5 * m.cell;
-        let walls = (0..m.rows * m.cols).filter(|&i| m.blocked[i]).map(|i| {
-            let (x, y) = (m.x0 + (i % m.cols) as f32 * m.cell, m.y0 + (i / m.cols) as f32 * m.cell);
-            Rectangle::new([(x - h, y - h), (x + h, y + h)], RGBColor(150, 150, 160).filled())
-        });
-        c.draw_series(walls).map_err(|e| err(e.to_string()))?;
+        c.draw_series(wall_rects(m)).map_err(|e| err(e.to_string()))?;
     }
     // Right: the embeddings.
     let (er, fr) = bounds(trajs.iter().flat_map(|t| t.emb.iter().copied()));
