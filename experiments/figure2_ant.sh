@@ -14,8 +14,8 @@
 # Settings (environment): EPISODES (100) of training data, UPDATES (10000) per fit, SEEDS ("0 1 2"),
 # GOAL (0,16; policy behaviour only), MANIFEST (experiments/ant_maze.toml: the env the methods
 # learn on, the reference's settings), METHODS (which, e.g. "xy norl norl:images"), WORK
-# (runs/figure2_ant: the fits, resumable: a fit with its fit.json is not redone), GOALSPACE (the
-# binary, target/release/goalspace). OUT gets figure2.{png,rrd,csv,parquet}, figure2.txt (the
+# (runs/figure2_ant: the fits, resumable: a fit with its fit.json is not redone), JOBS (fits at a
+# time, 2; each is one thread), GOALSPACE (the binary, target/release/goalspace). OUT gets figure2.{png,rrd,csv,parquet}, figure2.txt (the
 # printed table) and fits/<method>-seed-<s>/fit.json (what made each f: data, updates, commit).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,23 +37,37 @@ fi
 [ -f "$snap/config.toml" ] && { [ -d "$snap/checkpoint" ] || [ -d "$snap/snapshot" ]; } ||
   { echo "$snap is not a run directory or a snapshot (config.toml with checkpoint/ or snapshot/)" >&2; exit 2; }
 mkdir -p "$work" "$out/fits"
-dirs=()
+# One fit: its own data (the seed's, the same for every method) and its own f.
+fit() {
+  local tag=$1 name=$2 images=$3 s=$4 dir=$work/$1
+  echo "$(date -u +%T) fitting $tag"
+  rm -rf "$dir"
+  "$G" repr fit "$manifest" --behaviour "$behaviour" --from "$snap" "${goal[@]}" \
+    --episodes "${EPISODES:-100}" --updates "${UPDATES:-10000}" --seed "$s" \
+    --set "representation.name=$name" --set "env.images=$images" --out "$dir" > "$work/$tag.txt" 2>&1 ||
+    { echo "fit $tag failed: $(tail -n 3 "$work/$tag.txt")" >&2; rm -rf "$dir"; return 1; }
+}
+dirs=() tags=()
 for s in ${SEEDS:-0 1 2}; do
   for m in $methods; do
     name=${m%%:*} images=false tag=${m%%:*}-seed-$s
     if [ "$m" = "$name:images" ]; then images=true tag=$name-images-seed-$s; fi
-    dir=$work/$tag
-    if [ ! -f "$dir/fit.json" ]; then
-      echo "$(date -u +%T) fitting $tag"
-      rm -rf "$dir"
-      "$G" repr fit "$manifest" --behaviour "$behaviour" --from "$snap" "${goal[@]}" \
-        --episodes "${EPISODES:-100}" --updates "${UPDATES:-10000}" --seed "$s" \
-        --set "representation.name=$name" --set "env.images=$images" --out "$dir" > "$work/$tag.txt" 2>&1 ||
-        { echo "fit $tag failed: $(tail -n 3 "$work/$tag.txt")" >&2; rm -rf "$dir"; exit 1; }
-    fi
-    mkdir -p "$out/fits/$tag" && cp "$dir/fit.json" "$out/fits/$tag/"
-    dirs+=("$dir")
+    dirs+=("$work/$tag") tags+=("$tag")
+    [ -f "$work/$tag/fit.json" ] && continue
+    # JOBS fits at a time (each is one thread); a failed one is reported when all have ended.
+    while [ "$(jobs -rp | wc -l)" -ge "${JOBS:-2}" ]; do wait -n || true; done
+    fit "$tag" "$name" "$images" "$s" &
   done
 done
+wait || true
+missing=0
+for tag in "${tags[@]}"; do
+  if [ -f "$work/$tag/fit.json" ]; then
+    mkdir -p "$out/fits/$tag" && cp "$work/$tag/fit.json" "$out/fits/$tag/"
+  else
+    missing=$((missing + 1))
+  fi
+done
+[ "$missing" = 0 ] || { echo "$missing fits failed (their logs: $work/*.txt); rerun to retry them" >&2; exit 1; }
 # The seed-0 fits come first in each method's group, so they are the ones drawn.
 "$G" repr panels "${dirs[@]}" --out "$out/figure2" | sed "s|$PWD/||g" | tee "$out/figure2.txt"
