@@ -63,7 +63,8 @@ wait || true
 missing=0
 for tag in "${tags[@]}"; do
   if [ -f "$work/$tag/fit.json" ]; then
-    mkdir -p "$out/fits/$tag" && cp "$work/$tag/fit.json" "$out/fits/$tag/"
+    # Paths relative to the repository, so that the committed record reads the same in any clone.
+    mkdir -p "$out/fits/$tag" && sed "s|$PWD/||g" "$work/$tag/fit.json" > "$out/fits/$tag/fit.json"
   else
     missing=$((missing + 1))
   fi
