@@ -15,8 +15,8 @@
 # GOAL (0,16; policy behaviour only), MANIFEST (experiments/ant_maze.toml: the env the methods
 # learn on, the reference's settings), METHODS (which, e.g. "xy norl norl:images"), WORK
 # (runs/figure2_ant: the fits, resumable: a fit with its fit.json is not redone), JOBS (fits at a
-# time, 2; each is one thread), GOALSPACE (the binary, target/release/goalspace). OUT gets figure2.{png,rrd,csv,parquet}, figure2.txt (the
-# printed table) and fits/<method>-seed-<s>/fit.json (what made each f: data, updates, commit).
+# time, 2; each is one thread), GOALSPACE (the binary, target/release/goalspace).
+# OUT gets figure2.{png,rrd,csv,parquet}, figure2.txt (the printed table) and fits/<method>-seed-<s>/fit.json (what made each f: data, updates, commit).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 snap=${1:?"a trained Ant Maze run or a snapshot of one, e.g. experiments/evidence/campaign_v2/env.name=ant_maze,representation.name=xy/seed-0"}
@@ -47,12 +47,12 @@ fit() {
     --set "representation.name=$name" --set "env.images=$images" --out "$dir" > "$work/$tag.txt" 2>&1 ||
     { echo "fit $tag failed: $(tail -n 3 "$work/$tag.txt")" >&2; rm -rf "$dir"; return 1; }
 }
-dirs=() tags=()
+tags=()
 for s in ${SEEDS:-0 1 2}; do
   for m in $methods; do
     name=${m%%:*} images=false tag=${m%%:*}-seed-$s
     if [ "$m" = "$name:images" ]; then images=true tag=$name-images-seed-$s; fi
-    dirs+=("$work/$tag") tags+=("$tag")
+    tags+=("$tag")
     [ -f "$work/$tag/fit.json" ] && continue
     # JOBS fits at a time (each is one thread); a failed one is reported when all have ended.
     while [ "$(jobs -rp | wc -l)" -ge "${JOBS:-2}" ]; do wait -n || true; done
@@ -71,4 +71,4 @@ for tag in "${tags[@]}"; do
 done
 [ "$missing" = 0 ] || { echo "$missing fits failed (their logs: $work/*.txt); rerun to retry them" >&2; exit 1; }
 # The seed-0 fits come first in each method's group, so they are the ones drawn.
-"$G" repr panels "${dirs[@]}" --out "$out/figure2" | sed "s|$PWD/||g" | tee "$out/figure2.txt"
+"$G" repr panels "${tags[@]/#/$work/}" --out "$out/figure2" | sed "s|$PWD/||g" | tee "$out/figure2.txt"
