@@ -323,6 +323,19 @@ fn repr_fit_learns_offline_and_writes_f_and_the_embedding_table() {
     assert_eq!(emb.lines().count(), 1 + 4 * 101);
     let fm = std::fs::read_to_string(out.join("fit_metrics.csv")).unwrap();
     assert_eq!(fm.lines().count(), 1 + 3, "{fm}");
+    // Without --updates a fit gets one update per collected state (2 episodes of 100 steps).
+    let out2 = d.join("fit-default");
+    let o = bin()
+        .args(["repr", "fit"])
+        .arg(&p)
+        .args(["--episodes", "2", "--eval-episodes", "1", "--out"])
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o).1);
+    let fit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("fit.json")).unwrap()).unwrap();
+    assert_eq!(fit["updates"].as_u64(), Some(200), "{fit}");
     // --representation-from scores a run's own learner on the same data, untrained further:
     // the run's xy oracle gives R² = 1.
     let o = bin()

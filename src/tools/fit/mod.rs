@@ -42,9 +42,11 @@ pub struct FitArgs {
     /// Episodes of training data.
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
-    /// Representation updates.
-    #[arg(long, default_value_t = 5000)]
-    pub updates: usize,
+    /// Representation updates (default: one per collected state, episodes × the env's episode
+    /// length: the reference's online rate of one update per env step, docs/reference.md §3.3;
+    /// far fewer leave a slow learner such as norl on images short of converged).
+    #[arg(long)]
+    pub updates: Option<usize>,
     #[arg(long, default_value_t = 100)]
     pub batch: usize,
     /// Held-out episodes for the embedding table and the fidelity.
@@ -119,7 +121,11 @@ pub fn fit(reg: &Registry, a: FitArgs) -> anyhow::Result<FitReport> {
             cfg.representation.name
         );
     }
-    let fit_updates = if a.representation_from.is_some() { 0 } else { a.updates };
+    let fit_updates = match (&a.representation_from, a.updates) {
+        (Some(_), _) => 0,
+        (None, Some(u)) => u,
+        (None, None) => a.episodes * spec.episode_len,
+    };
     // Segments as long as the manifest's agent holds a goal (its meta period).
     let c = goalspace_core::registry::meta_period(&cfg.agent.settings).unwrap_or(10);
     let needs_run = a.behaviour != Behaviour::RandomActions;
