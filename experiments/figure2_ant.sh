@@ -16,7 +16,7 @@
 # docs/reference.md §3.3; 10 000 left Ours' fits short of converged), SEEDS ("0 1 2"),
 # GOAL (0,16; policy behaviour only), MANIFEST (experiments/ant_maze.toml: the env the methods
 # learn on, the reference's settings), METHODS (which, e.g. "xy norl norl:images"), WORK
-# (runs/figure2_ant: the fits, resumable: a fit with its fit.json is not redone), JOBS (fits at a
+# (runs/figure2_ant: the fits, resumable: a fit of the same snapshot and settings is not redone), JOBS (fits at a
 # time, 2; each uses up to two threads), GOALSPACE (the binary, target/release/goalspace).
 # OUT gets figure2.{png,rrd,csv,parquet}, figure2.txt (the printed table) and fits/<method>-seed-<s>/fit.json (what made each f: data, updates, commit).
 set -euo pipefail
@@ -65,7 +65,7 @@ for s in ${SEEDS:-0 1 2}; do
     if [ "$m" = "$name:images" ]; then images=true tag=$name-images-seed-$s; fi
     tags+=("$tag")
     done_with_these "$work/$tag/fit.json" && continue
-    # JOBS fits at a time (each is one thread); a failed one is reported when all have ended.
+    # JOBS fits at a time; a failed one is reported when all have ended.
     while [ "$(jobs -rp | wc -l)" -ge "${JOBS:-2}" ]; do wait -n || true; done
     fit "$tag" "$name" "$images" "$s" &
   done
